@@ -1,0 +1,208 @@
+//! Body models of the dissertation: the single inverted pendulum (chapter 4) and the ankle-hip
+//! double pendulum (chapter 6), optionally standing on a foot whose ground reaction gives the
+//! centre of pressure (chapter 7).
+//!
+//! Conventions (chosen here, tested, and used by every process):
+//! * angles are deviations from upright in rad, positive = leaning forward (toes side);
+//!   the ankle angle `q1` is the leg's lean from vertical, the hip angle `q2` is the trunk's
+//!   angle relative to the leg, so the trunk's absolute lean is `q1 + q2`;
+//! * torques in N·m act on the distal segment in the direction of positive angle;
+//! * positions are horizontal, in m, relative to the ankle joint's ground projection,
+//!   positive forward. The COP is where the resultant vertical ground force acts; for a
+//!   massless foot with the ankle on the ground it is `-u_ankle / f_v` (erratum 9).
+//!
+//! The thesis works in dimensionless time `t = τ/β`; stance keeps SI seconds everywhere and
+//! states the reference scale of every cost term instead (erratum 3).
+
+mod ankle_hip;
+mod sip;
+
+pub use ankle_hip::{AnkleHip, Foot};
+pub use sip::Sip;
+
+use nalgebra::{DMatrix, SMatrix, SVector};
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// A rigid-body model with `NX` states and `NU` torques.
+pub trait Body<const NX: usize, const NU: usize> {
+    /// The nonlinear vector field `ẋ = f(x, u)` in SI units.
+    fn vector_field(&self, x: &SVector<f64, NX>, u: &SVector<f64, NU>) -> SVector<f64, NX>;
+    /// The analytic linearisation `(∂f/∂x, ∂f/∂u)` about upright, at rest, zero torque.
+    fn linearization(&self) -> (SMatrix<f64, NX, NX>, SMatrix<f64, NX, NU>);
+    /// Horizontal COP position in m (nonlinear, exact for the model).
+    fn cop_m(&self, x: &SVector<f64, NX>, u: &SVector<f64, NU>) -> f64;
+    /// The analytic linearisation of the COP deviation about upright: `δcop ≈ c·x + e·u`.
+    fn cop_linear(&self) -> (SVector<f64, NX>, SVector<f64, NU>);
+    /// Horizontal position of the centre of mass of the segments above the ankle, in m.
+    fn com_m(&self, x: &SVector<f64, NX>) -> f64;
+}
+
+/// One of the shipped body models, chosen by the scenario.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Model {
+    /// Single inverted pendulum (chapters 4 and 5): `x = [θ, θ̇]`, `u = [u_ankle]`.
+    Sip(Sip),
+    /// Ankle-hip double pendulum (chapter 6), with a foot for chapter 7:
+    /// `x = [q1, q2, q̇1, q̇2]`, `u = [u_ankle, u_hip]`.
+    AnkleHip(AnkleHip),
+}
+
+/// Name and unit of one state or input.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct Signal {
+    /// Short name, as used in CSV headers (`ankle`, `ankle_rate`, ...).
+    pub name: &'static str,
+    /// SI unit.
+    pub unit: &'static str,
+}
+
+const SIP_STATES: [Signal; 2] = [
+    Signal { name: "theta", unit: "rad" },
+    Signal { name: "theta_rate", unit: "rad/s" },
+];
+const SIP_INPUTS: [Signal; 1] = [Signal { name: "ankle_torque", unit: "N*m" }];
+const AH_STATES: [Signal; 4] = [
+    Signal { name: "ankle", unit: "rad" },
+    Signal { name: "hip", unit: "rad" },
+    Signal { name: "ankle_rate", unit: "rad/s" },
+    Signal { name: "hip_rate", unit: "rad/s" },
+];
+const AH_INPUTS: [Signal; 2] = [
+    Signal { name: "ankle_torque", unit: "N*m" },
+    Signal { name: "hip_torque", unit: "N*m" },
+];
+
+impl Model {
+    /// `"sip"`, `"ankle_hip"` or `"ankle_hip_foot"`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Model::Sip(_) => "sip",
+            Model::AnkleHip(m) if m.foot.is_some() => "ankle_hip_foot",
+            Model::AnkleHip(_) => "ankle_hip",
+        }
+    }
+    /// Number of states.
+    pub fn nx(&self) -> usize {
+        self.states().len()
+    }
+    /// Number of inputs (joint torques).
+    pub fn nu(&self) -> usize {
+        self.inputs().len()
+    }
+    /// Names and units of the states.
+    pub fn states(&self) -> &'static [Signal] {
+        match self {
+            Model::Sip(_) => &SIP_STATES,
+            Model::AnkleHip(_) => &AH_STATES,
+        }
+    }
+    /// Names and units of the inputs.
+    pub fn inputs(&self) -> &'static [Signal] {
+        match self {
+            Model::Sip(_) => &SIP_INPUTS,
+            Model::AnkleHip(_) => &AH_INPUTS,
+        }
+    }
+    /// Which states are angles (rad) or angular rates (rad/s): all of them, for these models.
+    /// Used to convert `state_deg` initial conditions.
+    pub fn state_is_angular(&self) -> bool {
+        true
+    }
+    /// Continuous-time linearisation `(A, B)` about upright, SI units per second.
+    pub fn continuous(&self) -> (DMatrix<f64>, DMatrix<f64>) {
+        fn dyn_of<const NX: usize, const NU: usize>(
+            (a, b): (SMatrix<f64, NX, NX>, SMatrix<f64, NX, NU>),
+        ) -> (DMatrix<f64>, DMatrix<f64>) {
+            (
+                DMatrix::from_column_slice(NX, NX, a.as_slice()),
+                DMatrix::from_column_slice(NX, NU, b.as_slice()),
+            )
+        }
+        match self {
+            Model::Sip(m) => dyn_of(m.linearization()),
+            Model::AnkleHip(m) => dyn_of(m.linearization()),
+        }
+    }
+    /// The linearised COP deviation as a linear form `(c, e)`: `δcop ≈ c·x + e·u` (m).
+    pub fn cop_linear(&self) -> (Vec<f64>, Vec<f64>) {
+        match self {
+            Model::Sip(m) => {
+                let (c, e) = m.cop_linear();
+                (c.as_slice().to_vec(), e.as_slice().to_vec())
+            }
+            Model::AnkleHip(m) => {
+                let (c, e) = m.cop_linear();
+                (c.as_slice().to_vec(), e.as_slice().to_vec())
+            }
+        }
+    }
+    /// The physical parameters, SI, by name.
+    pub fn parameters(&self) -> BTreeMap<&'static str, f64> {
+        match self {
+            Model::Sip(m) => m.parameters(),
+            Model::AnkleHip(m) => m.parameters(),
+        }
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod testing {
+    use super::Body;
+    use nalgebra::{SMatrix, SVector};
+
+    /// Central finite differences of the vector field at (x, u), step `h`.
+    pub fn fd_jacobians<const NX: usize, const NU: usize>(
+        body: &impl Body<NX, NU>,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        h: f64,
+    ) -> (SMatrix<f64, NX, NX>, SMatrix<f64, NX, NU>) {
+        let mut a = SMatrix::<f64, NX, NX>::zeros();
+        let mut b = SMatrix::<f64, NX, NU>::zeros();
+        for j in 0..NX {
+            let mut xp = *x;
+            let mut xm = *x;
+            xp[j] += h;
+            xm[j] -= h;
+            let d = (body.vector_field(&xp, u) - body.vector_field(&xm, u)) / (2.0 * h);
+            a.set_column(j, &d);
+        }
+        for j in 0..NU {
+            let mut up = *u;
+            let mut um = *u;
+            up[j] += h;
+            um[j] -= h;
+            let d = (body.vector_field(x, &up) - body.vector_field(x, &um)) / (2.0 * h);
+            b.set_column(j, &d);
+        }
+        (a, b)
+    }
+
+    /// Central finite differences of the COP at (x, u).
+    pub fn fd_cop<const NX: usize, const NU: usize>(
+        body: &impl Body<NX, NU>,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        hx: f64,
+        hu: f64,
+    ) -> (SVector<f64, NX>, SVector<f64, NU>) {
+        let mut c = SVector::<f64, NX>::zeros();
+        let mut e = SVector::<f64, NU>::zeros();
+        for j in 0..NX {
+            let mut xp = *x;
+            let mut xm = *x;
+            xp[j] += hx;
+            xm[j] -= hx;
+            c[j] = (body.cop_m(&xp, u) - body.cop_m(&xm, u)) / (2.0 * hx);
+        }
+        for j in 0..NU {
+            let mut up = *u;
+            let mut um = *u;
+            up[j] += hu;
+            um[j] -= hu;
+            e[j] = (body.cop_m(x, &up) - body.cop_m(x, &um)) / (2.0 * hu);
+        }
+        (c, e)
+    }
+}
