@@ -1,0 +1,86 @@
+//! The deadline gate consulted between Newton iterations.
+//!
+//! [`Deadline`] predicts the next iteration's cost from a running estimate (the larger of an
+//! exponential average and the last measured iteration, so one slow iteration makes it
+//! careful at once) and allows an iteration only if `now + estimate ≤ deadline`.
+//! The clock is injected so the logic is tested without real time.
+
+/// Asked by the solver between iterations.
+pub trait Budget {
+    /// Called once when the iterations start.
+    fn start(&mut self) {}
+    /// May iteration number `done` (0-based) start?
+    fn allows_iteration(&mut self, done: usize) -> bool;
+    /// Iteration `index` has finished.
+    fn iteration_done(&mut self, _index: usize) {}
+}
+
+/// No deadline.
+pub struct Unlimited;
+
+impl Budget for Unlimited {
+    fn allows_iteration(&mut self, _done: usize) -> bool {
+        true
+    }
+}
+
+/// A monotonic clock in nanoseconds.
+pub trait Clock {
+    /// Now, ns, on the same time base as the deadline.
+    fn now_ns(&self) -> u64;
+}
+
+/// `CLOCK_MONOTONIC` through `std::time::Instant`, ns since the clock was made.
+pub struct MonotonicClock(std::time::Instant);
+
+impl Default for MonotonicClock {
+    fn default() -> Self {
+        MonotonicClock(std::time::Instant::now())
+    }
+}
+
+impl Clock for MonotonicClock {
+    fn now_ns(&self) -> u64 {
+        self.0.elapsed().as_nanos() as u64
+    }
+}
+
+/// Allows an iteration only if it is predicted to finish by `deadline_ns`.
+pub struct Deadline<C: Clock> {
+    /// The clock.
+    pub clock: C,
+    /// Absolute deadline on the clock's time base, ns.
+    pub deadline_ns: u64,
+    /// Running estimate of one iteration, ns (kept across solves).
+    pub estimate_ns: f64,
+    last_ns: f64,
+    started_ns: u64,
+}
+
+impl<C: Clock> Deadline<C> {
+    /// A gate with an initial per-iteration estimate (e.g. from a warm-up solve).
+    pub fn new(clock: C, initial_estimate_ns: f64) -> Self {
+        Deadline { clock, deadline_ns: 0, estimate_ns: initial_estimate_ns, last_ns: initial_estimate_ns, started_ns: 0 }
+    }
+    /// Predicted cost of the next iteration, ns.
+    pub fn predicted_ns(&self) -> f64 {
+        self.estimate_ns.max(self.last_ns)
+    }
+}
+
+impl<C: Clock> Budget for Deadline<C> {
+    fn start(&mut self) {
+        self.started_ns = self.clock.now_ns();
+    }
+    fn allows_iteration(&mut self, _done: usize) -> bool {
+        let now = self.clock.now_ns();
+        (now as f64 + self.predicted_ns()) <= self.deadline_ns as f64
+    }
+    fn iteration_done(&mut self, _index: usize) {
+        let now = self.clock.now_ns();
+        let took = now.saturating_sub(self.started_ns) as f64;
+        self.started_ns = now;
+        self.last_ns = took;
+        self.estimate_ns = 0.8 * self.estimate_ns + 0.2 * took;
+    }
+}

@@ -1,0 +1,113 @@
+//! One Newton step by a backward Riccati recursion.
+//!
+//! At the iterate `(x, u)` (a rollout, so the step keeps `dx_0 = 0` and the linear dynamics),
+//! the Newton step minimises the quadratic model
+//! `Σ_k ½[dx;du]'[[Q_k, S_k'], [S_k, R_k]][dx;du] + q_k'dx + r_k'du + ½dx_N'Q_N dx_N + q_N'dx_N`
+//! subject to `dx_{k+1} = A dx_k + B du_k`, which is the KKT system (thesis 4.12 / 6.5)
+//! solved stage by stage. With `P_N = Q_N`, `p_N = q_N`, for `k = N-1 … 0`:
+//!
+//! ```text
+//! Quu = R_k + B'P B      Qux = S_k + B'P A      Qxx = Q_k + A'P A
+//! qu  = r_k + B'p        qx  = q_k + A'p
+//! K_k = -Quu⁻¹ Qux       k_k = -Quu⁻¹ qu
+//! P   = Qxx + Qux' K_k   p   = qx + Qux' k_k
+//! ```
+//!
+//! then forward `du_k = K_k dx_k + k_k`. Only `Quu ≻ 0` is needed (Cholesky), which an
+//! `r u²` term on every input guarantees; `Q_k` may be singular (erratum 5).
+
+use crate::problem::Problem;
+use nalgebra::{SMatrix, SVector};
+
+/// Per-stage derivative and factor storage, allocated once for the horizon.
+pub struct Workspace<const NX: usize, const NU: usize> {
+    q: Vec<SVector<f64, NX>>,
+    r: Vec<SVector<f64, NU>>,
+    Q: Vec<SMatrix<f64, NX, NX>>,
+    S: Vec<SMatrix<f64, NU, NX>>,
+    R: Vec<SMatrix<f64, NU, NU>>,
+    /// Feedback gains `K_k` of the last step.
+    pub K: Vec<SMatrix<f64, NU, NX>>,
+    k: Vec<SVector<f64, NU>>,
+}
+
+impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
+    /// Allocates storage for `n` stages.
+    pub fn new(n: usize) -> Self {
+        Workspace {
+            q: vec![SVector::zeros(); n + 1],
+            r: vec![SVector::zeros(); n],
+            Q: vec![SMatrix::zeros(); n + 1],
+            S: vec![SMatrix::zeros(); n],
+            R: vec![SMatrix::zeros(); n],
+            K: vec![SMatrix::zeros(); n],
+            k: vec![SVector::zeros(); n],
+        }
+    }
+}
+
+/// Computes the Newton step `(dx, du)` at `(x, u)`; returns `λ² = -∇J'Δ`.
+///
+/// # Panics
+/// If the slices do not have N+1 (states) and N (inputs) entries.
+#[track_caller]
+pub fn newton_step<const NX: usize, const NU: usize>(
+    pb: &Problem<NX, NU>,
+    x: &[SVector<f64, NX>],
+    u: &[SVector<f64, NU>],
+    ws: &mut Workspace<NX, NU>,
+    dx: &mut [SVector<f64, NX>],
+    du: &mut [SVector<f64, NU>],
+) -> f64 {
+    let n = pb.horizon;
+    assert!(x.len() == n + 1 && dx.len() == n + 1, "states: {} and {} entries, expected {}", x.len(), dx.len(), n + 1);
+    assert!(u.len() == n && du.len() == n, "inputs: {} and {} entries, expected {n}", u.len(), du.len());
+    for k in 0..n {
+        pb.stage_derivatives(&x[k], &u[k], &mut ws.q[k], &mut ws.r[k], &mut ws.Q[k], &mut ws.S[k], &mut ws.R[k]);
+    }
+    pb.terminal_derivatives(&x[n], &mut ws.q[n], &mut ws.Q[n]);
+
+    let (A, B) = (&pb.a, &pb.b);
+    let mut P = ws.Q[n];
+    let mut p = ws.q[n];
+    for k in (0..n).rev() {
+        let BtP = B.transpose() * P;
+        let Quu = ws.R[k] + BtP * B;
+        let Qux = ws.S[k] + BtP * A;
+        let Qxx = ws.Q[k] + A.transpose() * P * A;
+        let qu = ws.r[k] + B.transpose() * p;
+        let qx = ws.q[k] + A.transpose() * p;
+        let chol = match Quu.cholesky() {
+            Some(c) => c,
+            None => {
+                // Only reachable without an r·u² term: ridge by a trace-relative amount.
+                let ridge = 1e-12 * Quu.trace().abs().max(1e-300);
+                match (Quu + SMatrix::<f64, NU, NU>::identity() * ridge).cholesky() {
+                    Some(c) => c,
+                    None => {
+                        ws.K[k].fill(0.0);
+                        ws.k[k].fill(0.0);
+                        P = Qxx;
+                        p = qx;
+                        continue;
+                    }
+                }
+            }
+        };
+        ws.K[k] = -chol.solve(&Qux);
+        ws.k[k] = -chol.solve(&qu);
+        P = Qxx + Qux.transpose() * ws.K[k];
+        P = (P + P.transpose()) * 0.5;
+        p = qx + Qux.transpose() * ws.k[k];
+    }
+
+    dx[0].fill(0.0);
+    let mut slope = 0.0;
+    for k in 0..n {
+        du[k] = ws.K[k] * dx[k] + ws.k[k];
+        dx[k + 1] = A * dx[k] + B * du[k];
+        slope += ws.q[k].dot(&dx[k]) + ws.r[k].dot(&du[k]);
+    }
+    slope += ws.q[n].dot(&dx[n]);
+    -slope
+}

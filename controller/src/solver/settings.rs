@@ -1,0 +1,59 @@
+//! Solver settings: plain public fields, one `Default`, `validate()`.
+
+/// Settings of the Newton-KKT solver.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Settings {
+    /// Cap on Newton iterations per solve.
+    pub max_iterations: usize,
+    /// Converged when `λ²/2 ≤ tolerance · max(|J|, tolerance_floor)`, `λ` the Newton decrement.
+    pub tolerance: f64,
+    /// Objective magnitude below which the tolerance is absolute.
+    pub tolerance_floor: f64,
+    /// Armijo sufficient-decrease parameter μ ∈ (0, 0.5).
+    pub armijo: f64,
+    /// Backtracking factor η ∈ (0, 1).
+    pub backtrack: f64,
+    /// Cap on backtracking steps per iteration.
+    pub max_backtracks: usize,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings { max_iterations: 50, tolerance: 1e-12, tolerance_floor: 1e-18, armijo: 1e-4, backtrack: 0.5, max_backtracks: 40 }
+    }
+}
+
+/// A setting outside its range.
+#[derive(Debug, thiserror::Error, PartialEq)]
+#[error("solver setting `{name}` = {value}: expected {expected}")]
+pub struct SettingsError {
+    /// Field name.
+    pub name: &'static str,
+    /// Value found.
+    pub value: String,
+    /// Accepted range.
+    pub expected: &'static str,
+}
+
+impl Settings {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), SettingsError> {
+        let bad = |name, value: String, expected| Err(SettingsError { name, value, expected });
+        if self.max_iterations == 0 {
+            return bad("max_iterations", self.max_iterations.to_string(), "≥ 1");
+        }
+        if !(self.tolerance > 0.0 && self.tolerance < 1.0) {
+            return bad("tolerance", self.tolerance.to_string(), "in (0, 1)");
+        }
+        if !(self.tolerance_floor > 0.0 && self.tolerance_floor.is_finite()) {
+            return bad("tolerance_floor", self.tolerance_floor.to_string(), "finite and > 0");
+        }
+        if !(self.armijo > 0.0 && self.armijo < 0.5) {
+            return bad("armijo", self.armijo.to_string(), "in (0, 0.5)");
+        }
+        if !(self.backtrack > 0.0 && self.backtrack < 1.0) {
+            return bad("backtrack", self.backtrack.to_string(), "in (0, 1)");
+        }
+        Ok(())
+    }
+}

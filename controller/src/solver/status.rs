@@ -1,0 +1,66 @@
+//! How a solve ended. Not an error: every status comes with a usable, dynamically feasible
+//! plan that is no worse than the warm start.
+
+use serde::Serialize;
+
+/// How a solve ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Hash)]
+#[serde(rename_all = "snake_case")]
+pub enum Status {
+    /// The Newton decrement met the tolerance.
+    Converged,
+    /// `max_iterations` ran out first.
+    IterationLimit,
+    /// The line search found no sufficient decrease (the iterate is at the limit of
+    /// floating-point resolution); the plan is the last accepted iterate.
+    LineSearchStalled,
+    /// The deadline budget stopped the iterations early; the plan is the last accepted iterate.
+    BudgetExhausted,
+    /// Not even one iteration fitted in the budget; the plan is the shifted warm start.
+    Fallback,
+    /// The initial state was not finite; the plan is all zeros and was not optimised.
+    InvalidInput,
+}
+
+impl Status {
+    /// Every status, in a fixed order (for per-run counts).
+    pub const ALL: [Status; 6] =
+        [Status::Converged, Status::IterationLimit, Status::LineSearchStalled, Status::BudgetExhausted, Status::Fallback, Status::InvalidInput];
+
+    /// `snake_case` name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Status::Converged => "converged",
+            Status::IterationLimit => "iteration_limit",
+            Status::LineSearchStalled => "line_search_stalled",
+            Status::BudgetExhausted => "budget_exhausted",
+            Status::Fallback => "fallback",
+            Status::InvalidInput => "invalid_input",
+        }
+    }
+
+    /// Stable numeric code for messages on the wire.
+    pub fn code(self) -> u32 {
+        Status::ALL.iter().position(|s| *s == self).unwrap_or(0) as u32
+    }
+
+    /// Inverse of [`Status::code`].
+    pub fn from_code(code: u32) -> Option<Status> {
+        Status::ALL.get(code as usize).copied()
+    }
+}
+
+/// What a solve did.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct SolveInfo {
+    /// How it ended.
+    pub status: Status,
+    /// Newton iterations taken (steps accepted or tried).
+    pub iterations: usize,
+    /// `λ²/2` at the last computed Newton step (an estimate of `J - J*`).
+    pub decrement: f64,
+    /// Objective of the returned plan.
+    pub objective: f64,
+    /// Wall time of the solve, ns.
+    pub solve_ns: u64,
+}

@@ -1,0 +1,244 @@
+#![allow(missing_docs, non_snake_case)]
+//! The Riccati Newton step against the dense KKT reference, and the solver's guarantees.
+
+mod common;
+
+use common::*;
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+use stance_controller::solver::riccati::{Workspace, newton_step};
+use stance_controller::{Problem, Settings, Solver, StageTerm, StageTermKind, Status, WarmStart, dense, lqr};
+
+fn step_matches_dense<const NX: usize, const NU: usize>(seed: u64) {
+    let mut r = rng(seed);
+    for &n in &[1usize, 2, 5, 17, 40, 60] {
+        for zero_states in [false, true] {
+            let pb: Problem<NX, NU> = random_problem(&mut r, n, &[2, 4, 6]);
+            let (x, u) = random_plan::<NX, NU>(&mut r, n, zero_states);
+            let mut ws = Workspace::new(n);
+            let mut dx = vec![SVector::zeros(); n + 1];
+            let mut du = vec![SVector::zeros(); n];
+            newton_step(&pb, &x, &u, &mut ws, &mut dx, &mut du);
+            let (rx, ru) = dense::newton_step(&pb, &x, &u);
+            let scale = ru.iter().map(|v| v.amax()).fold(1e-300, f64::max);
+            let err_u = du.iter().zip(&ru).map(|(a, b)| (a - b).amax()).fold(0.0, f64::max);
+            let err_x = dx.iter().zip(&rx).map(|(a, b)| (a - b).amax()).fold(0.0, f64::max);
+            let xscale = rx.iter().map(|v| v.amax()).fold(1e-300, f64::max);
+            assert!(err_u <= 1e-10 * scale, "nx {NX} nu {NU} N {n} zero {zero_states}: |du - du_dense| = {err_u:e} (scale {scale:e})");
+            assert!(err_x <= 1e-10 * xscale, "nx {NX} nu {NU} N {n} zero {zero_states}: |dx - dx_dense| = {err_x:e} (scale {xscale:e})");
+        }
+    }
+}
+
+#[test]
+fn newton_step_matches_dense_kkt_solve() {
+    step_matches_dense::<2, 1>(1);
+    step_matches_dense::<3, 1>(2);
+    step_matches_dense::<4, 2>(3);
+    step_matches_dense::<5, 2>(4);
+    step_matches_dense::<6, 3>(5);
+    step_matches_dense::<8, 1>(6);
+    step_matches_dense::<8, 3>(7);
+    step_matches_dense::<2, 2>(8);
+    step_matches_dense::<7, 3>(9);
+}
+
+#[test]
+fn newton_step_handles_exactly_singular_state_hessians() {
+    // All state terms quartic and every state exactly zero: every Q_k block is exactly zero,
+    // which the thesis's H⁻¹ form (Alg. 4.1) cannot invert (erratum 5).
+    let mut r = rng(11);
+    let n = 30;
+    let mut pb: Problem<4, 2> = random_problem(&mut r, n, &[4]);
+    pb.terms.retain(|t| !matches!(t.kind, StageTermKind::Linear(..)));
+    let x = vec![SVector::<f64, 4>::zeros(); n + 1];
+    let u: Vec<SVector<f64, 2>> = (0..n).map(|_| SVector::from_fn(|_, _| normal(&mut r))).collect();
+    let mut ws = Workspace::new(n);
+    let mut dx = vec![SVector::zeros(); n + 1];
+    let mut du = vec![SVector::zeros(); n];
+    let lambda2 = newton_step(&pb, &x, &u, &mut ws, &mut dx, &mut du);
+    let (rx, ru) = dense::newton_step(&pb, &x, &u);
+    assert!(lambda2.is_finite() && lambda2 > 0.0);
+    for k in 0..n {
+        assert!((du[k] - ru[k]).amax() < 1e-10 * (1.0 + ru[k].amax()));
+        assert!((dx[k] - rx[k]).amax() < 1e-10 * (1.0 + rx[k].amax()));
+    }
+}
+
+#[test]
+fn with_all_powers_two_one_newton_step_reaches_finite_horizon_lqr() {
+    let mut r = rng(21);
+    for n in [1usize, 10, 50] {
+        let a = SMatrix::<f64, 4, 4>::identity() + SMatrix::<f64, 4, 4>::from_fn(|_, _| 0.1 * normal(&mut r));
+        let b = SMatrix::<f64, 4, 2>::from_fn(|_, _| 0.2 * normal(&mut r));
+        let qd = [1.0, 2.0, 0.5, 0.1];
+        let rd = [0.3, 0.7];
+        let mut terms: Vec<StageTerm<4, 2>> = qd.iter().enumerate().map(|(i, &w)| StageTerm { kind: StageTermKind::State(i), weight: w, power: 2 }).collect();
+        terms.extend(rd.iter().enumerate().map(|(i, &w)| StageTerm { kind: StageTermKind::Input(i), weight: w, power: 2 }));
+        let pt = SMatrix::<f64, 4, 4>::from_diagonal(&SVector::from([3.0, 1.0, 1.0, 2.0]));
+        let pb = Problem { a, b, terms, terminal: Some(pt), horizon: n };
+        let mut solver = Solver::new(pb, Settings::default()).unwrap();
+        let x0 = SVector::<f64, 4>::from([0.1, -0.2, 0.05, 0.3]);
+        let info = solver.solve(&x0, WarmStart::Cold);
+        assert_eq!(info.status, Status::Converged);
+        assert_eq!(info.iterations, 1, "one Newton step solves a quadratic problem");
+
+        let ad = DMatrix::from_column_slice(4, 4, a.as_slice());
+        let bd = DMatrix::from_column_slice(4, 2, b.as_slice());
+        let q = DMatrix::from_diagonal(&DVector::from_row_slice(&qd));
+        let rr = DMatrix::from_diagonal(&DVector::from_row_slice(&rd));
+        // The terminal cost is the state terms at x_N plus x_N' P x_N.
+        let pn = &q + DMatrix::from_column_slice(4, 4, pt.as_slice());
+        let (gains, _) = lqr::finite_horizon_lqr(&ad, &bd, &q, &rr, &pn, n);
+        let mut x = DVector::from_column_slice(x0.as_slice());
+        for k in 0..n {
+            let u_lqr = -&gains[k] * &x;
+            let u = solver.inputs()[k];
+            assert!((u[0] - u_lqr[0]).abs() < 1e-10 && (u[1] - u_lqr[1]).abs() < 1e-10, "N {n} stage {k}: {u} vs {u_lqr}");
+            x = &ad * &x + &bd * &u_lqr;
+        }
+    }
+}
+
+fn fd_gradient_check<const NX: usize, const NU: usize>(seed: u64) {
+    let mut r = rng(seed);
+    let pb: Problem<NX, NU> = random_problem(&mut r, 3, &[2, 4, 6, 8]);
+    let x = SVector::<f64, NX>::from_fn(|_, _| 0.7 * normal(&mut r));
+    let u = SVector::<f64, NU>::from_fn(|_, _| 0.7 * normal(&mut r));
+    let (mut q, mut rr) = (SVector::zeros(), SVector::zeros());
+    let (mut Q, mut S, mut R) = (SMatrix::zeros(), SMatrix::zeros(), SMatrix::zeros());
+    pb.stage_derivatives(&x, &u, &mut q, &mut rr, &mut Q, &mut S, &mut R);
+    let h = 1e-6;
+    let tol = |v: f64| 1e-6 * (1.0 + v.abs());
+    for i in 0..NX {
+        let mut xp = x;
+        let mut xm = x;
+        xp[i] += h;
+        xm[i] -= h;
+        let g = (pb.stage_cost(&xp, &u) - pb.stage_cost(&xm, &u)) / (2.0 * h);
+        assert!((g - q[i]).abs() < tol(g), "dℓ/dx{i}: fd {g} vs {}", q[i]);
+        // Hessian columns from FD of the analytic gradient.
+        let (mut qp, mut rp, mut qm, mut rm) = (SVector::zeros(), SVector::zeros(), SVector::zeros(), SVector::zeros());
+        let (mut a1, mut a2, mut a3) = (SMatrix::zeros(), SMatrix::zeros(), SMatrix::zeros());
+        pb.stage_derivatives(&xp, &u, &mut qp, &mut rp, &mut a1, &mut a2, &mut a3);
+        pb.stage_derivatives(&xm, &u, &mut qm, &mut rm, &mut a1, &mut a2, &mut a3);
+        let col_q: SVector<f64, NX> = (qp - qm) / (2.0 * h);
+        let col_s: SVector<f64, NU> = (rp - rm) / (2.0 * h);
+        for j in 0..NX {
+            assert!((col_q[j] - Q[(j, i)]).abs() < tol(Q[(j, i)]), "Q[{j},{i}]: fd {} vs {}", col_q[j], Q[(j, i)]);
+        }
+        for j in 0..NU {
+            assert!((col_s[j] - S[(j, i)]).abs() < tol(S[(j, i)]), "S[{j},{i}]: fd {} vs {}", col_s[j], S[(j, i)]);
+        }
+    }
+    for i in 0..NU {
+        let mut up = u;
+        let mut um = u;
+        up[i] += h;
+        um[i] -= h;
+        let g = (pb.stage_cost(&x, &up) - pb.stage_cost(&x, &um)) / (2.0 * h);
+        assert!((g - rr[i]).abs() < tol(g), "dℓ/du{i}: fd {g} vs {}", rr[i]);
+        let (mut qp, mut rp, mut qm, mut rm) = (SVector::zeros(), SVector::zeros(), SVector::zeros(), SVector::zeros());
+        let (mut a1, mut a2, mut a3) = (SMatrix::zeros(), SMatrix::zeros(), SMatrix::zeros());
+        pb.stage_derivatives(&x, &up, &mut qp, &mut rp, &mut a1, &mut a2, &mut a3);
+        pb.stage_derivatives(&x, &um, &mut qm, &mut rm, &mut a1, &mut a2, &mut a3);
+        let col_r: SVector<f64, NU> = (rp - rm) / (2.0 * h);
+        let col_s: SVector<f64, NX> = (qp - qm) / (2.0 * h);
+        for j in 0..NU {
+            assert!((col_r[j] - R[(j, i)]).abs() < tol(R[(j, i)]), "R[{j},{i}]");
+        }
+        for j in 0..NX {
+            assert!((col_s[j] - S[(i, j)]).abs() < tol(S[(i, j)]), "S[{i},{j}] from du");
+        }
+    }
+    // Terminal.
+    let mut qn = SVector::zeros();
+    let mut Qn = SMatrix::zeros();
+    pb.terminal_derivatives(&x, &mut qn, &mut Qn);
+    for i in 0..NX {
+        let mut xp = x;
+        let mut xm = x;
+        xp[i] += h;
+        xm[i] -= h;
+        let g = (pb.terminal_cost(&xp) - pb.terminal_cost(&xm)) / (2.0 * h);
+        assert!((g - qn[i]).abs() < tol(g), "dℓN/dx{i}: fd {g} vs {}", qn[i]);
+    }
+}
+
+#[test]
+fn analytic_gradients_and_hessians_match_finite_differences() {
+    fd_gradient_check::<2, 1>(31);
+    fd_gradient_check::<4, 2>(32);
+    fd_gradient_check::<6, 3>(33);
+}
+
+#[test]
+fn cost_never_increases_across_iterations_and_iterates_stay_feasible() {
+    let mut r = rng(41);
+    for seed in 0..5 {
+        let pb: Problem<4, 2> = random_problem(&mut r, 40, &[2, 4, 6]);
+        let settings = Settings { max_iterations: 1, ..Settings::default() };
+        let mut solver = Solver::new(pb.clone(), settings).unwrap();
+        let x0 = SVector::<f64, 4>::from_fn(|_, _| normal(&mut r));
+        let mut last = f64::INFINITY;
+        let mut warm = WarmStart::Cold;
+        let mut converged = false;
+        for it in 0..60 {
+            let info = solver.solve(&x0, warm);
+            warm = WarmStart::Previous;
+            assert!(info.objective <= last, "seed {seed} iteration {it}: {} > {last}", info.objective);
+            last = info.objective;
+            // Dynamically feasible to rounding.
+            let (x, u) = (solver.states(), solver.inputs());
+            assert_eq!(x[0], x0);
+            for k in 0..40 {
+                let e = (x[k + 1] - (pb.a * x[k] + pb.b * u[k])).amax();
+                assert!(e <= 1e-12 * (1.0 + x[k + 1].amax()), "stage {k}: {e:e}");
+            }
+            if info.status == Status::Converged {
+                converged = true;
+                break;
+            }
+        }
+        assert!(converged, "seed {seed}: not converged in 60 iterations");
+    }
+}
+
+#[test]
+fn converged_plan_has_zero_reduced_gradient() {
+    // Independent optimality check: at the optimum the gradient of J(u) (by finite
+    // differences of the rollout cost) vanishes.
+    let mut r = rng(51);
+    let pb: Problem<4, 2> = random_problem(&mut r, 15, &[2, 4]);
+    let mut solver = Solver::new(pb.clone(), Settings::default()).unwrap();
+    let x0 = SVector::<f64, 4>::from([0.3, -0.2, 0.1, 0.4]);
+    let info = solver.solve(&x0, WarmStart::Cold);
+    assert_eq!(info.status, Status::Converged);
+    let u: Vec<_> = solver.inputs().to_vec();
+    let mut x = vec![SVector::zeros(); 16];
+    let cost = |u: &[SVector<f64, 2>], x: &mut [SVector<f64, 4>]| {
+        pb.rollout(&x0, u, x);
+        pb.objective(x, u)
+    };
+    let j0 = cost(&u, &mut x);
+    let h = 1e-6;
+    for k in 0..15 {
+        for i in 0..2 {
+            let mut up = u.clone();
+            let mut um = u.clone();
+            up[k][i] += h;
+            um[k][i] -= h;
+            let g = (cost(&up, &mut x) - cost(&um, &mut x)) / (2.0 * h);
+            assert!(g.abs() < 1e-6 * (1.0 + j0), "dJ/du[{k}][{i}] = {g:e}");
+        }
+    }
+}
+
+#[test]
+fn a_non_finite_initial_state_is_refused_with_a_status() {
+    let mut r = rng(61);
+    let pb: Problem<2, 1> = random_problem(&mut r, 10, &[4]);
+    let mut solver = Solver::new(pb, Settings::default()).unwrap();
+    let info = solver.solve(&SVector::from([f64::NAN, 0.0]), WarmStart::Cold);
+    assert_eq!(info.status, Status::InvalidInput);
+    assert!(solver.inputs().iter().all(|u| u[0] == 0.0));
+}
