@@ -11,6 +11,7 @@
 pub mod dense;
 pub mod lqr;
 pub mod problem;
+pub mod setup;
 pub mod solver;
 
 pub use problem::{Problem, ProblemError, StageTerm, StageTermKind};

@@ -78,7 +78,7 @@ fn with_all_powers_two_one_newton_step_reaches_finite_horizon_lqr() {
         let pb = Problem { a, b, terms, terminal: Some(pt), horizon: n };
         let mut solver = Solver::new(pb, Settings::default()).unwrap();
         let x0 = SVector::<f64, 4>::from([0.1, -0.2, 0.05, 0.3]);
-        let info = solver.solve(&x0, WarmStart::Cold);
+        let info = solver.solve(&x0, WarmStart::Zero);
         assert_eq!(info.status, Status::Converged);
         assert_eq!(info.iterations, 1, "one Newton step solves a quadratic problem");
 

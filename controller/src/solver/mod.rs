@@ -27,8 +27,11 @@ use std::time::Instant;
 /// Where the iterations start.
 #[derive(Clone, Copy, Debug)]
 pub enum WarmStart<'a, const NU: usize> {
-    /// All inputs zero.
+    /// No previous plan: the better of zero inputs and the LQ seed
+    /// ([`riccati::lq_seed`]).
     Cold,
+    /// All inputs zero.
+    Zero,
     /// The previous plan shifted by one stage, its last input repeated.
     Shifted,
     /// The previous plan as it is (re-solve from a new state).
@@ -129,7 +132,7 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
         let t0 = Instant::now();
         let n = self.problem.horizon;
         match warm {
-            WarmStart::Cold => self.u.iter_mut().for_each(|u| u.fill(0.0)),
+            WarmStart::Cold | WarmStart::Zero => self.u.iter_mut().for_each(|u| u.fill(0.0)),
             WarmStart::Shifted => {
                 self.u.copy_within(1..n, 0);
             }
@@ -146,6 +149,15 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
         }
         self.problem.rollout(x0, &self.u, &mut self.x);
         let mut objective = self.problem.objective(&self.x, &self.u);
+        if let WarmStart::Cold = warm {
+            riccati::lq_seed(&self.problem, x0, &mut self.ws, &mut self.u_trial, &mut self.x_trial);
+            let seeded = self.problem.objective(&self.x_trial, &self.u_trial);
+            if seeded < objective {
+                std::mem::swap(&mut self.u, &mut self.u_trial);
+                std::mem::swap(&mut self.x, &mut self.x_trial);
+                objective = seeded;
+            }
+        }
         let mut decrement = f64::INFINITY;
         let mut iterations = 0;
         budget.start();

@@ -111,3 +111,44 @@ pub fn newton_step<const NX: usize, const NU: usize>(
     slope += ws.q[n].dot(&dx[n]);
     -slope
 }
+
+/// Seeds a cold start: the closed-loop rollout, from `x0`, of the time-invariant LQ regulator
+/// whose weights are the cost's Hessian blocks at `(x0, 0)` (terminal block at `x0`).
+///
+/// Starting Newton from zero inputs on an unstable body lets the rollout grow like `e^{λT}`,
+/// where a quartic term makes Newton contract the error by only 1/3 per step; this seed is
+/// stabilising whenever the frozen weights detect the unstable modes. The caller keeps
+/// whichever of the seed and the zero plan costs less, so the seed never makes a start worse.
+pub fn lq_seed<const NX: usize, const NU: usize>(
+    pb: &Problem<NX, NU>,
+    x0: &SVector<f64, NX>,
+    ws: &mut Workspace<NX, NU>,
+    u: &mut [SVector<f64, NU>],
+    x: &mut [SVector<f64, NX>],
+) {
+    let n = pb.horizon;
+    let (mut q, mut r) = (SVector::<f64, NX>::zeros(), SVector::<f64, NU>::zeros());
+    let (mut Qb, mut Sb, mut Rb) = (SMatrix::<f64, NX, NX>::zeros(), SMatrix::<f64, NU, NX>::zeros(), SMatrix::<f64, NU, NU>::zeros());
+    pb.stage_derivatives(x0, &SVector::zeros(), &mut q, &mut r, &mut Qb, &mut Sb, &mut Rb);
+    let mut P = SMatrix::<f64, NX, NX>::zeros();
+    pb.terminal_derivatives(x0, &mut q, &mut P);
+    let (A, B) = (&pb.a, &pb.b);
+    for k in (0..n).rev() {
+        let BtP = B.transpose() * P;
+        let Quu = Rb + BtP * B;
+        let Qux = Sb + BtP * A;
+        let Some(chol) = Quu.cholesky() else {
+            ws.K[k].fill(0.0);
+            P = Qb + A.transpose() * P * A;
+            continue;
+        };
+        ws.K[k] = -chol.solve(&Qux);
+        P = Qb + A.transpose() * P * A + Qux.transpose() * ws.K[k];
+        P = (P + P.transpose()) * 0.5;
+    }
+    x[0] = *x0;
+    for k in 0..n {
+        u[k] = ws.K[k] * x[k];
+        x[k + 1] = A * x[k] + B * u[k];
+    }
+}

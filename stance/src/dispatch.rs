@@ -1,0 +1,33 @@
+//! From a runtime model (states, inputs) to the fixed-size solver types.
+
+use stance_common::Model;
+
+/// Calls `$body` with `NX`, `NU` bound to the model's sizes as consts.
+macro_rules! with_sizes {
+    ($model:expr, |$nx:ident, $nu:ident| $body:expr) => {
+        match ($model.nx(), $model.nu()) {
+            (2, 1) => {
+                const $nx: usize = 2;
+                const $nu: usize = 1;
+                $body
+            }
+            (4, 2) => {
+                const $nx: usize = 4;
+                const $nu: usize = 2;
+                $body
+            }
+            (nx, nu) => unreachable!("no solver instantiated for {nx} states, {nu} inputs"),
+        }
+    };
+}
+pub(crate) use with_sizes;
+
+/// Rows of a column-major matrix, for JSON.
+pub fn rows(m: &nalgebra::DMatrix<f64>) -> Vec<Vec<f64>> {
+    (0..m.nrows()).map(|i| m.row(i).iter().copied().collect()).collect()
+}
+
+/// Sizes of a model, for messages.
+pub fn describe(model: &Model) -> String {
+    format!("{} ({} states, {} inputs)", model.name(), model.nx(), model.nu())
+}
