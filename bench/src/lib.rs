@@ -1,1 +1,1 @@
-//! placeholder
+//! Benchmarks of stance; see `benches/` and the README.

@@ -1,0 +1,100 @@
+//! `stance solve` on every shipped scenario converges and agrees with Clarabel solving the same
+//! problem (as printed by `stance solve --json`) as an SOCP.
+#![allow(missing_docs)]
+
+#[path = "../socp/mod.rs"]
+mod socp;
+
+use clarabel::solver::SolverStatus;
+use nalgebra::{DMatrix, SVector};
+use serde_json::Value;
+use stance_common::cost::{CostSpec, Term, TermKind};
+use stance_controller::Problem;
+use std::path::PathBuf;
+use std::process::Command;
+
+fn workspace() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+}
+
+fn stance_bin() -> PathBuf {
+    // target/<profile>/deps/<this test> → target/<profile>/stance (built for the stance
+    // package's own integration tests in the same `cargo test` run).
+    let exe = std::env::current_exe().unwrap();
+    let bin = exe.parent().unwrap().parent().unwrap().join("stance");
+    assert!(bin.exists(), "{} not found: run `cargo test --workspace` (or `cargo build -p stance`) first", bin.display());
+    bin
+}
+
+fn matrix(v: &Value) -> DMatrix<f64> {
+    let rows: Vec<Vec<f64>> = serde_json::from_value(v.clone()).unwrap();
+    DMatrix::from_fn(rows.len(), rows[0].len(), |i, j| rows[i][j])
+}
+
+fn spec(v: &Value) -> CostSpec {
+    let mut terms = Vec::new();
+    let mut terminal = None;
+    for t in v["cost"]["terms"].as_array().unwrap() {
+        let weight = t["weight"].as_f64().unwrap_or(0.0);
+        let power = t["power"].as_u64().unwrap_or(2) as u32;
+        let kind = match t["kind"].as_str().unwrap() {
+            "state" => TermKind::State { index: t["index"].as_u64().unwrap() as usize },
+            "input" => TermKind::Input { index: t["index"].as_u64().unwrap() as usize },
+            "linear" => TermKind::Linear { c: serde_json::from_value(t["c"].clone()).unwrap(), e: serde_json::from_value(t["e"].clone()).unwrap() },
+            "terminal_quadratic" => {
+                terminal = Some(serde_json::from_value(t["p"].clone()).unwrap());
+                continue;
+            }
+            k => panic!("unknown term kind {k}"),
+        };
+        terms.push(Term { kind, weight, power });
+    }
+    CostSpec { terms, terminal }
+}
+
+fn agree<const NX: usize, const NU: usize>(name: &str, out: &Value) {
+    let a = matrix(&out["a"]);
+    let b = matrix(&out["b"]);
+    let n = out["horizon"].as_u64().unwrap() as usize;
+    let pb = Problem::<NX, NU>::from_spec(&a, &b, &spec(out), n).unwrap();
+    let x0v: Vec<f64> = serde_json::from_value(out["x0"].clone()).unwrap();
+    let x0 = SVector::<f64, NX>::from_column_slice(&x0v);
+    let ours = out["objective"].as_f64().unwrap();
+
+    let sol = socp::Socp::new(&pb, &x0, true).unwrap().solve::<NU>();
+    // At 1e-12 tolerances Clarabel may stop at "almost solved"; the objective check below is
+    // what decides agreement.
+    assert!(matches!(sol.status, SolverStatus::Solved | SolverStatus::AlmostSolved), "{name}: Clarabel status {:?}", sol.status);
+    // Clarabel's optimum is its objective value (its auxiliary variables are tight at the
+    // optimum). Its inputs, rolled out through the dynamics and evaluated on the true cost,
+    // must not beat ours either: the rollout amplifies its 1e-12 infeasibility through the
+    // unstable body, so that check is one-sided.
+    let rel = (ours - sol.objective).abs() / sol.objective.abs();
+    let mut x = vec![SVector::zeros(); n + 1];
+    pb.rollout(&x0, &sol.u, &mut x);
+    let rolled = pb.objective(&x, &sol.u);
+    eprintln!("{name}: stance {ours:.15e}, Clarabel {:.15e} (its inputs rolled out: {rolled:.15e}), rel {rel:.2e}", sol.objective);
+    assert!(rel <= 1e-8, "{name}: objective {ours} vs Clarabel {}: relative difference {rel:e} > 1e-8", sol.objective);
+    assert!(ours <= rolled * (1.0 + 1e-10), "{name}: Clarabel's inputs cost less ({rolled} < {ours})");
+}
+
+#[test]
+fn stance_solve_agrees_with_clarabel_on_every_shipped_scenario() {
+    let dir = workspace().join("scenarios");
+    let mut seen = 0;
+    let mut paths: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|e| e == "toml")).collect();
+    paths.sort();
+    for path in paths {
+        let out = Command::new(stance_bin()).arg("solve").arg(&path).arg("--json").output().unwrap();
+        assert!(out.status.success(), "{}: {}", path.display(), String::from_utf8_lossy(&out.stderr));
+        let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+        let name = path.file_name().unwrap().to_string_lossy().to_string();
+        assert_eq!(v["status"], "converged", "{name}: {}", v["status"]);
+        match v["model"].as_str().unwrap() {
+            "sip" => agree::<2, 1>(&name, &v),
+            _ => agree::<4, 2>(&name, &v),
+        }
+        seen += 1;
+    }
+    assert!(seen >= 3, "expected the three shipped scenarios, found {seen}");
+}
