@@ -1,1 +1,160 @@
-fn main() {}
+//! Solver kernels against baselines measured in the same run:
+//! one Newton iteration, a Riccati step, full cold and shifted-warm solves, the dense faer
+//! KKT step, and Clarabel solving the same quartic problem as an SOCP.
+//!
+//! `cargo bench -p stance-bench --bench solver` prints criterion's report, then a table of
+//! medians and ratios read from criterion's own estimates.
+#![allow(missing_docs)]
+
+#[path = "../socp/mod.rs"]
+mod socp;
+
+use criterion::{BenchmarkId, Criterion};
+use nalgebra::SVector;
+use stance_common::Scenario;
+use stance_controller::solver::riccati::{self, Workspace};
+use stance_controller::{Settings, Solver, WarmStart, dense, setup};
+use std::hint::black_box;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+fn scenario(name: &str) -> Scenario {
+    Scenario::load(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../scenarios")
+            .join(name),
+    )
+    .expect("shipped scenario")
+}
+
+fn bench_case<const NX: usize, const NU: usize>(
+    c: &mut Criterion,
+    label: &str,
+    file: &str,
+    horizon: usize,
+) {
+    let sc = scenario(file);
+    let pb = setup::problem::<NX, NU>(&sc, sc.dt_s, horizon).unwrap();
+    let settings = Settings {
+        max_iterations: 100,
+        ..Settings::default()
+    };
+    let x0 = SVector::<f64, NX>::from_column_slice(&sc.initial_state());
+    let mut solver = Solver::new(pb.clone(), settings.clone()).unwrap();
+    let info = solver.solve(&x0, WarmStart::Cold);
+    eprintln!(
+        "{label}: cold solve {:?} in {} iterations, J = {:.6e}",
+        info.status, info.iterations, info.objective
+    );
+    let u_opt: Vec<_> = solver.inputs().to_vec();
+    let x1 = solver.states()[1];
+
+    // A non-optimal starting plan for the one-iteration benchmarks: the LQ seed.
+    let mut seed_u = vec![SVector::<f64, NU>::zeros(); horizon];
+    let mut seed_x = vec![SVector::<f64, NX>::zeros(); horizon + 1];
+    let mut ws = Workspace::<NX, NU>::new(horizon);
+    riccati::lq_seed(&pb, &x0, &mut ws, &mut seed_u, &mut seed_x);
+
+    let mut g = c.benchmark_group(label);
+    g.warm_up_time(Duration::from_millis(700))
+        .measurement_time(Duration::from_secs(2))
+        .sample_size(50);
+    let mut one = Solver::new(
+        pb.clone(),
+        Settings {
+            max_iterations: 1,
+            ..settings.clone()
+        },
+    )
+    .unwrap();
+    g.bench_function("newton_iteration", |b| {
+        b.iter(|| black_box(one.solve(black_box(&x0), WarmStart::Given(&seed_u))))
+    });
+    let mut dx = vec![SVector::<f64, NX>::zeros(); horizon + 1];
+    let mut du = vec![SVector::<f64, NU>::zeros(); horizon];
+    g.bench_function("riccati_step", |b| {
+        b.iter(|| {
+            black_box(riccati::newton_step(
+                &pb, &seed_x, &seed_u, &mut ws, &mut dx, &mut du,
+            ))
+        })
+    });
+    g.bench_function("dense_kkt_step", |b| {
+        b.iter(|| black_box(dense::newton_step(&pb, &seed_x, &seed_u)))
+    });
+    g.bench_function("solve_cold", |b| {
+        b.iter(|| black_box(solver.solve(black_box(&x0), WarmStart::Cold)))
+    });
+    g.bench_function("solve_warm_shifted", |b| {
+        b.iter(|| {
+            solver.set_plan(&x0, &u_opt);
+            black_box(solver.solve(black_box(&x1), WarmStart::Shifted))
+        })
+    });
+    let socp = socp::Socp::new(&pb, &x0, false).unwrap();
+    g.bench_function(BenchmarkId::new("clarabel_socp", "setup+solve"), |b| {
+        b.iter(|| black_box(socp.solve::<NU>()))
+    });
+    g.finish();
+}
+
+fn median_ns(group: &str, id: &str) -> Option<f64> {
+    let path: PathBuf = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../target/criterion")
+        .join(group)
+        .join(id)
+        .join("new/estimates.json");
+    let text = std::fs::read_to_string(path).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    v["median"]["point_estimate"].as_f64()
+}
+
+fn main() {
+    let mut c = Criterion::default().configure_from_args();
+    bench_case::<2, 1>(&mut c, "sip_n20", "sip-2-2-transient.toml", 20);
+    bench_case::<4, 2>(&mut c, "ankle_hip_n40", "ankle-hip-ankle-strategy.toml", 40);
+    bench_case::<4, 2>(
+        &mut c,
+        "ankle_hip_cop_n40",
+        "ankle-hip-cop-transient.toml",
+        40,
+    );
+    c.final_summary();
+
+    println!("\nmedians (µs) and ratios, all measured in this run:");
+    println!(
+        "{:<20} {:>10} {:>10} {:>10} {:>10} {:>10} {:>12} {:>14} {:>14}",
+        "case",
+        "iteration",
+        "riccati",
+        "dense",
+        "cold",
+        "warm",
+        "clarabel",
+        "dense/riccati",
+        "clarabel/cold"
+    );
+    for g in ["sip_n20", "ankle_hip_n40", "ankle_hip_cop_n40"] {
+        let m = |id: &str| median_ns(g, id).unwrap_or(f64::NAN);
+        let (it, ri, de, co, wa, cl) = (
+            m("newton_iteration"),
+            m("riccati_step"),
+            m("dense_kkt_step"),
+            m("solve_cold"),
+            m("solve_warm_shifted"),
+            m("clarabel_socp/setup+solve"),
+        );
+        println!(
+            "{g:<20} {:>10.2} {:>10.2} {:>10.1} {:>10.2} {:>10.2} {:>12.1} {:>13.0}x {:>13.0}x",
+            it / 1e3,
+            ri / 1e3,
+            de / 1e3,
+            co / 1e3,
+            wa / 1e3,
+            cl / 1e3,
+            de / ri,
+            cl / co
+        );
+    }
+    println!("(warm = set_plan rollout + shifted-warm solve from the next planned state)");
+}

@@ -10,7 +10,9 @@
 #![allow(dead_code)]
 
 use clarabel::algebra::CscMatrix;
-use clarabel::solver::{DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
 use nalgebra::SVector;
 use stance_controller::{Problem, StageTermKind};
 
@@ -70,7 +72,8 @@ impl Builder {
         self.b.push(1.0);
         self.rows.push(vec![(s, -1.0)]);
         self.b.push(-1.0);
-        self.rows.push(a.iter().map(|&(i, v)| (i, -2.0 * v)).collect());
+        self.rows
+            .push(a.iter().map(|&(i, v)| (i, -2.0 * v)).collect());
         self.b.push(0.0);
         self.cones.push(SupportedConeT::SecondOrderConeT(3));
     }
@@ -103,13 +106,24 @@ impl Builder {
 
 impl Socp {
     /// Builds the SOCP of `pb` from `x0`. `tight` asks Clarabel for 1e-12 tolerances.
-    pub fn new<const NX: usize, const NU: usize>(pb: &Problem<NX, NU>, x0: &SVector<f64, NX>, tight: bool) -> Result<Socp, String> {
+    pub fn new<const NX: usize, const NU: usize>(
+        pb: &Problem<NX, NU>,
+        x0: &SVector<f64, NX>,
+        tight: bool,
+    ) -> Result<Socp, String> {
         let n = pb.horizon;
         let xi = |k: usize| NX * k;
         let u_offset = NX * (n + 1);
         let ui = |k: usize| u_offset + NU * k;
         let n0 = NX * (n + 1) + NU * n;
-        let mut bl = Builder { n_var: n0, p: Vec::new(), q: vec![0.0; n0], rows: Vec::new(), b: Vec::new(), cones: Vec::new() };
+        let mut bl = Builder {
+            n_var: n0,
+            p: Vec::new(),
+            q: vec![0.0; n0],
+            rows: Vec::new(),
+            b: Vec::new(),
+            cones: Vec::new(),
+        };
         // Equalities first (one zero cone).
         for i in 0..NX {
             bl.rows.push(vec![(xi(0) + i, 1.0)]);
@@ -139,7 +153,10 @@ impl Socp {
                         if k == n && e.iter().any(|&v| v != 0.0) {
                             continue;
                         }
-                        let mut a: Vec<(usize, f64)> = (0..NX).filter(|&j| c[j] != 0.0).map(|j| (xi(k) + j, c[j])).collect();
+                        let mut a: Vec<(usize, f64)> = (0..NX)
+                            .filter(|&j| c[j] != 0.0)
+                            .map(|j| (xi(k) + j, c[j]))
+                            .collect();
                         if k < n {
                             a.extend((0..NU).filter(|&j| e[j] != 0.0).map(|j| (ui(k) + j, e[j])));
                         }
@@ -159,12 +176,14 @@ impl Socp {
             }
         }
         let nv = bl.n_var;
-        let (pi, pj, pv): (Vec<_>, Vec<_>, Vec<_>) = bl.p.iter().fold((vec![], vec![], vec![]), |mut acc, &(i, j, v)| {
-            acc.0.push(i);
-            acc.1.push(j);
-            acc.2.push(v);
-            acc
-        });
+        let (pi, pj, pv): (Vec<_>, Vec<_>, Vec<_>) =
+            bl.p.iter()
+                .fold((vec![], vec![], vec![]), |mut acc, &(i, j, v)| {
+                    acc.0.push(i);
+                    acc.1.push(j);
+                    acc.2.push(v);
+                    acc
+                });
         let mut ai = vec![];
         let mut aj = vec![];
         let mut av = vec![];
@@ -194,14 +213,27 @@ impl Socp {
         let mut sb = DefaultSettingsBuilder::<f64>::default();
         sb.verbose(false);
         if self.tight {
-            sb.tol_gap_abs(1e-12).tol_gap_rel(1e-12).tol_feas(1e-12).tol_ktratio(1e-10).max_iter(400);
+            sb.tol_gap_abs(1e-12)
+                .tol_gap_rel(1e-12)
+                .tol_feas(1e-12)
+                .tol_ktratio(1e-10)
+                .max_iter(400);
         }
         let settings = sb.build().expect("valid Clarabel settings");
-        let mut solver = DefaultSolver::new(&self.p, &self.q, &self.a, &self.b, &self.cones, settings).expect("valid SOCP data");
+        let mut solver =
+            DefaultSolver::new(&self.p, &self.q, &self.a, &self.b, &self.cones, settings)
+                .expect("valid SOCP data");
         solver.solve();
         let x = &solver.solution.x;
-        let u = (0..self.horizon).map(|k| SVector::<f64, NU>::from_fn(|i, _| x[self.u_offset + NU * k + i])).collect();
+        let u = (0..self.horizon)
+            .map(|k| SVector::<f64, NU>::from_fn(|i, _| x[self.u_offset + NU * k + i]))
+            .collect();
         let _ = self.nu;
-        SocpSolution { u, objective: solver.solution.obj_val, status: solver.solution.status, iterations: solver.solution.iterations }
+        SocpSolution {
+            u,
+            objective: solver.solution.obj_val,
+            status: solver.solution.status,
+            iterations: solver.solution.iterations,
+        }
     }
 }

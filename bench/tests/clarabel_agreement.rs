@@ -14,7 +14,10 @@ use std::path::PathBuf;
 use std::process::Command;
 
 fn workspace() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
 }
 
 fn stance_bin() -> PathBuf {
@@ -22,7 +25,11 @@ fn stance_bin() -> PathBuf {
     // package's own integration tests in the same `cargo test` run).
     let exe = std::env::current_exe().unwrap();
     let bin = exe.parent().unwrap().parent().unwrap().join("stance");
-    assert!(bin.exists(), "{} not found: run `cargo test --workspace` (or `cargo build -p stance`) first", bin.display());
+    assert!(
+        bin.exists(),
+        "{} not found: run `cargo test --workspace` (or `cargo build -p stance`) first",
+        bin.display()
+    );
     bin
 }
 
@@ -38,16 +45,27 @@ fn spec(v: &Value) -> CostSpec {
         let weight = t["weight"].as_f64().unwrap_or(0.0);
         let power = t["power"].as_u64().unwrap_or(2) as u32;
         let kind = match t["kind"].as_str().unwrap() {
-            "state" => TermKind::State { index: t["index"].as_u64().unwrap() as usize },
-            "input" => TermKind::Input { index: t["index"].as_u64().unwrap() as usize },
-            "linear" => TermKind::Linear { c: serde_json::from_value(t["c"].clone()).unwrap(), e: serde_json::from_value(t["e"].clone()).unwrap() },
+            "state" => TermKind::State {
+                index: t["index"].as_u64().unwrap() as usize,
+            },
+            "input" => TermKind::Input {
+                index: t["index"].as_u64().unwrap() as usize,
+            },
+            "linear" => TermKind::Linear {
+                c: serde_json::from_value(t["c"].clone()).unwrap(),
+                e: serde_json::from_value(t["e"].clone()).unwrap(),
+            },
             "terminal_quadratic" => {
                 terminal = Some(serde_json::from_value(t["p"].clone()).unwrap());
                 continue;
             }
             k => panic!("unknown term kind {k}"),
         };
-        terms.push(Term { kind, weight, power });
+        terms.push(Term {
+            kind,
+            weight,
+            power,
+        });
     }
     CostSpec { terms, terminal }
 }
@@ -64,7 +82,14 @@ fn agree<const NX: usize, const NU: usize>(name: &str, out: &Value) {
     let sol = socp::Socp::new(&pb, &x0, true).unwrap().solve::<NU>();
     // At 1e-12 tolerances Clarabel may stop at "almost solved"; the objective check below is
     // what decides agreement.
-    assert!(matches!(sol.status, SolverStatus::Solved | SolverStatus::AlmostSolved), "{name}: Clarabel status {:?}", sol.status);
+    assert!(
+        matches!(
+            sol.status,
+            SolverStatus::Solved | SolverStatus::AlmostSolved
+        ),
+        "{name}: Clarabel status {:?}",
+        sol.status
+    );
     // Clarabel's optimum is its objective value (its auxiliary variables are tight at the
     // optimum). Its inputs, rolled out through the dynamics and evaluated on the true cost,
     // must not beat ours either: the rollout amplifies its 1e-12 infeasibility through the
@@ -73,20 +98,44 @@ fn agree<const NX: usize, const NU: usize>(name: &str, out: &Value) {
     let mut x = vec![SVector::zeros(); n + 1];
     pb.rollout(&x0, &sol.u, &mut x);
     let rolled = pb.objective(&x, &sol.u);
-    eprintln!("{name}: stance {ours:.15e}, Clarabel {:.15e} (its inputs rolled out: {rolled:.15e}), rel {rel:.2e}", sol.objective);
-    assert!(rel <= 1e-8, "{name}: objective {ours} vs Clarabel {}: relative difference {rel:e} > 1e-8", sol.objective);
-    assert!(ours <= rolled * (1.0 + 1e-10), "{name}: Clarabel's inputs cost less ({rolled} < {ours})");
+    eprintln!(
+        "{name}: stance {ours:.15e}, Clarabel {:.15e} (its inputs rolled out: {rolled:.15e}), rel {rel:.2e}",
+        sol.objective
+    );
+    assert!(
+        rel <= 1e-8,
+        "{name}: objective {ours} vs Clarabel {}: relative difference {rel:e} > 1e-8",
+        sol.objective
+    );
+    assert!(
+        ours <= rolled * (1.0 + 1e-10),
+        "{name}: Clarabel's inputs cost less ({rolled} < {ours})"
+    );
 }
 
 #[test]
 fn stance_solve_agrees_with_clarabel_on_every_shipped_scenario() {
     let dir = workspace().join("scenarios");
     let mut seen = 0;
-    let mut paths: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|e| e == "toml")).collect();
+    let mut paths: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
     paths.sort();
     for path in paths {
-        let out = Command::new(stance_bin()).arg("solve").arg(&path).arg("--json").output().unwrap();
-        assert!(out.status.success(), "{}: {}", path.display(), String::from_utf8_lossy(&out.stderr));
+        let out = Command::new(stance_bin())
+            .arg("solve")
+            .arg(&path)
+            .arg("--json")
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}: {}",
+            path.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
         let v: Value = serde_json::from_slice(&out.stdout).unwrap();
         let name = path.file_name().unwrap().to_string_lossy().to_string();
         assert_eq!(v["status"], "converged", "{name}: {}", v["status"]);
@@ -96,5 +145,8 @@ fn stance_solve_agrees_with_clarabel_on_every_shipped_scenario() {
         }
         seen += 1;
     }
-    assert!(seen >= 3, "expected the three shipped scenarios, found {seen}");
+    assert!(
+        seen >= 3,
+        "expected the three shipped scenarios, found {seen}"
+    );
 }

@@ -8,6 +8,7 @@
 //! Objective (the convention `stance solve` prints and tests check):
 //! `J = Σ_{k<N} [Σ state terms(x_k) + Σ input terms(u_k) + Σ linear terms(x_k, u_k)]
 //!    + Σ state terms(x_N) + Σ linear terms with e = 0 (x_N) + x_N' P x_N`.
+//!
 //! A linear form that involves an input is not defined at the terminal state and is left out
 //! there.
 

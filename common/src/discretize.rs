@@ -28,7 +28,10 @@ pub fn discretize(a: &DMatrix<f64>, b: &DMatrix<f64>, dt_s: f64) -> Discrete {
     let nu = b.ncols();
     assert_eq!(a.ncols(), nx, "A must be square, got {}x{}", nx, a.ncols());
     assert_eq!(b.nrows(), nx, "B must have {} rows, got {}", nx, b.nrows());
-    assert!(dt_s.is_finite() && dt_s > 0.0, "dt_s must be finite and > 0, got {dt_s}");
+    assert!(
+        dt_s.is_finite() && dt_s > 0.0,
+        "dt_s must be finite and > 0, got {dt_s}"
+    );
     let n = nx + nu;
     let mut m = DMatrix::<f64>::zeros(n, n);
     m.view_mut((0, 0), (nx, nx)).copy_from(&(a * dt_s));

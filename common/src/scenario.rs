@@ -309,7 +309,12 @@ struct Checker<'a> {
 }
 
 impl Checker<'_> {
-    fn fail(&self, key: impl Into<String>, value: impl std::fmt::Debug, expected: &str) -> ScenarioError {
+    fn fail(
+        &self,
+        key: impl Into<String>,
+        value: impl std::fmt::Debug,
+        expected: &str,
+    ) -> ScenarioError {
         ScenarioError::Invalid {
             file: self.file.to_string(),
             key: key.into(),
@@ -318,19 +323,39 @@ impl Checker<'_> {
         }
     }
     fn positive(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
-        if v.is_finite() && v > 0.0 { Ok(()) } else { Err(self.fail(key, v, "a finite number > 0")) }
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            Err(self.fail(key, v, "a finite number > 0"))
+        }
     }
     fn nonneg(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
-        if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(self.fail(key, v, "a finite number ≥ 0")) }
+        if v.is_finite() && v >= 0.0 {
+            Ok(())
+        } else {
+            Err(self.fail(key, v, "a finite number ≥ 0"))
+        }
     }
     fn finite(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
-        if v.is_finite() { Ok(()) } else { Err(self.fail(key, v, "a finite number")) }
+        if v.is_finite() {
+            Ok(())
+        } else {
+            Err(self.fail(key, v, "a finite number"))
+        }
     }
     fn fraction(&self, key: &str, v: f64) -> Result<(), ScenarioError> {
-        if v.is_finite() && v > 0.0 && v <= 1.0 { Ok(()) } else { Err(self.fail(key, v, "a fraction in (0, 1]")) }
+        if v.is_finite() && v > 0.0 && v <= 1.0 {
+            Ok(())
+        } else {
+            Err(self.fail(key, v, "a fraction in (0, 1]"))
+        }
     }
     fn power(&self, key: &str, p: u32) -> Result<(), ScenarioError> {
-        if p >= 2 && p % 2 == 0 && p <= 16 { Ok(()) } else { Err(self.fail(key, p, "an even power from 2 to 16")) }
+        if p >= 2 && p.is_multiple_of(2) && p <= 16 {
+            Ok(())
+        } else {
+            Err(self.fail(key, p, "an even power from 2 to 16"))
+        }
     }
     fn len(&self, key: &str, v: &[f64], n: usize, what: &str) -> Result<(), ScenarioError> {
         if v.len() != n {
@@ -348,7 +373,10 @@ impl Scenario {
     pub fn load(path: impl AsRef<Path>) -> Result<Scenario, ScenarioError> {
         let path = path.as_ref();
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read { file: file.clone(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
+            file: file.clone(),
+            source,
+        })?;
         Scenario::from_toml_str(&text, &file)
     }
 
@@ -365,8 +393,17 @@ impl Scenario {
     /// Checks every value; `file` names the scenario in errors.
     pub fn validate(&self, file: &str) -> Result<(), ScenarioError> {
         let ck = Checker { file };
-        if self.name.is_empty() || !self.name.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c)) {
-            return Err(ck.fail("name", &self.name, "a non-empty name of letters, digits, '-', '_' or '.'"));
+        if self.name.is_empty()
+            || !self
+                .name
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+        {
+            return Err(ck.fail(
+                "name",
+                &self.name,
+                "a non-empty name of letters, digits, '-', '_' or '.'",
+            ));
         }
         ck.positive("dt_s", self.dt_s)?;
         if self.dt_s > 1.0 {
@@ -377,7 +414,12 @@ impl Scenario {
             return Err(ck.fail("duration_s", self.duration_s, "at most 1e8 samples of dt_s"));
         }
         match &self.body {
-            BodyConfig::Sip { mass_kg, inertia_kg_m2, com_height_m, gravity_m_s2 } => {
+            BodyConfig::Sip {
+                mass_kg,
+                inertia_kg_m2,
+                com_height_m,
+                gravity_m_s2,
+            } => {
                 ck.positive("body.mass_kg", *mass_kg)?;
                 ck.positive("body.inertia_kg_m2", *inertia_kg_m2)?;
                 ck.positive("body.com_height_m", *com_height_m)?;
@@ -414,7 +456,11 @@ impl Scenario {
                     total += f.mass_fraction;
                 }
                 if total > 1.0 + 1e-9 {
-                    return Err(ck.fail("body.trunk_mass_fraction", trunk_mass_fraction, "mass fractions that sum to at most 1"));
+                    return Err(ck.fail(
+                        "body.trunk_mass_fraction",
+                        trunk_mass_fraction,
+                        "mass fractions that sum to at most 1",
+                    ));
                 }
             }
         }
@@ -422,10 +468,18 @@ impl Scenario {
         let (nx, nu) = (model.nx(), model.nu());
         let c = &self.controller;
         if c.horizon == 0 || c.horizon > MAX_HORIZON {
-            return Err(ck.fail("controller.horizon", c.horizon, &format!("a horizon from 1 to {MAX_HORIZON} stages")));
+            return Err(ck.fail(
+                "controller.horizon",
+                c.horizon,
+                &format!("a horizon from 1 to {MAX_HORIZON} stages"),
+            ));
         }
         if c.max_iterations == 0 || c.max_iterations > 10_000 {
-            return Err(ck.fail("controller.max_iterations", c.max_iterations, "from 1 to 10000"));
+            return Err(ck.fail(
+                "controller.max_iterations",
+                c.max_iterations,
+                "from 1 to 10000",
+            ));
         }
         if !(c.tolerance.is_finite() && c.tolerance > 0.0 && c.tolerance < 1.0) {
             return Err(ck.fail("controller.tolerance", c.tolerance, "a number in (0, 1)"));
@@ -437,29 +491,61 @@ impl Scenario {
             return Err(ck.fail("controller.lqr", "missing", "a [controller.lqr] table with state_weights and input_weights for an lqr or lqg controller"));
         }
         if c.kind == ControllerKind::Mpc && self.cost.is_empty() {
-            return Err(ck.fail("cost", "[]", "at least one [[cost]] term for an mpc controller"));
+            return Err(ck.fail(
+                "cost",
+                "[]",
+                "at least one [[cost]] term for an mpc controller",
+            ));
         }
         let mut has_input_quadratic = vec![false; nu];
         for (i, t) in self.cost.iter().enumerate() {
             let key = |f: &str| format!("cost[{i}].{f}");
             let (weight, power, scale) = match t {
-                CostTermConfig::State { index, weight, power, scale } => {
+                CostTermConfig::State {
+                    index,
+                    weight,
+                    power,
+                    scale,
+                } => {
                     if *index >= nx {
-                        return Err(ck.fail(key("index"), index, &format!("a state index below {nx} for model {}", model.name())));
+                        return Err(ck.fail(
+                            key("index"),
+                            index,
+                            &format!("a state index below {nx} for model {}", model.name()),
+                        ));
                     }
                     (*weight, *power, *scale)
                 }
-                CostTermConfig::Input { index, weight, power, scale } => {
+                CostTermConfig::Input {
+                    index,
+                    weight,
+                    power,
+                    scale,
+                } => {
                     if *index >= nu {
-                        return Err(ck.fail(key("index"), index, &format!("an input index below {nu} for model {}", model.name())));
+                        return Err(ck.fail(
+                            key("index"),
+                            index,
+                            &format!("an input index below {nu} for model {}", model.name()),
+                        ));
                     }
                     if *power == 2 && *weight > 0.0 {
                         has_input_quadratic[*index] = true;
                     }
                     (*weight, *power, *scale)
                 }
-                CostTermConfig::Cop { weight, power, scale } => (*weight, *power, *scale),
-                CostTermConfig::Linear { c, e, weight, power, scale } => {
+                CostTermConfig::Cop {
+                    weight,
+                    power,
+                    scale,
+                } => (*weight, *power, *scale),
+                CostTermConfig::Linear {
+                    c,
+                    e,
+                    weight,
+                    power,
+                    scale,
+                } => {
                     ck.len(&key("c"), c, nx, "state")?;
                     ck.len(&key("e"), e, nu, "input")?;
                     (*weight, *power, *scale)
@@ -469,22 +555,34 @@ impl Scenario {
             ck.power(&key("power"), power)?;
             ck.positive(&key("scale"), scale)?;
             if !(weight / scale.powi(power as i32)).is_finite() {
-                return Err(ck.fail(key("scale"), scale, "a scale whose weight / scale^power is finite"));
-            }
-        }
-        if c.kind == ControllerKind::Mpc {
-            if let Some(j) = has_input_quadratic.iter().position(|h| !h) {
                 return Err(ck.fail(
-                    "cost",
-                    format!("no quadratic term on input {j}"),
-                    "a `kind = \"input\"` term with power 2 and weight > 0 on every input (it makes each Newton step well defined)",
+                    key("scale"),
+                    scale,
+                    "a scale whose weight / scale^power is finite",
                 ));
             }
         }
+        if let (ControllerKind::Mpc, Some(j)) = (c.kind, has_input_quadratic.iter().position(|h| !h)) {
+            return Err(ck.fail(
+                "cost",
+                format!("no quadratic term on input {j}"),
+                "a `kind = \"input\"` term with power 2 and weight > 0 on every input (it makes each Newton step well defined)",
+            ));
+        }
         match &self.terminal {
-            Some(TerminalConfig::Dare { state_weights, input_weights }) => {
-                check_quadratic(&ck, "terminal", &QuadraticWeights { state_weights: state_weights.clone(), input_weights: input_weights.clone() }, nx, nu)?
-            }
+            Some(TerminalConfig::Dare {
+                state_weights,
+                input_weights,
+            }) => check_quadratic(
+                &ck,
+                "terminal",
+                &QuadraticWeights {
+                    state_weights: state_weights.clone(),
+                    input_weights: input_weights.clone(),
+                },
+                nx,
+                nu,
+            )?,
             Some(TerminalConfig::Matrix { p }) => {
                 if p.len() != nx || p.iter().any(|r| r.len() != nx) {
                     return Err(ck.fail("terminal.p", p, &format!("a {nx}x{nx} matrix")));
@@ -493,7 +591,11 @@ impl Scenario {
                     for (j, v) in r.iter().enumerate() {
                         ck.finite(&format!("terminal.p[{i}][{j}]"), *v)?;
                         if (v - p[j][i]).abs() > 1e-12 * v.abs().max(1.0) {
-                            return Err(ck.fail(format!("terminal.p[{i}][{j}]"), v, &format!("a symmetric matrix (p[{j}][{i}] = {})", p[j][i])));
+                            return Err(ck.fail(
+                                format!("terminal.p[{i}][{j}]"),
+                                v,
+                                &format!("a symmetric matrix (p[{j}][{i}] = {})", p[j][i]),
+                            ));
                         }
                     }
                 }
@@ -503,12 +605,23 @@ impl Scenario {
         match (&self.initial.state, &self.initial.state_deg) {
             (Some(v), None) => ck.len("initial.state", v, nx, "state")?,
             (None, Some(v)) => ck.len("initial.state_deg", v, nx, "state")?,
-            (Some(_), Some(_)) => return Err(ck.fail("initial", "state and state_deg", "one of `state` (SI) or `state_deg`, not both")),
+            (Some(_), Some(_)) => {
+                return Err(ck.fail(
+                    "initial",
+                    "state and state_deg",
+                    "one of `state` (SI) or `state_deg`, not both",
+                ));
+            }
             (None, None) => return Err(ck.fail("initial", "{}", "`state` (SI) or `state_deg`")),
         }
         let n = &self.noise;
         if !n.process_torque_std_nm.is_empty() {
-            ck.len("noise.process_torque_std_nm", &n.process_torque_std_nm, nu, "input")?;
+            ck.len(
+                "noise.process_torque_std_nm",
+                &n.process_torque_std_nm,
+                nu,
+                "input",
+            )?;
         }
         for (i, v) in n.process_torque_std_nm.iter().enumerate() {
             ck.nonneg(&format!("noise.process_torque_std_nm[{i}]"), *v)?;
@@ -519,11 +632,22 @@ impl Scenario {
         for (i, v) in n.measurement_std.iter().enumerate() {
             ck.nonneg(&format!("noise.measurement_std[{i}]"), *v)?;
         }
-        for (key, ms) in [("delay.sensory_ms", self.delay.sensory_ms), ("delay.motor_ms", self.delay.motor_ms)] {
+        for (key, ms) in [
+            ("delay.sensory_ms", self.delay.sensory_ms),
+            ("delay.motor_ms", self.delay.motor_ms),
+        ] {
             ck.nonneg(key, ms)?;
             let samples = (ms / 1000.0 / self.dt_s).round();
             if samples > MAX_DELAY_SAMPLES as f64 {
-                return Err(ck.fail(key, ms, &format!("a delay of at most {MAX_DELAY_SAMPLES} samples ({} ms at dt_s = {})", MAX_DELAY_SAMPLES as f64 * self.dt_s * 1000.0, self.dt_s)));
+                return Err(ck.fail(
+                    key,
+                    ms,
+                    &format!(
+                        "a delay of at most {MAX_DELAY_SAMPLES} samples ({} ms at dt_s = {})",
+                        MAX_DELAY_SAMPLES as f64 * self.dt_s * 1000.0,
+                        self.dt_s
+                    ),
+                ));
             }
         }
         Ok(())
@@ -532,7 +656,12 @@ impl Scenario {
     /// The body model with its parameters resolved to SI.
     pub fn model(&self) -> Model {
         match &self.body {
-            BodyConfig::Sip { mass_kg, inertia_kg_m2, com_height_m, gravity_m_s2 } => Model::Sip(Sip {
+            BodyConfig::Sip {
+                mass_kg,
+                inertia_kg_m2,
+                com_height_m,
+                gravity_m_s2,
+            } => Model::Sip(Sip {
                 mass_kg: *mass_kg,
                 inertia_kg_m2: *inertia_kg_m2,
                 com_height_m: *com_height_m,
@@ -596,15 +725,47 @@ impl Scenario {
             .iter()
             .map(|t| {
                 let (kind, weight, power, scale) = match t {
-                    CostTermConfig::State { index, weight, power, scale } => (TermKind::State { index: *index }, *weight, *power, *scale),
-                    CostTermConfig::Input { index, weight, power, scale } => (TermKind::Input { index: *index }, *weight, *power, *scale),
-                    CostTermConfig::Cop { weight, power, scale } => {
+                    CostTermConfig::State {
+                        index,
+                        weight,
+                        power,
+                        scale,
+                    } => (TermKind::State { index: *index }, *weight, *power, *scale),
+                    CostTermConfig::Input {
+                        index,
+                        weight,
+                        power,
+                        scale,
+                    } => (TermKind::Input { index: *index }, *weight, *power, *scale),
+                    CostTermConfig::Cop {
+                        weight,
+                        power,
+                        scale,
+                    } => {
                         let (c, e) = model.cop_linear();
                         (TermKind::Linear { c, e }, *weight, *power, *scale)
                     }
-                    CostTermConfig::Linear { c, e, weight, power, scale } => (TermKind::Linear { c: c.clone(), e: e.clone() }, *weight, *power, *scale),
+                    CostTermConfig::Linear {
+                        c,
+                        e,
+                        weight,
+                        power,
+                        scale,
+                    } => (
+                        TermKind::Linear {
+                            c: c.clone(),
+                            e: e.clone(),
+                        },
+                        *weight,
+                        *power,
+                        *scale,
+                    ),
                 };
-                Term { kind, weight: weight / scale.powi(power as i32), power }
+                Term {
+                    kind,
+                    weight: weight / scale.powi(power as i32),
+                    power,
+                }
             })
             .collect()
     }
@@ -622,9 +783,25 @@ impl Scenario {
     }
 }
 
-fn check_quadratic(ck: &Checker<'_>, key: &str, w: &QuadraticWeights, nx: usize, nu: usize) -> Result<(), ScenarioError> {
-    ck.len(&format!("{key}.state_weights"), &w.state_weights, nx, "state")?;
-    ck.len(&format!("{key}.input_weights"), &w.input_weights, nu, "input")?;
+fn check_quadratic(
+    ck: &Checker<'_>,
+    key: &str,
+    w: &QuadraticWeights,
+    nx: usize,
+    nu: usize,
+) -> Result<(), ScenarioError> {
+    ck.len(
+        &format!("{key}.state_weights"),
+        &w.state_weights,
+        nx,
+        "state",
+    )?;
+    ck.len(
+        &format!("{key}.input_weights"),
+        &w.input_weights,
+        nu,
+        "input",
+    )?;
     for (i, v) in w.state_weights.iter().enumerate() {
         ck.nonneg(&format!("{key}.state_weights[{i}]"), *v)?;
     }
@@ -676,17 +853,26 @@ state_deg = [3.0, 0.1]
     #[test]
     fn unknown_keys_are_refused_with_the_key_named() {
         let text = SIP.replace("horizon = 20", "horizon = 20\nhorizn = 3");
-        let e = Scenario::from_toml_str(&text, "t.toml").unwrap_err().to_string();
+        let e = Scenario::from_toml_str(&text, "t.toml")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("t.toml") && e.contains("horizn"), "{e}");
         let text = SIP.replace("mass_kg = 76.0", "mass_kg = 76.0\nmass_lb = 3.0");
-        let e = Scenario::from_toml_str(&text, "t.toml").unwrap_err().to_string();
+        let e = Scenario::from_toml_str(&text, "t.toml")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("mass_lb"), "{e}");
     }
 
     #[test]
     fn odd_powers_are_refused_with_key_value_and_expectation() {
         let text = SIP.replace("power = 4", "power = 3");
-        let e = Scenario::from_toml_str(&text, "t.toml").unwrap_err().to_string();
-        assert_eq!(e, "t.toml: `cost[0].power` = 3: expected an even power from 2 to 16");
+        let e = Scenario::from_toml_str(&text, "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "t.toml: `cost[0].power` = 3: expected an even power from 2 to 16"
+        );
     }
 }

@@ -23,7 +23,11 @@ pub fn newton_step<const NX: usize, const NU: usize>(
     let mut kkt = Mat::<f64>::zeros(nz + nc, nz + nc);
     let mut rhs = Mat::<f64>::zeros(nz + nc, 1);
     let (mut q, mut r) = (SVector::<f64, NX>::zeros(), SVector::<f64, NU>::zeros());
-    let (mut Q, mut S, mut R) = (SMatrix::<f64, NX, NX>::zeros(), SMatrix::<f64, NU, NX>::zeros(), SMatrix::<f64, NU, NU>::zeros());
+    let (mut Q, mut S, mut R) = (
+        SMatrix::<f64, NX, NX>::zeros(),
+        SMatrix::<f64, NU, NX>::zeros(),
+        SMatrix::<f64, NU, NU>::zeros(),
+    );
     for k in 0..n {
         pb.stage_derivatives(&x[k], &u[k], &mut q, &mut r, &mut Q, &mut S, &mut R);
         for i in 0..NX {
@@ -71,7 +75,11 @@ pub fn newton_step<const NX: usize, const NU: usize>(
         }
     }
     let sol = kkt.partial_piv_lu().solve(&rhs);
-    let dx = (0..=n).map(|k| SVector::from_fn(|i, _| sol[(xi(k) + i, 0)])).collect();
-    let du = (0..n).map(|k| SVector::from_fn(|i, _| sol[(ui(k) + i, 0)])).collect();
+    let dx = (0..=n)
+        .map(|k| SVector::from_fn(|i, _| sol[(xi(k) + i, 0)]))
+        .collect();
+    let du = (0..n)
+        .map(|k| SVector::from_fn(|i, _| sol[(ui(k) + i, 0)]))
+        .collect();
     (dx, du)
 }

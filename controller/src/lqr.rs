@@ -15,7 +15,9 @@ pub enum DareError {
     #[error("singular matrix in the doubling iteration ({0})")]
     Singular(&'static str),
     /// The iteration did not converge (the pair is not stabilisable / detectable).
-    #[error("the doubling iteration did not converge in {iterations} steps (residual {residual:e})")]
+    #[error(
+        "the doubling iteration did not converge in {iterations} steps (residual {residual:e})"
+    )]
     NoConvergence {
         /// Steps taken.
         iterations: usize,
@@ -25,16 +27,29 @@ pub enum DareError {
 }
 
 /// Relative residual of the DARE at `P`.
-pub fn dare_residual(a: &DMatrix<f64>, b: &DMatrix<f64>, q: &DMatrix<f64>, r: &DMatrix<f64>, p: &DMatrix<f64>) -> f64 {
+pub fn dare_residual(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    p: &DMatrix<f64>,
+) -> f64 {
     let btp = b.transpose() * p;
     let s = r + &btp * b;
-    let Some(si) = s.try_inverse() else { return f64::INFINITY };
+    let Some(si) = s.try_inverse() else {
+        return f64::INFINITY;
+    };
     let rhs = q + a.transpose() * p * a - a.transpose() * p * b * si * &btp * a;
     (rhs - p).amax() / p.amax().max(1e-300)
 }
 
 /// Solves the DARE for the stabilising `P` (symmetric PSD).
-pub fn dare(a: &DMatrix<f64>, b: &DMatrix<f64>, q: &DMatrix<f64>, r: &DMatrix<f64>) -> Result<DMatrix<f64>, DareError> {
+pub fn dare(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+) -> Result<DMatrix<f64>, DareError> {
     let n = a.nrows();
     let ri = r.clone().try_inverse().ok_or(DareError::Singular("R"))?;
     let mut ak = a.clone();
@@ -57,16 +72,26 @@ pub fn dare(a: &DMatrix<f64>, b: &DMatrix<f64>, q: &DMatrix<f64>, r: &DMatrix<f6
     }
     let residual = dare_residual(a, b, q, r, &hk);
     if !residual.is_finite() || residual > 1e-9 {
-        return Err(DareError::NoConvergence { iterations: 200, residual });
+        return Err(DareError::NoConvergence {
+            iterations: 200,
+            residual,
+        });
     }
     Ok(hk)
 }
 
 /// The LQR gain `K = (R + B'PB)⁻¹ B'PA` (control `u = -K x`) and the DARE solution `P`.
-pub fn lqr(a: &DMatrix<f64>, b: &DMatrix<f64>, q: &DMatrix<f64>, r: &DMatrix<f64>) -> Result<(DMatrix<f64>, DMatrix<f64>), DareError> {
+pub fn lqr(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+) -> Result<(DMatrix<f64>, DMatrix<f64>), DareError> {
     let p = dare(a, b, q, r)?;
     let btp = b.transpose() * &p;
-    let s = (r + &btp * b).try_inverse().ok_or(DareError::Singular("R + B'PB"))?;
+    let s = (r + &btp * b)
+        .try_inverse()
+        .ok_or(DareError::Singular("R + B'PB"))?;
     Ok((s * btp * a, p))
 }
 
@@ -84,7 +109,9 @@ pub fn finite_horizon_lqr(
     let mut gains = vec![DMatrix::zeros(b.ncols(), a.nrows()); horizon];
     for k in (0..horizon).rev() {
         let btp = b.transpose() * &p;
-        let s = (r + &btp * b).try_inverse().expect("R + B'PB is invertible for R ≻ 0");
+        let s = (r + &btp * b)
+            .try_inverse()
+            .expect("R + B'PB is invertible for R ≻ 0");
         let kk = s * &btp * a;
         p = q + a.transpose() * &p * a - a.transpose() * &p * b * &kk;
         p = (&p + p.transpose()) * 0.5;
@@ -100,7 +127,11 @@ mod tests {
     #[test]
     fn scalar_dare_matches_its_closed_form() {
         // p = q + a²p - a²b²p²/(r + b²p)  ⇔  b²p² + (r - a²r - q b²) p - q r = 0.
-        for (a, b, q, r) in [(1.2f64, 0.5, 1.0, 0.3), (0.9, 1.0, 2.0, 1.0), (3.0, 0.1, 0.01, 5.0)] {
+        for (a, b, q, r) in [
+            (1.2f64, 0.5, 1.0, 0.3),
+            (0.9, 1.0, 2.0, 1.0),
+            (3.0, 0.1, 0.01, 5.0),
+        ] {
             let (qa, qb, qc) = (b * b, r - a * a * r - q * b * b, -q * r);
             let p_exact = (-qb + (qb * qb - 4.0 * qa * qc).sqrt()) / (2.0 * qa);
             let m = |v: f64| DMatrix::from_element(1, 1, v);

@@ -9,6 +9,25 @@
 use nalgebra::{DMatrix, SMatrix, SVector};
 use stance_common::cost::{CostSpec, Term, TermKind};
 
+/// `(v^p, p v^{p-1}, p (p-1) v^{p-2})` for even `p ≥ 2`, by multiplication (no `powi` loop
+/// for the common powers; this is the solver's innermost kernel).
+#[inline(always)]
+pub fn power_parts(v: f64, p: u32) -> (f64, f64, f64) {
+    let v2 = v * v;
+    let pm2 = match p {
+        2 => 1.0,
+        4 => v2,
+        6 => v2 * v2,
+        8 => {
+            let v4 = v2 * v2;
+            v4 * v2
+        }
+        _ => v.powi(p as i32 - 2),
+    };
+    let pf = p as f64;
+    (pm2 * v2, pf * pm2 * v, pf * (pf - 1.0) * pm2)
+}
+
 /// What a stage term penalises, fixed-size.
 #[derive(Clone, Debug, PartialEq)]
 pub enum StageTermKind<const NX: usize, const NU: usize> {
@@ -89,10 +108,19 @@ pub struct Problem<const NX: usize, const NU: usize> {
 
 impl<const NX: usize, const NU: usize> Problem<NX, NU> {
     /// Builds the fixed-size problem from dynamic matrices and a resolved cost.
-    pub fn from_spec(a: &DMatrix<f64>, b: &DMatrix<f64>, cost: &CostSpec, horizon: usize) -> Result<Self, ProblemError> {
+    pub fn from_spec(
+        a: &DMatrix<f64>,
+        b: &DMatrix<f64>,
+        cost: &CostSpec,
+        horizon: usize,
+    ) -> Result<Self, ProblemError> {
         let size = |what, m: &DMatrix<f64>, r: usize, c: usize| {
             if m.shape() != (r, c) {
-                Err(ProblemError::Size { what, got: format!("{}x{}", m.nrows(), m.ncols()), expected: format!("{r}x{c}") })
+                Err(ProblemError::Size {
+                    what,
+                    got: format!("{}x{}", m.nrows(), m.ncols()),
+                    expected: format!("{r}x{c}"),
+                })
             } else {
                 Ok(())
             }
@@ -110,20 +138,36 @@ impl<const NX: usize, const NU: usize> Problem<NX, NU> {
             None => None,
             Some(rows) => {
                 if rows.len() != NX || rows.iter().any(|r| r.len() != NX) {
-                    return Err(ProblemError::Size { what: "terminal P", got: format!("{} rows", rows.len()), expected: format!("{NX}x{NX}") });
+                    return Err(ProblemError::Size {
+                        what: "terminal P",
+                        got: format!("{} rows", rows.len()),
+                        expected: format!("{NX}x{NX}"),
+                    });
                 }
                 Some(SMatrix::<f64, NX, NX>::from_fn(|i, j| rows[i][j]))
             }
         };
-        Ok(Problem { a: SMatrix::from_iterator(a.iter().copied()), b: SMatrix::from_iterator(b.iter().copied()), terms, terminal, horizon })
+        Ok(Problem {
+            a: SMatrix::from_iterator(a.iter().copied()),
+            b: SMatrix::from_iterator(b.iter().copied()),
+            terms,
+            terminal,
+            horizon,
+        })
     }
 
     fn term_of(index: usize, t: &Term) -> Result<StageTerm<NX, NU>, ProblemError> {
-        if t.power < 2 || t.power % 2 != 0 {
-            return Err(ProblemError::Term { index, why: format!("power {} is not even and ≥ 2", t.power) });
+        if t.power < 2 || !t.power.is_multiple_of(2) {
+            return Err(ProblemError::Term {
+                index,
+                why: format!("power {} is not even and ≥ 2", t.power),
+            });
         }
         if !(t.weight.is_finite() && t.weight >= 0.0) {
-            return Err(ProblemError::Term { index, why: format!("weight {} is not finite and ≥ 0", t.weight) });
+            return Err(ProblemError::Term {
+                index,
+                why: format!("weight {} is not finite and ≥ 0", t.weight),
+            });
         }
         let kind = match &t.kind {
             TermKind::State { index: i } if *i < NX => StageTermKind::State(*i),
@@ -131,9 +175,18 @@ impl<const NX: usize, const NU: usize> Problem<NX, NU> {
             TermKind::Linear { c, e } if c.len() == NX && e.len() == NU => {
                 StageTermKind::Linear(SVector::from_column_slice(c), SVector::from_column_slice(e))
             }
-            other => return Err(ProblemError::Term { index, why: format!("{other:?} does not fit {NX} states and {NU} inputs") }),
+            other => {
+                return Err(ProblemError::Term {
+                    index,
+                    why: format!("{other:?} does not fit {NX} states and {NU} inputs"),
+                });
+            }
         };
-        Ok(StageTerm { kind, weight: t.weight, power: t.power })
+        Ok(StageTerm {
+            kind,
+            weight: t.weight,
+            power: t.power,
+        })
     }
 
     /// Back to the dynamic, serialisable form (for `stance solve --json`).
@@ -146,24 +199,46 @@ impl<const NX: usize, const NU: usize> Problem<NX, NU> {
                     kind: match &t.kind {
                         StageTermKind::State(i) => TermKind::State { index: *i },
                         StageTermKind::Input(i) => TermKind::Input { index: *i },
-                        StageTermKind::Linear(c, e) => TermKind::Linear { c: c.as_slice().to_vec(), e: e.as_slice().to_vec() },
+                        StageTermKind::Linear(c, e) => TermKind::Linear {
+                            c: c.as_slice().to_vec(),
+                            e: e.as_slice().to_vec(),
+                        },
                     },
                     weight: t.weight,
                     power: t.power,
                 })
                 .collect(),
-            terminal: self.terminal.map(|p| (0..NX).map(|i| (0..NX).map(|j| p[(i, j)]).collect()).collect()),
+            terminal: self.terminal.map(|p| {
+                (0..NX)
+                    .map(|i| (0..NX).map(|j| p[(i, j)]).collect())
+                    .collect()
+            }),
         }
     }
 
     /// Stage cost `ℓ(x, u)`.
     pub fn stage_cost(&self, x: &SVector<f64, NX>, u: &SVector<f64, NU>) -> f64 {
-        self.terms.iter().map(|t| t.weight * t.value_of(x, Some(u)).map_or(0.0, |v| v.powi(t.power as i32))).sum()
+        self.terms
+            .iter()
+            .map(|t| {
+                t.weight
+                    * t.value_of(x, Some(u))
+                        .map_or(0.0, |v| power_parts(v, t.power).0)
+            })
+            .sum()
     }
 
     /// Terminal cost `ℓ_N(x)`.
     pub fn terminal_cost(&self, x: &SVector<f64, NX>) -> f64 {
-        let stage: f64 = self.terms.iter().map(|t| t.weight * t.value_of(x, None).map_or(0.0, |v| v.powi(t.power as i32))).sum();
+        let stage: f64 = self
+            .terms
+            .iter()
+            .map(|t| {
+                t.weight
+                    * t.value_of(x, None)
+                        .map_or(0.0, |v| power_parts(v, t.power).0)
+            })
+            .sum();
         stage + self.terminal.map_or(0.0, |p| (x.transpose() * p * x)[0])
     }
 
@@ -196,23 +271,21 @@ impl<const NX: usize, const NU: usize> Problem<NX, NU> {
         S.fill(0.0);
         R.fill(0.0);
         for t in &self.terms {
-            let p = t.power as i32;
             let w = t.weight;
             match &t.kind {
                 StageTermKind::State(i) => {
-                    let v = x[*i];
-                    q[*i] += w * p as f64 * v.powi(p - 1);
-                    Q[(*i, *i)] += w * (p * (p - 1)) as f64 * v.powi(p - 2);
+                    let (_, d1, d2) = power_parts(x[*i], t.power);
+                    q[*i] += w * d1;
+                    Q[(*i, *i)] += w * d2;
                 }
                 StageTermKind::Input(i) => {
-                    let v = u[*i];
-                    r[*i] += w * p as f64 * v.powi(p - 1);
-                    R[(*i, *i)] += w * (p * (p - 1)) as f64 * v.powi(p - 2);
+                    let (_, d1, d2) = power_parts(u[*i], t.power);
+                    r[*i] += w * d1;
+                    R[(*i, *i)] += w * d2;
                 }
                 StageTermKind::Linear(c, e) => {
-                    let v = c.dot(x) + e.dot(u);
-                    let g = w * p as f64 * v.powi(p - 1);
-                    let h = w * (p * (p - 1)) as f64 * v.powi(p - 2);
+                    let (_, d1, d2) = power_parts(c.dot(x) + e.dot(u), t.power);
+                    let (g, h) = (w * d1, w * d2);
                     q.axpy(g, c, 1.0);
                     r.axpy(g, e, 1.0);
                     Q.ger(h, c, c, 1.0);
@@ -224,26 +297,30 @@ impl<const NX: usize, const NU: usize> Problem<NX, NU> {
     }
 
     /// Gradient and Hessian of the terminal cost at `x`.
-    pub fn terminal_derivatives(&self, x: &SVector<f64, NX>, q: &mut SVector<f64, NX>, Q: &mut SMatrix<f64, NX, NX>) {
+    pub fn terminal_derivatives(
+        &self,
+        x: &SVector<f64, NX>,
+        q: &mut SVector<f64, NX>,
+        Q: &mut SMatrix<f64, NX, NX>,
+    ) {
         q.fill(0.0);
         Q.fill(0.0);
         for t in &self.terms {
-            let p = t.power as i32;
             let w = t.weight;
             match &t.kind {
                 StageTermKind::State(i) => {
-                    let v = x[*i];
-                    q[*i] += w * p as f64 * v.powi(p - 1);
-                    Q[(*i, *i)] += w * (p * (p - 1)) as f64 * v.powi(p - 2);
+                    let (_, d1, d2) = power_parts(x[*i], t.power);
+                    q[*i] += w * d1;
+                    Q[(*i, *i)] += w * d2;
                 }
                 StageTermKind::Input(_) => {}
                 StageTermKind::Linear(c, e) => {
                     if e.iter().any(|&v| v != 0.0) {
                         continue;
                     }
-                    let v = c.dot(x);
-                    q.axpy(w * p as f64 * v.powi(p - 1), c, 1.0);
-                    Q.ger(w * (p * (p - 1)) as f64 * v.powi(p - 2), c, c, 1.0);
+                    let (_, d1, d2) = power_parts(c.dot(x), t.power);
+                    q.axpy(w * d1, c, 1.0);
+                    Q.ger(w * d2, c, c, 1.0);
                 }
             }
         }
@@ -255,9 +332,26 @@ impl<const NX: usize, const NU: usize> Problem<NX, NU> {
 
     /// Rolls the dynamics out from `x0` under `u` into `x` (N+1 entries).
     #[track_caller]
-    pub fn rollout(&self, x0: &SVector<f64, NX>, u: &[SVector<f64, NU>], x: &mut [SVector<f64, NX>]) {
-        assert_eq!(u.len(), self.horizon, "u has {} stages, horizon is {}", u.len(), self.horizon);
-        assert_eq!(x.len(), self.horizon + 1, "x has {} entries, expected {}", x.len(), self.horizon + 1);
+    pub fn rollout(
+        &self,
+        x0: &SVector<f64, NX>,
+        u: &[SVector<f64, NU>],
+        x: &mut [SVector<f64, NX>],
+    ) {
+        assert_eq!(
+            u.len(),
+            self.horizon,
+            "u has {} stages, horizon is {}",
+            u.len(),
+            self.horizon
+        );
+        assert_eq!(
+            x.len(),
+            self.horizon + 1,
+            "x has {} entries, expected {}",
+            x.len(),
+            self.horizon + 1
+        );
         x[0] = *x0;
         for k in 0..self.horizon {
             x[k + 1] = self.a * x[k] + self.b * u[k];

@@ -26,11 +26,19 @@ pub fn discrete_model(scenario: &Scenario, dt_s: f64) -> Discrete {
 }
 
 /// The terminal matrix `P` for the scenario at `dt_s`, if it has one.
-pub fn terminal_matrix(scenario: &Scenario, d: &Discrete) -> Result<Option<DMatrix<f64>>, DareError> {
+pub fn terminal_matrix(
+    scenario: &Scenario,
+    d: &Discrete,
+) -> Result<Option<DMatrix<f64>>, DareError> {
     Ok(match &scenario.terminal {
         None => None,
-        Some(TerminalConfig::Matrix { p }) => Some(DMatrix::from_fn(p.len(), p.len(), |i, j| p[i][j])),
-        Some(TerminalConfig::Dare { state_weights, input_weights }) => {
+        Some(TerminalConfig::Matrix { p }) => {
+            Some(DMatrix::from_fn(p.len(), p.len(), |i, j| p[i][j]))
+        }
+        Some(TerminalConfig::Dare {
+            state_weights,
+            input_weights,
+        }) => {
             let q = DMatrix::from_diagonal(&DVector::from_row_slice(state_weights));
             let r = DMatrix::from_diagonal(&DVector::from_row_slice(input_weights));
             Some(lqr::dare(&d.a, &d.b, &q, &r)?)
@@ -39,9 +47,17 @@ pub fn terminal_matrix(scenario: &Scenario, d: &Discrete) -> Result<Option<DMatr
 }
 
 /// The fixed-size problem for the scenario, at sampling interval `dt_s` and horizon `horizon`.
-pub fn problem<const NX: usize, const NU: usize>(scenario: &Scenario, dt_s: f64, horizon: usize) -> Result<Problem<NX, NU>, SetupError> {
+pub fn problem<const NX: usize, const NU: usize>(
+    scenario: &Scenario,
+    dt_s: f64,
+    horizon: usize,
+) -> Result<Problem<NX, NU>, SetupError> {
     let d = discrete_model(scenario, dt_s);
     let mut cost = scenario.cost_spec_without_dare();
-    cost.terminal = terminal_matrix(scenario, &d)?.map(|p| (0..p.nrows()).map(|i| p.row(i).iter().copied().collect()).collect());
+    cost.terminal = terminal_matrix(scenario, &d)?.map(|p| {
+        (0..p.nrows())
+            .map(|i| p.row(i).iter().copied().collect())
+            .collect()
+    });
     Ok(Problem::from_spec(&d.a, &d.b, &cost, horizon)?)
 }

@@ -6,7 +6,9 @@ mod common;
 use common::*;
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use stance_controller::solver::riccati::{Workspace, newton_step};
-use stance_controller::{Problem, Settings, Solver, StageTerm, StageTermKind, Status, WarmStart, dense, lqr};
+use stance_controller::{
+    Problem, Settings, Solver, StageTerm, StageTermKind, Status, WarmStart, dense, lqr,
+};
 
 fn step_matches_dense<const NX: usize, const NU: usize>(seed: u64) {
     let mut r = rng(seed);
@@ -20,11 +22,25 @@ fn step_matches_dense<const NX: usize, const NU: usize>(seed: u64) {
             newton_step(&pb, &x, &u, &mut ws, &mut dx, &mut du);
             let (rx, ru) = dense::newton_step(&pb, &x, &u);
             let scale = ru.iter().map(|v| v.amax()).fold(1e-300, f64::max);
-            let err_u = du.iter().zip(&ru).map(|(a, b)| (a - b).amax()).fold(0.0, f64::max);
-            let err_x = dx.iter().zip(&rx).map(|(a, b)| (a - b).amax()).fold(0.0, f64::max);
+            let err_u = du
+                .iter()
+                .zip(&ru)
+                .map(|(a, b)| (a - b).amax())
+                .fold(0.0, f64::max);
+            let err_x = dx
+                .iter()
+                .zip(&rx)
+                .map(|(a, b)| (a - b).amax())
+                .fold(0.0, f64::max);
             let xscale = rx.iter().map(|v| v.amax()).fold(1e-300, f64::max);
-            assert!(err_u <= 1e-10 * scale, "nx {NX} nu {NU} N {n} zero {zero_states}: |du - du_dense| = {err_u:e} (scale {scale:e})");
-            assert!(err_x <= 1e-10 * xscale, "nx {NX} nu {NU} N {n} zero {zero_states}: |dx - dx_dense| = {err_x:e} (scale {xscale:e})");
+            assert!(
+                err_u <= 1e-10 * scale,
+                "nx {NX} nu {NU} N {n} zero {zero_states}: |du - du_dense| = {err_u:e} (scale {scale:e})"
+            );
+            assert!(
+                err_x <= 1e-10 * xscale,
+                "nx {NX} nu {NU} N {n} zero {zero_states}: |dx - dx_dense| = {err_x:e} (scale {xscale:e})"
+            );
         }
     }
 }
@@ -49,9 +65,12 @@ fn newton_step_handles_exactly_singular_state_hessians() {
     let mut r = rng(11);
     let n = 30;
     let mut pb: Problem<4, 2> = random_problem(&mut r, n, &[4]);
-    pb.terms.retain(|t| !matches!(t.kind, StageTermKind::Linear(..)));
+    pb.terms
+        .retain(|t| !matches!(t.kind, StageTermKind::Linear(..)));
     let x = vec![SVector::<f64, 4>::zeros(); n + 1];
-    let u: Vec<SVector<f64, 2>> = (0..n).map(|_| SVector::from_fn(|_, _| normal(&mut r))).collect();
+    let u: Vec<SVector<f64, 2>> = (0..n)
+        .map(|_| SVector::from_fn(|_, _| normal(&mut r)))
+        .collect();
     let mut ws = Workspace::new(n);
     let mut dx = vec![SVector::zeros(); n + 1];
     let mut du = vec![SVector::zeros(); n];
@@ -68,19 +87,41 @@ fn newton_step_handles_exactly_singular_state_hessians() {
 fn with_all_powers_two_one_newton_step_reaches_finite_horizon_lqr() {
     let mut r = rng(21);
     for n in [1usize, 10, 50] {
-        let a = SMatrix::<f64, 4, 4>::identity() + SMatrix::<f64, 4, 4>::from_fn(|_, _| 0.1 * normal(&mut r));
+        let a = SMatrix::<f64, 4, 4>::identity()
+            + SMatrix::<f64, 4, 4>::from_fn(|_, _| 0.1 * normal(&mut r));
         let b = SMatrix::<f64, 4, 2>::from_fn(|_, _| 0.2 * normal(&mut r));
         let qd = [1.0, 2.0, 0.5, 0.1];
         let rd = [0.3, 0.7];
-        let mut terms: Vec<StageTerm<4, 2>> = qd.iter().enumerate().map(|(i, &w)| StageTerm { kind: StageTermKind::State(i), weight: w, power: 2 }).collect();
-        terms.extend(rd.iter().enumerate().map(|(i, &w)| StageTerm { kind: StageTermKind::Input(i), weight: w, power: 2 }));
+        let mut terms: Vec<StageTerm<4, 2>> = qd
+            .iter()
+            .enumerate()
+            .map(|(i, &w)| StageTerm {
+                kind: StageTermKind::State(i),
+                weight: w,
+                power: 2,
+            })
+            .collect();
+        terms.extend(rd.iter().enumerate().map(|(i, &w)| StageTerm {
+            kind: StageTermKind::Input(i),
+            weight: w,
+            power: 2,
+        }));
         let pt = SMatrix::<f64, 4, 4>::from_diagonal(&SVector::from([3.0, 1.0, 1.0, 2.0]));
-        let pb = Problem { a, b, terms, terminal: Some(pt), horizon: n };
+        let pb = Problem {
+            a,
+            b,
+            terms,
+            terminal: Some(pt),
+            horizon: n,
+        };
         let mut solver = Solver::new(pb, Settings::default()).unwrap();
         let x0 = SVector::<f64, 4>::from([0.1, -0.2, 0.05, 0.3]);
         let info = solver.solve(&x0, WarmStart::Zero);
         assert_eq!(info.status, Status::Converged);
-        assert_eq!(info.iterations, 1, "one Newton step solves a quadratic problem");
+        assert_eq!(
+            info.iterations, 1,
+            "one Newton step solves a quadratic problem"
+        );
 
         let ad = DMatrix::from_column_slice(4, 4, a.as_slice());
         let bd = DMatrix::from_column_slice(4, 2, b.as_slice());
@@ -93,7 +134,10 @@ fn with_all_powers_two_one_newton_step_reaches_finite_horizon_lqr() {
         for k in 0..n {
             let u_lqr = -&gains[k] * &x;
             let u = solver.inputs()[k];
-            assert!((u[0] - u_lqr[0]).abs() < 1e-10 && (u[1] - u_lqr[1]).abs() < 1e-10, "N {n} stage {k}: {u} vs {u_lqr}");
+            assert!(
+                (u[0] - u_lqr[0]).abs() < 1e-10 && (u[1] - u_lqr[1]).abs() < 1e-10,
+                "N {n} stage {k}: {u} vs {u_lqr}"
+            );
             x = &ad * &x + &bd * &u_lqr;
         }
     }
@@ -117,17 +161,32 @@ fn fd_gradient_check<const NX: usize, const NU: usize>(seed: u64) {
         let g = (pb.stage_cost(&xp, &u) - pb.stage_cost(&xm, &u)) / (2.0 * h);
         assert!((g - q[i]).abs() < tol(g), "dℓ/dx{i}: fd {g} vs {}", q[i]);
         // Hessian columns from FD of the analytic gradient.
-        let (mut qp, mut rp, mut qm, mut rm) = (SVector::zeros(), SVector::zeros(), SVector::zeros(), SVector::zeros());
+        let (mut qp, mut rp, mut qm, mut rm) = (
+            SVector::zeros(),
+            SVector::zeros(),
+            SVector::zeros(),
+            SVector::zeros(),
+        );
         let (mut a1, mut a2, mut a3) = (SMatrix::zeros(), SMatrix::zeros(), SMatrix::zeros());
         pb.stage_derivatives(&xp, &u, &mut qp, &mut rp, &mut a1, &mut a2, &mut a3);
         pb.stage_derivatives(&xm, &u, &mut qm, &mut rm, &mut a1, &mut a2, &mut a3);
         let col_q: SVector<f64, NX> = (qp - qm) / (2.0 * h);
         let col_s: SVector<f64, NU> = (rp - rm) / (2.0 * h);
         for j in 0..NX {
-            assert!((col_q[j] - Q[(j, i)]).abs() < tol(Q[(j, i)]), "Q[{j},{i}]: fd {} vs {}", col_q[j], Q[(j, i)]);
+            assert!(
+                (col_q[j] - Q[(j, i)]).abs() < tol(Q[(j, i)]),
+                "Q[{j},{i}]: fd {} vs {}",
+                col_q[j],
+                Q[(j, i)]
+            );
         }
         for j in 0..NU {
-            assert!((col_s[j] - S[(j, i)]).abs() < tol(S[(j, i)]), "S[{j},{i}]: fd {} vs {}", col_s[j], S[(j, i)]);
+            assert!(
+                (col_s[j] - S[(j, i)]).abs() < tol(S[(j, i)]),
+                "S[{j},{i}]: fd {} vs {}",
+                col_s[j],
+                S[(j, i)]
+            );
         }
     }
     for i in 0..NU {
@@ -137,7 +196,12 @@ fn fd_gradient_check<const NX: usize, const NU: usize>(seed: u64) {
         um[i] -= h;
         let g = (pb.stage_cost(&x, &up) - pb.stage_cost(&x, &um)) / (2.0 * h);
         assert!((g - rr[i]).abs() < tol(g), "dℓ/du{i}: fd {g} vs {}", rr[i]);
-        let (mut qp, mut rp, mut qm, mut rm) = (SVector::zeros(), SVector::zeros(), SVector::zeros(), SVector::zeros());
+        let (mut qp, mut rp, mut qm, mut rm) = (
+            SVector::zeros(),
+            SVector::zeros(),
+            SVector::zeros(),
+            SVector::zeros(),
+        );
         let (mut a1, mut a2, mut a3) = (SMatrix::zeros(), SMatrix::zeros(), SMatrix::zeros());
         pb.stage_derivatives(&x, &up, &mut qp, &mut rp, &mut a1, &mut a2, &mut a3);
         pb.stage_derivatives(&x, &um, &mut qm, &mut rm, &mut a1, &mut a2, &mut a3);
@@ -147,7 +211,10 @@ fn fd_gradient_check<const NX: usize, const NU: usize>(seed: u64) {
             assert!((col_r[j] - R[(j, i)]).abs() < tol(R[(j, i)]), "R[{j},{i}]");
         }
         for j in 0..NX {
-            assert!((col_s[j] - S[(i, j)]).abs() < tol(S[(i, j)]), "S[{i},{j}] from du");
+            assert!(
+                (col_s[j] - S[(i, j)]).abs() < tol(S[(i, j)]),
+                "S[{i},{j}] from du"
+            );
         }
     }
     // Terminal.
@@ -176,7 +243,10 @@ fn cost_never_increases_across_iterations_and_iterates_stay_feasible() {
     let mut r = rng(41);
     for seed in 0..5 {
         let pb: Problem<4, 2> = random_problem(&mut r, 40, &[2, 4, 6]);
-        let settings = Settings { max_iterations: 1, ..Settings::default() };
+        let settings = Settings {
+            max_iterations: 1,
+            ..Settings::default()
+        };
         let mut solver = Solver::new(pb.clone(), settings).unwrap();
         let x0 = SVector::<f64, 4>::from_fn(|_, _| normal(&mut r));
         let mut last = f64::INFINITY;
@@ -185,7 +255,11 @@ fn cost_never_increases_across_iterations_and_iterates_stay_feasible() {
         for it in 0..60 {
             let info = solver.solve(&x0, warm);
             warm = WarmStart::Previous;
-            assert!(info.objective <= last, "seed {seed} iteration {it}: {} > {last}", info.objective);
+            assert!(
+                info.objective <= last,
+                "seed {seed} iteration {it}: {} > {last}",
+                info.objective
+            );
             last = info.objective;
             // Dynamically feasible to rounding.
             let (x, u) = (solver.states(), solver.inputs());

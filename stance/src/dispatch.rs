@@ -24,10 +24,17 @@ pub(crate) use with_sizes;
 
 /// Rows of a column-major matrix, for JSON.
 pub fn rows(m: &nalgebra::DMatrix<f64>) -> Vec<Vec<f64>> {
-    (0..m.nrows()).map(|i| m.row(i).iter().copied().collect()).collect()
+    (0..m.nrows())
+        .map(|i| m.row(i).iter().copied().collect())
+        .collect()
 }
 
 /// Sizes of a model, for messages.
 pub fn describe(model: &Model) -> String {
-    format!("{} ({} states, {} inputs)", model.name(), model.nx(), model.nu())
+    format!(
+        "{} ({} states, {} inputs)",
+        model.name(),
+        model.nx(),
+        model.nu()
+    )
 }

@@ -15,7 +15,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "stance", version, about = "Optimal-control model of human quiet standing as a real-time loop")]
+#[command(
+    name = "stance",
+    version,
+    about = "Optimal-control model of human quiet standing as a real-time loop"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -61,11 +65,17 @@ pub struct Failure {
 impl Failure {
     /// Bad arguments or a bad scenario (exit code 2).
     pub fn usage(message: impl Into<String>) -> Self {
-        Failure { code: 2, message: message.into() }
+        Failure {
+            code: 2,
+            message: message.into(),
+        }
     }
     /// A failure while running (exit code 1).
     pub fn runtime(message: impl Into<String>) -> Self {
-        Failure { code: 1, message: message.into() }
+        Failure {
+            code: 1,
+            message: message.into(),
+        }
     }
 }
 
@@ -79,7 +89,13 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Model { scenario, json } => model_cmd::run(&scenario, json),
-        Command::Solve { scenario, x0, horizon, repeat, json } => solve_cmd::run(&scenario, x0, horizon, repeat, json),
+        Command::Solve {
+            scenario,
+            x0,
+            horizon,
+            repeat,
+            json,
+        } => solve_cmd::run(&scenario, x0, horizon, repeat, json),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

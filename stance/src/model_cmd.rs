@@ -24,16 +24,29 @@ pub fn run(path: &Path, as_json: bool) -> Result<(), Failure> {
             "cop_linear": {"c": c, "e": e},
             "parameters": model.parameters(),
         });
-        println!("{}", serde_json::to_string_pretty(&out).expect("JSON of plain numbers"));
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&out).expect("JSON of plain numbers")
+        );
     } else {
         println!("model      {}", model.name());
         println!(
             "states     {}",
-            model.states().iter().map(|s| format!("{} [{}]", s.name, s.unit)).collect::<Vec<_>>().join(", ")
+            model
+                .states()
+                .iter()
+                .map(|s| format!("{} [{}]", s.name, s.unit))
+                .collect::<Vec<_>>()
+                .join(", ")
         );
         println!(
             "inputs     {}",
-            model.inputs().iter().map(|s| format!("{} [{}]", s.name, s.unit)).collect::<Vec<_>>().join(", ")
+            model
+                .inputs()
+                .iter()
+                .map(|s| format!("{} [{}]", s.name, s.unit))
+                .collect::<Vec<_>>()
+                .join(", ")
         );
         println!("dt         {} s", scenario.dt_s);
         println!("parameters");

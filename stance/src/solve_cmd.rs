@@ -11,7 +11,13 @@ use stance_controller::{Settings, Solver, WarmStart, setup};
 use std::path::Path;
 
 /// Solves the scenario's problem at `path` from `x0` and prints it.
-pub fn run(path: &Path, x0: Option<Vec<f64>>, horizon: Option<usize>, repeat: Option<usize>, as_json: bool) -> Result<(), Failure> {
+pub fn run(
+    path: &Path,
+    x0: Option<Vec<f64>>,
+    horizon: Option<usize>,
+    repeat: Option<usize>,
+    as_json: bool,
+) -> Result<(), Failure> {
     let scenario = Scenario::load(path)?;
     let model = scenario.model();
     let file = path.display();
@@ -22,22 +28,38 @@ pub fn run(path: &Path, x0: Option<Vec<f64>>, horizon: Option<usize>, repeat: Op
             x0.len(),
             model.nx(),
             describe(&model),
-            model.states().iter().map(|s| format!("{} [{}]", s.name, s.unit)).collect::<Vec<_>>().join(", ")
+            model
+                .states()
+                .iter()
+                .map(|s| format!("{} [{}]", s.name, s.unit))
+                .collect::<Vec<_>>()
+                .join(", ")
         )));
     }
     if let Some(i) = x0.iter().position(|v| !v.is_finite()) {
-        return Err(Failure::usage(format!("--x0[{i}] = {}: expected a finite number", x0[i])));
+        return Err(Failure::usage(format!(
+            "--x0[{i}] = {}: expected a finite number",
+            x0[i]
+        )));
     }
     let horizon = horizon.unwrap_or(scenario.controller.horizon);
     if horizon == 0 || horizon > MAX_HORIZON {
-        return Err(Failure::usage(format!("--horizon {horizon}: expected a horizon from 1 to {MAX_HORIZON} stages")));
+        return Err(Failure::usage(format!(
+            "--horizon {horizon}: expected a horizon from 1 to {MAX_HORIZON} stages"
+        )));
     }
     if repeat == Some(0) {
         return Err(Failure::usage("--repeat 0: expected at least 1 repeat"));
     }
-    let out = with_sizes!(model, |NX, NU| solve::<NX, NU>(&scenario, &x0, horizon, repeat).map_err(|e| Failure::runtime(format!("{file}: {e}")))?);
+    let out = with_sizes!(model, |NX, NU| solve::<NX, NU>(
+        &scenario, &x0, horizon, repeat
+    )
+    .map_err(|e| Failure::runtime(format!("{file}: {e}")))?);
     if as_json {
-        println!("{}", serde_json::to_string_pretty(&out).expect("JSON of plain numbers"));
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&out).expect("JSON of plain numbers")
+        );
     } else {
         print_summary(&scenario, &out);
     }
@@ -51,13 +73,26 @@ fn solve<const NX: usize, const NU: usize>(
     repeat: Option<usize>,
 ) -> Result<Value, setup::SetupError> {
     let problem = setup::problem::<NX, NU>(scenario, scenario.dt_s, horizon)?;
-    let settings = Settings { max_iterations: scenario.controller.max_iterations, tolerance: scenario.controller.tolerance, ..Settings::default() };
+    let settings = Settings {
+        max_iterations: scenario.controller.max_iterations,
+        tolerance: scenario.controller.tolerance,
+        ..Settings::default()
+    };
     let spec = problem.to_spec();
-    let mut solver = Solver::new(problem, settings).map_err(|e| setup::SetupError::Problem(stance_controller::ProblemError::Term { index: 0, why: e.to_string() }))?;
+    let mut solver = Solver::new(problem, settings).map_err(|e| {
+        setup::SetupError::Problem(stance_controller::ProblemError::Term {
+            index: 0,
+            why: e.to_string(),
+        })
+    })?;
     let x0v = SVector::<f64, NX>::from_column_slice(x0);
     let info: SolveInfo = solver.solve(&x0v, WarmStart::Cold);
     let pb = solver.problem();
-    let mut terms: Vec<Value> = spec.terms.iter().map(|t| serde_json::to_value(t).expect("plain data")).collect();
+    let mut terms: Vec<Value> = spec
+        .terms
+        .iter()
+        .map(|t| serde_json::to_value(t).expect("plain data"))
+        .collect();
     if let Some(p) = &spec.terminal {
         terms.push(json!({"kind": "terminal_quadratic", "p": p}));
     }
@@ -78,7 +113,9 @@ fn solve<const NX: usize, const NU: usize>(
         "solve_ns": info.solve_ns,
     });
     if let Some(k) = repeat {
-        let mut times: Vec<u64> = (0..k).map(|_| solver.solve(&x0v, WarmStart::Cold).solve_ns).collect();
+        let mut times: Vec<u64> = (0..k)
+            .map(|_| solver.solve(&x0v, WarmStart::Cold).solve_ns)
+            .collect();
         times.sort_unstable();
         let pct = |q: f64| times[((q * (k - 1) as f64).round() as usize).min(k - 1)];
         out["timing"] = json!({"repeats": k, "median_ns": pct(0.5), "p99_ns": pct(0.99)});
@@ -87,13 +124,31 @@ fn solve<const NX: usize, const NU: usize>(
 }
 
 fn print_summary(scenario: &Scenario, out: &Value) {
-    println!("scenario   {} ({})", scenario.name, out["model"].as_str().unwrap_or("?"));
-    println!("horizon    {} stages of {} s", out["horizon"], scenario.dt_s);
+    println!(
+        "scenario   {} ({})",
+        scenario.name,
+        out["model"].as_str().unwrap_or("?")
+    );
+    println!(
+        "horizon    {} stages of {} s",
+        out["horizon"], scenario.dt_s
+    );
     println!("x0         {}", out["x0"]);
-    println!("status     {} after {} iterations (decrement {:.3e})", out["status"].as_str().unwrap_or("?"), out["iterations"], out["decrement"].as_f64().unwrap_or(f64::NAN));
-    println!("objective  {:.12e}", out["objective"].as_f64().unwrap_or(f64::NAN));
+    println!(
+        "status     {} after {} iterations (decrement {:.3e})",
+        out["status"].as_str().unwrap_or("?"),
+        out["iterations"],
+        out["decrement"].as_f64().unwrap_or(f64::NAN)
+    );
+    println!(
+        "objective  {:.12e}",
+        out["objective"].as_f64().unwrap_or(f64::NAN)
+    );
     println!("u_0        {} N*m", out["u"][0]);
-    println!("solve time {:.1} us", out["solve_ns"].as_f64().unwrap_or(0.0) / 1e3);
+    println!(
+        "solve time {:.1} us",
+        out["solve_ns"].as_f64().unwrap_or(0.0) / 1e3
+    );
     if let Some(t) = out.get("timing") {
         println!(
             "timing     {} cold solves: median {:.1} us, p99 {:.1} us",

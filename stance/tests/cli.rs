@@ -6,15 +6,24 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 fn scenario(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenarios")
+        .join(name)
 }
 
 fn stance(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_stance")).args(args).output().unwrap()
+    Command::new(env!("CARGO_BIN_EXE_stance"))
+        .args(args)
+        .output()
+        .unwrap()
 }
 
 fn json(out: &Output) -> Value {
-    assert!(out.status.success(), "stderr: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
@@ -43,8 +52,15 @@ fn model_json_has_the_documented_fields_in_si_units() {
     assert!((ad[0][1] - (w * 0.02).sinh() / w).abs() < 1e-14);
     assert!((v["parameters"]["mass_kg"].as_f64().unwrap() - 76.0).abs() < 1e-15);
 
-    for name in ["ankle-hip-ankle-strategy.toml", "ankle-hip-cop-transient.toml"] {
-        let v = json(&stance(&["model", scenario(name).to_str().unwrap(), "--json"]));
+    for name in [
+        "ankle-hip-ankle-strategy.toml",
+        "ankle-hip-cop-transient.toml",
+    ] {
+        let v = json(&stance(&[
+            "model",
+            scenario(name).to_str().unwrap(),
+            "--json",
+        ]));
         assert_eq!(rows(&v["continuous"]["a"]).len(), 4);
         assert_eq!(rows(&v["discrete"]["b"])[0].len(), 2);
     }
@@ -74,7 +90,11 @@ fn objective_from_printed(v: &Value) -> f64 {
                 let e: Vec<f64> = serde_json::from_value(t["e"].clone()).unwrap();
                 let form = |k: usize, with_u: bool| {
                     let cx: f64 = c.iter().zip(&x[k]).map(|(a, b)| a * b).sum();
-                    let eu: f64 = if with_u { e.iter().zip(&u[k]).map(|(a, b)| a * b).sum() } else { 0.0 };
+                    let eu: f64 = if with_u {
+                        e.iter().zip(&u[k]).map(|(a, b)| a * b).sum()
+                    } else {
+                        0.0
+                    };
                     cx + eu
                 };
                 j += (0..n).map(|k| w * form(k, true).powi(p)).sum::<f64>();
@@ -85,7 +105,9 @@ fn objective_from_printed(v: &Value) -> f64 {
             "terminal_quadratic" => {
                 let pm = rows(&t["p"]);
                 let xn = &x[n];
-                j += (0..xn.len()).map(|a| (0..xn.len()).map(|b| xn[a] * pm[a][b] * xn[b]).sum::<f64>()).sum::<f64>();
+                j += (0..xn.len())
+                    .map(|a| (0..xn.len()).map(|b| xn[a] * pm[a][b] * xn[b]).sum::<f64>())
+                    .sum::<f64>();
             }
             k => panic!("unknown term kind {k}"),
         }
@@ -95,9 +117,29 @@ fn objective_from_printed(v: &Value) -> f64 {
 
 #[test]
 fn solve_json_prints_the_problem_as_solved_and_its_objective_identity_holds() {
-    for name in ["sip-2-2-transient.toml", "ankle-hip-ankle-strategy.toml", "ankle-hip-cop-transient.toml"] {
-        let v = json(&stance(&["solve", scenario(name).to_str().unwrap(), "--json"]));
-        for key in ["a", "b", "horizon", "x0", "cost", "u", "x", "objective", "iterations", "status", "solve_ns"] {
+    for name in [
+        "sip-2-2-transient.toml",
+        "ankle-hip-ankle-strategy.toml",
+        "ankle-hip-cop-transient.toml",
+    ] {
+        let v = json(&stance(&[
+            "solve",
+            scenario(name).to_str().unwrap(),
+            "--json",
+        ]));
+        for key in [
+            "a",
+            "b",
+            "horizon",
+            "x0",
+            "cost",
+            "u",
+            "x",
+            "objective",
+            "iterations",
+            "status",
+            "solve_ns",
+        ] {
             assert!(v.get(key).is_some(), "{name}: missing {key}");
         }
         let n = v["horizon"].as_u64().unwrap() as usize;
@@ -106,13 +148,20 @@ fn solve_json_prints_the_problem_as_solved_and_its_objective_identity_holds() {
         assert_eq!(v["status"], "converged", "{name}");
         let j = v["objective"].as_f64().unwrap();
         let recomputed = objective_from_printed(&v);
-        assert!((j - recomputed).abs() <= 1e-12 * j.abs(), "{name}: printed {j} vs recomputed {recomputed}");
+        assert!(
+            (j - recomputed).abs() <= 1e-12 * j.abs(),
+            "{name}: printed {j} vs recomputed {recomputed}"
+        );
         // Dynamics hold for the printed numbers.
         let (a, b, x, u) = (rows(&v["a"]), rows(&v["b"]), rows(&v["x"]), rows(&v["u"]));
         for k in 0..n {
             for i in 0..a.len() {
-                let pred: f64 = (0..a.len()).map(|j| a[i][j] * x[k][j]).sum::<f64>() + (0..u[k].len()).map(|j| b[i][j] * u[k][j]).sum::<f64>();
-                assert!((pred - x[k + 1][i]).abs() <= 1e-12 * (1.0 + x[k + 1][i].abs()), "{name}: dynamics at stage {k}");
+                let pred: f64 = (0..a.len()).map(|j| a[i][j] * x[k][j]).sum::<f64>()
+                    + (0..u[k].len()).map(|j| b[i][j] * u[k][j]).sum::<f64>();
+                assert!(
+                    (pred - x[k + 1][i]).abs() <= 1e-12 * (1.0 + x[k + 1][i].abs()),
+                    "{name}: dynamics at stage {k}"
+                );
             }
         }
     }
@@ -121,7 +170,17 @@ fn solve_json_prints_the_problem_as_solved_and_its_objective_identity_holds() {
 #[test]
 fn solve_takes_x0_horizon_and_repeat() {
     let s = scenario("sip-2-2-transient.toml");
-    let v = json(&stance(&["solve", s.to_str().unwrap(), "--x0", "0.01,-0.02", "--horizon", "7", "--repeat", "5", "--json"]));
+    let v = json(&stance(&[
+        "solve",
+        s.to_str().unwrap(),
+        "--x0",
+        "0.01,-0.02",
+        "--horizon",
+        "7",
+        "--repeat",
+        "5",
+        "--json",
+    ]));
     assert_eq!(v["horizon"], 7);
     assert_eq!(rows(&v["u"]).len(), 7);
     assert_eq!(v["x0"], serde_json::json!([0.01, -0.02]));
@@ -152,12 +211,20 @@ fn bad_arguments_and_bad_scenarios_exit_with_code_2_and_say_why() {
     let dir = std::env::temp_dir().join(format!("stance-cli-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let bad = dir.join("bad.toml");
-    let text = std::fs::read_to_string(&s).unwrap().replace("mass_kg = 76.0", "mass_kg = -76.0");
+    let text = std::fs::read_to_string(&s)
+        .unwrap()
+        .replace("mass_kg = 76.0", "mass_kg = -76.0");
     std::fs::write(&bad, text).unwrap();
     let out = stance(&["solve", bad.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("bad.toml") && err.contains("body.mass_kg") && err.contains("-76") && err.contains("expected"), "{err}");
+    assert!(
+        err.contains("bad.toml")
+            && err.contains("body.mass_kg")
+            && err.contains("-76")
+            && err.contains("expected"),
+        "{err}"
+    );
 
     let out = stance(&["solve", s.to_str().unwrap(), "--bogus"]);
     assert_eq!(out.status.code(), Some(2));

@@ -74,7 +74,12 @@ impl AnkleHip {
     /// `F = -∂G/∂q` at upright (thesis 6.3).
     fn gravity_stiffness(&self) -> Matrix2<f64> {
         let g2 = self.g * self.m2 * self.k2;
-        Matrix2::new(self.g * (self.m1 * self.k1 + self.m2 * self.l1) + g2, g2, g2, g2)
+        Matrix2::new(
+            self.g * (self.m1 * self.k1 + self.m2 * self.l1) + g2,
+            g2,
+            g2,
+            g2,
+        )
     }
 
     /// Joint accelerations `q̈` for state `x` and torques `u`.
@@ -84,12 +89,15 @@ impl AnkleHip {
         let c = Vector2::new(-h * (2.0 * w1 * w2 + w2 * w2), h * w1 * w1);
         let s12 = (q1 + q2).sin();
         let g = Vector2::new(
-            -self.g * (self.m1 * self.k1 + self.m2 * self.l1) * q1.sin() - self.g * self.m2 * self.k2 * s12,
+            -self.g * (self.m1 * self.k1 + self.m2 * self.l1) * q1.sin()
+                - self.g * self.m2 * self.k2 * s12,
             -self.g * self.m2 * self.k2 * s12,
         );
         let m = self.mass_matrix(q2);
         // 2x2 SPD: solve by Cholesky; the mass matrix is positive definite for all q.
-        m.cholesky().expect("mass matrix is positive definite").solve(&(u - c - g))
+        m.cholesky()
+            .expect("mass matrix is positive definite")
+            .solve(&(u - c - g))
     }
 
     /// Horizontal and vertical ground reaction forces `(f_x, f_v)` in N.
@@ -137,7 +145,10 @@ impl Body<4, 2> for AnkleHip {
     }
 
     fn linearization(&self) -> (SMatrix<f64, 4, 4>, SMatrix<f64, 4, 2>) {
-        let minv = self.mass_matrix(0.0).try_inverse().expect("mass matrix is invertible");
+        let minv = self
+            .mass_matrix(0.0)
+            .try_inverse()
+            .expect("mass matrix is invertible");
         let kq = minv * self.gravity_stiffness();
         let mut a = SMatrix::<f64, 4, 4>::zeros();
         a[(0, 2)] = 1.0;
@@ -150,19 +161,27 @@ impl Body<4, 2> for AnkleHip {
 
     fn cop_m(&self, x: &SVector<f64, 4>, u: &SVector<f64, 2>) -> f64 {
         let (fx, fv) = self.ground_forces_n(x, u);
-        let (m0, ha, xf) = self
-            .foot
-            .as_ref()
-            .map_or((0.0, 0.0, 0.0), |f| (f.mass_kg, f.ankle_height_m, f.com_forward_m));
+        let (m0, ha, xf) = self.foot.as_ref().map_or((0.0, 0.0, 0.0), |f| {
+            (f.mass_kg, f.ankle_height_m, f.com_forward_m)
+        });
         (-u[0] - ha * fx + m0 * self.g * xf) / fv
     }
 
     fn cop_linear(&self) -> (SVector<f64, 4>, SVector<f64, 2>) {
         // About upright f_x = r·q̈ with r = [m1 k1 + m2 (L1 + k2), m2 k2], q̈ = M⁻¹(F q + u),
         // and f_v = (m0 + m1 + m2) g to first order.
-        let minv = self.mass_matrix(0.0).try_inverse().expect("mass matrix is invertible");
-        let r = Vector2::new(self.m1 * self.k1 + self.m2 * (self.l1 + self.k2), self.m2 * self.k2);
-        let (m0, ha) = self.foot.as_ref().map_or((0.0, 0.0), |f| (f.mass_kg, f.ankle_height_m));
+        let minv = self
+            .mass_matrix(0.0)
+            .try_inverse()
+            .expect("mass matrix is invertible");
+        let r = Vector2::new(
+            self.m1 * self.k1 + self.m2 * (self.l1 + self.k2),
+            self.m2 * self.k2,
+        );
+        let (m0, ha) = self
+            .foot
+            .as_ref()
+            .map_or((0.0, 0.0), |f| (f.mass_kg, f.ankle_height_m));
         let fv = (m0 + self.m1 + self.m2) * self.g;
         let rq = minv.transpose() * r; // f_x = rq·(F q + u)
         let cq = -ha * (self.gravity_stiffness().transpose() * rq) / fv;
@@ -203,7 +222,11 @@ mod tests {
         AnkleHip {
             m1: m / 3.0,
             m2: 13.0 * m / 20.0,
-            foot: Some(Foot { mass_kg: m / 60.0, ankle_height_m: 0.039 * l, com_forward_m: 0.03 * l }),
+            foot: Some(Foot {
+                mass_kg: m / 60.0,
+                ankle_height_m: 0.039 * l,
+                com_forward_m: 0.03 * l,
+            }),
             ..chapter6()
         }
     }
@@ -229,7 +252,12 @@ mod tests {
             i2 + m2 * k2 * k2 + m2 * l1 * k2,
             i2 + m2 * k2 * k2,
         );
-        let f = Matrix2::new(m1 * g * k1 + m2 * g * l1 + m2 * g * k2, m2 * g * k2, m2 * g * k2, m2 * g * k2);
+        let f = Matrix2::new(
+            m1 * g * k1 + m2 * g * l1 + m2 * g * k2,
+            m2 * g * k2,
+            m2 * g * k2,
+            m2 * g * k2,
+        );
         let qi = q.try_inverse().unwrap();
         let (a, b) = m.linearization();
         assert!((a.fixed_view::<2, 2>(2, 0) - qi * f).amax() < 1e-12);
@@ -258,7 +286,9 @@ mod tests {
             let mm = m.mass_matrix(x[1]);
             let w = Vector2::new(x[2], x[3]);
             let t = 0.5 * (w.transpose() * mm * w)[0];
-            let v = m.g * (m.m1 * m.k1 * x[0].cos() + m.m2 * (m.l1 * x[0].cos() + m.k2 * (x[0] + x[1]).cos()));
+            let v = m.g
+                * (m.m1 * m.k1 * x[0].cos()
+                    + m.m2 * (m.l1 * x[0].cos() + m.k2 * (x[0] + x[1]).cos()));
             t + v
         };
         let mut x = Vector4::new(0.05, -0.1, 0.2, 0.1);
@@ -272,8 +302,16 @@ mod tests {
             let k4 = m.vector_field(&(x + k3 * h), &u);
             x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
         }
-        assert!(x[0].abs() > 0.06, "the pendulum should have fallen further: {x}");
-        assert!((energy(&x) - e0).abs() < 1e-9 * e0.abs(), "{} vs {}", energy(&x), e0);
+        assert!(
+            x[0].abs() > 0.06,
+            "the pendulum should have fallen further: {x}"
+        );
+        assert!(
+            (energy(&x) - e0).abs() < 1e-9 * e0.abs(),
+            "{} vs {}",
+            energy(&x),
+            e0
+        );
     }
 
     #[test]

@@ -58,19 +58,46 @@ pub struct Signal {
 }
 
 const SIP_STATES: [Signal; 2] = [
-    Signal { name: "theta", unit: "rad" },
-    Signal { name: "theta_rate", unit: "rad/s" },
+    Signal {
+        name: "theta",
+        unit: "rad",
+    },
+    Signal {
+        name: "theta_rate",
+        unit: "rad/s",
+    },
 ];
-const SIP_INPUTS: [Signal; 1] = [Signal { name: "ankle_torque", unit: "N*m" }];
+const SIP_INPUTS: [Signal; 1] = [Signal {
+    name: "ankle_torque",
+    unit: "N*m",
+}];
 const AH_STATES: [Signal; 4] = [
-    Signal { name: "ankle", unit: "rad" },
-    Signal { name: "hip", unit: "rad" },
-    Signal { name: "ankle_rate", unit: "rad/s" },
-    Signal { name: "hip_rate", unit: "rad/s" },
+    Signal {
+        name: "ankle",
+        unit: "rad",
+    },
+    Signal {
+        name: "hip",
+        unit: "rad",
+    },
+    Signal {
+        name: "ankle_rate",
+        unit: "rad/s",
+    },
+    Signal {
+        name: "hip_rate",
+        unit: "rad/s",
+    },
 ];
 const AH_INPUTS: [Signal; 2] = [
-    Signal { name: "ankle_torque", unit: "N*m" },
-    Signal { name: "hip_torque", unit: "N*m" },
+    Signal {
+        name: "ankle_torque",
+        unit: "N*m",
+    },
+    Signal {
+        name: "hip_torque",
+        unit: "N*m",
+    },
 ];
 
 impl Model {

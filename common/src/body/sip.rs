@@ -27,7 +27,12 @@ pub struct Sip {
 impl Sip {
     /// Peterka's parameters (thesis Table 4.1): M = 76 kg, I0 = 66 kg·m², L = 0.87 m, g = 9.8.
     pub fn peterka() -> Self {
-        Sip { mass_kg: 76.0, inertia_kg_m2: 66.0, com_height_m: 0.87, gravity_m_s2: 9.8 }
+        Sip {
+            mass_kg: 76.0,
+            inertia_kg_m2: 66.0,
+            com_height_m: 0.87,
+            gravity_m_s2: 9.8,
+        }
     }
     /// `m g L / I0`, s⁻² (the thesis's α).
     pub fn alpha(&self) -> f64 {
@@ -70,7 +75,10 @@ impl Body<2, 1> for Sip {
     }
     fn cop_linear(&self) -> (SVector<f64, 2>, SVector<f64, 1>) {
         // f_v = m g + O(|x|², |x||u|) about upright, so δcop = -δu / (m g).
-        (Vector2::zeros(), Vector1::new(-1.0 / (self.mass_kg * self.gravity_m_s2)))
+        (
+            Vector2::zeros(),
+            Vector1::new(-1.0 / (self.mass_kg * self.gravity_m_s2)),
+        )
     }
     fn com_m(&self, x: &SVector<f64, 2>) -> f64 {
         self.com_height_m * x[0].sin()

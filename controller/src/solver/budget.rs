@@ -60,7 +60,13 @@ pub struct Deadline<C: Clock> {
 impl<C: Clock> Deadline<C> {
     /// A gate with an initial per-iteration estimate (e.g. from a warm-up solve).
     pub fn new(clock: C, initial_estimate_ns: f64) -> Self {
-        Deadline { clock, deadline_ns: 0, estimate_ns: initial_estimate_ns, last_ns: initial_estimate_ns, started_ns: 0 }
+        Deadline {
+            clock,
+            deadline_ns: 0,
+            estimate_ns: initial_estimate_ns,
+            last_ns: initial_estimate_ns,
+            started_ns: 0,
+        }
     }
     /// Predicted cost of the next iteration, ns.
     pub fn predicted_ns(&self) -> f64 {

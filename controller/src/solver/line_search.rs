@@ -20,7 +20,7 @@ pub fn armijo<const NX: usize, const NU: usize>(
     u_trial: &mut [SVector<f64, NU>],
     x_trial: &mut [SVector<f64, NX>],
 ) -> Option<f64> {
-    if !(slope < 0.0) {
+    if slope.is_nan() || slope >= 0.0 {
         return None;
     }
     let mut rho = 1.0;

@@ -116,7 +116,14 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
     /// Computes the Newton step at the current plan; returns `λ²` (the squared Newton
     /// decrement, `-∇J'Δ`).
     pub fn newton_step(&mut self) -> f64 {
-        riccati::newton_step(&self.problem, &self.x, &self.u, &mut self.ws, &mut self.dx, &mut self.du)
+        riccati::newton_step(
+            &self.problem,
+            &self.x,
+            &self.u,
+            &mut self.ws,
+            &mut self.dx,
+            &mut self.du,
+        )
     }
 
     /// Solves from `x0` with no deadline.
@@ -128,7 +135,12 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
     ///
     /// The returned plan is never worse than the warm start's rollout: each accepted step
     /// decreases the true cost (Armijo), and a stopped solve keeps its last accepted iterate.
-    pub fn solve_with_budget(&mut self, x0: &SVector<f64, NX>, warm: WarmStart<'_, NU>, budget: &mut impl Budget) -> SolveInfo {
+    pub fn solve_with_budget(
+        &mut self,
+        x0: &SVector<f64, NX>,
+        warm: WarmStart<'_, NU>,
+        budget: &mut impl Budget,
+    ) -> SolveInfo {
         let t0 = Instant::now();
         let n = self.problem.horizon;
         match warm {
@@ -138,19 +150,36 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
             }
             WarmStart::Previous => {}
             WarmStart::Given(u) => {
-                assert_eq!(u.len(), n, "warm start has {} inputs, horizon is {n}", u.len());
+                assert_eq!(
+                    u.len(),
+                    n,
+                    "warm start has {} inputs, horizon is {n}",
+                    u.len()
+                );
                 self.u.copy_from_slice(u);
             }
         }
         if !x0.iter().all(|v| v.is_finite()) {
             self.u.iter_mut().for_each(|u| u.fill(0.0));
             self.x.iter_mut().for_each(|x| x.fill(0.0));
-            return SolveInfo { status: Status::InvalidInput, iterations: 0, decrement: f64::NAN, objective: f64::NAN, solve_ns: elapsed_ns(t0) };
+            return SolveInfo {
+                status: Status::InvalidInput,
+                iterations: 0,
+                decrement: f64::NAN,
+                objective: f64::NAN,
+                solve_ns: elapsed_ns(t0),
+            };
         }
         self.problem.rollout(x0, &self.u, &mut self.x);
         let mut objective = self.problem.objective(&self.x, &self.u);
         if let WarmStart::Cold = warm {
-            riccati::lq_seed(&self.problem, x0, &mut self.ws, &mut self.u_trial, &mut self.x_trial);
+            riccati::lq_seed(
+                &self.problem,
+                x0,
+                &mut self.ws,
+                &mut self.u_trial,
+                &mut self.x_trial,
+            );
             let seeded = self.problem.objective(&self.x_trial, &self.u_trial);
             if seeded < objective {
                 std::mem::swap(&mut self.u, &mut self.u_trial);
@@ -166,11 +195,17 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
                 break Status::IterationLimit;
             }
             if !budget.allows_iteration(iterations) {
-                break if iterations == 0 { Status::Fallback } else { Status::BudgetExhausted };
+                break if iterations == 0 {
+                    Status::Fallback
+                } else {
+                    Status::BudgetExhausted
+                };
             }
             let lambda2 = self.newton_step();
             decrement = 0.5 * lambda2;
-            if decrement <= self.settings.tolerance * objective.abs().max(self.settings.tolerance_floor) {
+            if decrement
+                <= self.settings.tolerance * objective.abs().max(self.settings.tolerance_floor)
+            {
                 budget.iteration_done(iterations);
                 break Status::Converged;
             }
@@ -196,7 +231,13 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
                 None => break Status::LineSearchStalled,
             }
         };
-        SolveInfo { status, iterations, decrement, objective, solve_ns: elapsed_ns(t0) }
+        SolveInfo {
+            status,
+            iterations,
+            decrement,
+            objective,
+            solve_ns: elapsed_ns(t0),
+        }
     }
 }
 

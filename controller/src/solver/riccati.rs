@@ -60,10 +60,29 @@ pub fn newton_step<const NX: usize, const NU: usize>(
     du: &mut [SVector<f64, NU>],
 ) -> f64 {
     let n = pb.horizon;
-    assert!(x.len() == n + 1 && dx.len() == n + 1, "states: {} and {} entries, expected {}", x.len(), dx.len(), n + 1);
-    assert!(u.len() == n && du.len() == n, "inputs: {} and {} entries, expected {n}", u.len(), du.len());
+    assert!(
+        x.len() == n + 1 && dx.len() == n + 1,
+        "states: {} and {} entries, expected {}",
+        x.len(),
+        dx.len(),
+        n + 1
+    );
+    assert!(
+        u.len() == n && du.len() == n,
+        "inputs: {} and {} entries, expected {n}",
+        u.len(),
+        du.len()
+    );
     for k in 0..n {
-        pb.stage_derivatives(&x[k], &u[k], &mut ws.q[k], &mut ws.r[k], &mut ws.Q[k], &mut ws.S[k], &mut ws.R[k]);
+        pb.stage_derivatives(
+            &x[k],
+            &u[k],
+            &mut ws.q[k],
+            &mut ws.r[k],
+            &mut ws.Q[k],
+            &mut ws.S[k],
+            &mut ws.R[k],
+        );
     }
     pb.terminal_derivatives(&x[n], &mut ws.q[n], &mut ws.Q[n]);
 
@@ -128,8 +147,20 @@ pub fn lq_seed<const NX: usize, const NU: usize>(
 ) {
     let n = pb.horizon;
     let (mut q, mut r) = (SVector::<f64, NX>::zeros(), SVector::<f64, NU>::zeros());
-    let (mut Qb, mut Sb, mut Rb) = (SMatrix::<f64, NX, NX>::zeros(), SMatrix::<f64, NU, NX>::zeros(), SMatrix::<f64, NU, NU>::zeros());
-    pb.stage_derivatives(x0, &SVector::zeros(), &mut q, &mut r, &mut Qb, &mut Sb, &mut Rb);
+    let (mut Qb, mut Sb, mut Rb) = (
+        SMatrix::<f64, NX, NX>::zeros(),
+        SMatrix::<f64, NU, NX>::zeros(),
+        SMatrix::<f64, NU, NU>::zeros(),
+    );
+    pb.stage_derivatives(
+        x0,
+        &SVector::zeros(),
+        &mut q,
+        &mut r,
+        &mut Qb,
+        &mut Sb,
+        &mut Rb,
+    );
     let mut P = SMatrix::<f64, NX, NX>::zeros();
     pb.terminal_derivatives(x0, &mut q, &mut P);
     let (A, B) = (&pb.a, &pb.b);

@@ -19,7 +19,14 @@ pub struct Settings {
 
 impl Default for Settings {
     fn default() -> Self {
-        Settings { max_iterations: 50, tolerance: 1e-12, tolerance_floor: 1e-18, armijo: 1e-4, backtrack: 0.5, max_backtracks: 40 }
+        Settings {
+            max_iterations: 50,
+            tolerance: 1e-12,
+            tolerance_floor: 1e-18,
+            armijo: 1e-4,
+            backtrack: 0.5,
+            max_backtracks: 40,
+        }
     }
 }
 
@@ -38,7 +45,13 @@ pub struct SettingsError {
 impl Settings {
     /// Checks every field.
     pub fn validate(&self) -> Result<(), SettingsError> {
-        let bad = |name, value: String, expected| Err(SettingsError { name, value, expected });
+        let bad = |name, value: String, expected| {
+            Err(SettingsError {
+                name,
+                value,
+                expected,
+            })
+        };
         if self.max_iterations == 0 {
             return bad("max_iterations", self.max_iterations.to_string(), "≥ 1");
         }
@@ -46,7 +59,11 @@ impl Settings {
             return bad("tolerance", self.tolerance.to_string(), "in (0, 1)");
         }
         if !(self.tolerance_floor > 0.0 && self.tolerance_floor.is_finite()) {
-            return bad("tolerance_floor", self.tolerance_floor.to_string(), "finite and > 0");
+            return bad(
+                "tolerance_floor",
+                self.tolerance_floor.to_string(),
+                "finite and > 0",
+            );
         }
         if !(self.armijo > 0.0 && self.armijo < 0.5) {
             return bad("armijo", self.armijo.to_string(), "in (0, 0.5)");

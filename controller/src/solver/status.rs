@@ -24,8 +24,14 @@ pub enum Status {
 
 impl Status {
     /// Every status, in a fixed order (for per-run counts).
-    pub const ALL: [Status; 6] =
-        [Status::Converged, Status::IterationLimit, Status::LineSearchStalled, Status::BudgetExhausted, Status::Fallback, Status::InvalidInput];
+    pub const ALL: [Status; 6] = [
+        Status::Converged,
+        Status::IterationLimit,
+        Status::LineSearchStalled,
+        Status::BudgetExhausted,
+        Status::Fallback,
+        Status::InvalidInput,
+    ];
 
     /// `snake_case` name.
     pub fn as_str(self) -> &'static str {
