@@ -10,7 +10,9 @@
 pub mod body;
 pub mod cost;
 pub mod discretize;
+pub mod messages;
 pub mod scenario;
+pub mod services;
 
 pub use body::{AnkleHip, Body, Model, Sip};
 pub use cost::{CostSpec, Term, TermKind};

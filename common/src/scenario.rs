@@ -82,6 +82,45 @@ pub struct Scenario {
     /// Sensory and motor delays.
     #[serde(default)]
     pub delay: DelayConfig,
+    /// How the plant integrates the body.
+    #[serde(default)]
+    pub plant: PlantConfig,
+}
+
+/// Which equations the plant integrates.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Dynamics {
+    /// The nonlinear equations of motion, RK4 with sub-steps.
+    #[default]
+    Nonlinear,
+    /// The linearisation about upright, stepped exactly with the discretised matrices (what the
+    /// thesis simulates; estimator and plant then share one model).
+    Linear,
+}
+
+/// Plant settings.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct PlantConfig {
+    /// Nonlinear (default) or linear body.
+    #[serde(default)]
+    pub dynamics: Dynamics,
+    /// RK4 sub-steps per sample (default: enough for a step of at most 1 ms).
+    #[serde(default)]
+    pub substeps: Option<usize>,
+}
+
+/// Per-joint PID on the estimate: `u_i = -(kp_i q_i + ki_i ∫q_i dt + kd_i q̇_i)`.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PidConfig {
+    /// Proportional gains, N·m/rad, one per input (joint).
+    pub kp_nm_per_rad: Vec<f64>,
+    /// Integral gains, N·m/(rad·s), one per input.
+    pub ki_nm_per_rad_s: Vec<f64>,
+    /// Derivative gains, N·m·s/rad, one per input.
+    pub kd_nm_s_per_rad: Vec<f64>,
 }
 
 /// The body model, by `model = "..."`.
@@ -117,7 +156,7 @@ pub enum BodyConfig {
         leg_length_fraction: f64,
         /// Trunk COM distance over the hip as a fraction of L (the thesis's L2 = 0.47).
         trunk_com_fraction: f64,
-        /// Leg inertia about its COM, kg·m² (Table 6.1: 60).
+        /// Leg inertia about its COM, kg·m² (Table 6.1: 60; erratum 8).
         leg_inertia_kg_m2: f64,
         /// Trunk inertia about its COM, kg·m² (Table 6.1: 45).
         trunk_inertia_kg_m2: f64,
@@ -172,6 +211,9 @@ pub struct ControllerConfig {
     /// Quadratic weights for the LQR / LQG baselines.
     #[serde(default)]
     pub lqr: Option<QuadraticWeights>,
+    /// Gains of the PID baseline.
+    #[serde(default)]
+    pub pid: Option<PidConfig>,
 }
 
 fn default_max_iterations() -> usize {
@@ -490,6 +532,34 @@ impl Scenario {
         if matches!(c.kind, ControllerKind::Lqr | ControllerKind::Lqg) && c.lqr.is_none() {
             return Err(ck.fail("controller.lqr", "missing", "a [controller.lqr] table with state_weights and input_weights for an lqr or lqg controller"));
         }
+        if let Some(p) = &c.pid {
+            ck.len(
+                "controller.pid.kp_nm_per_rad",
+                &p.kp_nm_per_rad,
+                nu,
+                "input",
+            )?;
+            ck.len(
+                "controller.pid.ki_nm_per_rad_s",
+                &p.ki_nm_per_rad_s,
+                nu,
+                "input",
+            )?;
+            ck.len(
+                "controller.pid.kd_nm_s_per_rad",
+                &p.kd_nm_s_per_rad,
+                nu,
+                "input",
+            )?;
+        }
+        if c.kind == ControllerKind::Pid && c.pid.is_none() {
+            return Err(ck.fail("controller.pid", "missing", "a [controller.pid] table with kp_nm_per_rad, ki_nm_per_rad_s and kd_nm_s_per_rad for a pid controller"));
+        }
+        if let Some(n) = self.plant.substeps
+            && (n == 0 || n > 10_000)
+        {
+            return Err(ck.fail("plant.substeps", n, "from 1 to 10000"));
+        }
         if c.kind == ControllerKind::Mpc && self.cost.is_empty() {
             return Err(ck.fail(
                 "cost",
@@ -562,7 +632,9 @@ impl Scenario {
                 ));
             }
         }
-        if let (ControllerKind::Mpc, Some(j)) = (c.kind, has_input_quadratic.iter().position(|h| !h)) {
+        if let (ControllerKind::Mpc, Some(j)) =
+            (c.kind, has_input_quadratic.iter().position(|h| !h))
+        {
             return Err(ck.fail(
                 "cost",
                 format!("no quadratic term on input {j}"),
@@ -710,6 +782,13 @@ impl Scenario {
     pub fn delay_samples(&self) -> (usize, usize) {
         let s = |ms: f64| (ms / 1000.0 / self.dt_s).round() as usize;
         (s(self.delay.sensory_ms), s(self.delay.motor_ms))
+    }
+
+    /// RK4 sub-steps per sample.
+    pub fn substeps(&self) -> usize {
+        self.plant
+            .substeps
+            .unwrap_or_else(|| (self.dt_s / 1e-3).ceil().max(1.0) as usize)
     }
 
     /// Number of samples in the run.

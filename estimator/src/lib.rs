@@ -1,1 +1,212 @@
-//! placeholder
+//! Steady-state Kalman filter on the sensory-delayed state, with forward prediction through the
+//! delays using the stored torques (DESIGN, "The estimator").
+//!
+//! Model: `x_{j+1} = Ā x_j + B̄ (a_j + w_j)`, `w_j ~ N(0, Σ_w)` (the plant's disturbance torque,
+//! held over the sample), so the process noise covariance is `W = B̄ Σ_w B̄'`. The measurement
+//! at tick `k` is `y_k = x_{k-n_s} + v_k`, `v_k ~ N(0, V)` (C = I).
+//!
+//! The prediction covariance `P` solves the filter DARE `P = Ā P Ā' - Ā P (P + V)⁻¹ P Ā' + W`
+//! (the dual of the control DARE, solved once at start-up); the filtered gain is
+//! `K = P (P + V)⁻¹` (MATLAB's `dlqe` M). With `V = 0` the measurement is exact and `K = I`.
+//!
+//! For a pure delay this is the optimal estimate, at O((n_s + n_m) nx²) per step, where the
+//! thesis's augmented state of dimension `3 n_d + 2` costs cubically:
+//! * filter: `x̂_{j|j} = x̂_{j|j-1} + K (y_k - x̂_{j|j-1})`, `j = k - n_s`;
+//! * now: `x̂_{k|k}` = `x̂_{j|j}` propagated through `a_j .. a_{k-1}`;
+//! * control: `x̂_{k+1+n_m|k}` = `x̂_{k|k}` propagated through `a_k` and the commands
+//!   `u_{k-n_m} .. u_{k-1}` still in the motor pathway.
+
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+use stance_common::{Scenario, discretize};
+use stance_controller::lqr::{self, DareError};
+use std::collections::VecDeque;
+
+/// Steady-state Kalman filter with delay prediction.
+pub struct DelayKalman<const NX: usize, const NU: usize> {
+    a: SMatrix<f64, NX, NX>,
+    b: SMatrix<f64, NX, NU>,
+    gain: SMatrix<f64, NX, NX>,
+    p_pred: SMatrix<f64, NX, NX>,
+    n_s: usize,
+    n_m: usize,
+    /// Filtered delayed state `x̂_{j|j}`, once initialised.
+    x_filt: Option<SVector<f64, NX>>,
+    /// Applied torques `a_{j-1} .. a_k` (front oldest), `n_s + 2` entries when full.
+    applied: VecDeque<SVector<f64, NU>>,
+    /// Commands by answered tick, the last `n_m` (front oldest).
+    commands: VecDeque<(u64, SVector<f64, NU>)>,
+    last_command: SVector<f64, NU>,
+}
+
+/// What one update gives.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EstimateOut<const NX: usize> {
+    /// `x̂_{k|k}`.
+    pub now: SVector<f64, NX>,
+    /// `x̂_{k+1+n_m|k}`, the state at which the answering torque takes effect.
+    pub control: SVector<f64, NX>,
+    /// The filtered delayed state `x̂_{k-n_s|k-n_s}`.
+    pub delayed: SVector<f64, NX>,
+}
+
+/// How the estimator filters.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Filtering {
+    /// Steady-state Kalman gain from the scenario's noise.
+    Kalman,
+    /// No filtering (`K = I`): delay prediction on the raw measurement (the LQR baseline's
+    /// full-state feedback).
+    None,
+}
+
+impl<const NX: usize, const NU: usize> DelayKalman<NX, NU> {
+    /// Builds the estimator for the scenario at its own sampling interval.
+    pub fn new(scenario: &Scenario, filtering: Filtering) -> Result<Self, DareError> {
+        let model = scenario.model();
+        let (ac, bc) = model.continuous();
+        let d = discretize(&ac, &bc, scenario.dt_s);
+        let (n_s, n_m) = scenario.delay_samples();
+        let sw: Vec<f64> = if scenario.noise.process_torque_std_nm.is_empty() {
+            vec![0.0; NU]
+        } else {
+            scenario.noise.process_torque_std_nm.clone()
+        };
+        let sv: Vec<f64> = if scenario.noise.measurement_std.is_empty() {
+            vec![0.0; NX]
+        } else {
+            scenario.noise.measurement_std.clone()
+        };
+        let w = &d.b
+            * DMatrix::from_diagonal(&DVector::from_iterator(NU, sw.iter().map(|s| s * s)))
+            * d.b.transpose();
+        let v = DMatrix::from_diagonal(&DVector::from_iterator(NX, sv.iter().map(|s| s * s)));
+        let (gain, p_pred) = match filtering {
+            Filtering::None => (DMatrix::identity(NX, NX), DMatrix::zeros(NX, NX)),
+            Filtering::Kalman if v.iter().all(|&e| e == 0.0) => {
+                (DMatrix::identity(NX, NX), DMatrix::zeros(NX, NX))
+            }
+            Filtering::Kalman => {
+                // A floor keeps the DARE's stabilising solution unique when W is singular
+                // (e.g. no process noise on an unstable body).
+                let floor = 1e-12 * v.trace() / NX as f64;
+                let w_reg = &w + DMatrix::identity(NX, NX) * floor;
+                // Dual DARE: (A', C' = I, W, V).
+                let p = lqr::dare(&d.a.transpose(), &DMatrix::identity(NX, NX), &w_reg, &v)?;
+                let s = (&p + &v).try_inverse().expect("P + V is positive definite");
+                (&p * s, p)
+            }
+        };
+        Ok(DelayKalman {
+            a: SMatrix::from_fn(|i, j| d.a[(i, j)]),
+            b: SMatrix::from_fn(|i, j| d.b[(i, j)]),
+            gain: SMatrix::from_fn(|i, j| gain[(i, j)]),
+            p_pred: SMatrix::from_fn(|i, j| p_pred[(i, j)]),
+            n_s,
+            n_m,
+            x_filt: None,
+            applied: VecDeque::with_capacity(n_s + 3),
+            commands: VecDeque::with_capacity(n_m + 1),
+            last_command: SVector::zeros(),
+        })
+    }
+
+    /// The filtered gain `K`.
+    pub fn gain(&self) -> &SMatrix<f64, NX, NX> {
+        &self.gain
+    }
+
+    /// The steady-state prediction covariance `P` (zero without filtering).
+    pub fn prediction_covariance(&self) -> &SMatrix<f64, NX, NX> {
+        &self.p_pred
+    }
+
+    /// The steady-state filtered covariance `(I - K) P` of `x - x̂_{j|j}`.
+    pub fn filtered_covariance(&self) -> SMatrix<f64, NX, NX> {
+        (SMatrix::<f64, NX, NX>::identity() - self.gain) * self.p_pred
+    }
+
+    /// Records the command answering tick `seq` (efference copy of the torque channel).
+    pub fn record_command(&mut self, seq: u64, u: SVector<f64, NU>) {
+        self.last_command = u;
+        if self.n_m == 0 {
+            return;
+        }
+        if self.commands.len() == self.n_m {
+            self.commands.pop_front();
+        }
+        self.commands.push_back((seq, u));
+    }
+
+    /// The command answering tick `seq`, holding the last known one before it when missing
+    /// (the plant's hold rule).
+    fn command_for(&self, seq: i64) -> SVector<f64, NU> {
+        if seq < 0 {
+            return SVector::zeros();
+        }
+        let mut best = None;
+        for (s, u) in &self.commands {
+            if *s as i64 <= seq {
+                best = Some(*u);
+            }
+        }
+        best.unwrap_or_else(|| {
+            if self.commands.is_empty() {
+                self.last_command
+            } else {
+                SVector::zeros()
+            }
+        })
+    }
+
+    /// Updates on measurement `y_k` with the applied torque `a_k`; allocates nothing.
+    pub fn update(
+        &mut self,
+        k: u64,
+        y: &SVector<f64, NX>,
+        applied: &SVector<f64, NU>,
+    ) -> EstimateOut<NX> {
+        if self.applied.len() == self.n_s + 2 {
+            self.applied.pop_front();
+        }
+        self.applied.push_back(*applied);
+        let x_filt = match self.x_filt {
+            None => *y,
+            Some(prev) => {
+                // a_{j-1}: the entry n_s + 1 back from a_k (zero before the start).
+                let len = self.applied.len();
+                let a_prev = if len >= self.n_s + 2 {
+                    self.applied[len - self.n_s - 2]
+                } else {
+                    SVector::zeros()
+                };
+                let pred = self.a * prev + self.b * a_prev;
+                pred + self.gain * (y - pred)
+            }
+        };
+        self.x_filt = Some(x_filt);
+        // Propagate through a_j .. a_{k-1}.
+        let len = self.applied.len();
+        let mut x = x_filt;
+        for i in 0..self.n_s {
+            let idx = len as i64 - 1 - self.n_s as i64 + i as i64;
+            let a = if idx >= 0 {
+                self.applied[idx as usize]
+            } else {
+                SVector::zeros()
+            };
+            x = self.a * x + self.b * a;
+        }
+        let now = x;
+        // Through a_k, then u_{k-n_m} .. u_{k-1}.
+        let mut xc = self.a * now + self.b * applied;
+        for i in 0..self.n_m {
+            let seq = k as i64 - self.n_m as i64 + i as i64;
+            xc = self.a * xc + self.b * self.command_for(seq);
+        }
+        EstimateOut {
+            now,
+            control: xc,
+            delayed: x_filt,
+        }
+    }
+}

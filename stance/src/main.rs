@@ -2,15 +2,28 @@
 //!
 //! * `stance model SCENARIO [--json]`: the body model, its linearisation and discretisation;
 //! * `stance solve SCENARIO [--x0 v,...] [--horizon N] [--repeat K] [--json]`: one MPC problem,
-//!   exactly as solved, and its solution.
+//!   exactly as solved, and its solution;
+//! * `stance run SCENARIO [--mode realtime|lockstep] [--duration S] [--instance NAME] [--out DIR]`:
+//!   the three-process loop over iceoryx2;
+//! * `stance simulate SCENARIO [--duration S] [--out DIR]`: the same step code in one process;
+//! * `stance plant|estimator|controller SCENARIO --instance NAME --out DIR [--mode M]`: one
+//!   process of the loop, started by hand.
 //!
 //! Exit codes: 0 success, 1 a failure while running, 2 bad arguments or a bad scenario.
 
 mod dispatch;
 mod model_cmd;
+mod procs;
+mod records;
+mod run_cmd;
+mod rundir;
+mod signals;
+mod simulate_cmd;
 mod solve_cmd;
+mod table;
 
 use clap::{Parser, Subcommand};
+use stance_common::Scenario;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -52,6 +65,88 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Run the three-process loop (plant, estimator, controller) over iceoryx2.
+    Run {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Real-time ticks with deadlines, or lockstep (deterministic, as fast as possible).
+        #[arg(long, value_enum, default_value = "realtime")]
+        mode: procs::Mode,
+        /// Duration in seconds, overriding the scenario's.
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Instance name: part of every service name, so loops run side by side.
+        #[arg(long)]
+        instance: Option<String>,
+        /// Run directory (default runs/<scenario>-<unix time>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Run plant, estimator and controller step code in one process, no IPC.
+    Simulate {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Duration in seconds, overriding the scenario's.
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Run directory (default runs/<scenario>-<unix time>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// The plant process (owns the clock).
+    Plant(ProcCli),
+    /// The estimator process.
+    Estimator(ProcCli),
+    /// The controller process.
+    Controller(ProcCli),
+}
+
+/// Arguments of a single loop process.
+#[derive(clap::Args)]
+struct ProcCli {
+    /// Scenario file (TOML); all three processes of a loop must use the same one.
+    scenario: PathBuf,
+    /// Instance name shared by the three processes.
+    #[arg(long)]
+    instance: String,
+    /// Pacing (read by the plant).
+    #[arg(long, value_enum, default_value = "realtime")]
+    mode: procs::Mode,
+    /// Run directory to write the process's table and statistics into.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+fn simulate(
+    scenario: &std::path::Path,
+    duration: Option<f64>,
+    out: Option<PathBuf>,
+) -> Result<(), Failure> {
+    let s = run_cmd::resolve(scenario, duration)?;
+    let dir = run_cmd::make_run_dir(out, &s)?;
+    let model = s.model();
+    dispatch::with_sizes!(model, |NX, NU| simulate_cmd::simulate::<NX, NU>(&s, &dir))?;
+    println!("run directory: {}", dir.display());
+    Ok(())
+}
+
+fn run_process(role: &str, p: ProcCli) -> Result<(), Failure> {
+    let scenario = Scenario::load(&p.scenario)?;
+    std::fs::create_dir_all(&p.out)
+        .map_err(|e| Failure::runtime(format!("{}: {e}", p.out.display())))?;
+    signals::install();
+    let args = procs::ProcArgs {
+        scenario: p.scenario,
+        instance: p.instance,
+        mode: p.mode,
+        out: p.out,
+    };
+    let model = scenario.model();
+    dispatch::with_sizes!(model, |NX, NU| match role {
+        "plant" => procs::plant::run::<NX, NU>(&args, &scenario),
+        "estimator" => procs::estimator::run::<NX, NU>(&args, &scenario),
+        _ => procs::controller::run::<NX, NU>(&args, &scenario),
+    })
 }
 
 /// A failure with the exit code it maps to.
@@ -96,6 +191,27 @@ fn main() -> ExitCode {
             repeat,
             json,
         } => solve_cmd::run(&scenario, x0, horizon, repeat, json),
+        Command::Run {
+            scenario,
+            mode,
+            duration,
+            instance,
+            out,
+        } => run_cmd::run(run_cmd::RunOptions {
+            scenario,
+            mode,
+            duration_s: duration,
+            instance,
+            out,
+        }),
+        Command::Simulate {
+            scenario,
+            duration,
+            out,
+        } => simulate(&scenario, duration, out),
+        Command::Plant(p) => run_process("plant", p),
+        Command::Estimator(p) => run_process("estimator", p),
+        Command::Controller(p) => run_process("controller", p),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

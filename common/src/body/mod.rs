@@ -173,6 +173,68 @@ impl Model {
     }
 }
 
+/// The runtime model as a fixed-size body: states and inputs are copied through at the edge.
+///
+/// # Panics
+/// If `NX`, `NU` are not the model's sizes (a caller bug: dispatch on [`Model::nx`] first).
+impl<const NX: usize, const NU: usize> Body<NX, NU> for Model {
+    fn vector_field(&self, x: &SVector<f64, NX>, u: &SVector<f64, NU>) -> SVector<f64, NX> {
+        match self {
+            Model::Sip(m) => {
+                assert!(
+                    NX == 2 && NU == 1,
+                    "SIP has 2 states, 1 input; got {NX}, {NU}"
+                );
+                let f = m.vector_field(
+                    &SVector::<f64, 2>::from_fn(|i, _| x[i]),
+                    &SVector::<f64, 1>::from_fn(|i, _| u[i]),
+                );
+                SVector::from_fn(|i, _| f[i])
+            }
+            Model::AnkleHip(m) => {
+                assert!(
+                    NX == 4 && NU == 2,
+                    "ankle-hip has 4 states, 2 inputs; got {NX}, {NU}"
+                );
+                let f = m.vector_field(
+                    &SVector::<f64, 4>::from_fn(|i, _| x[i]),
+                    &SVector::<f64, 2>::from_fn(|i, _| u[i]),
+                );
+                SVector::from_fn(|i, _| f[i])
+            }
+        }
+    }
+    fn linearization(&self) -> (SMatrix<f64, NX, NX>, SMatrix<f64, NX, NU>) {
+        let (a, b) = self.continuous();
+        (
+            SMatrix::from_fn(|i, j| a[(i, j)]),
+            SMatrix::from_fn(|i, j| b[(i, j)]),
+        )
+    }
+    fn cop_m(&self, x: &SVector<f64, NX>, u: &SVector<f64, NU>) -> f64 {
+        match self {
+            Model::Sip(m) => m.cop_m(
+                &SVector::<f64, 2>::from_fn(|i, _| x[i]),
+                &SVector::<f64, 1>::from_fn(|i, _| u[i]),
+            ),
+            Model::AnkleHip(m) => m.cop_m(
+                &SVector::<f64, 4>::from_fn(|i, _| x[i]),
+                &SVector::<f64, 2>::from_fn(|i, _| u[i]),
+            ),
+        }
+    }
+    fn cop_linear(&self) -> (SVector<f64, NX>, SVector<f64, NU>) {
+        let (c, e) = Model::cop_linear(self);
+        (SVector::from_fn(|i, _| c[i]), SVector::from_fn(|i, _| e[i]))
+    }
+    fn com_m(&self, x: &SVector<f64, NX>) -> f64 {
+        match self {
+            Model::Sip(m) => m.com_m(&SVector::<f64, 2>::from_fn(|i, _| x[i])),
+            Model::AnkleHip(m) => m.com_m(&SVector::<f64, 4>::from_fn(|i, _| x[i])),
+        }
+    }
+}
+
 #[cfg(test)]
 pub(crate) mod testing {
     use super::Body;

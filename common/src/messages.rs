@@ -1,0 +1,294 @@
+//! The payloads exchanged over the loop's three channels.
+//!
+//! Plain data: `#[repr(C)]`, `Copy`, fixed-size `[f64; MAX]` arrays with a length field, a
+//! sequence number, `t_sample_ns` (the tick a sample belongs to) and `t_publish_ns`, both
+//! `CLOCK_MONOTONIC` in ns. Each type carries an explicit, versioned iceoryx2 type name, so a
+//! program in another language (or a differently built binary) with the same layout matches,
+//! and one with another version is refused when it opens the service. Units are in the field
+//! names. `docs/protocol.md` documents the layout byte by byte.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Protocol version carried in every type name.
+pub const PROTOCOL_VERSION: u32 = 1;
+/// Largest state dimension a message holds.
+pub const MAX_STATES: usize = 8;
+/// Largest input dimension a message holds.
+pub const MAX_INPUTS: usize = 4;
+
+/// Plant → estimator, once per tick `seq = k` at `t_k`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("stance.v1.Measurement")]
+pub struct Measurement {
+    /// Tick index k.
+    pub seq: u64,
+    /// Scheduled time of tick k, ns (CLOCK_MONOTONIC in real time; `k·δ` in lockstep).
+    pub t_sample_ns: u64,
+    /// When the sample was published, ns (CLOCK_MONOTONIC).
+    pub t_publish_ns: u64,
+    /// Number of valid entries in `y`.
+    pub n_states: u32,
+    /// Number of valid entries in `applied_torque_nm`.
+    pub n_inputs: u32,
+    /// Measured state (sensory-delayed and noisy), SI units, model state order.
+    pub y: [f64; MAX_STATES],
+    /// Torque the plant applies over `[t_k, t_{k+1})`, N·m.
+    pub applied_torque_nm: [f64; MAX_INPUTS],
+}
+
+/// Estimator → controller, answering measurement `seq`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("stance.v1.Estimate")]
+pub struct Estimate {
+    /// Tick index k of the measurement this answers.
+    pub seq: u64,
+    /// `t_sample_ns` of that measurement.
+    pub t_sample_ns: u64,
+    /// When the estimate was published, ns.
+    pub t_publish_ns: u64,
+    /// Number of valid entries in the state arrays.
+    pub n_states: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// Predicted state at the tick where the answering torque takes effect,
+    /// `x̂_{k+1+n_m | k}`, SI.
+    pub x_control: [f64; MAX_STATES],
+    /// Estimate of the current state `x̂_{k | k}`, SI.
+    pub x_now: [f64; MAX_STATES],
+    /// Estimator compute time for this sample, ns.
+    pub compute_ns: u64,
+}
+
+/// Controller → plant (and estimator, as efference copy), answering tick `seq`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("stance.v1.Torque")]
+pub struct Torque {
+    /// Tick index k this torque answers; the plant applies it from `t_{k+1}` (plus motor delay).
+    pub seq: u64,
+    /// `t_sample_ns` of tick k.
+    pub t_sample_ns: u64,
+    /// When the torque was published, ns.
+    pub t_publish_ns: u64,
+    /// Number of valid entries in `torque_nm`.
+    pub n_inputs: u32,
+    /// Solver status code (`stance_controller::Status::code`; 0 = converged, also for non-MPC).
+    pub status: u32,
+    /// Joint torques, N·m.
+    pub torque_nm: [f64; MAX_INPUTS],
+    /// Newton iterations of the solve (0 for non-MPC controllers).
+    pub iterations: u32,
+    /// Reserved, zero.
+    pub reserved: u32,
+    /// Controller compute time, ns.
+    pub solve_ns: u64,
+    /// Objective of the plan (NaN for non-MPC controllers).
+    pub objective: f64,
+}
+
+/// Why a received sample was refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Reject {
+    /// A NaN or infinity in a value field.
+    NonFinite,
+    /// A length field beyond the array or different from the model's.
+    BadLength,
+    /// A sequence number not newer than the last accepted one.
+    OutOfOrder,
+    /// A `t_publish_ns` later than the receiver's clock (beyond a 1 s tolerance).
+    FutureTimestamp,
+}
+
+impl Reject {
+    /// Every kind, in a fixed order.
+    pub const ALL: [Reject; 4] = [
+        Reject::NonFinite,
+        Reject::BadLength,
+        Reject::OutOfOrder,
+        Reject::FutureTimestamp,
+    ];
+    /// `snake_case` name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Reject::NonFinite => "non_finite",
+            Reject::BadLength => "bad_length",
+            Reject::OutOfOrder => "out_of_order",
+            Reject::FutureTimestamp => "future_timestamp",
+        }
+    }
+}
+
+/// Counts of refused samples, by kind.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RejectCounts(pub [u64; 4]);
+
+impl RejectCounts {
+    /// Counts one refusal.
+    pub fn count(&mut self, r: Reject) {
+        self.0[Reject::ALL.iter().position(|k| *k == r).unwrap_or(0)] += 1;
+    }
+    /// Total refusals.
+    pub fn total(&self) -> u64 {
+        self.0.iter().sum()
+    }
+}
+
+/// `CLOCK_MONOTONIC` now, ns.
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+const FUTURE_TOLERANCE_NS: u64 = 1_000_000_000;
+
+fn check_common(
+    seq: u64,
+    last: Option<u64>,
+    t_publish_ns: u64,
+    now_ns: u64,
+    values: &[f64],
+) -> Result<(), Reject> {
+    if values.iter().any(|v| !v.is_finite()) {
+        return Err(Reject::NonFinite);
+    }
+    if let Some(l) = last
+        && seq <= l
+    {
+        return Err(Reject::OutOfOrder);
+    }
+    if t_publish_ns > now_ns.saturating_add(FUTURE_TOLERANCE_NS) {
+        return Err(Reject::FutureTimestamp);
+    }
+    Ok(())
+}
+
+impl Measurement {
+    /// Checks a received measurement against the model's sizes and the last accepted `seq`.
+    pub fn check(
+        &self,
+        nx: usize,
+        nu: usize,
+        last: Option<u64>,
+        now_ns: u64,
+    ) -> Result<(), Reject> {
+        if self.n_states as usize != nx
+            || self.n_inputs as usize != nu
+            || nx > MAX_STATES
+            || nu > MAX_INPUTS
+        {
+            return Err(Reject::BadLength);
+        }
+        check_common(self.seq, last, self.t_publish_ns, now_ns, &self.y[..nx])?;
+        check_common(self.seq, None, 0, now_ns, &self.applied_torque_nm[..nu])
+    }
+}
+
+impl Estimate {
+    /// Checks a received estimate.
+    pub fn check(&self, nx: usize, last: Option<u64>, now_ns: u64) -> Result<(), Reject> {
+        if self.n_states as usize != nx || nx > MAX_STATES {
+            return Err(Reject::BadLength);
+        }
+        check_common(
+            self.seq,
+            last,
+            self.t_publish_ns,
+            now_ns,
+            &self.x_control[..nx],
+        )?;
+        check_common(self.seq, None, 0, now_ns, &self.x_now[..nx])
+    }
+}
+
+impl Torque {
+    /// Checks a received torque.
+    pub fn check(&self, nu: usize, last: Option<u64>, now_ns: u64) -> Result<(), Reject> {
+        if self.n_inputs as usize != nu || nu > MAX_INPUTS {
+            return Err(Reject::BadLength);
+        }
+        check_common(
+            self.seq,
+            last,
+            self.t_publish_ns,
+            now_ns,
+            &self.torque_nm[..nu],
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn meas() -> Measurement {
+        Measurement {
+            seq: 5,
+            t_sample_ns: 1,
+            t_publish_ns: 1,
+            n_states: 2,
+            n_inputs: 1,
+            y: [0.0; MAX_STATES],
+            applied_torque_nm: [0.0; MAX_INPUTS],
+        }
+    }
+
+    #[test]
+    fn bad_samples_are_refused_by_kind() {
+        let now = monotonic_ns();
+        assert_eq!(meas().check(2, 1, Some(4), now), Ok(()));
+        let mut m = meas();
+        m.y[1] = f64::NAN;
+        assert_eq!(m.check(2, 1, None, now), Err(Reject::NonFinite));
+        let mut m = meas();
+        m.applied_torque_nm[0] = f64::INFINITY;
+        assert_eq!(m.check(2, 1, None, now), Err(Reject::NonFinite));
+        let mut m = meas();
+        m.n_states = 99;
+        assert_eq!(m.check(2, 1, None, now), Err(Reject::BadLength));
+        assert_eq!(meas().check(2, 1, Some(5), now), Err(Reject::OutOfOrder));
+        assert_eq!(meas().check(2, 1, Some(9), now), Err(Reject::OutOfOrder));
+        let mut m = meas();
+        m.t_publish_ns = now + 10_000_000_000;
+        assert_eq!(m.check(2, 1, None, now), Err(Reject::FutureTimestamp));
+    }
+
+    #[test]
+    fn type_names_carry_the_protocol_version() {
+        // SAFETY: type_name only returns the literal given in #[type_name].
+        unsafe {
+            assert_eq!(
+                <Measurement as ZeroCopySend>::type_name(),
+                "stance.v1.Measurement"
+            );
+            assert_eq!(
+                <Estimate as ZeroCopySend>::type_name(),
+                "stance.v1.Estimate"
+            );
+            assert_eq!(<Torque as ZeroCopySend>::type_name(), "stance.v1.Torque");
+        }
+        assert_eq!(PROTOCOL_VERSION, 1);
+    }
+
+    #[test]
+    fn layouts_are_fixed() {
+        assert_eq!(
+            std::mem::size_of::<Measurement>(),
+            8 * 3 + 4 * 2 + 8 * MAX_STATES + 8 * MAX_INPUTS
+        );
+        assert_eq!(
+            std::mem::size_of::<Estimate>(),
+            8 * 3 + 4 * 2 + 8 * 2 * MAX_STATES + 8
+        );
+        assert_eq!(
+            std::mem::size_of::<Torque>(),
+            8 * 3 + 4 * 2 + 8 * MAX_INPUTS + 4 * 2 + 8 + 8
+        );
+    }
+}

@@ -1,0 +1,276 @@
+//! Every service of the loop, declared once: names, payloads, QoS, wake-up events.
+//!
+//! Names carry the instance, so two loops run side by side: `stance/<instance>/measurement`,
+//! `stance/<instance>/estimate`, `stance/<instance>/torque`. Each has an event service of the
+//! same name: [`SAMPLE_EVENT`] after every publish, [`DEAD_EVENT`] when a notifier's process
+//! died. QoS is latest-value: a small buffer with safe overflow, no history.
+
+use crate::messages::{Estimate, Measurement, Torque};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use std::fmt::Debug;
+
+/// Event id sent after each published sample.
+pub const SAMPLE_EVENT: EventId = EventId::new(1);
+/// Event id the service emits when a notifier's process died.
+pub const DEAD_EVENT: EventId = EventId::new(2);
+/// Subscriber buffer (samples); safe overflow drops the oldest.
+pub const BUFFER: usize = 4;
+/// Publishers per service (1 in normal use; room for a replacement after a crash).
+pub const MAX_PUBLISHERS: usize = 2;
+/// Subscribers per service (plant, estimator, recorder, a probe).
+pub const MAX_SUBSCRIBERS: usize = 4;
+/// Nodes per service.
+pub const MAX_NODES: usize = 8;
+
+/// The loop's three channels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Channel {
+    /// Plant → estimator.
+    Measurement,
+    /// Estimator → controller.
+    Estimate,
+    /// Controller → plant and estimator.
+    Torque,
+}
+
+impl Channel {
+    /// The channel's last name component.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Channel::Measurement => "measurement",
+            Channel::Estimate => "estimate",
+            Channel::Torque => "torque",
+        }
+    }
+}
+
+/// `stance/<instance>/<channel>`.
+pub fn service_name(instance: &str, channel: Channel) -> String {
+    format!("stance/{instance}/{}", channel.as_str())
+}
+
+/// Payload type of each channel.
+pub trait ChannelPayload: Debug + Copy + ZeroCopySend + 'static {
+    /// The channel it travels on.
+    const CHANNEL: Channel;
+}
+impl ChannelPayload for Measurement {
+    const CHANNEL: Channel = Channel::Measurement;
+}
+impl ChannelPayload for Estimate {
+    const CHANNEL: Channel = Channel::Estimate;
+}
+impl ChannelPayload for Torque {
+    const CHANNEL: Channel = Channel::Torque;
+}
+
+/// Any iceoryx2 failure, with what was being done.
+#[derive(Debug, thiserror::Error)]
+#[error("{what}: {detail}")]
+pub struct IpcError {
+    /// What was being done.
+    pub what: String,
+    /// iceoryx2's account.
+    pub detail: String,
+}
+
+fn err(what: impl Into<String>, e: impl Debug) -> IpcError {
+    IpcError {
+        what: what.into(),
+        detail: format!("{e:?}"),
+    }
+}
+
+/// A node named `stance-<role>-<instance>`, with iceoryx2's own signal handling off (each
+/// process handles SIGINT / SIGTERM itself).
+pub fn node(role: &str, instance: &str) -> Result<Node<ipc::Service>, IpcError> {
+    // iceoryx2 logs at info level by default and warns that no config file was loaded (defaults are what stance wants); keep errors.
+    set_log_level(LogLevel::Error);
+    let name = format!("stance-{role}-{instance}");
+    let name: NodeName = name
+        .as_str()
+        .try_into()
+        .map_err(|e| err(format!("node name {name}"), e))?;
+    NodeBuilder::new()
+        .name(&name)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| err("create iceoryx2 node", e))
+}
+
+/// Removes resources of dead nodes (any instance); returns (cleaned, failed).
+pub fn cleanup_dead_nodes(node: &Node<ipc::Service>) -> (u64, u64) {
+    let s = node.try_cleanup_dead_nodes();
+    (s.cleanups, s.failed_cleanups)
+}
+
+/// The publish-subscribe service of `T` for `instance`.
+pub type PubSub<T> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
+/// The event service paired with a channel.
+pub type Event = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+
+/// Opens (or creates) the channel of `T` and its event service.
+pub fn open<T: ChannelPayload>(
+    node: &Node<ipc::Service>,
+    instance: &str,
+) -> Result<(PubSub<T>, Event), IpcError> {
+    let name = service_name(instance, T::CHANNEL);
+    let sname: ServiceName = name
+        .as_str()
+        .try_into()
+        .map_err(|e| err(format!("service name {name}"), e))?;
+    let ps = node
+        .service_builder(&sname)
+        .publish_subscribe::<T>()
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(BUFFER)
+        .history_size(0)
+        .max_publishers(MAX_PUBLISHERS)
+        .max_subscribers(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| {
+            err(
+                format!(
+                    "open service {name} (payload {})",
+                    std::any::type_name::<T>()
+                ),
+                e,
+            )
+        })?;
+    let ev = node
+        .service_builder(&sname)
+        .event()
+        .notifier_dead_event(DEAD_EVENT)
+        .max_notifiers(MAX_PUBLISHERS + 2)
+        .max_listeners(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+        .map_err(|e| err(format!("open event service {name}"), e))?;
+    Ok((ps, ev))
+}
+
+/// A publisher with its notifier.
+pub struct Sender<T: ChannelPayload> {
+    /// The publisher.
+    pub publisher: Publisher<ipc::Service, T, ()>,
+    /// The notifier.
+    pub notifier: Notifier<ipc::Service>,
+    /// Keeps the services open.
+    pub services: (PubSub<T>, Event),
+}
+
+impl<T: ChannelPayload> Sender<T> {
+    /// Opens the channel and creates the ports.
+    pub fn new(node: &Node<ipc::Service>, instance: &str) -> Result<Self, IpcError> {
+        let services = open::<T>(node, instance)?;
+        let publisher = services
+            .0
+            .publisher_builder()
+            .create()
+            .map_err(|e| err(format!("publisher on {}", T::CHANNEL.as_str()), e))?;
+        let notifier = services
+            .1
+            .notifier_builder()
+            .create()
+            .map_err(|e| err(format!("notifier on {}", T::CHANNEL.as_str()), e))?;
+        Ok(Sender {
+            publisher,
+            notifier,
+            services,
+        })
+    }
+    /// Publishes a copy of `value` and wakes the listeners.
+    pub fn send(&self, value: T) -> Result<(), IpcError> {
+        self.publisher
+            .send_copy(value)
+            .map_err(|e| err(format!("send on {}", T::CHANNEL.as_str()), e))?;
+        self.notifier
+            .notify_with_custom_event_id(SAMPLE_EVENT)
+            .map_err(|e| err(format!("notify on {}", T::CHANNEL.as_str()), e))?;
+        Ok(())
+    }
+    /// Number of subscribers connected.
+    pub fn subscribers(&self) -> usize {
+        self.services.0.dynamic_config().number_of_subscribers()
+    }
+}
+
+/// A subscriber with its listener.
+pub struct Receiver<T: ChannelPayload> {
+    /// The subscriber.
+    pub subscriber: Subscriber<ipc::Service, T, ()>,
+    /// The listener.
+    pub listener: Listener<ipc::Service>,
+    /// Keeps the services open.
+    pub services: (PubSub<T>, Event),
+}
+
+/// What a wait saw.
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub struct Woken {
+    /// Sample events.
+    pub samples: u64,
+    /// A publisher's process died.
+    pub peer_died: bool,
+}
+
+impl<T: ChannelPayload> Receiver<T> {
+    /// Opens the channel and creates the ports.
+    pub fn new(node: &Node<ipc::Service>, instance: &str) -> Result<Self, IpcError> {
+        let services = open::<T>(node, instance)?;
+        let subscriber = services
+            .0
+            .subscriber_builder()
+            .create()
+            .map_err(|e| err(format!("subscriber on {}", T::CHANNEL.as_str()), e))?;
+        let listener = services
+            .1
+            .listener_builder()
+            .create()
+            .map_err(|e| err(format!("listener on {}", T::CHANNEL.as_str()), e))?;
+        Ok(Receiver {
+            subscriber,
+            listener,
+            services,
+        })
+    }
+    /// Blocks (no busy wait) until an event or `timeout`.
+    pub fn wait(&self, timeout: std::time::Duration) -> Result<Woken, IpcError> {
+        let mut w = Woken::default();
+        let r = self.listener.timed_wait(
+            |a| {
+                if a.id == DEAD_EVENT {
+                    w.peer_died = true;
+                } else {
+                    w.samples += a.count;
+                }
+            },
+            timeout,
+        );
+        match r {
+            Ok(_) => Ok(w),
+            // A signal (SIGTERM from the launcher) ends the wait early: the caller checks its
+            // stop flag next.
+            Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(w),
+            Err(e) => Err(err(format!("wait on {}", T::CHANNEL.as_str()), e)),
+        }
+    }
+    /// Takes the next buffered sample, if any.
+    pub fn take(&self) -> Result<Option<T>, IpcError> {
+        Ok(self
+            .subscriber
+            .receive()
+            .map_err(|e| err(format!("receive on {}", T::CHANNEL.as_str()), e))?
+            .map(|s| *s.payload()))
+    }
+    /// Number of publishers connected.
+    pub fn publishers(&self) -> usize {
+        self.services.0.dynamic_config().number_of_publishers()
+    }
+}

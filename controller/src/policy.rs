@@ -1,0 +1,137 @@
+//! The control laws the loop can run: MPC (the Newton-KKT solver, warm-started from its
+//! shifted previous plan), LQR / LQG (`u = -K x̂`, K from the DARE of the stated quadratic
+//! cost), and a per-joint PID on the estimate.
+//!
+//! `lqr` and `lqg` apply the same law; they differ in the estimator upstream (`lqr`: no
+//! filtering, delay prediction on the raw measurement; `lqg`: the Kalman estimate).
+
+use crate::lqr;
+use crate::setup::{self, SetupError};
+use crate::solver::budget::Budget;
+use crate::solver::{Settings, SolveInfo, Solver, Status, Unlimited, WarmStart};
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+use stance_common::Scenario;
+use stance_common::scenario::ControllerKind;
+
+/// A control law for `NX` states and `NU` inputs.
+pub enum Policy<const NX: usize, const NU: usize> {
+    /// Model predictive control.
+    Mpc {
+        /// The solver, owning the plan.
+        solver: Box<Solver<NX, NU>>,
+        /// No plan yet: the next solve is cold.
+        cold: bool,
+    },
+    /// Static state feedback `u = -K x`.
+    Linear {
+        /// Gain.
+        k: SMatrix<f64, NU, NX>,
+    },
+    /// PID on each joint angle `i` (states `0..NU`) and its rate (states `NU..2NU`).
+    Pid {
+        /// Proportional gains.
+        kp: SVector<f64, NU>,
+        /// Integral gains.
+        ki: SVector<f64, NU>,
+        /// Derivative gains.
+        kd: SVector<f64, NU>,
+        /// Integral of each angle, rad·s.
+        integral: SVector<f64, NU>,
+        /// Sampling interval.
+        dt_s: f64,
+    },
+}
+
+impl<const NX: usize, const NU: usize> Policy<NX, NU> {
+    /// The scenario's control law, built for sampling interval `dt_s` and horizon `horizon`.
+    pub fn new(scenario: &Scenario, dt_s: f64, horizon: usize) -> Result<Self, SetupError> {
+        let c = &scenario.controller;
+        Ok(match c.kind {
+            ControllerKind::Mpc => {
+                let problem = setup::problem::<NX, NU>(scenario, dt_s, horizon)?;
+                let settings = Settings {
+                    max_iterations: c.max_iterations,
+                    tolerance: c.tolerance,
+                    ..Settings::default()
+                };
+                let solver = Solver::new(problem, settings).expect("scenario-validated settings");
+                Policy::Mpc {
+                    solver: Box::new(solver),
+                    cold: true,
+                }
+            }
+            ControllerKind::Lqr | ControllerKind::Lqg => {
+                let w = c.lqr.as_ref().expect("validated: lqr weights present");
+                let d = setup::discrete_model(scenario, dt_s);
+                let q = DMatrix::from_diagonal(&DVector::from_row_slice(&w.state_weights));
+                let r = DMatrix::from_diagonal(&DVector::from_row_slice(&w.input_weights));
+                let (k, _) = lqr::lqr(&d.a, &d.b, &q, &r)?;
+                Policy::Linear {
+                    k: SMatrix::from_fn(|i, j| k[(i, j)]),
+                }
+            }
+            ControllerKind::Pid => {
+                let p = c.pid.as_ref().expect("validated: pid gains present");
+                Policy::Pid {
+                    kp: SVector::from_column_slice(&p.kp_nm_per_rad),
+                    ki: SVector::from_column_slice(&p.ki_nm_per_rad_s),
+                    kd: SVector::from_column_slice(&p.kd_nm_s_per_rad),
+                    integral: SVector::zeros(),
+                    dt_s,
+                }
+            }
+        })
+    }
+
+    /// The torque for the estimate `x` (no deadline).
+    pub fn compute(&mut self, x: &SVector<f64, NX>) -> (SVector<f64, NU>, SolveInfo) {
+        self.compute_with_budget(x, &mut Unlimited)
+    }
+
+    /// The torque for the estimate `x`, the solver asking `budget` between iterations.
+    /// Allocates nothing.
+    pub fn compute_with_budget(
+        &mut self,
+        x: &SVector<f64, NX>,
+        budget: &mut impl Budget,
+    ) -> (SVector<f64, NU>, SolveInfo) {
+        let t0 = std::time::Instant::now();
+        let plain = |objective: f64| SolveInfo {
+            status: Status::Converged,
+            iterations: 0,
+            decrement: 0.0,
+            objective,
+            solve_ns: t0.elapsed().as_nanos() as u64,
+        };
+        match self {
+            Policy::Mpc { solver, cold } => {
+                let warm = if *cold {
+                    WarmStart::Cold
+                } else {
+                    WarmStart::Shifted
+                };
+                let info = solver.solve_with_budget(x, warm, budget);
+                if info.status == Status::InvalidInput {
+                    return (SVector::zeros(), info);
+                }
+                *cold = false;
+                (solver.inputs()[0], info)
+            }
+            Policy::Linear { k } => (-(*k * x), plain(f64::NAN)),
+            Policy::Pid {
+                kp,
+                ki,
+                kd,
+                integral,
+                dt_s,
+            } => {
+                let mut u = SVector::<f64, NU>::zeros();
+                for i in 0..NU {
+                    integral[i] += x[i] * *dt_s;
+                    u[i] = -(kp[i] * x[i] + ki[i] * integral[i] + kd[i] * x[NU + i]);
+                }
+                (u, plain(f64::NAN))
+            }
+        }
+    }
+}

@@ -1,0 +1,203 @@
+//! `stance plant`: the body, the clock, the deadline.
+
+use super::{Mode, ProcArgs, sleep_until, write_json};
+use crate::Failure;
+use crate::records::{plant_header, push_plant};
+use crate::signals::stop_requested;
+use crate::table::Table;
+use nalgebra::SVector;
+use serde_json::json;
+use stance_common::Scenario;
+use stance_common::messages::{
+    MAX_INPUTS, MAX_STATES, Measurement, RejectCounts, Torque, monotonic_ns,
+};
+use stance_common::services::{self, Receiver, Sender};
+use stance_plant::Plant;
+use std::time::{Duration, Instant};
+
+/// How long the plant waits for the estimator and controller to appear.
+pub const PEER_TIMEOUT: Duration = Duration::from_secs(30);
+/// In lockstep, how long the plant waits for one torque before giving up.
+pub const LOCKSTEP_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// Runs the plant process.
+pub fn run<const NX: usize, const NU: usize>(
+    args: &ProcArgs,
+    scenario: &Scenario,
+) -> Result<(), Failure> {
+    let model = scenario.model();
+    let node = services::node("plant", &args.instance)?;
+    let tx = Sender::<Measurement>::new(&node, &args.instance)?;
+    let rx = Receiver::<Torque>::new(&node, &args.instance)?;
+    let t_wait = Instant::now();
+    while tx.subscribers() < 1 || rx.publishers() < 1 {
+        if stop_requested() {
+            return Ok(());
+        }
+        if t_wait.elapsed() > PEER_TIMEOUT {
+            return Err(Failure::runtime(format!(
+                "plant: no estimator and controller on instance `{}` after {} s (measurement subscribers {}, torque publishers {})",
+                args.instance,
+                PEER_TIMEOUT.as_secs(),
+                tx.subscribers(),
+                rx.publishers()
+            )));
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+
+    let n = scenario.samples();
+    let dt_ns = (scenario.dt_s * 1e9).round() as u64;
+    let mut plant = Plant::<NX, NU>::new(scenario);
+    let mut table = Table::with_capacity(plant_header(&model), n);
+    let mut rejects = RejectCounts::default();
+    let (mut misses, mut first_miss, mut last_miss, mut stale) =
+        (0u64, None::<u64>, None::<u64>, 0u64);
+    let mut last_torque_seq: Option<u64> = None;
+    let mut command: Option<SVector<f64, NU>> = None;
+    let mut latency_ns = f64::NAN;
+    let t0 = monotonic_ns() + 20_000_000;
+    let mut progress_at = Instant::now();
+    let mut ticks = 0u64;
+    let mut failure = None;
+
+    // Newest valid torque answering `want`, draining everything buffered.
+    let drain = |want: u64,
+                 last: &mut Option<u64>,
+                 rejects: &mut RejectCounts,
+                 stale: &mut u64|
+     -> Result<Option<Torque>, Failure> {
+        let mut found = None;
+        while let Some(t) = rx.take()? {
+            match t.check(NU, *last, monotonic_ns()) {
+                Err(r) => rejects.count(r),
+                Ok(()) => {
+                    *last = Some(t.seq);
+                    if t.seq == want {
+                        found = Some(t);
+                    } else {
+                        *stale += 1;
+                    }
+                }
+            }
+        }
+        Ok(found)
+    };
+
+    for k in 0..n as u64 {
+        if stop_requested() {
+            break;
+        }
+        let mut miss = false;
+        if k > 0 {
+            let got = match args.mode {
+                Mode::Realtime => {
+                    sleep_until(t0 + k * dt_ns);
+                    drain(k - 1, &mut last_torque_seq, &mut rejects, &mut stale)?
+                }
+                Mode::Lockstep => {
+                    let start = Instant::now();
+                    loop {
+                        if let Some(t) =
+                            drain(k - 1, &mut last_torque_seq, &mut rejects, &mut stale)?
+                        {
+                            break Some(t);
+                        }
+                        if stop_requested() {
+                            break None;
+                        }
+                        if start.elapsed() > LOCKSTEP_TIMEOUT {
+                            failure = Some(format!(
+                                "plant: no torque answering tick {} within {} s (lockstep)",
+                                k - 1,
+                                LOCKSTEP_TIMEOUT.as_secs()
+                            ));
+                            break None;
+                        }
+                        rx.wait(Duration::from_millis(50))?;
+                    }
+                }
+            };
+            if failure.is_some() || (args.mode == Mode::Lockstep && got.is_none()) {
+                break;
+            }
+            match got {
+                Some(t) => {
+                    command = Some(SVector::from_fn(|i, _| t.torque_nm[i]));
+                    latency_ns = t.t_publish_ns.saturating_sub(t.t_sample_ns) as f64;
+                }
+                None => {
+                    miss = true;
+                    misses += 1;
+                    first_miss.get_or_insert(k);
+                    last_miss = Some(k);
+                    command = None;
+                    latency_ns = f64::NAN;
+                }
+            }
+        }
+        let tick = plant.begin_tick(command);
+        let now = monotonic_ns();
+        let t_sample = if args.mode == Mode::Realtime {
+            t0 + k * dt_ns
+        } else {
+            now
+        };
+        let mut m = Measurement {
+            seq: k,
+            t_sample_ns: t_sample,
+            t_publish_ns: 0,
+            n_states: NX as u32,
+            n_inputs: NU as u32,
+            y: [0.0; MAX_STATES],
+            applied_torque_nm: [0.0; MAX_INPUTS],
+        };
+        m.y[..NX].copy_from_slice(tick.y.as_slice());
+        m.applied_torque_nm[..NU].copy_from_slice(tick.applied.as_slice());
+        m.t_publish_ns = monotonic_ns();
+        tx.send(m)?;
+        push_plant(&mut table, &tick, scenario.dt_s, miss, latency_ns);
+        plant.end_tick();
+        ticks += 1;
+        if progress_at.elapsed() > Duration::from_secs(1) {
+            progress_at = Instant::now();
+            eprint!(
+                "\rplant: tick {} of {} (t = {:.1} s), {misses} misses   ",
+                k + 1,
+                n,
+                (k + 1) as f64 * scenario.dt_s
+            );
+        }
+    }
+    eprintln!("\rplant: {ticks} ticks, {misses} deadline misses                        ");
+    let path = args.out.join("plant.csv");
+    table
+        .write_csv(&path)
+        .map_err(|e| Failure::runtime(format!("{}: {e}", path.display())))?;
+    write_json(
+        args,
+        "plant.json",
+        &json!({
+            "ticks": ticks,
+            "deadline_misses": misses,
+            "first_miss_tick": first_miss,
+            "last_miss_tick": last_miss,
+            "stale_torques": stale,
+            "rejected": reject_json(&rejects),
+            "mode": args.mode.as_str(),
+        }),
+    )?;
+    match failure {
+        Some(f) => Err(Failure::runtime(f)),
+        None => Ok(()),
+    }
+}
+
+/// Reject counts by kind, as JSON.
+pub fn reject_json(r: &RejectCounts) -> serde_json::Value {
+    let mut m = serde_json::Map::new();
+    for (i, k) in stance_common::messages::Reject::ALL.iter().enumerate() {
+        m.insert(k.as_str().into(), json!(r.0[i]));
+    }
+    serde_json::Value::Object(m)
+}

@@ -1,0 +1,131 @@
+//! What each role records per tick, shared by the processes and `stance simulate`.
+
+use crate::table::{Table, unit_suffix};
+use nalgebra::SVector;
+use stance_common::Model;
+use stance_controller::SolveInfo;
+use stance_plant::Tick;
+
+/// Plant table columns.
+pub fn plant_header(model: &Model) -> Vec<String> {
+    let mut h = vec!["k".to_string(), "t_s".to_string()];
+    for s in model.states() {
+        h.push(format!("true_{}_{}", s.name, unit_suffix(s.unit)));
+    }
+    for s in model.states() {
+        h.push(format!("meas_{}_{}", s.name, unit_suffix(s.unit)));
+    }
+    for u in model.inputs() {
+        h.push(format!("applied_{}_nm", u.name));
+    }
+    for u in model.inputs() {
+        h.push(format!("disturbance_{}_nm", u.name));
+    }
+    h.extend(["cop_m", "com_m", "deadline_miss", "torque_latency_ns"].map(String::from));
+    h
+}
+
+/// Estimator table columns.
+pub fn estimator_header(model: &Model) -> Vec<String> {
+    let mut h = vec!["k".to_string()];
+    for s in model.states() {
+        h.push(format!("est_{}_{}", s.name, unit_suffix(s.unit)));
+    }
+    for s in model.states() {
+        h.push(format!("pred_{}_{}", s.name, unit_suffix(s.unit)));
+    }
+    h.push("estimator_ns".into());
+    h
+}
+
+/// Controller table columns.
+pub fn controller_header(model: &Model) -> Vec<String> {
+    let mut h = vec!["k".to_string()];
+    for u in model.inputs() {
+        h.push(format!("command_{}_nm", u.name));
+    }
+    h.extend(["status", "iterations", "solve_ns", "objective"].map(String::from));
+    h
+}
+
+/// Fixed-size row buffers (no allocation per tick).
+pub struct RowBuf<const N: usize> {
+    /// The values.
+    pub v: [f64; N],
+    /// How many are used.
+    pub len: usize,
+}
+
+impl<const N: usize> RowBuf<N> {
+    /// Empty.
+    pub fn new() -> Self {
+        RowBuf {
+            v: [0.0; N],
+            len: 0,
+        }
+    }
+    /// Appends.
+    pub fn put(&mut self, x: f64) {
+        self.v[self.len] = x;
+        self.len += 1;
+    }
+    /// The used values.
+    pub fn as_slice(&self) -> &[f64] {
+        &self.v[..self.len]
+    }
+}
+
+/// Records the plant's view of a tick.
+pub fn push_plant<const NX: usize, const NU: usize>(
+    t: &mut Table,
+    tick: &Tick<NX, NU>,
+    dt_s: f64,
+    miss: bool,
+    latency_ns: f64,
+) {
+    let mut r = RowBuf::<64>::new();
+    r.put(tick.k as f64);
+    r.put(tick.k as f64 * dt_s);
+    tick.x.iter().for_each(|v| r.put(*v));
+    tick.y.iter().for_each(|v| r.put(*v));
+    tick.applied.iter().for_each(|v| r.put(*v));
+    tick.disturbance.iter().for_each(|v| r.put(*v));
+    r.put(tick.cop_m);
+    r.put(tick.com_m);
+    r.put(if miss { 1.0 } else { 0.0 });
+    r.put(latency_ns);
+    t.push(r.as_slice());
+}
+
+/// Records an estimate.
+pub fn push_estimate<const NX: usize>(
+    t: &mut Table,
+    k: u64,
+    now: &SVector<f64, NX>,
+    control: &SVector<f64, NX>,
+    ns: u64,
+) {
+    let mut r = RowBuf::<64>::new();
+    r.put(k as f64);
+    now.iter().for_each(|v| r.put(*v));
+    control.iter().for_each(|v| r.put(*v));
+    r.put(ns as f64);
+    t.push(r.as_slice());
+}
+
+/// Records a command.
+pub fn push_command<const NU: usize>(
+    t: &mut Table,
+    k: u64,
+    u: &SVector<f64, NU>,
+    info: &SolveInfo,
+) {
+    let mut r = RowBuf::<64>::new();
+    r.put(k as f64);
+    u.iter().for_each(|v| r.put(*v));
+    r.put(info.status.code() as f64);
+    r.put(info.iterations as f64);
+    r.put(info.solve_ns as f64);
+    r.put(info.objective);
+    t.push(r.as_slice());
+}

@@ -1,0 +1,204 @@
+//! The run directory: resolved scenario, per-role tables, the merged `trajectory.csv`, and
+//! `summary.json` (documented in `docs/run-directory.md`).
+
+use crate::table::Table;
+use serde_json::{Value, json};
+use stance_common::Scenario;
+use stance_controller::Status;
+use std::path::Path;
+
+/// Columns whose values are wall-clock measurements (differ between runs of one seed).
+pub const TIMING_COLUMNS: [&str; 3] = ["torque_latency_ns", "estimator_ns", "solve_ns"];
+
+/// Writes the resolved scenario as TOML.
+pub fn write_scenario(dir: &Path, scenario: &Scenario) -> std::io::Result<()> {
+    let text =
+        toml::to_string_pretty(scenario).map_err(|e| std::io::Error::other(e.to_string()))?;
+    std::fs::write(dir.join("scenario.toml"), text)
+}
+
+/// Joins `plant.csv`, `estimator.csv` and `controller.csv` by tick into `trajectory.csv`
+/// (missing rows and missing tables give NaN).
+pub fn merge(dir: &Path) -> std::io::Result<Table> {
+    let plant = Table::read_csv(&dir.join("plant.csv"))?;
+    let est = Table::read_csv(&dir.join("estimator.csv")).ok();
+    let ctl = Table::read_csv(&dir.join("controller.csv")).ok();
+    let others: Vec<&Table> = [est.as_ref(), ctl.as_ref()].into_iter().flatten().collect();
+    let mut header = plant.header.clone();
+    for t in &others {
+        header.extend(t.header.iter().skip(1).cloned());
+    }
+    let mut out = Table::with_capacity(header, plant.rows());
+    let index = |t: &Table| {
+        let mut m = std::collections::HashMap::new();
+        for i in 0..t.rows() {
+            m.insert(t.row(i)[0] as u64, i);
+        }
+        m
+    };
+    let idx: Vec<_> = others.iter().map(|t| index(t)).collect();
+    let mut row = Vec::with_capacity(out.cols());
+    for i in 0..plant.rows() {
+        row.clear();
+        row.extend_from_slice(plant.row(i));
+        let k = plant.row(i)[0] as u64;
+        for (t, m) in others.iter().zip(&idx) {
+            match m.get(&k) {
+                Some(&j) => row.extend_from_slice(&t.row(j)[1..]),
+                None => row.extend(std::iter::repeat_n(f64::NAN, t.cols() - 1)),
+            }
+        }
+        out.push(&row);
+    }
+    out.write_csv(&dir.join("trajectory.csv"))?;
+    Ok(out)
+}
+
+fn stats(v: impl Iterator<Item = f64>) -> Value {
+    let v: Vec<f64> = v.filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return json!({"rms": null, "range": null, "mean": null});
+    }
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let rms = (v.iter().map(|x| x * x).sum::<f64>() / n).sqrt();
+    let (lo, hi) = v
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+            (a.min(x), b.max(x))
+        });
+    json!({"rms": rms, "range": hi - lo, "mean": mean, "min": lo, "max": hi})
+}
+
+/// Computes `summary.json` from the merged trajectory and the per-process statistics.
+pub fn summarize(
+    dir: &Path,
+    scenario: &Scenario,
+    traj: &Table,
+    mode: &str,
+    processes: Value,
+) -> std::io::Result<Value> {
+    let model = scenario.model();
+    let col = |name: &str| traj.column(name);
+    let misses =
+        col("deadline_miss").map_or(0.0, |c| traj.values(c).filter(|v| *v > 0.5).count() as f64);
+    let samples = traj.rows();
+    let mut statuses = serde_json::Map::new();
+    if let Some(c) = col("status") {
+        for s in Status::ALL {
+            let n = traj.values(c).filter(|v| *v == s.code() as f64).count();
+            statuses.insert(s.as_str().into(), json!(n));
+        }
+        let missing = traj.values(c).filter(|v| v.is_nan()).count();
+        statuses.insert("no_answer".into(), json!(missing));
+    }
+    let mut sway = serde_json::Map::new();
+    for s in model.states() {
+        let name = format!("true_{}_{}", s.name, crate::table::unit_suffix(s.unit));
+        if let Some(c) = col(&name) {
+            sway.insert(name, stats(traj.values(c)));
+        }
+    }
+    let mut energy = serde_json::Map::new();
+    let nu = model.nu();
+    for (i, u) in model.inputs().iter().enumerate() {
+        // Joint i's rate is state nu + i for both models (angles first, then rates).
+        let rate = &model.states()[nu + i];
+        let (Some(cu), Some(cw)) = (
+            col(&format!("applied_{}_nm", u.name)),
+            col(&format!(
+                "true_{}_{}",
+                rate.name,
+                crate::table::unit_suffix(rate.unit)
+            )),
+        ) else {
+            continue;
+        };
+        let sum: f64 = (0..samples)
+            .map(|k| traj.row(k)[cu] * traj.row(k)[cw])
+            .sum();
+        energy.insert(
+            u.name.into(),
+            json!({"sum_u_rate_nm_rad_s": sum, "work_j": sum * scenario.dt_s}),
+        );
+    }
+    let summary = json!({
+        "scenario": scenario.name,
+        "model": model.name(),
+        "mode": mode,
+        "dt_s": scenario.dt_s,
+        "samples": samples,
+        "expected_samples": scenario.samples(),
+        "deadline_misses": misses,
+        "miss_rate": if samples > 0 { misses / samples as f64 } else { 0.0 },
+        "controller": format!("{:?}", scenario.controller.kind).to_lowercase(),
+        "controller_statuses": statuses,
+        "sway": sway,
+        "cop_m": col("cop_m").map(|c| stats(traj.values(c))),
+        "com_m": col("com_m").map(|c| stats(traj.values(c))),
+        "energy": energy,
+        "processes": processes,
+    });
+    let text = serde_json::to_string_pretty(&summary).expect("plain data");
+    let tmp = dir.join("summary.json.partial");
+    std::fs::write(&tmp, text)?;
+    std::fs::rename(tmp, dir.join("summary.json"))?;
+    Ok(summary)
+}
+
+/// The short table printed at the end of a run.
+pub fn print_summary(s: &Value) {
+    println!(
+        "── {} ({}, {}) ──",
+        s["scenario"].as_str().unwrap_or("?"),
+        s["model"].as_str().unwrap_or("?"),
+        s["mode"].as_str().unwrap_or("?")
+    );
+    println!(
+        "samples          {} of {}",
+        s["samples"], s["expected_samples"]
+    );
+    println!(
+        "deadline misses  {} ({:.3} %)",
+        s["deadline_misses"],
+        100.0 * s["miss_rate"].as_f64().unwrap_or(0.0)
+    );
+    if let Some(m) = s["controller_statuses"].as_object() {
+        let parts: Vec<String> = m
+            .iter()
+            .filter(|(_, v)| v.as_u64().unwrap_or(0) > 0)
+            .map(|(k, v)| format!("{k} {v}"))
+            .collect();
+        println!(
+            "controller       {} ({})",
+            s["controller"].as_str().unwrap_or("?"),
+            parts.join(", ")
+        );
+    }
+    if let Some(m) = s["sway"].as_object() {
+        for (k, v) in m {
+            println!(
+                "{k:<26} rms {:>10.3e}  range {:>10.3e}",
+                v["rms"].as_f64().unwrap_or(f64::NAN),
+                v["range"].as_f64().unwrap_or(f64::NAN)
+            );
+        }
+    }
+    for key in ["cop_m", "com_m"] {
+        let v = &s[key];
+        println!(
+            "{key:<26} rms {:>10.3e}  range {:>10.3e}",
+            v["rms"].as_f64().unwrap_or(f64::NAN),
+            v["range"].as_f64().unwrap_or(f64::NAN)
+        );
+    }
+    if let Some(m) = s["energy"].as_object() {
+        for (k, v) in m {
+            println!(
+                "energy {k:<19} Σu·ω {:>10.3e} N·m·rad/s  work {:>10.3e} J",
+                v["sum_u_rate_nm_rad_s"].as_f64().unwrap_or(f64::NAN),
+                v["work_j"].as_f64().unwrap_or(f64::NAN)
+            );
+        }
+    }
+}

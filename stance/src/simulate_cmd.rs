@@ -1,0 +1,76 @@
+//! `stance simulate`: plant, estimator and controller step code in one process, no IPC, as fast
+//! as possible; the same run directory as `stance run`.
+
+use crate::records::{
+    controller_header, estimator_header, plant_header, push_command, push_estimate, push_plant,
+};
+use crate::table::Table;
+use crate::{Failure, rundir};
+use nalgebra::SVector;
+use serde_json::json;
+use stance_common::Scenario;
+use stance_common::scenario::ControllerKind;
+use stance_controller::policy::Policy;
+use stance_estimator::{DelayKalman, Filtering};
+use stance_plant::Plant;
+use std::path::Path;
+
+/// The estimator's filtering for the scenario's controller.
+pub fn filtering_for(scenario: &Scenario) -> Filtering {
+    if scenario.controller.kind == ControllerKind::Lqr {
+        Filtering::None
+    } else {
+        Filtering::Kalman
+    }
+}
+
+/// Runs the scenario in one process and writes `dir`.
+pub fn simulate<const NX: usize, const NU: usize>(
+    scenario: &Scenario,
+    dir: &Path,
+) -> Result<(), Failure> {
+    let model = scenario.model();
+    let n = scenario.samples();
+    let mut plant = Plant::<NX, NU>::new(scenario);
+    let mut est = DelayKalman::<NX, NU>::new(scenario, filtering_for(scenario))
+        .map_err(|e| Failure::runtime(format!("estimator: {e}")))?;
+    let mut policy = Policy::<NX, NU>::new(scenario, scenario.dt_s, scenario.controller.horizon)
+        .map_err(|e| Failure::runtime(format!("controller: {e}")))?;
+    let mut tp = Table::with_capacity(plant_header(&model), n);
+    let mut te = Table::with_capacity(estimator_header(&model), n);
+    let mut tc = Table::with_capacity(controller_header(&model), n);
+    let mut command: Option<SVector<f64, NU>> = None;
+    for k in 0..n as u64 {
+        let tick = plant.begin_tick(command);
+        push_plant(&mut tp, &tick, scenario.dt_s, false, f64::NAN);
+        let t0 = std::time::Instant::now();
+        let out = est.update(k, &tick.y, &tick.applied);
+        push_estimate(
+            &mut te,
+            k,
+            &out.now,
+            &out.control,
+            t0.elapsed().as_nanos() as u64,
+        );
+        let (u, info) = policy.compute(&out.control);
+        push_command(&mut tc, k, &u, &info);
+        est.record_command(k, u);
+        command = Some(u);
+        plant.end_tick();
+    }
+    let io = |e: std::io::Error| Failure::runtime(format!("{}: {e}", dir.display()));
+    tp.write_csv(&dir.join("plant.csv")).map_err(io)?;
+    te.write_csv(&dir.join("estimator.csv")).map_err(io)?;
+    tc.write_csv(&dir.join("controller.csv")).map_err(io)?;
+    let traj = rundir::merge(dir).map_err(io)?;
+    let s = rundir::summarize(
+        dir,
+        scenario,
+        &traj,
+        "simulate",
+        json!({"simulate": {"exit": 0}}),
+    )
+    .map_err(io)?;
+    rundir::print_summary(&s);
+    Ok(())
+}
