@@ -136,7 +136,6 @@ fn run_process(role: &str, p: ProcCli) -> Result<(), Failure> {
         .map_err(|e| Failure::runtime(format!("{}: {e}", p.out.display())))?;
     signals::install();
     let args = procs::ProcArgs {
-        scenario: p.scenario,
         instance: p.instance,
         mode: p.mode,
         out: p.out,

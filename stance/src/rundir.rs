@@ -7,9 +7,6 @@ use stance_common::Scenario;
 use stance_controller::Status;
 use std::path::Path;
 
-/// Columns whose values are wall-clock measurements (differ between runs of one seed).
-pub const TIMING_COLUMNS: [&str; 3] = ["torque_latency_ns", "estimator_ns", "solve_ns"];
-
 /// Writes the resolved scenario as TOML.
 pub fn write_scenario(dir: &Path, scenario: &Scenario) -> std::io::Result<()> {
     let text =

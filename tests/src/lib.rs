@@ -1,1 +1,1 @@
-//! placeholder
+//! Cross-crate integration tests of stance live in `tests/`.

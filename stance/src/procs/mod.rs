@@ -32,8 +32,6 @@ impl Mode {
 /// What every process is started with.
 #[derive(Clone, Debug)]
 pub struct ProcArgs {
-    /// Scenario file.
-    pub scenario: PathBuf,
     /// Instance name (part of every service name).
     pub instance: String,
     /// Pacing.

@@ -1,0 +1,306 @@
+//! The three-process loop, with the real `stance` processes over real iceoryx2 services.
+#![allow(missing_docs)]
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn scenario(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenarios")
+        .join(name)
+}
+
+fn tmp(label: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("stance-loop-{label}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn stance(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_stance"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn ok(out: &Output) {
+    assert!(
+        out.status.success(),
+        "status {:?}\nstdout: {}\nstderr: {}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+struct Csv {
+    header: Vec<String>,
+    rows: Vec<Vec<String>>,
+}
+
+fn csv(path: &Path) -> Csv {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut lines = text.lines();
+    let header = lines.next().unwrap().split(',').map(String::from).collect();
+    Csv {
+        header,
+        rows: lines
+            .map(|l| l.split(',').map(String::from).collect())
+            .collect(),
+    }
+}
+
+impl Csv {
+    fn col(&self, name: &str) -> usize {
+        self.header
+            .iter()
+            .position(|h| h == name)
+            .unwrap_or_else(|| panic!("no column {name}"))
+    }
+    fn f(&self, row: usize, name: &str) -> f64 {
+        self.rows[row][self.col(name)].parse().unwrap()
+    }
+}
+
+const TIMING: [&str; 3] = ["torque_latency_ns", "estimator_ns", "solve_ns"];
+
+fn assert_same_trajectory(a: &Path, b: &Path) {
+    let (ta, tb) = (
+        csv(&a.join("trajectory.csv")),
+        csv(&b.join("trajectory.csv")),
+    );
+    assert_eq!(ta.header, tb.header);
+    assert_eq!(ta.rows.len(), tb.rows.len());
+    let mut compared = 0;
+    for (i, (ra, rb)) in ta.rows.iter().zip(&tb.rows).enumerate() {
+        for (j, h) in ta.header.iter().enumerate() {
+            if TIMING.contains(&h.as_str()) {
+                continue;
+            }
+            // Same text: the CSV holds shortest round-trip floats, so this is bit equality.
+            assert_eq!(ra[j], rb[j], "row {i} column {h}");
+            compared += 1;
+        }
+    }
+    assert!(compared > 1000);
+}
+
+#[test]
+fn lockstep_run_equals_in_process_simulation_bit_for_bit() {
+    for (name, duration) in [
+        ("sip-2-2-transient.toml", "20"),
+        ("ankle-hip-cop-transient.toml", "5"),
+    ] {
+        let dir = tmp(&format!("bitwise-{name}"));
+        let (sim, ls) = (dir.join("sim"), dir.join("lockstep"));
+        let s = scenario(name);
+        ok(&stance(&[
+            "simulate",
+            s.to_str().unwrap(),
+            "--duration",
+            duration,
+            "--out",
+            sim.to_str().unwrap(),
+        ]));
+        let inst = format!("bitwise{}", std::process::id());
+        ok(&stance(&[
+            "run",
+            s.to_str().unwrap(),
+            "--mode",
+            "lockstep",
+            "--duration",
+            duration,
+            "--instance",
+            &inst,
+            "--out",
+            ls.to_str().unwrap(),
+        ]));
+        assert_same_trajectory(&sim, &ls);
+        let sum: Value =
+            serde_json::from_str(&std::fs::read_to_string(ls.join("summary.json")).unwrap())
+                .unwrap();
+        assert_eq!(sum["samples"], sum["expected_samples"]);
+        assert_eq!(sum["deadline_misses"], 0.0);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
+
+#[test]
+fn a_realtime_run_at_200_hz_accounts_for_every_measurement() {
+    let dir = tmp("rt200");
+    let text = std::fs::read_to_string(scenario("sip-2-2-transient.toml"))
+        .unwrap()
+        .replace("dt_s = 0.02", "dt_s = 0.005");
+    let sc = dir.join("sip-200hz.toml");
+    std::fs::write(&sc, text).unwrap();
+    let out_dir = dir.join("run");
+    let inst = format!("rt{}", std::process::id());
+    ok(&stance(&[
+        "run",
+        sc.to_str().unwrap(),
+        "--duration",
+        "2",
+        "--instance",
+        &inst,
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]));
+    let plant = csv(&out_dir.join("plant.csv"));
+    let ctl = csv(&out_dir.join("controller.csv"));
+    let n = plant.rows.len();
+    assert_eq!(n, 400, "2 s at 200 Hz");
+    let answered: std::collections::HashMap<u64, f64> = (0..ctl.rows.len())
+        .map(|i| (ctl.f(i, "k") as u64, ctl.f(i, "command_ankle_torque_nm")))
+        .collect();
+    let (mut hits, mut misses) = (0, 0);
+    for k in 1..n {
+        let miss = plant.f(k, "deadline_miss") > 0.5;
+        if miss {
+            misses += 1;
+        } else {
+            // Answered: the command for tick k-1 is what the plant applied at tick k.
+            let u = answered.get(&((k - 1) as u64)).unwrap_or_else(|| {
+                panic!("tick {}: applied a torque no controller row answers", k - 1)
+            });
+            assert_eq!(*u, plant.f(k, "applied_ankle_torque_nm"), "tick {k}");
+            hits += 1;
+        }
+    }
+    assert_eq!(
+        hits + misses,
+        n - 1,
+        "every measurement but the last is answered or a miss"
+    );
+    let sum: Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(sum["deadline_misses"].as_f64().unwrap() as usize, misses);
+    eprintln!("200 Hz realtime: {hits} answered, {misses} missed");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn every_shipped_scenario_runs_to_completion() {
+    let mut paths: Vec<_> = std::fs::read_dir(scenario(""))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    paths.sort();
+    assert!(paths.len() >= 3);
+    for p in paths {
+        let dir = tmp(&format!(
+            "ship-{}",
+            p.file_stem().unwrap().to_string_lossy()
+        ));
+        let inst = format!("ship{}", std::process::id());
+        ok(&stance(&[
+            "run",
+            p.to_str().unwrap(),
+            "--mode",
+            "lockstep",
+            "--instance",
+            &inst,
+            "--out",
+            dir.to_str().unwrap(),
+        ]));
+        for f in [
+            "scenario.toml",
+            "trajectory.csv",
+            "plant.json",
+            "estimator.json",
+            "controller.json",
+            "summary.json",
+        ] {
+            assert!(dir.join(f).exists(), "{}: {f} missing", p.display());
+        }
+        let sum: Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap())
+                .unwrap();
+        assert_eq!(sum["samples"], sum["expected_samples"], "{}", p.display());
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
+
+fn find_pid(role: &str, instance: &str) -> Option<i32> {
+    for e in std::fs::read_dir("/proc").ok()? {
+        let e = e.ok()?;
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        let Ok(cmd) = std::fs::read(e.path().join("cmdline")) else {
+            continue;
+        };
+        let args: Vec<String> = cmd
+            .split(|b| *b == 0)
+            .map(|s| String::from_utf8_lossy(s).to_string())
+            .collect();
+        if args.get(1).is_some_and(|a| a == role) && args.iter().any(|a| a == instance) {
+            return Some(pid);
+        }
+    }
+    None
+}
+
+#[test]
+fn killing_one_child_is_reported_and_the_run_directory_is_still_written() {
+    let dir = tmp("kill");
+    let inst = format!("kill{}", std::process::id());
+    let s = scenario("sip-2-2-transient.toml");
+    let child = Command::new(env!("CARGO_BIN_EXE_stance"))
+        .args([
+            "run",
+            s.to_str().unwrap(),
+            "--duration",
+            "30",
+            "--instance",
+            &inst,
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the loop is ticking (the plant has started), then SIGKILL the estimator.
+    let t = Instant::now();
+    let pid = loop {
+        if let (Some(p), Some(_)) = (find_pid("estimator", &inst), find_pid("plant", &inst)) {
+            break p;
+        }
+        assert!(t.elapsed() < Duration::from_secs(20), "loop did not start");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    std::thread::sleep(Duration::from_millis(1500));
+    // SAFETY: kill(2) on a pid we just found.
+    assert_eq!(unsafe { libc::kill(pid, libc::SIGKILL) }, 0);
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "stderr: {err}");
+    assert!(
+        err.contains("estimator") && err.contains("SIGKILL"),
+        "stderr: {err}"
+    );
+    let sum: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert!(
+        sum["processes"]["failure"]
+            .as_str()
+            .unwrap()
+            .contains("estimator")
+    );
+    assert_eq!(
+        sum["processes"]["plant"]["success"], true,
+        "the plant stops cleanly on SIGTERM"
+    );
+    let traj = csv(&dir.join("trajectory.csv"));
+    assert!(
+        traj.rows.len() > 20 && traj.rows.len() < 1500,
+        "{} rows recorded before the stop",
+        traj.rows.len()
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
