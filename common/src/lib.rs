@@ -10,6 +10,7 @@
 pub mod body;
 pub mod cost;
 pub mod discretize;
+pub mod histograms;
 pub mod messages;
 pub mod scenario;
 pub mod services;

@@ -1,0 +1,97 @@
+//! The deadline budget with an injected clock: no wall time, exact expectations.
+#![allow(missing_docs)]
+
+mod common;
+
+use common::*;
+use nalgebra::SVector;
+use stance_controller::solver::budget::{Clock, Deadline};
+use stance_controller::{Problem, Settings, Solver, Status, WarmStart};
+use std::cell::Cell;
+
+/// A clock that advances by `step` ns every time it is read.
+struct Ticking {
+    now: Cell<u64>,
+    step: u64,
+}
+
+impl Clock for Ticking {
+    fn now_ns(&self) -> u64 {
+        let t = self.now.get() + self.step;
+        self.now.set(t);
+        t
+    }
+}
+
+fn hard_problem() -> (Problem<4, 2>, SVector<f64, 4>) {
+    let mut r = rng(81);
+    let pb: Problem<4, 2> = random_problem(&mut r, 40, &[4, 6]);
+    (pb, SVector::from([1.5, -1.0, 2.0, 0.5]))
+}
+
+#[test]
+fn the_budget_stops_at_the_predicted_point() {
+    let (pb, x0) = hard_problem();
+    // Unlimited, the problem needs more than 4 iterations.
+    let mut free = Solver::new(pb.clone(), Settings::default()).unwrap();
+    let full = free.solve(&x0, WarmStart::Zero);
+    assert_eq!(full.status, Status::Converged);
+    assert!(full.iterations > 5, "{} iterations", full.iterations);
+
+    // Each read advances the clock 1000 ns; start() reads once, and each iteration reads
+    // twice (the gate, then the end), so iteration i is gated at t = 2000 + 2000 i and is
+    // measured at 2000 ns. With an initial estimate of 2000 ns it may start iff
+    // 2000 + 2000 i + 2000 ≤ deadline: for a deadline of 11 000 ns, iterations 0..=3.
+    let mut budget = Deadline::new(Ticking { now: Cell::new(0), step: 1000 }, 2000.0);
+    budget.deadline_ns = 11_000;
+    let mut s = Solver::new(pb.clone(), Settings::default()).unwrap();
+    let info = s.solve_with_budget(&x0, WarmStart::Zero, &mut budget);
+    assert_eq!(info.status, Status::BudgetExhausted);
+    assert_eq!(info.iterations, 4);
+    assert!((budget.predicted_ns() - 2000.0).abs() < 1e-9);
+
+    // The plan is the 4-iteration iterate: same as a solver capped at 4 iterations.
+    let mut capped = Solver::new(pb.clone(), Settings { max_iterations: 4, ..Settings::default() }).unwrap();
+    let c = capped.solve(&x0, WarmStart::Zero);
+    assert_eq!(c.status, Status::IterationLimit);
+    assert_eq!(c.objective, info.objective);
+    assert_eq!(capped.inputs(), s.inputs());
+
+    // Never worse than the warm start, never better than the optimum.
+    let mut x = vec![SVector::zeros(); 41];
+    let zero = vec![SVector::<f64, 2>::zeros(); 40];
+    pb.rollout(&x0, &zero, &mut x);
+    let j_warm = pb.objective(&x, &zero);
+    assert!(info.objective <= j_warm && info.objective >= full.objective, "{} vs warm {j_warm}, optimum {}", info.objective, full.objective);
+}
+
+#[test]
+fn a_slow_iteration_makes_the_gate_careful_at_once() {
+    let (pb, x0) = hard_problem();
+    // Initial estimate far too low (10 ns): the first iteration runs, is measured at 2000 ns,
+    // and the prediction is then at least that.
+    let mut budget = Deadline::new(Ticking { now: Cell::new(0), step: 1000 }, 10.0);
+    budget.deadline_ns = 5_500;
+    let mut s = Solver::new(pb, Settings::default()).unwrap();
+    let info = s.solve_with_budget(&x0, WarmStart::Zero, &mut budget);
+    // Gate 0 at 2000 (+10 ≤ 5500) runs; gate 1 at 4000 + 2000 > 5500 stops.
+    assert_eq!((info.status, info.iterations), (Status::BudgetExhausted, 1));
+    assert!(budget.predicted_ns() >= 2000.0);
+}
+
+#[test]
+fn a_zero_budget_yields_the_fallback_status_and_the_shifted_plan() {
+    let (pb, x0) = hard_problem();
+    let mut s = Solver::new(pb, Settings::default()).unwrap();
+    s.solve(&x0, WarmStart::Cold);
+    let previous: Vec<_> = s.inputs().to_vec();
+    let x1 = s.states()[1];
+    let mut budget = Deadline::new(Ticking { now: Cell::new(0), step: 1000 }, 1000.0);
+    budget.deadline_ns = 0;
+    let info = s.solve_with_budget(&x1, WarmStart::Shifted, &mut budget);
+    assert_eq!(info.status, Status::Fallback);
+    assert_eq!(info.iterations, 0);
+    // The published input is the shifted previous plan's next input.
+    assert_eq!(s.inputs()[0], previous[1]);
+    assert_eq!(s.inputs()[38], previous[39]);
+}
