@@ -85,6 +85,73 @@ pub struct Scenario {
     /// How the plant integrates the body.
     #[serde(default)]
     pub plant: PlantConfig,
+    /// Real-time settings: deadline margin and budget, per-process scheduling.
+    #[serde(default)]
+    pub realtime: RealtimeConfig,
+}
+
+/// Scheduling of one process (all optional; refused settings are a warning, not a failure).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct ProcessRt {
+    /// CPUs to pin the process to.
+    #[serde(default)]
+    pub cpus: Option<Vec<usize>>,
+    /// SCHED_FIFO priority (1-99); none keeps the default scheduler.
+    #[serde(default)]
+    pub fifo_priority: Option<i32>,
+}
+
+/// Real-time settings.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RealtimeConfig {
+    /// The controller's deadline for tick k is `t_{k+1} - margin_ms` (real-time mode).
+    #[serde(default = "default_margin_ms")]
+    pub margin_ms: f64,
+    /// Budget the Newton iterations against that deadline (real-time mode).
+    #[serde(default = "yes")]
+    pub budget: bool,
+    /// `mlockall(MCL_CURRENT | MCL_FUTURE)` in every process.
+    #[serde(default)]
+    pub lock_memory: bool,
+    /// Hold `/dev/cpu_dma_latency` at 0 in every process (as cyclictest does).
+    #[serde(default)]
+    pub dma_latency_zero: bool,
+    /// Benchmarking aid: busy work added to every Newton iteration, µs (0 = none).
+    #[serde(default)]
+    pub synthetic_iteration_load_us: f64,
+    /// Plant scheduling.
+    #[serde(default)]
+    pub plant: ProcessRt,
+    /// Estimator scheduling.
+    #[serde(default)]
+    pub estimator: ProcessRt,
+    /// Controller scheduling.
+    #[serde(default)]
+    pub controller: ProcessRt,
+}
+
+fn default_margin_ms() -> f64 {
+    0.1
+}
+fn yes() -> bool {
+    true
+}
+
+impl Default for RealtimeConfig {
+    fn default() -> Self {
+        RealtimeConfig {
+            margin_ms: default_margin_ms(),
+            budget: true,
+            lock_memory: false,
+            dma_latency_zero: false,
+            synthetic_iteration_load_us: 0.0,
+            plant: ProcessRt::default(),
+            estimator: ProcessRt::default(),
+            controller: ProcessRt::default(),
+        }
+    }
 }
 
 /// Which equations the plant integrates.
@@ -559,6 +626,24 @@ impl Scenario {
             && (n == 0 || n > 10_000)
         {
             return Err(ck.fail("plant.substeps", n, "from 1 to 10000"));
+        }
+        let rt = &self.realtime;
+        ck.nonneg("realtime.margin_ms", rt.margin_ms)?;
+        if rt.margin_ms / 1000.0 >= self.dt_s {
+            return Err(ck.fail("realtime.margin_ms", rt.margin_ms, &format!("a margin shorter than the sampling interval ({} ms)", self.dt_s * 1000.0)));
+        }
+        ck.nonneg("realtime.synthetic_iteration_load_us", rt.synthetic_iteration_load_us)?;
+        for (role, p) in [("plant", &rt.plant), ("estimator", &rt.estimator), ("controller", &rt.controller)] {
+            if let Some(pr) = p.fifo_priority
+                && !(1..=99).contains(&pr)
+            {
+                return Err(ck.fail(format!("realtime.{role}.fifo_priority"), pr, "a SCHED_FIFO priority from 1 to 99"));
+            }
+            if let Some(c) = &p.cpus
+                && (c.is_empty() || c.iter().any(|&x| x >= 1024))
+            {
+                return Err(ck.fail(format!("realtime.{role}.cpus"), c, "a non-empty list of CPU numbers below 1024"));
+            }
         }
         if c.kind == ControllerKind::Mpc && self.cost.is_empty() {
             return Err(ck.fail(

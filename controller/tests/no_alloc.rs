@@ -70,7 +70,7 @@ fn solve_allocates_nothing_after_construction() {
     });
     assert!(info.iterations > 0 || info.decrement.is_finite());
     assert_eq!(n, 0, "solve allocated {n} times");
-    let mut budget = Deadline::new(MonotonicClock::default(), 1.0);
+    let mut budget = Deadline::new(MonotonicClock, 1.0);
     budget.deadline_ns = u64::MAX / 2;
     let (_, n) = count(|| solver.solve_with_budget(&x0, WarmStart::Previous, &mut budget));
     assert_eq!(n, 0, "solve_with_budget allocated {n} times");

@@ -15,6 +15,7 @@ mod dispatch;
 mod model_cmd;
 mod procs;
 mod records;
+mod rt;
 mod run_cmd;
 mod rundir;
 mod signals;
@@ -81,6 +82,15 @@ enum Command {
         /// Run directory (default runs/<scenario>-<unix time>).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Run at this sampling rate instead of the scenario's (re-discretised; delays kept in ms).
+        #[arg(long)]
+        rate_hz: Option<f64>,
+        /// Horizon in stages, overriding the scenario's.
+        #[arg(long)]
+        horizon: Option<usize>,
+        /// Bare chain: the same three processes, channels and wake-ups doing no work.
+        #[arg(long)]
+        bare: bool,
     },
     /// Run plant, estimator and controller step code in one process, no IPC.
     Simulate {
@@ -92,6 +102,12 @@ enum Command {
         /// Run directory (default runs/<scenario>-<unix time>).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Run at this sampling rate instead of the scenario's.
+        #[arg(long)]
+        rate_hz: Option<f64>,
+        /// Horizon in stages, overriding the scenario's.
+        #[arg(long)]
+        horizon: Option<usize>,
     },
     /// The plant process (owns the clock).
     Plant(ProcCli),
@@ -115,14 +131,13 @@ struct ProcCli {
     /// Run directory to write the process's table and statistics into.
     #[arg(long)]
     out: PathBuf,
+    /// Bare chain: same channels and wake-ups, no work (benchmark baseline).
+    #[arg(long)]
+    bare: bool,
 }
 
-fn simulate(
-    scenario: &std::path::Path,
-    duration: Option<f64>,
-    out: Option<PathBuf>,
-) -> Result<(), Failure> {
-    let s = run_cmd::resolve(scenario, duration)?;
+fn simulate(scenario: &std::path::Path, duration: Option<f64>, out: Option<PathBuf>, rate_hz: Option<f64>, horizon: Option<usize>) -> Result<(), Failure> {
+    let s = run_cmd::resolve(scenario, duration, rate_hz, horizon)?;
     let dir = run_cmd::make_run_dir(out, &s)?;
     let model = s.model();
     dispatch::with_sizes!(model, |NX, NU| simulate_cmd::simulate::<NX, NU>(&s, &dir))?;
@@ -139,6 +154,7 @@ fn run_process(role: &str, p: ProcCli) -> Result<(), Failure> {
         instance: p.instance,
         mode: p.mode,
         out: p.out,
+        bare: p.bare,
     };
     let model = scenario.model();
     dispatch::with_sizes!(model, |NX, NU| match role {
@@ -190,24 +206,10 @@ fn main() -> ExitCode {
             repeat,
             json,
         } => solve_cmd::run(&scenario, x0, horizon, repeat, json),
-        Command::Run {
-            scenario,
-            mode,
-            duration,
-            instance,
-            out,
-        } => run_cmd::run(run_cmd::RunOptions {
-            scenario,
-            mode,
-            duration_s: duration,
-            instance,
-            out,
-        }),
-        Command::Simulate {
-            scenario,
-            duration,
-            out,
-        } => simulate(&scenario, duration, out),
+        Command::Run { scenario, mode, duration, instance, out, rate_hz, horizon, bare } => {
+            run_cmd::run(run_cmd::RunOptions { scenario, mode, duration_s: duration, instance, out, rate_hz, horizon, bare })
+        }
+        Command::Simulate { scenario, duration, out, rate_hz, horizon } => simulate(&scenario, duration, out, rate_hz, horizon),
         Command::Plant(p) => run_process("plant", p),
         Command::Estimator(p) => run_process("estimator", p),
         Command::Controller(p) => run_process("controller", p),

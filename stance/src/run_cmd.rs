@@ -24,11 +24,29 @@ pub struct RunOptions {
     pub instance: Option<String>,
     /// Run directory (default `runs/<scenario>-<unix seconds>`).
     pub out: Option<PathBuf>,
+    /// Sampling-rate override, Hz.
+    pub rate_hz: Option<f64>,
+    /// Horizon override, stages.
+    pub horizon: Option<usize>,
+    /// Bare chain (no work): the benchmark baseline.
+    pub bare: bool,
 }
 
-/// Loads the scenario with the overrides applied and validated.
-pub fn resolve(path: &Path, duration_s: Option<f64>) -> Result<Scenario, Failure> {
+/// Loads the scenario with the overrides applied and validated: `--duration`, and
+/// `--rate-hz` (the model is re-discretised at `1/F`, delays stay in milliseconds and are
+/// re-rounded to samples, the horizon stays in steps unless `--horizon` says otherwise, a DARE
+/// terminal cost is recomputed at the new interval).
+pub fn resolve(path: &Path, duration_s: Option<f64>, rate_hz: Option<f64>, horizon: Option<usize>) -> Result<Scenario, Failure> {
     let mut s = Scenario::load(path)?;
+    if let Some(f) = rate_hz {
+        if !(f.is_finite() && f >= 1.0 && f <= 100_000.0) {
+            return Err(Failure::usage(format!("--rate-hz {f}: expected a rate from 1 to 100000 Hz")));
+        }
+        s.dt_s = 1.0 / f;
+    }
+    if let Some(n) = horizon {
+        s.controller.horizon = n;
+    }
     if let Some(d) = duration_s {
         if !(d.is_finite() && d > 0.0) {
             return Err(Failure::usage(format!(
@@ -103,7 +121,7 @@ fn reap(name: &str, child: &mut Child, grace: Duration) -> ExitStatus {
 
 /// Runs the loop.
 pub fn run(opts: RunOptions) -> Result<(), Failure> {
-    let scenario = resolve(&opts.scenario, opts.duration_s)?;
+    let scenario = resolve(&opts.scenario, opts.duration_s, opts.rate_hz, opts.horizon)?;
     let instance = opts
         .instance
         .unwrap_or_else(|| format!("run{}", std::process::id()));
@@ -148,6 +166,7 @@ pub fn run(opts: RunOptions) -> Result<(), Failure> {
                 "--out",
             ])
             .arg(&dir)
+            .args(if opts.bare { &["--bare"][..] } else { &[][..] })
             .spawn()
             .map_err(|e| Failure::runtime(format!("cannot start {role}: {e}")))
     };

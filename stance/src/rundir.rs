@@ -67,6 +67,35 @@ fn stats(v: impl Iterator<Item = f64>) -> Value {
     json!({"rms": rms, "range": hi - lo, "mean": mean, "min": lo, "max": hi})
 }
 
+/// Every histogram saved in the run directory (`<role>.<name>.hdr`), summarised: p50, p90,
+/// p99, p99.9, p99.99, max, count (ns, or iterations).
+pub fn latency(dir: &Path) -> Value {
+    let mut m = serde_json::Map::new();
+    let mut files: Vec<_> = std::fs::read_dir(dir).into_iter().flatten().flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|e| e == "hdr")).collect();
+    files.sort();
+    for f in files {
+        let Some(stem) = f.file_stem().map(|s| s.to_string_lossy().to_string()) else { continue };
+        if let Ok(h) = stance_common::histograms::load(&f) {
+            m.insert(stem, stance_common::histograms::summary(&h));
+        }
+    }
+    Value::Object(m)
+}
+
+/// Prints the latency table.
+pub fn print_latency(l: &Value) {
+    let Some(m) = l.as_object() else { return };
+    if m.is_empty() {
+        return;
+    }
+    println!("{:<30} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8}", "histogram (µs; iterations)", "p50", "p90", "p99", "p99.9", "p99.99", "max", "count");
+    for (k, v) in m {
+        let scale = if k.ends_with(".iterations") { 1.0 } else { 1e3 };
+        let f = |key: &str| v[key].as_f64().map_or("-".to_string(), |x| format!("{:.1}", x / scale));
+        println!("{k:<30} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8}", f("p50"), f("p90"), f("p99"), f("p99_9"), f("p99_99"), f("max"), v["count"]);
+    }
+}
+
 /// Computes `summary.json` from the merged trajectory and the per-process statistics.
 pub fn summarize(
     dir: &Path,
@@ -134,6 +163,7 @@ pub fn summarize(
         "cop_m": col("cop_m").map(|c| stats(traj.values(c))),
         "com_m": col("com_m").map(|c| stats(traj.values(c))),
         "energy": energy,
+        "latency_ns": latency(dir),
         "processes": processes,
     });
     let text = serde_json::to_string_pretty(&summary).expect("plain data");
@@ -145,6 +175,7 @@ pub fn summarize(
 
 /// The short table printed at the end of a run.
 pub fn print_summary(s: &Value) {
+    print_latency(&s["latency_ns"]);
     println!(
         "── {} ({}, {}) ──",
         s["scenario"].as_str().unwrap_or("?"),
@@ -183,6 +214,9 @@ pub fn print_summary(s: &Value) {
     }
     for key in ["cop_m", "com_m"] {
         let v = &s[key];
+        if v.is_null() {
+            continue;
+        }
         println!(
             "{key:<26} rms {:>10.3e}  range {:>10.3e}",
             v["rms"].as_f64().unwrap_or(f64::NAN),

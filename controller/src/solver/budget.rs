@@ -30,18 +30,13 @@ pub trait Clock {
     fn now_ns(&self) -> u64;
 }
 
-/// `CLOCK_MONOTONIC` through `std::time::Instant`, ns since the clock was made.
-pub struct MonotonicClock(std::time::Instant);
-
-impl Default for MonotonicClock {
-    fn default() -> Self {
-        MonotonicClock(std::time::Instant::now())
-    }
-}
+/// `CLOCK_MONOTONIC`, ns: the time base of the loop's `t_sample_ns` and deadlines.
+#[derive(Default, Clone, Copy)]
+pub struct MonotonicClock;
 
 impl Clock for MonotonicClock {
     fn now_ns(&self) -> u64 {
-        self.0.elapsed().as_nanos() as u64
+        stance_common::messages::monotonic_ns()
     }
 }
 

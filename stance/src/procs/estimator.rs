@@ -10,6 +10,7 @@ use crate::table::Table;
 use nalgebra::SVector;
 use serde_json::json;
 use stance_common::Scenario;
+use stance_common::histograms::Recorder;
 use stance_common::messages::{
     Estimate, MAX_STATES, Measurement, RejectCounts, Torque, monotonic_ns,
 };
@@ -23,6 +24,9 @@ pub fn run<const NX: usize, const NU: usize>(
     scenario: &Scenario,
 ) -> Result<(), Failure> {
     let model = scenario.model();
+    let (_rt, rt_report) = crate::rt::apply("estimator", &scenario.realtime, &scenario.realtime.estimator);
+    let mut h_hop = Recorder::new("measurement_hop", "measurement hop, plant publish to estimator receive, ns", "ns");
+    let mut h_compute = Recorder::new("compute", "estimator compute time per measurement, ns", "ns");
     let mut est = DelayKalman::<NX, NU>::new(scenario, filtering_for(scenario))
         .map_err(|e| Failure::runtime(format!("estimator: {e}")))?;
     let node = services::node("estimator", &args.instance)?;
@@ -50,16 +54,19 @@ pub fn run<const NX: usize, const NU: usize>(
         }
         let mut newest = None;
         while let Some(m) = rx.take()? {
-            if let Err(r) = m.check(NX, NU, last_seq, monotonic_ns()) {
+            let received = monotonic_ns();
+            if let Err(r) = m.check(NX, NU, last_seq, received) {
                 rejects.count(r);
                 continue;
             }
             last_seq = Some(m.seq);
+            h_hop.record(received.saturating_sub(m.t_publish_ns));
             let t0 = Instant::now();
             let y = SVector::<f64, NX>::from_fn(|i, _| m.y[i]);
             let a = SVector::<f64, NU>::from_fn(|i, _| m.applied_torque_nm[i]);
-            let out = est.update(m.seq, &y, &a);
+            let out = if args.bare { stance_estimator::EstimateOut { now: y, control: y, delayed: y } } else { est.update(m.seq, &y, &a) };
             let ns = t0.elapsed().as_nanos() as u64;
+            h_compute.record(ns);
             push_estimate(&mut table, m.seq, &out.now, &out.control, ns);
             updates += 1;
             newest = Some((m, out, ns));
@@ -89,6 +96,6 @@ pub fn run<const NX: usize, const NU: usize>(
     write_json(
         args,
         "estimator.json",
-        &json!({"updates": updates, "published": published, "peer_deaths_seen": peer_deaths, "rejected_measurements": reject_json(&rejects), "rejected_torques": reject_json(&torque_rejects)}),
+        &json!({"updates": updates, "published": published, "peer_deaths_seen": peer_deaths, "rejected_measurements": reject_json(&rejects), "rejected_torques": reject_json(&torque_rejects), "realtime": rt_report}),
     )
 }

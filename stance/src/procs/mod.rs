@@ -38,6 +38,16 @@ pub struct ProcArgs {
     pub mode: Mode,
     /// Run directory to write into.
     pub out: PathBuf,
+    /// Bare chain: the same channels and wake-ups, no work (the benchmark baseline).
+    pub bare: bool,
+}
+
+/// Saves histograms into the run directory.
+pub fn save_histograms(args: &ProcArgs, role: &str, hs: &[&stance_common::histograms::Recorder]) -> Result<(), Failure> {
+    for h in hs {
+        h.save(&args.out, role).map_err(|e| Failure::runtime(format!("{}: {role}.{}: {e}", args.out.display(), h.name)))?;
+    }
+    Ok(())
 }
 
 impl From<IpcError> for Failure {

@@ -8,6 +8,7 @@ use crate::table::Table;
 use nalgebra::SVector;
 use serde_json::json;
 use stance_common::Scenario;
+use stance_common::histograms::Recorder;
 use stance_common::messages::{
     MAX_INPUTS, MAX_STATES, Measurement, RejectCounts, Torque, monotonic_ns,
 };
@@ -26,6 +27,11 @@ pub fn run<const NX: usize, const NU: usize>(
     scenario: &Scenario,
 ) -> Result<(), Failure> {
     let model = scenario.model();
+    let (_rt, rt_report) = crate::rt::apply("plant", &scenario.realtime, &scenario.realtime.plant);
+    let mut h_wake = Recorder::new("wake_lateness", "plant wake-up lateness after t_k, ns", "ns");
+    let mut h_hop = Recorder::new("torque_hop", "torque hop, controller publish to plant receive, ns", "ns");
+    let mut h_e2e = Recorder::new("end_to_end", "end to end, t_sample of tick k to its torque's arrival at the plant, ns", "ns");
+    let mut h_slack = Recorder::new("deadline_slack", "deadline slack, t_(k+1) minus the torque's arrival (on-time torques), ns", "ns");
     let node = services::node("plant", &args.instance)?;
     let tx = Sender::<Measurement>::new(&node, &args.instance)?;
     let rx = Receiver::<Torque>::new(&node, &args.instance)?;
@@ -60,21 +66,23 @@ pub fn run<const NX: usize, const NU: usize>(
     let mut progress_at = Instant::now();
     let mut ticks = 0u64;
     let mut failure = None;
+    let mut bare_misses: Vec<f64> = Vec::with_capacity(if args.bare { n } else { 0 });
 
     // Newest valid torque answering `want`, draining everything buffered.
     let drain = |want: u64,
                  last: &mut Option<u64>,
                  rejects: &mut RejectCounts,
                  stale: &mut u64|
-     -> Result<Option<Torque>, Failure> {
+     -> Result<Option<(Torque, u64)>, Failure> {
         let mut found = None;
         while let Some(t) = rx.take()? {
-            match t.check(NU, *last, monotonic_ns()) {
+            let now = monotonic_ns();
+            match t.check(NU, *last, now) {
                 Err(r) => rejects.count(r),
                 Ok(()) => {
                     *last = Some(t.seq);
                     if t.seq == want {
-                        found = Some(t);
+                        found = Some((t, now));
                     } else {
                         *stale += 1;
                     }
@@ -89,11 +97,35 @@ pub fn run<const NX: usize, const NU: usize>(
             break;
         }
         let mut miss = false;
+        if k == 0 && args.mode == Mode::Realtime {
+            sleep_until(t0);
+        }
         if k > 0 {
+            let deadline = t0 + k * dt_ns;
             let got = match args.mode {
                 Mode::Realtime => {
-                    sleep_until(t0 + k * dt_ns);
-                    drain(k - 1, &mut last_torque_seq, &mut rejects, &mut stale)?
+                    // Wait on torque events (no spinning) until shortly before t_k, so the
+                    // arrival time is known; then sleep to t_k exactly.
+                    const EARLY_NS: u64 = 200_000;
+                    let mut got = None;
+                    loop {
+                        let now = monotonic_ns();
+                        if got.is_some() || now + EARLY_NS >= deadline || stop_requested() {
+                            break;
+                        }
+                        rx.wait(Duration::from_nanos(deadline - now - EARLY_NS))?;
+                        if let Some(g) = drain(k - 1, &mut last_torque_seq, &mut rejects, &mut stale)? {
+                            got = Some(g);
+                        }
+                    }
+                    sleep_until(deadline);
+                    let woke = monotonic_ns();
+                    h_wake.record(woke.saturating_sub(deadline));
+                    if got.is_none() {
+                        // Published by t_k counts as on time (arrival ≤ publish + the hop).
+                        got = drain(k - 1, &mut last_torque_seq, &mut rejects, &mut stale)?.filter(|(t, _)| t.t_publish_ns <= deadline).map(|(t, _)| (t, t.t_publish_ns));
+                    }
+                    got
                 }
                 Mode::Lockstep => {
                     let start = Instant::now();
@@ -122,9 +154,14 @@ pub fn run<const NX: usize, const NU: usize>(
                 break;
             }
             match got {
-                Some(t) => {
+                Some((t, arrival)) => {
                     command = Some(SVector::from_fn(|i, _| t.torque_nm[i]));
                     latency_ns = t.t_publish_ns.saturating_sub(t.t_sample_ns) as f64;
+                    h_hop.record(arrival.saturating_sub(t.t_publish_ns));
+                    h_e2e.record(arrival.saturating_sub(t.t_sample_ns));
+                    if args.mode == Mode::Realtime {
+                        h_slack.record(deadline.saturating_sub(arrival));
+                    }
                 }
                 None => {
                     miss = true;
@@ -136,7 +173,6 @@ pub fn run<const NX: usize, const NU: usize>(
                 }
             }
         }
-        let tick = plant.begin_tick(command);
         let now = monotonic_ns();
         let t_sample = if args.mode == Mode::Realtime {
             t0 + k * dt_ns
@@ -152,12 +188,19 @@ pub fn run<const NX: usize, const NU: usize>(
             y: [0.0; MAX_STATES],
             applied_torque_nm: [0.0; MAX_INPUTS],
         };
-        m.y[..NX].copy_from_slice(tick.y.as_slice());
-        m.applied_torque_nm[..NU].copy_from_slice(tick.applied.as_slice());
-        m.t_publish_ns = monotonic_ns();
-        tx.send(m)?;
-        push_plant(&mut table, &tick, scenario.dt_s, miss, latency_ns);
-        plant.end_tick();
+        if args.bare {
+            m.t_publish_ns = monotonic_ns();
+            tx.send(m)?;
+            bare_misses.push(if miss { 1.0 } else { 0.0 });
+        } else {
+            let tick = plant.begin_tick(command);
+            m.y[..NX].copy_from_slice(tick.y.as_slice());
+            m.applied_torque_nm[..NU].copy_from_slice(tick.applied.as_slice());
+            m.t_publish_ns = monotonic_ns();
+            tx.send(m)?;
+            push_plant(&mut table, &tick, scenario.dt_s, miss, latency_ns);
+            plant.end_tick();
+        }
         ticks += 1;
         if progress_at.elapsed() > Duration::from_secs(1) {
             progress_at = Instant::now();
@@ -170,10 +213,19 @@ pub fn run<const NX: usize, const NU: usize>(
         }
     }
     eprintln!("\rplant: {ticks} ticks, {misses} deadline misses                        ");
+    if args.bare {
+        // The bare chain has no body: its table is the tick and the miss flag.
+        let mut t = Table::with_capacity(vec!["k".into(), "deadline_miss".into()], bare_misses.len());
+        for (k, m) in bare_misses.iter().enumerate() {
+            t.push(&[k as f64, *m]);
+        }
+        table = t;
+    }
     let path = args.out.join("plant.csv");
     table
         .write_csv(&path)
         .map_err(|e| Failure::runtime(format!("{}: {e}", path.display())))?;
+    super::save_histograms(args, "plant", &[&h_wake, &h_hop, &h_e2e, &h_slack])?;
     write_json(
         args,
         "plant.json",
@@ -185,6 +237,8 @@ pub fn run<const NX: usize, const NU: usize>(
             "stale_torques": stale,
             "rejected": reject_json(&rejects),
             "mode": args.mode.as_str(),
+            "bare": args.bare,
+            "realtime": rt_report,
         }),
     )?;
     match failure {
