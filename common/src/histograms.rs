@@ -26,7 +26,12 @@ pub struct Recorder {
 impl Recorder {
     /// A histogram of values 1 ns ..= 60 s with 3 significant digits (all memory allocated here).
     pub fn new(name: &'static str, what: &'static str, unit: &'static str) -> Self {
-        Recorder { name, what, unit, hist: Histogram::new_with_bounds(1, HIGHEST_NS, 3).expect("valid bounds") }
+        Recorder {
+            name,
+            what,
+            unit,
+            hist: Histogram::new_with_bounds(1, HIGHEST_NS, 3).expect("valid bounds"),
+        }
     }
     /// Records one value (clamped to the trackable range; no allocation).
     #[inline]
@@ -37,9 +42,12 @@ impl Recorder {
     pub fn save(&self, dir: &Path, role: &str) -> std::io::Result<()> {
         let stem = format!("{role}.{}", self.name);
         let mut bin = Vec::new();
-        V2Serializer::new().serialize(&self.hist, &mut bin).map_err(|e| std::io::Error::other(format!("{e:?}")))?;
+        V2Serializer::new()
+            .serialize(&self.hist, &mut bin)
+            .map_err(|e| std::io::Error::other(format!("{e:?}")))?;
         std::fs::write(dir.join(format!("{stem}.hdr")), bin)?;
-        let mut f = std::io::BufWriter::new(std::fs::File::create(dir.join(format!("{stem}.hgrm")))?);
+        let mut f =
+            std::io::BufWriter::new(std::fs::File::create(dir.join(format!("{stem}.hgrm")))?);
         write_hgrm(&mut f, &self.hist, self.what, self.unit)?;
         f.flush()
     }
@@ -48,23 +56,63 @@ impl Recorder {
 /// Reads a `.hdr` file written by [`Recorder::save`].
 pub fn load(path: &Path) -> std::io::Result<Histogram<u64>> {
     let bytes = std::fs::read(path)?;
-    Deserializer::new().deserialize(&mut bytes.as_slice()).map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, format!("{}: {e:?}", path.display())))
+    Deserializer::new()
+        .deserialize(&mut bytes.as_slice())
+        .map_err(|e| {
+            std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                format!("{}: {e:?}", path.display()),
+            )
+        })
 }
 
 /// The percentile distribution in HdrHistogram's text form; `ns` values are printed in µs.
-pub fn write_hgrm(w: &mut impl Write, h: &Histogram<u64>, what: &str, unit: &str) -> std::io::Result<()> {
-    let (scale, shown) = if unit == "ns" { (1000.0, "us") } else { (1.0, unit) };
+pub fn write_hgrm(
+    w: &mut impl Write,
+    h: &Histogram<u64>,
+    what: &str,
+    unit: &str,
+) -> std::io::Result<()> {
+    let (scale, shown) = if unit == "ns" {
+        (1000.0, "us")
+    } else {
+        (1.0, unit)
+    };
     writeln!(w, "# {what} (values in {shown})")?;
-    writeln!(w, "{:>12} {:>14} {:>10} {:>14}\n", "Value", "Percentile", "TotalCount", "1/(1-Percentile)")?;
+    writeln!(
+        w,
+        "{:>12} {:>14} {:>10} {:>14}\n",
+        "Value", "Percentile", "TotalCount", "1/(1-Percentile)"
+    )?;
     let mut total = 0u64;
     for v in h.iter_quantiles(5) {
         total += v.count_since_last_iteration();
         let q = v.quantile_iterated_to();
-        let inv = if q < 1.0 { format!("{:>14.2}", 1.0 / (1.0 - q)) } else { format!("{:>14}", "") };
-        writeln!(w, "{:>12.3} {:>14.12} {:>10} {inv}", v.value_iterated_to() as f64 / scale, q, total)?;
+        let inv = if q < 1.0 {
+            format!("{:>14.2}", 1.0 / (1.0 - q))
+        } else {
+            format!("{:>14}", "")
+        };
+        writeln!(
+            w,
+            "{:>12.3} {:>14.12} {:>10} {inv}",
+            v.value_iterated_to() as f64 / scale,
+            q,
+            total
+        )?;
     }
-    writeln!(w, "#[Mean    = {:>12.3}, StdDeviation   = {:>12.3}]", h.mean() / scale, h.stdev() / scale)?;
-    writeln!(w, "#[Max     = {:>12.3}, Total count    = {:>12}]", h.max() as f64 / scale, h.len())?;
+    writeln!(
+        w,
+        "#[Mean    = {:>12.3}, StdDeviation   = {:>12.3}]",
+        h.mean() / scale,
+        h.stdev() / scale
+    )?;
+    writeln!(
+        w,
+        "#[Max     = {:>12.3}, Total count    = {:>12}]",
+        h.max() as f64 / scale,
+        h.len()
+    )?;
     Ok(())
 }
 

@@ -630,19 +630,41 @@ impl Scenario {
         let rt = &self.realtime;
         ck.nonneg("realtime.margin_ms", rt.margin_ms)?;
         if rt.margin_ms / 1000.0 >= self.dt_s {
-            return Err(ck.fail("realtime.margin_ms", rt.margin_ms, &format!("a margin shorter than the sampling interval ({} ms)", self.dt_s * 1000.0)));
+            return Err(ck.fail(
+                "realtime.margin_ms",
+                rt.margin_ms,
+                &format!(
+                    "a margin shorter than the sampling interval ({} ms)",
+                    self.dt_s * 1000.0
+                ),
+            ));
         }
-        ck.nonneg("realtime.synthetic_iteration_load_us", rt.synthetic_iteration_load_us)?;
-        for (role, p) in [("plant", &rt.plant), ("estimator", &rt.estimator), ("controller", &rt.controller)] {
+        ck.nonneg(
+            "realtime.synthetic_iteration_load_us",
+            rt.synthetic_iteration_load_us,
+        )?;
+        for (role, p) in [
+            ("plant", &rt.plant),
+            ("estimator", &rt.estimator),
+            ("controller", &rt.controller),
+        ] {
             if let Some(pr) = p.fifo_priority
                 && !(1..=99).contains(&pr)
             {
-                return Err(ck.fail(format!("realtime.{role}.fifo_priority"), pr, "a SCHED_FIFO priority from 1 to 99"));
+                return Err(ck.fail(
+                    format!("realtime.{role}.fifo_priority"),
+                    pr,
+                    "a SCHED_FIFO priority from 1 to 99",
+                ));
             }
             if let Some(c) = &p.cpus
                 && (c.is_empty() || c.iter().any(|&x| x >= 1024))
             {
-                return Err(ck.fail(format!("realtime.{role}.cpus"), c, "a non-empty list of CPU numbers below 1024"));
+                return Err(ck.fail(
+                    format!("realtime.{role}.cpus"),
+                    c,
+                    "a non-empty list of CPU numbers below 1024",
+                ));
             }
         }
         if c.kind == ControllerKind::Mpc && self.cost.is_empty() {

@@ -42,7 +42,13 @@ fn the_budget_stops_at_the_predicted_point() {
     // twice (the gate, then the end), so iteration i is gated at t = 2000 + 2000 i and is
     // measured at 2000 ns. With an initial estimate of 2000 ns it may start iff
     // 2000 + 2000 i + 2000 ≤ deadline: for a deadline of 11 000 ns, iterations 0..=3.
-    let mut budget = Deadline::new(Ticking { now: Cell::new(0), step: 1000 }, 2000.0);
+    let mut budget = Deadline::new(
+        Ticking {
+            now: Cell::new(0),
+            step: 1000,
+        },
+        2000.0,
+    );
     budget.deadline_ns = 11_000;
     let mut s = Solver::new(pb.clone(), Settings::default()).unwrap();
     let info = s.solve_with_budget(&x0, WarmStart::Zero, &mut budget);
@@ -51,7 +57,14 @@ fn the_budget_stops_at_the_predicted_point() {
     assert!((budget.predicted_ns() - 2000.0).abs() < 1e-9);
 
     // The plan is the 4-iteration iterate: same as a solver capped at 4 iterations.
-    let mut capped = Solver::new(pb.clone(), Settings { max_iterations: 4, ..Settings::default() }).unwrap();
+    let mut capped = Solver::new(
+        pb.clone(),
+        Settings {
+            max_iterations: 4,
+            ..Settings::default()
+        },
+    )
+    .unwrap();
     let c = capped.solve(&x0, WarmStart::Zero);
     assert_eq!(c.status, Status::IterationLimit);
     assert_eq!(c.objective, info.objective);
@@ -62,7 +75,12 @@ fn the_budget_stops_at_the_predicted_point() {
     let zero = vec![SVector::<f64, 2>::zeros(); 40];
     pb.rollout(&x0, &zero, &mut x);
     let j_warm = pb.objective(&x, &zero);
-    assert!(info.objective <= j_warm && info.objective >= full.objective, "{} vs warm {j_warm}, optimum {}", info.objective, full.objective);
+    assert!(
+        info.objective <= j_warm && info.objective >= full.objective,
+        "{} vs warm {j_warm}, optimum {}",
+        info.objective,
+        full.objective
+    );
 }
 
 #[test]
@@ -70,7 +88,13 @@ fn a_slow_iteration_makes_the_gate_careful_at_once() {
     let (pb, x0) = hard_problem();
     // Initial estimate far too low (10 ns): the first iteration runs, is measured at 2000 ns,
     // and the prediction is then at least that.
-    let mut budget = Deadline::new(Ticking { now: Cell::new(0), step: 1000 }, 10.0);
+    let mut budget = Deadline::new(
+        Ticking {
+            now: Cell::new(0),
+            step: 1000,
+        },
+        10.0,
+    );
     budget.deadline_ns = 5_500;
     let mut s = Solver::new(pb, Settings::default()).unwrap();
     let info = s.solve_with_budget(&x0, WarmStart::Zero, &mut budget);
@@ -86,7 +110,13 @@ fn a_zero_budget_yields_the_fallback_status_and_the_shifted_plan() {
     s.solve(&x0, WarmStart::Cold);
     let previous: Vec<_> = s.inputs().to_vec();
     let x1 = s.states()[1];
-    let mut budget = Deadline::new(Ticking { now: Cell::new(0), step: 1000 }, 1000.0);
+    let mut budget = Deadline::new(
+        Ticking {
+            now: Cell::new(0),
+            step: 1000,
+        },
+        1000.0,
+    );
     budget.deadline_ns = 0;
     let info = s.solve_with_budget(&x1, WarmStart::Shifted, &mut budget);
     assert_eq!(info.status, Status::Fallback);

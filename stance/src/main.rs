@@ -15,6 +15,7 @@ mod dispatch;
 mod model_cmd;
 mod procs;
 mod records;
+mod report_cmd;
 mod rt;
 mod run_cmd;
 mod rundir;
@@ -109,6 +110,11 @@ enum Command {
         #[arg(long)]
         horizon: Option<usize>,
     },
+    /// Regenerate a run directory's summary and draw its report (SVG pictures, report.md).
+    Report {
+        /// Run directory written by `stance run` or `stance simulate`.
+        run_dir: PathBuf,
+    },
     /// The plant process (owns the clock).
     Plant(ProcCli),
     /// The estimator process.
@@ -136,7 +142,13 @@ struct ProcCli {
     bare: bool,
 }
 
-fn simulate(scenario: &std::path::Path, duration: Option<f64>, out: Option<PathBuf>, rate_hz: Option<f64>, horizon: Option<usize>) -> Result<(), Failure> {
+fn simulate(
+    scenario: &std::path::Path,
+    duration: Option<f64>,
+    out: Option<PathBuf>,
+    rate_hz: Option<f64>,
+    horizon: Option<usize>,
+) -> Result<(), Failure> {
     let s = run_cmd::resolve(scenario, duration, rate_hz, horizon)?;
     let dir = run_cmd::make_run_dir(out, &s)?;
     let model = s.model();
@@ -206,10 +218,34 @@ fn main() -> ExitCode {
             repeat,
             json,
         } => solve_cmd::run(&scenario, x0, horizon, repeat, json),
-        Command::Run { scenario, mode, duration, instance, out, rate_hz, horizon, bare } => {
-            run_cmd::run(run_cmd::RunOptions { scenario, mode, duration_s: duration, instance, out, rate_hz, horizon, bare })
-        }
-        Command::Simulate { scenario, duration, out, rate_hz, horizon } => simulate(&scenario, duration, out, rate_hz, horizon),
+        Command::Run {
+            scenario,
+            mode,
+            duration,
+            instance,
+            out,
+            rate_hz,
+            horizon,
+            bare,
+        } => run_cmd::run(run_cmd::RunOptions {
+            scenario,
+            mode,
+            duration_s: duration,
+            instance,
+            out,
+            rate_hz,
+            horizon,
+            bare,
+        }),
+        Command::Simulate {
+            scenario,
+            duration,
+            out,
+            rate_hz,
+            horizon,
+        } => simulate(&scenario, duration, out, rate_hz, horizon),
+        Command::Report { run_dir } => report_cmd::report(&run_dir)
+            .map(|_| println!("report: {}", run_dir.join("report.md").display())),
         Command::Plant(p) => run_process("plant", p),
         Command::Estimator(p) => run_process("estimator", p),
         Command::Controller(p) => run_process("controller", p),

@@ -36,7 +36,9 @@ pub fn apply(role: &str, cfg: &RealtimeConfig, p: &ProcessRt) -> (RtGuard, Value
         }
     }
     if let Some(prio) = p.fifo_priority {
-        let param = libc::sched_param { sched_priority: prio };
+        let param = libc::sched_param {
+            sched_priority: prio,
+        };
         // SAFETY: valid sched_param for this process.
         let r = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
         if r == 0 {
@@ -55,7 +57,11 @@ pub fn apply(role: &str, cfg: &RealtimeConfig, p: &ProcessRt) -> (RtGuard, Value
     }
     let mut dma = None;
     if cfg.dma_latency_zero {
-        match std::fs::OpenOptions::new().write(true).open("/dev/cpu_dma_latency").and_then(|mut f| f.write_all(&0i32.to_ne_bytes()).map(|_| f)) {
+        match std::fs::OpenOptions::new()
+            .write(true)
+            .open("/dev/cpu_dma_latency")
+            .and_then(|mut f| f.write_all(&0i32.to_ne_bytes()).map(|_| f))
+        {
             Ok(f) => {
                 granted.insert("dma_latency_zero".into(), json!(true));
                 dma = Some(f);
@@ -64,12 +70,22 @@ pub fn apply(role: &str, cfg: &RealtimeConfig, p: &ProcessRt) -> (RtGuard, Value
         }
     }
     let asked = json!({"cpus": p.cpus, "fifo_priority": p.fifo_priority, "lock_memory": cfg.lock_memory, "dma_latency_zero": cfg.dma_latency_zero});
-    let any_asked = p.cpus.is_some() || p.fifo_priority.is_some() || cfg.lock_memory || cfg.dma_latency_zero;
+    let any_asked =
+        p.cpus.is_some() || p.fifo_priority.is_some() || cfg.lock_memory || cfg.dma_latency_zero;
     if any_asked {
-        eprintln!("{role}: real-time settings asked {asked}, granted {}", Value::Object(granted.clone()));
+        eprintln!(
+            "{role}: real-time settings asked {asked}, granted {}",
+            Value::Object(granted.clone())
+        );
     }
     if !warnings.is_empty() {
-        eprintln!("{role}: warning: {}; continuing with the default settings for those", warnings.join("; "));
+        eprintln!(
+            "{role}: warning: {}; continuing with the default settings for those",
+            warnings.join("; ")
+        );
     }
-    (RtGuard { _dma: dma }, json!({"asked": asked, "granted": granted, "warnings": warnings}))
+    (
+        RtGuard { _dma: dma },
+        json!({"asked": asked, "granted": granted, "warnings": warnings}),
+    )
 }

@@ -36,11 +36,18 @@ pub struct RunOptions {
 /// `--rate-hz` (the model is re-discretised at `1/F`, delays stay in milliseconds and are
 /// re-rounded to samples, the horizon stays in steps unless `--horizon` says otherwise, a DARE
 /// terminal cost is recomputed at the new interval).
-pub fn resolve(path: &Path, duration_s: Option<f64>, rate_hz: Option<f64>, horizon: Option<usize>) -> Result<Scenario, Failure> {
+pub fn resolve(
+    path: &Path,
+    duration_s: Option<f64>,
+    rate_hz: Option<f64>,
+    horizon: Option<usize>,
+) -> Result<Scenario, Failure> {
     let mut s = Scenario::load(path)?;
     if let Some(f) = rate_hz {
-        if !(f.is_finite() && f >= 1.0 && f <= 100_000.0) {
-            return Err(Failure::usage(format!("--rate-hz {f}: expected a rate from 1 to 100000 Hz")));
+        if !(f.is_finite() && (1.0..=100_000.0).contains(&f)) {
+            return Err(Failure::usage(format!(
+                "--rate-hz {f}: expected a rate from 1 to 100000 Hz"
+            )));
         }
         s.dt_s = 1.0 / f;
     }
@@ -272,6 +279,9 @@ pub fn run(opts: RunOptions) -> Result<(), Failure> {
     .map_err(|e| Failure::runtime(format!("{}: {e}", dir.display())))?;
     if let Some(s) = &written {
         rundir::print_summary(s);
+        if let Err(e) = crate::report_cmd::report(&dir) {
+            eprintln!("stance: the report could not be drawn: {}", e.message);
+        }
     }
     println!("run directory: {}", dir.display());
     match (failure, interrupted) {

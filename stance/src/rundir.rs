@@ -71,10 +71,18 @@ fn stats(v: impl Iterator<Item = f64>) -> Value {
 /// p99, p99.9, p99.99, max, count (ns, or iterations).
 pub fn latency(dir: &Path) -> Value {
     let mut m = serde_json::Map::new();
-    let mut files: Vec<_> = std::fs::read_dir(dir).into_iter().flatten().flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|e| e == "hdr")).collect();
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|e| e == "hdr"))
+        .collect();
     files.sort();
     for f in files {
-        let Some(stem) = f.file_stem().map(|s| s.to_string_lossy().to_string()) else { continue };
+        let Some(stem) = f.file_stem().map(|s| s.to_string_lossy().to_string()) else {
+            continue;
+        };
         if let Ok(h) = stance_common::histograms::load(&f) {
             m.insert(stem, stance_common::histograms::summary(&h));
         }
@@ -88,11 +96,27 @@ pub fn print_latency(l: &Value) {
     if m.is_empty() {
         return;
     }
-    println!("{:<30} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8}", "histogram (µs; iterations)", "p50", "p90", "p99", "p99.9", "p99.99", "max", "count");
+    println!(
+        "{:<30} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8}",
+        "histogram (µs; iterations)", "p50", "p90", "p99", "p99.9", "p99.99", "max", "count"
+    );
     for (k, v) in m {
         let scale = if k.ends_with(".iterations") { 1.0 } else { 1e3 };
-        let f = |key: &str| v[key].as_f64().map_or("-".to_string(), |x| format!("{:.1}", x / scale));
-        println!("{k:<30} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8}", f("p50"), f("p90"), f("p99"), f("p99_9"), f("p99_99"), f("max"), v["count"]);
+        let f = |key: &str| {
+            v[key]
+                .as_f64()
+                .map_or("-".to_string(), |x| format!("{:.1}", x / scale))
+        };
+        println!(
+            "{k:<30} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8}",
+            f("p50"),
+            f("p90"),
+            f("p99"),
+            f("p99_9"),
+            f("p99_99"),
+            f("max"),
+            v["count"]
+        );
     }
 }
 

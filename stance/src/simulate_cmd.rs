@@ -72,5 +72,6 @@ pub fn simulate<const NX: usize, const NU: usize>(
     )
     .map_err(io)?;
     rundir::print_summary(&s);
+    crate::report_cmd::report(dir)?;
     Ok(())
 }

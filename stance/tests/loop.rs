@@ -304,3 +304,129 @@ fn killing_one_child_is_reported_and_the_run_directory_is_still_written() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn the_report_renders_from_a_recorded_run_directory_and_rate_override_rediscretises() {
+    let dir = tmp("report");
+    let s = scenario("sip-2-2-transient.toml");
+    // 200 Hz instead of 50 Hz: 2 s gives 400 samples, the resolved scenario says dt_s = 0.005.
+    ok(&stance(&[
+        "simulate",
+        s.to_str().unwrap(),
+        "--duration",
+        "2",
+        "--rate-hz",
+        "200",
+        "--out",
+        dir.to_str().unwrap(),
+    ]));
+    let resolved = std::fs::read_to_string(dir.join("scenario.toml")).unwrap();
+    assert!(resolved.contains("dt_s = 0.005"), "{resolved}");
+    assert_eq!(csv(&dir.join("trajectory.csv")).rows.len(), 400);
+    // Remove what the report makes, then regenerate it from the recorded tables alone.
+    for f in [
+        "report.md",
+        "trajectory.csv",
+        "summary.json",
+        "states.svg",
+        "torques.svg",
+        "cop_com.svg",
+        "slack.svg",
+    ] {
+        let _ = std::fs::remove_file(dir.join(f));
+    }
+    ok(&stance(&["report", dir.to_str().unwrap()]));
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    for svg in ["states.svg", "torques.svg", "cop_com.svg"] {
+        assert!(md.contains(svg), "report.md does not link {svg}");
+        let text = std::fs::read_to_string(dir.join(svg)).unwrap();
+        assert!(
+            text.starts_with("<svg") && text.contains("polyline"),
+            "{svg} is not a drawn SVG"
+        );
+    }
+    assert!(dir.join("trajectory.csv").exists() && dir.join("summary.json").exists());
+    // A realtime run has histograms; its report draws their distribution.
+    let rt = tmp("report-rt");
+    let inst = format!("rep{}", std::process::id());
+    ok(&stance(&[
+        "run",
+        s.to_str().unwrap(),
+        "--duration",
+        "1",
+        "--instance",
+        &inst,
+        "--out",
+        rt.to_str().unwrap(),
+    ]));
+    for h in [
+        "plant.end_to_end",
+        "plant.wake_lateness",
+        "plant.deadline_slack",
+        "estimator.compute",
+        "controller.solve",
+        "controller.iterations",
+        "controller.estimate_hop",
+        "estimator.measurement_hop",
+        "plant.torque_hop",
+    ] {
+        assert!(
+            rt.join(format!("{h}.hgrm")).exists() && rt.join(format!("{h}.hdr")).exists(),
+            "{h} not saved"
+        );
+    }
+    let sum: Value =
+        serde_json::from_str(&std::fs::read_to_string(rt.join("summary.json")).unwrap()).unwrap();
+    let e2e = &sum["latency_ns"]["plant.end_to_end"];
+    let answered = 49 - sum["deadline_misses"].as_f64().unwrap() as u64;
+    assert_eq!(
+        e2e["count"].as_u64().unwrap(),
+        answered,
+        "one end-to-end sample per answered tick"
+    );
+    assert!(e2e["p50"].as_u64().unwrap() <= e2e["p99"].as_u64().unwrap());
+    let md = std::fs::read_to_string(rt.join("report.md")).unwrap();
+    assert!(md.contains("latency.svg") && rt.join("latency.svg").exists());
+    std::fs::remove_dir_all(&dir).ok();
+    std::fs::remove_dir_all(&rt).ok();
+}
+
+#[test]
+fn real_time_settings_are_recorded_and_a_refused_one_is_a_warning_not_a_failure() {
+    let dir = tmp("rtset");
+    let text = std::fs::read_to_string(scenario("sip-2-2-transient.toml")).unwrap()
+        + "\n[realtime]\nlock_memory = true\n[realtime.controller]\ncpus = [1000]\n[realtime.plant]\ncpus = [0]\n";
+    let sc = dir.join("rt.toml");
+    std::fs::write(&sc, text).unwrap();
+    let out_dir = dir.join("run");
+    let inst = format!("rts{}", std::process::id());
+    let out = stance(&[
+        "run",
+        sc.to_str().unwrap(),
+        "--mode",
+        "lockstep",
+        "--duration",
+        "1",
+        "--instance",
+        &inst,
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
+    ok(&out);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("controller: warning: CPU affinity [1000] refused"),
+        "{err}"
+    );
+    let ctl: Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("controller.json")).unwrap())
+            .unwrap();
+    assert_eq!(ctl["realtime"]["asked"]["cpus"], serde_json::json!([1000]));
+    assert!(ctl["realtime"]["granted"].get("cpus").is_none());
+    assert_eq!(ctl["realtime"]["warnings"].as_array().unwrap().len(), 1);
+    let plant: Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("plant.json")).unwrap())
+            .unwrap();
+    assert_eq!(plant["realtime"]["granted"]["cpus"], serde_json::json!([0]));
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -46,16 +46,28 @@ impl<B: Budget> Budget for SyntheticLoad<'_, B> {
 }
 
 /// Runs the controller process until SIGTERM / SIGINT.
-pub fn run<const NX: usize, const NU: usize>(args: &ProcArgs, scenario: &Scenario) -> Result<(), Failure> {
+pub fn run<const NX: usize, const NU: usize>(
+    args: &ProcArgs,
+    scenario: &Scenario,
+) -> Result<(), Failure> {
     let model = scenario.model();
-    let (_rt, rt_report) = crate::rt::apply("controller", &scenario.realtime, &scenario.realtime.controller);
-    let mut policy = Policy::<NX, NU>::new(scenario, scenario.dt_s, scenario.controller.horizon).map_err(|e| Failure::runtime(format!("controller: {e}")))?;
+    let (_rt, rt_report) = crate::rt::apply(
+        "controller",
+        &scenario.realtime,
+        &scenario.realtime.controller,
+    );
+    let mut policy = Policy::<NX, NU>::new(scenario, scenario.dt_s, scenario.controller.horizon)
+        .map_err(|e| Failure::runtime(format!("controller: {e}")))?;
     let node = services::node("controller", &args.instance)?;
     let rx = Receiver::<Estimate>::new(&node, &args.instance)?;
     // Created last: the plant starts the clock once this publisher exists.
     let tx = Sender::<Torque>::new(&node, &args.instance)?;
     let mut table = Table::with_capacity(controller_header(&model), scenario.samples());
-    let mut h_hop = Recorder::new("estimate_hop", "estimate hop, estimator publish to controller receive, ns", "ns");
+    let mut h_hop = Recorder::new(
+        "estimate_hop",
+        "estimate hop, estimator publish to controller receive, ns",
+        "ns",
+    );
     let mut h_solve = Recorder::new("solve", "controller compute time per torque, ns", "ns");
     let mut h_iter = Recorder::new("iterations", "Newton iterations per solve", "iterations");
     let mut rejects = RejectCounts::default();
@@ -88,12 +100,33 @@ pub fn run<const NX: usize, const NU: usize>(args: &ProcArgs, scenario: &Scenari
         let Some(e) = newest else { continue };
         let x = SVector::<f64, NX>::from_fn(|i, _| e.x_control[i]);
         let (u, info): (SVector<f64, NU>, SolveInfo) = if args.bare {
-            (SVector::zeros(), SolveInfo { status: Status::Converged, iterations: 0, decrement: 0.0, objective: f64::NAN, solve_ns: 0 })
+            (
+                SVector::zeros(),
+                SolveInfo {
+                    status: Status::Converged,
+                    iterations: 0,
+                    decrement: 0.0,
+                    objective: f64::NAN,
+                    solve_ns: 0,
+                },
+            )
         } else if budgeted {
             deadline.deadline_ns = (e.t_sample_ns + dt_ns).saturating_sub(margin_ns);
-            policy.compute_with_budget(&x, &mut SyntheticLoad { inner: &mut deadline, spin_ns })
+            policy.compute_with_budget(
+                &x,
+                &mut SyntheticLoad {
+                    inner: &mut deadline,
+                    spin_ns,
+                },
+            )
         } else {
-            policy.compute_with_budget(&x, &mut SyntheticLoad { inner: &mut unlimited, spin_ns })
+            policy.compute_with_budget(
+                &x,
+                &mut SyntheticLoad {
+                    inner: &mut unlimited,
+                    spin_ns,
+                },
+            )
         };
         let mut t = Torque {
             seq: e.seq,
@@ -117,7 +150,9 @@ pub fn run<const NX: usize, const NU: usize>(args: &ProcArgs, scenario: &Scenari
         statuses[info.status.code() as usize] += 1;
     }
     let path = args.out.join("controller.csv");
-    table.write_csv(&path).map_err(|e| Failure::runtime(format!("{}: {e}", path.display())))?;
+    table
+        .write_csv(&path)
+        .map_err(|e| Failure::runtime(format!("{}: {e}", path.display())))?;
     super::save_histograms(args, "controller", &[&h_hop, &h_solve, &h_iter])?;
     let mut st = serde_json::Map::new();
     for (i, s) in Status::ALL.iter().enumerate() {

@@ -24,9 +24,21 @@ pub fn run<const NX: usize, const NU: usize>(
     scenario: &Scenario,
 ) -> Result<(), Failure> {
     let model = scenario.model();
-    let (_rt, rt_report) = crate::rt::apply("estimator", &scenario.realtime, &scenario.realtime.estimator);
-    let mut h_hop = Recorder::new("measurement_hop", "measurement hop, plant publish to estimator receive, ns", "ns");
-    let mut h_compute = Recorder::new("compute", "estimator compute time per measurement, ns", "ns");
+    let (_rt, rt_report) = crate::rt::apply(
+        "estimator",
+        &scenario.realtime,
+        &scenario.realtime.estimator,
+    );
+    let mut h_hop = Recorder::new(
+        "measurement_hop",
+        "measurement hop, plant publish to estimator receive, ns",
+        "ns",
+    );
+    let mut h_compute = Recorder::new(
+        "compute",
+        "estimator compute time per measurement, ns",
+        "ns",
+    );
     let mut est = DelayKalman::<NX, NU>::new(scenario, filtering_for(scenario))
         .map_err(|e| Failure::runtime(format!("estimator: {e}")))?;
     let node = services::node("estimator", &args.instance)?;
@@ -64,7 +76,15 @@ pub fn run<const NX: usize, const NU: usize>(
             let t0 = Instant::now();
             let y = SVector::<f64, NX>::from_fn(|i, _| m.y[i]);
             let a = SVector::<f64, NU>::from_fn(|i, _| m.applied_torque_nm[i]);
-            let out = if args.bare { stance_estimator::EstimateOut { now: y, control: y, delayed: y } } else { est.update(m.seq, &y, &a) };
+            let out = if args.bare {
+                stance_estimator::EstimateOut {
+                    now: y,
+                    control: y,
+                    delayed: y,
+                }
+            } else {
+                est.update(m.seq, &y, &a)
+            };
             let ns = t0.elapsed().as_nanos() as u64;
             h_compute.record(ns);
             push_estimate(&mut table, m.seq, &out.now, &out.control, ns);
@@ -93,6 +113,7 @@ pub fn run<const NX: usize, const NU: usize>(
     table
         .write_csv(&path)
         .map_err(|e| Failure::runtime(format!("{}: {e}", path.display())))?;
+    super::save_histograms(args, "estimator", &[&h_hop, &h_compute])?;
     write_json(
         args,
         "estimator.json",

@@ -43,9 +43,15 @@ pub struct ProcArgs {
 }
 
 /// Saves histograms into the run directory.
-pub fn save_histograms(args: &ProcArgs, role: &str, hs: &[&stance_common::histograms::Recorder]) -> Result<(), Failure> {
+pub fn save_histograms(
+    args: &ProcArgs,
+    role: &str,
+    hs: &[&stance_common::histograms::Recorder],
+) -> Result<(), Failure> {
     for h in hs {
-        h.save(&args.out, role).map_err(|e| Failure::runtime(format!("{}: {role}.{}: {e}", args.out.display(), h.name)))?;
+        h.save(&args.out, role).map_err(|e| {
+            Failure::runtime(format!("{}: {role}.{}: {e}", args.out.display(), h.name))
+        })?;
     }
     Ok(())
 }

@@ -28,10 +28,26 @@ pub fn run<const NX: usize, const NU: usize>(
 ) -> Result<(), Failure> {
     let model = scenario.model();
     let (_rt, rt_report) = crate::rt::apply("plant", &scenario.realtime, &scenario.realtime.plant);
-    let mut h_wake = Recorder::new("wake_lateness", "plant wake-up lateness after t_k, ns", "ns");
-    let mut h_hop = Recorder::new("torque_hop", "torque hop, controller publish to plant receive, ns", "ns");
-    let mut h_e2e = Recorder::new("end_to_end", "end to end, t_sample of tick k to its torque's arrival at the plant, ns", "ns");
-    let mut h_slack = Recorder::new("deadline_slack", "deadline slack, t_(k+1) minus the torque's arrival (on-time torques), ns", "ns");
+    let mut h_wake = Recorder::new(
+        "wake_lateness",
+        "plant wake-up lateness after t_k, ns",
+        "ns",
+    );
+    let mut h_hop = Recorder::new(
+        "torque_hop",
+        "torque hop, controller publish to plant receive, ns",
+        "ns",
+    );
+    let mut h_e2e = Recorder::new(
+        "end_to_end",
+        "end to end, t_sample of tick k to its torque's arrival at the plant, ns",
+        "ns",
+    );
+    let mut h_slack = Recorder::new(
+        "deadline_slack",
+        "deadline slack, t_(k+1) minus the torque's arrival (on-time torques), ns",
+        "ns",
+    );
     let node = services::node("plant", &args.instance)?;
     let tx = Sender::<Measurement>::new(&node, &args.instance)?;
     let rx = Receiver::<Torque>::new(&node, &args.instance)?;
@@ -114,7 +130,9 @@ pub fn run<const NX: usize, const NU: usize>(
                             break;
                         }
                         rx.wait(Duration::from_nanos(deadline - now - EARLY_NS))?;
-                        if let Some(g) = drain(k - 1, &mut last_torque_seq, &mut rejects, &mut stale)? {
+                        if let Some(g) =
+                            drain(k - 1, &mut last_torque_seq, &mut rejects, &mut stale)?
+                        {
                             got = Some(g);
                         }
                     }
@@ -123,7 +141,9 @@ pub fn run<const NX: usize, const NU: usize>(
                     h_wake.record(woke.saturating_sub(deadline));
                     if got.is_none() {
                         // Published by t_k counts as on time (arrival ≤ publish + the hop).
-                        got = drain(k - 1, &mut last_torque_seq, &mut rejects, &mut stale)?.filter(|(t, _)| t.t_publish_ns <= deadline).map(|(t, _)| (t, t.t_publish_ns));
+                        got = drain(k - 1, &mut last_torque_seq, &mut rejects, &mut stale)?
+                            .filter(|(t, _)| t.t_publish_ns <= deadline)
+                            .map(|(t, _)| (t, t.t_publish_ns));
                     }
                     got
                 }
@@ -215,7 +235,8 @@ pub fn run<const NX: usize, const NU: usize>(
     eprintln!("\rplant: {ticks} ticks, {misses} deadline misses                        ");
     if args.bare {
         // The bare chain has no body: its table is the tick and the miss flag.
-        let mut t = Table::with_capacity(vec!["k".into(), "deadline_miss".into()], bare_misses.len());
+        let mut t =
+            Table::with_capacity(vec!["k".into(), "deadline_miss".into()], bare_misses.len());
         for (k, m) in bare_misses.iter().enumerate() {
             t.push(&[k as f64, *m]);
         }
