@@ -6,6 +6,7 @@
 //! died. QoS is latest-value: a small buffer with safe overflow, no history.
 
 use crate::messages::{Estimate, Measurement, Torque};
+use iceoryx2::node::NodeView;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -95,17 +96,80 @@ pub fn node(role: &str, instance: &str) -> Result<Node<ipc::Service>, IpcError> 
         .as_str()
         .try_into()
         .map_err(|e| err(format!("node name {name}"), e))?;
+    // iceoryx2 cleans up every dead node whenever a node is created or dropped or a service
+    // is opened. stance does it explicitly instead, per instance, at the start of a run
+    // ([`cleanup_dead_nodes_of`]), so that it can say what it removed and loops side by side
+    // never clean up after each other.
+    let mut config = Config::global_config().clone();
+    config.global.node.cleanup_dead_nodes_on_creation = false;
+    config.global.node.cleanup_dead_nodes_on_destruction = false;
+    config.global.service.cleanup_dead_nodes_on_open = false;
     NodeBuilder::new()
         .name(&name)
+        .config(&config)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .map_err(|e| err("create iceoryx2 node", e))
 }
 
-/// Removes resources of dead nodes (any instance); returns (cleaned, failed).
-pub fn cleanup_dead_nodes(node: &Node<ipc::Service>) -> (u64, u64) {
+/// Live stance nodes of `instance` (other than this process): `(role, pid)`.
+pub fn live_nodes_of(instance: &str) -> Vec<(String, u32)> {
+    let mut found = Vec::new();
+    let me = std::process::id();
+    let suffix = format!("-{instance}");
+    let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
+        if let NodeState::Alive(view) = state
+            && let Some(d) = view.details()
+        {
+            let name = d.name().to_string();
+            let pid = d.process_id().value() as u32;
+            if pid != me
+                && let Some(role) = name
+                    .strip_prefix("stance-")
+                    .and_then(|r| r.strip_suffix(suffix.as_str()))
+                && !role.contains('-')
+            {
+                found.push((role.to_string(), pid));
+            }
+        }
+        CallbackProgression::Continue
+    });
+    found
+}
+
+/// Removes the resources of every dead iceoryx2 node on this machine (any instance, any
+/// program); returns (cleaned, failed). `stance cleanup` runs it.
+pub fn cleanup_all_dead_nodes(node: &Node<ipc::Service>) -> (u64, u64) {
     let s = node.try_cleanup_dead_nodes();
     (s.cleanups, s.failed_cleanups)
+}
+
+/// Removes the resources of the dead stance nodes of `instance` (a loop whose processes were
+/// killed); returns (cleaned, failed). Other instances' dead nodes are left to their own next
+/// run, so loops side by side never clean up each other.
+pub fn cleanup_dead_nodes_of(instance: &str) -> (u64, u64) {
+    let suffix = format!("-{instance}");
+    let mut dead = Vec::new();
+    let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
+        if let NodeState::Dead(view) = state {
+            let mine = view.details().as_ref().is_some_and(|d| {
+                let name = d.name().to_string();
+                name.starts_with("stance-") && name.ends_with(suffix.as_str())
+            });
+            if mine {
+                dead.push(view);
+            }
+        }
+        CallbackProgression::Continue
+    });
+    let (mut cleaned, mut failed) = (0, 0);
+    for view in dead {
+        match view.try_remove_stale_resources() {
+            Ok(()) => cleaned += 1,
+            Err(_) => failed += 1,
+        }
+    }
+    (cleaned, failed)
 }
 
 /// The publish-subscribe service of `T` for `instance`.

@@ -115,6 +115,8 @@ enum Command {
         /// Run directory written by `stance run` or `stance simulate`.
         run_dir: PathBuf,
     },
+    /// Remove the stale iceoryx2 resources of every dead node on this machine.
+    Cleanup,
     /// The plant process (owns the clock).
     Plant(ProcCli),
     /// The estimator process.
@@ -246,6 +248,20 @@ fn main() -> ExitCode {
         } => simulate(&scenario, duration, out, rate_hz, horizon),
         Command::Report { run_dir } => report_cmd::report(&run_dir)
             .map(|_| println!("report: {}", run_dir.join("report.md").display())),
+        Command::Cleanup => (|| {
+            let node =
+                stance_common::services::node("cleanup", &format!("c{}", std::process::id()))?;
+            let (c, f) = stance_common::services::cleanup_all_dead_nodes(&node);
+            println!(
+                "removed the stale iceoryx2 resources of {c} dead node(s){}",
+                if f > 0 {
+                    format!("; {f} could not be removed")
+                } else {
+                    String::new()
+                }
+            );
+            Ok(())
+        })(),
         Command::Plant(p) => run_process("plant", p),
         Command::Estimator(p) => run_process("estimator", p),
         Command::Controller(p) => run_process("controller", p),

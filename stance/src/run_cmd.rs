@@ -141,11 +141,8 @@ pub fn run(opts: RunOptions) -> Result<(), Failure> {
             "--instance {instance:?}: expected letters, digits, '-' or '_'"
         )));
     }
-    let dir = make_run_dir(opts.out, &scenario)?;
-    crate::signals::install();
-
     let node = services::node("launcher", &instance)?;
-    let (cleaned, failed) = services::cleanup_dead_nodes(&node);
+    let (cleaned, failed) = services::cleanup_dead_nodes_of(&instance);
     if cleaned > 0 || failed > 0 {
         eprintln!(
             "stance: removed the stale iceoryx2 resources of {cleaned} dead node(s){}",
@@ -156,7 +153,17 @@ pub fn run(opts: RunOptions) -> Result<(), Failure> {
             }
         );
     }
+    let live = services::live_nodes_of(&instance);
+    if !live.is_empty() {
+        let who: Vec<String> = live.iter().map(|(r, p)| format!("{r} (pid {p})")).collect();
+        return Err(Failure::usage(format!(
+            "instance `{instance}` is in use by a live loop: {}; choose another --instance",
+            who.join(", ")
+        )));
+    }
     drop(node);
+    let dir = make_run_dir(opts.out, &scenario)?;
+    crate::signals::install();
 
     let exe = std::env::current_exe()
         .map_err(|e| Failure::runtime(format!("cannot find the stance executable: {e}")))?;
