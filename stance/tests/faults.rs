@@ -29,15 +29,18 @@ fn stance(args: &[&str]) -> Output {
         .unwrap()
 }
 
+/// An edit of the SIP scenario text.
+type Edit = Box<dyn Fn(&str) -> String>;
+
 /// (label, edit of the SIP scenario text, substrings the error must contain).
-fn malformed() -> Vec<(&'static str, Box<dyn Fn(&str) -> String>, Vec<&'static str>)> {
-    fn rep(a: &'static str, b: &'static str) -> Box<dyn Fn(&str) -> String> {
+fn malformed() -> Vec<(&'static str, Edit, Vec<&'static str>)> {
+    fn rep(a: &'static str, b: &'static str) -> Edit {
         Box::new(move |s: &str| {
             assert!(s.contains(a), "fixture no longer contains {a:?}");
             s.replacen(a, b, 1)
         })
     }
-    fn add(extra: &'static str) -> Box<dyn Fn(&str) -> String> {
+    fn add(extra: &'static str) -> Edit {
         Box::new(move |s: &str| format!("{s}\n{extra}\n"))
     }
     vec![
