@@ -2,7 +2,8 @@
 //!
 //! [`Deadline`] predicts the next iteration's cost from a running estimate (the larger of an
 //! exponential average and the last measured iteration, so one slow iteration makes it
-//! careful at once) and allows an iteration only if `now + estimate ≤ deadline`.
+//! careful at once) and allows an iteration only if `now + estimate ≤ deadline`. Each refusal
+//! shrinks the estimate a little, so an outlier cannot close the gate for good.
 //! The clock is injected so the logic is tested without real time.
 
 /// Asked by the solver between iterations.
@@ -75,7 +76,14 @@ impl<C: Clock> Budget for Deadline<C> {
     }
     fn allows_iteration(&mut self, _done: usize) -> bool {
         let now = self.clock.now_ns();
-        (now as f64 + self.predicted_ns()) <= self.deadline_ns as f64
+        let ok = (now as f64 + self.predicted_ns()) <= self.deadline_ns as f64;
+        if !ok {
+            // Forget a little on every refusal: the estimate only learns from iterations that
+            // run, so one outlier (a preempted iteration) must not close the gate for good.
+            self.last_ns *= 0.5;
+            self.estimate_ns *= 0.9;
+        }
+        ok
     }
     fn iteration_done(&mut self, _index: usize) {
         let now = self.clock.now_ns();
