@@ -172,6 +172,9 @@ pub fn cleanup_dead_nodes_of(instance: &str) -> (u64, u64) {
     (cleaned, failed)
 }
 
+/// An iceoryx2 node of the loop.
+pub type NodeHandle = Node<ipc::Service>;
+
 /// The publish-subscribe service of `T` for `instance`.
 pub type PubSub<T> =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;

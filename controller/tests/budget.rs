@@ -55,7 +55,11 @@ fn the_budget_stops_at_the_predicted_point() {
     assert_eq!(info.status, Status::BudgetExhausted);
     assert_eq!(info.iterations, 4);
     // The refusal of the fifth shrank the estimate by 10 % (the last measurement by half).
-    assert!((budget.predicted_ns() - 1800.0).abs() < 1e-9, "{}", budget.predicted_ns());
+    assert!(
+        (budget.predicted_ns() - 1800.0).abs() < 1e-9,
+        "{}",
+        budget.predicted_ns()
+    );
 
     // The plan is the 4-iteration iterate: same as a solver capped at 4 iterations.
     let mut capped = Solver::new(
@@ -102,7 +106,11 @@ fn a_slow_iteration_makes_the_gate_careful_at_once() {
     // Gate 0 at 2000 (+10 ≤ 5500) runs; gate 1 at 4000 + 2000 > 5500 stops.
     assert_eq!((info.status, info.iterations), (Status::BudgetExhausted, 1));
     // Measured 2000 ns, halved once by the refusal.
-    assert!((budget.predicted_ns() - 1000.0).abs() < 1e-9, "{}", budget.predicted_ns());
+    assert!(
+        (budget.predicted_ns() - 1000.0).abs() < 1e-9,
+        "{}",
+        budget.predicted_ns()
+    );
 }
 
 #[test]
@@ -110,14 +118,26 @@ fn an_outlier_does_not_close_the_gate_for_good() {
     let (pb, x0) = hard_problem();
     let mut s = Solver::new(pb, Settings::default()).unwrap();
     // An estimate of 1 ms (one preempted iteration) against 20 µs of room per solve.
-    let mut budget = Deadline::new(Ticking { now: Cell::new(0), step: 1000 }, 1_000_000.0);
+    let mut budget = Deadline::new(
+        Ticking {
+            now: Cell::new(0),
+            step: 1000,
+        },
+        1_000_000.0,
+    );
     let mut statuses = Vec::new();
     for _ in 0..60 {
         budget.deadline_ns = budget.clock.now.get() + 20_000;
-        statuses.push(s.solve_with_budget(&x0, WarmStart::Previous, &mut budget).status);
+        statuses.push(
+            s.solve_with_budget(&x0, WarmStart::Previous, &mut budget)
+                .status,
+        );
     }
     assert_eq!(statuses[0], Status::Fallback);
-    assert!(statuses.iter().skip(40).all(|st| *st != Status::Fallback), "{statuses:?}");
+    assert!(
+        statuses.iter().skip(40).all(|st| *st != Status::Fallback),
+        "{statuses:?}"
+    );
 }
 
 #[test]

@@ -92,6 +92,10 @@ enum Command {
         /// Bare chain: the same three processes, channels and wake-ups doing no work.
         #[arg(long)]
         bare: bool,
+        /// Leave this role to an external program (docs/protocol.md): start the other two
+        /// and wait for it.
+        #[arg(long, value_enum)]
+        external: Option<run_cmd::Role>,
     },
     /// Run plant, estimator and controller step code in one process, no IPC.
     Simulate {
@@ -229,6 +233,7 @@ fn main() -> ExitCode {
             rate_hz,
             horizon,
             bare,
+            external,
         } => run_cmd::run(run_cmd::RunOptions {
             scenario,
             mode,
@@ -238,6 +243,7 @@ fn main() -> ExitCode {
             rate_hz,
             horizon,
             bare,
+            external,
         }),
         Command::Simulate {
             scenario,

@@ -30,6 +30,58 @@ pub struct RunOptions {
     pub horizon: Option<usize>,
     /// Bare chain (no work): the benchmark baseline.
     pub bare: bool,
+    /// A role left to an external program.
+    pub external: Option<Role>,
+}
+
+/// One of the loop's three processes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Role {
+    /// The plant (owns the clock).
+    Plant,
+    /// The estimator.
+    Estimator,
+    /// The controller.
+    Controller,
+}
+
+impl Role {
+    /// The subcommand name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Role::Plant => "plant",
+            Role::Estimator => "estimator",
+            Role::Controller => "controller",
+        }
+    }
+}
+
+/// How long `stance run --external` waits for the external program.
+pub const EXTERNAL_TIMEOUT: Duration = Duration::from_secs(60);
+
+/// Publishers on the channel an external `role` publishes on (no port is created, so the
+/// count is not disturbed).
+fn external_publishers(
+    node: &stance_common::services::NodeHandle,
+    instance: &str,
+    role: Role,
+) -> Result<usize, Failure> {
+    use iceoryx2::prelude::PortFactory;
+    use stance_common::messages::{Estimate, Measurement, Torque};
+    Ok(match role {
+        Role::Plant => services::open::<Measurement>(node, instance)?
+            .0
+            .dynamic_config()
+            .number_of_publishers(),
+        Role::Estimator => services::open::<Estimate>(node, instance)?
+            .0
+            .dynamic_config()
+            .number_of_publishers(),
+        Role::Controller => services::open::<Torque>(node, instance)?
+            .0
+            .dynamic_config()
+            .number_of_publishers(),
+    })
 }
 
 /// Loads the scenario with the overrides applied and validated: `--duration`, and
@@ -193,7 +245,11 @@ pub fn run(opts: RunOptions) -> Result<(), Failure> {
     );
     let t_start = Instant::now();
     let mut children: Vec<(&str, Child)> = Vec::new();
+    let external = opts.external.map(|r| r.as_str());
     for role in ["estimator", "controller", "plant"] {
+        if Some(role) == external {
+            continue;
+        }
         match spawn(role) {
             Ok(c) => children.push((role, c)),
             Err(e) => {
@@ -204,10 +260,29 @@ pub fn run(opts: RunOptions) -> Result<(), Failure> {
             }
         }
     }
+    // The role that ends the run: our plant, or an external plant's publisher going away.
+    let ext_node = match opts.external {
+        Some(r) => {
+            eprintln!(
+                "stance: waiting for an external {} on instance `{instance}` (stance/{instance}/{}; up to {} s; see docs/protocol.md)",
+                r.as_str(),
+                match r {
+                    Role::Plant => "measurement",
+                    Role::Estimator => "estimate",
+                    Role::Controller => "torque",
+                },
+                EXTERNAL_TIMEOUT.as_secs()
+            );
+            Some(services::node("launcher", &instance)?)
+        }
+        None => None,
+    };
+    let mut external_seen = false;
 
     let mut exits: Vec<Option<ExitStatus>> = vec![None; children.len()];
     let mut failure: Option<String> = None;
     let mut interrupted = false;
+    let plant_idx = children.iter().position(|(n, _)| *n == "plant");
     loop {
         for (i, (name, c)) in children.iter_mut().enumerate() {
             if exits[i].is_none()
@@ -224,7 +299,24 @@ pub fn run(opts: RunOptions) -> Result<(), Failure> {
                 }
             }
         }
-        let plant_done = exits[2].is_some();
+        if let (Some(r), Some(node)) = (opts.external, &ext_node) {
+            let n = external_publishers(node, &instance, r)?;
+            if n > 0 && !external_seen {
+                external_seen = true;
+                eprintln!("stance: the external {} is connected", r.as_str());
+            }
+            if r == Role::Plant && external_seen && n == 0 {
+                break;
+            }
+            if !external_seen && t_start.elapsed() > EXTERNAL_TIMEOUT {
+                failure.get_or_insert(format!(
+                    "no external {} appeared on instance `{instance}` within {} s",
+                    r.as_str(),
+                    EXTERNAL_TIMEOUT.as_secs()
+                ));
+            }
+        }
+        let plant_done = plant_idx.is_some_and(|i| exits[i].is_some());
         if plant_done || failure.is_some() {
             break;
         }
@@ -234,6 +326,7 @@ pub fn run(opts: RunOptions) -> Result<(), Failure> {
         }
         std::thread::sleep(Duration::from_millis(20));
     }
+    drop(ext_node);
     if let Some(f) = &failure {
         eprintln!("stance: {f}; stopping the others");
     }
@@ -241,11 +334,13 @@ pub fn run(opts: RunOptions) -> Result<(), Failure> {
         eprintln!("stance: interrupted; stopping the loop and writing what was recorded");
     }
     // Plant first (it owns the clock and the trajectory), then the others.
-    for order in [2usize, 0, 1] {
-        if exits[order].is_none() {
-            let (name, c) = &mut children[order];
+    let mut order: Vec<usize> = plant_idx.into_iter().collect();
+    order.extend((0..children.len()).filter(|i| Some(*i) != plant_idx));
+    for i in order {
+        if exits[i].is_none() {
+            let (name, c) = &mut children[i];
             terminate(c);
-            exits[order] = Some(reap(name, c, Duration::from_secs(10)));
+            exits[i] = Some(reap(name, c, Duration::from_secs(10)));
         }
     }
     for (i, (name, _)) in children.iter().enumerate() {
@@ -274,6 +369,9 @@ pub fn run(opts: RunOptions) -> Result<(), Failure> {
     }
     if interrupted {
         processes["interrupted"] = json!(true);
+    }
+    if let Some(r) = opts.external {
+        processes["external"] = json!({"role": r.as_str(), "connected": external_seen});
     }
     let written = match rundir::merge(&dir) {
         Ok(traj) => rundir::summarize(&dir, &scenario, &traj, opts.mode.as_str(), processes.clone()).map(Some),

@@ -17,10 +17,20 @@ pub fn write_scenario(dir: &Path, scenario: &Scenario) -> std::io::Result<()> {
 /// Joins `plant.csv`, `estimator.csv` and `controller.csv` by tick into `trajectory.csv`
 /// (missing rows and missing tables give NaN).
 pub fn merge(dir: &Path) -> std::io::Result<Table> {
-    let plant = Table::read_csv(&dir.join("plant.csv"))?;
-    let est = Table::read_csv(&dir.join("estimator.csv")).ok();
-    let ctl = Table::read_csv(&dir.join("controller.csv")).ok();
-    let others: Vec<&Table> = [est.as_ref(), ctl.as_ref()].into_iter().flatten().collect();
+    // The plant's table is the base (one row per tick); with an external plant, the
+    // estimator's (one row per measurement), then the controller's.
+    let mut tables: Vec<Table> = ["plant.csv", "estimator.csv", "controller.csv"]
+        .iter()
+        .filter_map(|f| Table::read_csv(&dir.join(f)).ok())
+        .collect();
+    if tables.is_empty() {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::NotFound,
+            "none of plant.csv, estimator.csv, controller.csv was written",
+        ));
+    }
+    let plant = tables.remove(0);
+    let others: Vec<&Table> = tables.iter().collect();
     let mut header = plant.header.clone();
     for t in &others {
         header.extend(t.header.iter().skip(1).cloned());
@@ -181,7 +191,7 @@ pub fn summarize(
         "expected_samples": scenario.samples(),
         "deadline_misses": misses,
         "miss_rate": if samples > 0 { misses / samples as f64 } else { 0.0 },
-        "controller": format!("{:?}", scenario.controller.kind).to_lowercase(),
+        "controller": if processes["external"]["role"] == "controller" { "external".to_string() } else { format!("{:?}", scenario.controller.kind).to_lowercase() },
         "controller_statuses": statuses,
         "sway": sway,
         "cop_m": col("cop_m").map(|c| stats(traj.values(c))),

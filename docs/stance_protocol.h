@@ -1,0 +1,63 @@
+/* stance loop protocol, version 1: the payloads of the three iceoryx2 services.
+ *
+ * Services (iceoryx2 publish-subscribe, each with an event service of the same name):
+ *   stance/<instance>/measurement   plant -> estimator           payload stance_measurement_t
+ *   stance/<instance>/estimate      estimator -> controller      payload stance_estimate_t
+ *   stance/<instance>/torque        controller -> plant, estimator  payload stance_torque_t
+ * iceoryx2 type names: "stance.v1.Measurement", "stance.v1.Estimate", "stance.v1.Torque".
+ * Event id 1 follows every published sample; event id 2 is the service's dead-notifier event.
+ * Units are SI unless the field name says otherwise; times are CLOCK_MONOTONIC nanoseconds.
+ * See docs/protocol.md. A test checks size, alignment and every offset against the Rust types.
+ */
+#ifndef STANCE_PROTOCOL_H
+#define STANCE_PROTOCOL_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#define STANCE_PROTOCOL_VERSION 1
+#define STANCE_MAX_STATES 8
+#define STANCE_MAX_INPUTS 4
+#define STANCE_SAMPLE_EVENT 1
+#define STANCE_DEAD_EVENT 2
+
+typedef struct {
+    uint64_t seq;            /* tick k */
+    uint64_t t_sample_ns;    /* scheduled time of tick k */
+    uint64_t t_publish_ns;   /* when published */
+    uint32_t n_states;       /* valid entries of y */
+    uint32_t n_inputs;       /* valid entries of applied_torque_nm */
+    double y[STANCE_MAX_STATES];                 /* measured state (delayed, noisy), SI */
+    double applied_torque_nm[STANCE_MAX_INPUTS]; /* torque applied over [t_k, t_k+1) */
+} stance_measurement_t;
+
+typedef struct {
+    uint64_t seq;            /* tick k of the measurement answered */
+    uint64_t t_sample_ns;
+    uint64_t t_publish_ns;
+    uint32_t n_states;
+    uint32_t reserved;       /* zero */
+    double x_control[STANCE_MAX_STATES]; /* predicted state where the answering torque acts */
+    double x_now[STANCE_MAX_STATES];     /* estimate of the current state */
+    uint64_t compute_ns;
+} stance_estimate_t;
+
+typedef struct {
+    uint64_t seq;            /* tick k answered; applied from t_k+1 (plus motor delay) */
+    uint64_t t_sample_ns;
+    uint64_t t_publish_ns;
+    uint32_t n_inputs;
+    uint32_t status;         /* 0 converged, 1 iteration limit, 2 line search stalled,
+                                3 budget exhausted, 4 fallback, 5 invalid input */
+    double torque_nm[STANCE_MAX_INPUTS];
+    uint32_t iterations;
+    uint32_t reserved;       /* zero */
+    uint64_t solve_ns;
+    double objective;        /* NaN for non-MPC controllers */
+} stance_torque_t;
+
+_Static_assert(sizeof(stance_measurement_t) == 128, "stance_measurement_t layout");
+_Static_assert(sizeof(stance_estimate_t) == 168, "stance_estimate_t layout");
+_Static_assert(sizeof(stance_torque_t) == 88, "stance_torque_t layout");
+
+#endif

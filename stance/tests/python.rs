@@ -1,0 +1,285 @@
+//! External programs in Python (examples/python, the `iceoryx2` package from PyPI, pinned to
+//! the Rust crate's 0.10) against the real Rust processes.
+#![allow(missing_docs)]
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+/// The venv's python with iceoryx2==0.10.0: `$STANCE_PYTHON`, or `target/py-venv` (created
+/// here on first use when `.ci/run` has not made it).
+fn python() -> &'static Path {
+    static PY: OnceLock<PathBuf> = OnceLock::new();
+    PY.get_or_init(|| {
+        if let Ok(p) = std::env::var("STANCE_PYTHON") {
+            return PathBuf::from(p);
+        }
+        let venv = root().join("target/py-venv");
+        let py = venv.join("bin/python");
+        let ok = |py: &Path| {
+            Command::new(py)
+                .args(["-c", "import iceoryx2"])
+                .output()
+                .is_ok_and(|o| o.status.success())
+        };
+        if !ok(&py) {
+            let s = Command::new("python3")
+                .arg("-m")
+                .arg("venv")
+                .arg(&venv)
+                .status()
+                .expect("python3");
+            assert!(s.success(), "python3 -m venv failed");
+            let s = Command::new(&py)
+                .args(["-m", "pip", "install", "-q", "iceoryx2==0.10.0"])
+                .status()
+                .expect("pip");
+            assert!(s.success(), "pip install iceoryx2==0.10.0 failed");
+        }
+        py
+    })
+}
+
+fn tmp(label: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("stance-py-{label}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn stance_bg(args: &[&str]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_stance"))
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn example(script: &str, args: &[&str]) -> Command {
+    let mut c = Command::new(python());
+    c.current_dir(root().join("examples/python"))
+        .arg(script)
+        .args(args);
+    c
+}
+
+fn json(p: &Path) -> Value {
+    serde_json::from_str(
+        &std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display())),
+    )
+    .unwrap()
+}
+
+fn wait_output(c: Child) -> Output {
+    c.wait_with_output().unwrap()
+}
+
+#[test]
+fn a_python_plant_closes_the_loop_in_real_time_at_50_hz() {
+    let dir = tmp("plant");
+    let inst = format!("pyplant{}", std::process::id());
+    let sc = root().join("scenarios/sip-2-2-transient.toml");
+    let run = stance_bg(&[
+        "run",
+        sc.to_str().unwrap(),
+        "--external",
+        "plant",
+        "--instance",
+        &inst,
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    let out = example(
+        "plant.py",
+        &[
+            "--instance",
+            &inst,
+            "--rate-hz",
+            "50",
+            "--duration",
+            "5",
+            "--out",
+            dir.to_str().unwrap(),
+        ],
+    )
+    .output()
+    .unwrap();
+    assert!(
+        out.status.success(),
+        "plant.py: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let run = wait_output(run);
+    assert!(
+        run.status.success(),
+        "stance run: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let p = json(&dir.join("external_plant.json"));
+    let (ticks, answered) = (
+        p["ticks"].as_u64().unwrap(),
+        p["answered"].as_u64().unwrap(),
+    );
+    assert_eq!(ticks, 250);
+    assert!(
+        answered as f64 >= 0.99 * (ticks - 1) as f64,
+        "{answered} of {} ticks answered",
+        ticks - 1
+    );
+    for f in [
+        "scenario.toml",
+        "estimator.csv",
+        "controller.csv",
+        "estimator.json",
+        "controller.json",
+        "trajectory.csv",
+        "summary.json",
+        "report.md",
+        "controller.solve.hgrm",
+        "estimator.measurement_hop.hdr",
+    ] {
+        assert!(dir.join(f).exists(), "{f} missing from the run directory");
+    }
+    let s = json(&dir.join("summary.json"));
+    assert_eq!(s["processes"]["external"]["role"], "plant");
+    assert_eq!(s["processes"]["external"]["connected"], true);
+    // The pendulum was held: the Python plant's own record.
+    assert!(p["max_abs_theta_rad"].as_f64().unwrap() < 0.1);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_python_pd_controller_keeps_the_pendulum_upright() {
+    let dir = tmp("ctl");
+    let inst = format!("pyctl{}", std::process::id());
+    let sc = root().join("scenarios/sip-2-2-transient.toml");
+    let mut ctl = example(
+        "pd_controller.py",
+        &["--instance", &inst, "--out", dir.to_str().unwrap()],
+    )
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .spawn()
+    .unwrap();
+    let run = stance_bg(&[
+        "run",
+        sc.to_str().unwrap(),
+        "--external",
+        "controller",
+        "--duration",
+        "5",
+        "--instance",
+        &inst,
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    let run = wait_output(run);
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(ctl.id() as i32, libc::SIGTERM) };
+    let t = Instant::now();
+    while ctl.try_wait().unwrap().is_none() {
+        assert!(
+            t.elapsed() < Duration::from_secs(10),
+            "pd_controller.py did not stop"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(
+        run.status.success(),
+        "stance run: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let text = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let c = header.iter().position(|h| *h == "true_theta_rad").unwrap();
+    let theta: Vec<f64> = lines
+        .map(|l| l.split(',').nth(c).unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(theta.len(), 250);
+    let max = theta.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(max < 0.1, "max |θ| = {max} rad");
+    assert!(
+        theta.last().unwrap().abs() < 0.02,
+        "final θ = {}",
+        theta.last().unwrap()
+    );
+    let s = json(&dir.join("summary.json"));
+    assert_eq!(s["controller"], "external");
+    assert!(
+        s["deadline_misses"].as_f64().unwrap() <= 2.5,
+        "{}",
+        s["deadline_misses"]
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_payload_of_another_layout_is_refused_with_what_differs_and_the_loop_goes_on() {
+    let dir = tmp("wrong");
+    let inst = format!("pywrong{}", std::process::id());
+    let sc = root().join("scenarios/sip-2-2-transient.toml");
+    let run = stance_bg(&[
+        "run",
+        sc.to_str().unwrap(),
+        "--external",
+        "plant",
+        "--instance",
+        &inst,
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    // Give the estimator and controller time to create the services.
+    std::thread::sleep(Duration::from_millis(1500));
+    let bad = example(
+        "plant.py",
+        &["--instance", &inst, "--duration", "1", "--wrong-layout"],
+    )
+    .output()
+    .unwrap();
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(!bad.status.success());
+    assert!(
+        err.contains(&format!("stance/{inst}/measurement refused our payload"))
+            && err.contains("ours is stance.v2.Measurement, size 24, alignment 8")
+            && err.contains("the service has stance.v1.Measurement, size 128, alignment 8"),
+        "{err}"
+    );
+    // The Rust side is untouched: a correct plant then runs the loop to the end.
+    let good = example(
+        "plant.py",
+        &[
+            "--instance",
+            &inst,
+            "--duration",
+            "2",
+            "--out",
+            dir.to_str().unwrap(),
+        ],
+    )
+    .output()
+    .unwrap();
+    assert!(
+        good.status.success(),
+        "{}",
+        String::from_utf8_lossy(&good.stderr)
+    );
+    let run = wait_output(run);
+    assert!(
+        run.status.success(),
+        "stance run: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert_eq!(json(&dir.join("external_plant.json"))["ticks"], 100);
+    std::fs::remove_dir_all(&dir).ok();
+}
