@@ -138,6 +138,25 @@ pub fn make_run_dir(out: Option<PathBuf>, scenario: &Scenario) -> Result<PathBuf
     Ok(dir)
 }
 
+/// Children get SIGTERM when the launcher dies (killed, or a panic on a closed stdout), so a
+/// loop never outlives its launcher and each process still writes what it recorded.
+trait PreExecHook {
+    fn pre_exec_hook(&mut self) -> &mut Self;
+}
+
+impl PreExecHook for Command {
+    fn pre_exec_hook(&mut self) -> &mut Self {
+        use std::os::unix::process::CommandExt;
+        // SAFETY: the closure calls only prctl(2), which is async-signal-safe.
+        unsafe {
+            self.pre_exec(|| {
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+                Ok(())
+            })
+        }
+    }
+}
+
 fn describe(status: &ExitStatus) -> String {
     match (status.code(), status.signal()) {
         (Some(c), _) => format!("exit code {c}"),
@@ -233,6 +252,7 @@ pub fn run(opts: RunOptions) -> Result<(), Failure> {
             ])
             .arg(&dir)
             .args(if opts.bare { &["--bare"][..] } else { &[][..] })
+            .pre_exec_hook()
             .spawn()
             .map_err(|e| Failure::runtime(format!("cannot start {role}: {e}")))
     };

@@ -525,3 +525,48 @@ fn rogue_samples_are_rejected_by_kind_and_the_loop_goes_on() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_killed_launcher_takes_its_processes_with_it_and_they_still_write_their_tables() {
+    let dir = tmp("launcher");
+    let inst = format!("orphan{}", std::process::id());
+    let s = scenario("sip-2-2-transient.toml");
+    let mut run = Command::new(env!("CARGO_BIN_EXE_stance"))
+        .args([
+            "run",
+            s.to_str().unwrap(),
+            "--duration",
+            "30",
+            "--instance",
+            &inst,
+            "--out",
+            dir.to_str().unwrap(),
+        ])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_for_plant(&inst);
+    let kids: Vec<i32> = ["plant", "estimator", "controller"]
+        .iter()
+        .filter_map(|r| find_pid(r, &inst))
+        .collect();
+    assert_eq!(kids.len(), 3);
+    // SAFETY: kill(2) on this test's own child.
+    unsafe { libc::kill(run.id() as i32, libc::SIGKILL) };
+    let _ = run.wait();
+    let t = Instant::now();
+    while kids.iter().any(|p| {
+        std::fs::read_to_string(format!("/proc/{p}/stat")).is_ok_and(|s| !s.contains(") Z "))
+    }) {
+        assert!(
+            t.elapsed() < Duration::from_secs(10),
+            "the loop's processes outlived their launcher"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    for f in ["plant.csv", "estimator.csv", "controller.csv", "plant.json"] {
+        assert!(dir.join(f).exists(), "{f} was not written");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
