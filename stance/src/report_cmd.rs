@@ -106,14 +106,7 @@ fn lines(
 }
 
 fn latency_plot(dir: &Path, path: &Path) -> Result<bool, Failure> {
-    let mut files: Vec<_> = std::fs::read_dir(dir)
-        .into_iter()
-        .flatten()
-        .flatten()
-        .map(|e| e.path())
-        .filter(|p| p.extension().is_some_and(|e| e == "hdr"))
-        .collect();
-    files.sort();
+    let files = rundir::histogram_files(dir);
     let mut curves = Vec::new();
     for f in files {
         let name = f.file_stem().unwrap().to_string_lossy().to_string();

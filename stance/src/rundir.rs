@@ -81,14 +81,7 @@ fn stats(v: impl Iterator<Item = f64>) -> Value {
 /// p99, p99.9, p99.99, max, count (ns, or iterations).
 pub fn latency(dir: &Path) -> Value {
     let mut m = serde_json::Map::new();
-    let mut files: Vec<_> = std::fs::read_dir(dir)
-        .into_iter()
-        .flatten()
-        .flatten()
-        .map(|e| e.path())
-        .filter(|p| p.extension().is_some_and(|e| e == "hdr"))
-        .collect();
-    files.sort();
+    let files = histogram_files(dir);
     for f in files {
         let Some(stem) = f.file_stem().map(|s| s.to_string_lossy().to_string()) else {
             continue;
@@ -98,6 +91,19 @@ pub fn latency(dir: &Path) -> Value {
         }
     }
     Value::Object(m)
+}
+
+/// The `.hdr` histogram files of a run directory, sorted by name.
+pub fn histogram_files(dir: &Path) -> Vec<std::path::PathBuf> {
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|e| e == "hdr"))
+        .collect();
+    files.sort();
+    files
 }
 
 /// Prints the latency table.

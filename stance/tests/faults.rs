@@ -2,32 +2,16 @@
 //! whole.
 #![allow(missing_docs)]
 
+mod support;
+
+use support::*;
+
 use serde_json::Value;
 use stance_common::messages::{Estimate, MAX_INPUTS, MAX_STATES, Measurement, monotonic_ns};
 use stance_common::services::{self, Sender};
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
+use std::path::Path;
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-fn scenario(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../scenarios")
-        .join(name)
-}
-
-fn tmp(label: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("stance-faults-{label}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn stance(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_stance"))
-        .args(args)
-        .output()
-        .unwrap()
-}
 
 /// An edit of the SIP scenario text.
 type Edit = Box<dyn Fn(&str) -> String>;
@@ -283,38 +267,6 @@ fn malformed_scenarios_exit_2_naming_file_key_value_and_expectation_before_any_p
         "{err}"
     );
     std::fs::remove_dir_all(&dir).ok();
-}
-
-fn find_pid(role: &str, instance: &str) -> Option<i32> {
-    for e in std::fs::read_dir("/proc").ok()? {
-        let e = e.ok()?;
-        let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else {
-            continue;
-        };
-        let Ok(cmd) = std::fs::read(e.path().join("cmdline")) else {
-            continue;
-        };
-        let args: Vec<String> = cmd
-            .split(|b| *b == 0)
-            .map(|s| String::from_utf8_lossy(s).to_string())
-            .collect();
-        if args.get(1).is_some_and(|a| a == role) && args.iter().any(|a| a == instance) {
-            return Some(pid);
-        }
-    }
-    None
-}
-
-fn wait_for_plant(instance: &str) {
-    let t = Instant::now();
-    while find_pid("plant", instance).is_none() {
-        assert!(
-            t.elapsed() < Duration::from_secs(20),
-            "loop {instance} did not start"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    std::thread::sleep(Duration::from_millis(500));
 }
 
 #[test]

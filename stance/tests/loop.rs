@@ -1,30 +1,14 @@
 //! The three-process loop, with the real `stance` processes over real iceoryx2 services.
 #![allow(missing_docs)]
 
+mod support;
+
+use support::*;
+
 use serde_json::Value;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
-
-fn scenario(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../scenarios")
-        .join(name)
-}
-
-fn tmp(label: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("stance-loop-{label}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn stance(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_stance"))
-        .args(args)
-        .output()
-        .unwrap()
-}
 
 fn ok(out: &Output) {
     assert!(
@@ -223,26 +207,6 @@ fn every_shipped_scenario_runs_to_completion() {
         assert_eq!(sum["samples"], sum["expected_samples"], "{}", p.display());
         std::fs::remove_dir_all(&dir).ok();
     }
-}
-
-fn find_pid(role: &str, instance: &str) -> Option<i32> {
-    for e in std::fs::read_dir("/proc").ok()? {
-        let e = e.ok()?;
-        let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else {
-            continue;
-        };
-        let Ok(cmd) = std::fs::read(e.path().join("cmdline")) else {
-            continue;
-        };
-        let args: Vec<String> = cmd
-            .split(|b| *b == 0)
-            .map(|s| String::from_utf8_lossy(s).to_string())
-            .collect();
-        if args.get(1).is_some_and(|a| a == role) && args.iter().any(|a| a == instance) {
-            return Some(pid);
-        }
-    }
-    None
 }
 
 #[test]

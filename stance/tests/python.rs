@@ -2,6 +2,10 @@
 //! the Rust crate's 0.10) against the real Rust processes.
 #![allow(missing_docs)]
 
+mod support;
+
+use support::*;
+
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -49,13 +53,6 @@ fn python() -> &'static Path {
     })
 }
 
-fn tmp(label: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("stance-py-{label}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
 fn stance_bg(args: &[&str]) -> Child {
     Command::new(env!("CARGO_BIN_EXE_stance"))
         .args(args)
@@ -73,6 +70,13 @@ fn example(script: &str, args: &[&str]) -> Command {
     c
 }
 
+/// The real-time tests run one at a time: two real-time loops plus their Python processes on
+/// two cores would measure the test harness, not the protocol.
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn json(p: &Path) -> Value {
     serde_json::from_str(
         &std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display())),
@@ -86,6 +90,7 @@ fn wait_output(c: Child) -> Output {
 
 #[test]
 fn a_python_plant_closes_the_loop_in_real_time_at_50_hz() {
+    let _one_at_a_time = serial();
     let dir = tmp("plant");
     let inst = format!("pyplant{}", std::process::id());
     let sc = root().join("scenarios/sip-2-2-transient.toml");
@@ -160,6 +165,7 @@ fn a_python_plant_closes_the_loop_in_real_time_at_50_hz() {
 
 #[test]
 fn a_python_pd_controller_keeps_the_pendulum_upright() {
+    let _one_at_a_time = serial();
     let dir = tmp("ctl");
     let inst = format!("pyctl{}", std::process::id());
     let sc = root().join("scenarios/sip-2-2-transient.toml");
@@ -226,6 +232,7 @@ fn a_python_pd_controller_keeps_the_pendulum_upright() {
 
 #[test]
 fn a_payload_of_another_layout_is_refused_with_what_differs_and_the_loop_goes_on() {
+    let _one_at_a_time = serial();
     let dir = tmp("wrong");
     let inst = format!("pywrong{}", std::process::id());
     let sc = root().join("scenarios/sip-2-2-transient.toml");

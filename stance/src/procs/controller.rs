@@ -16,7 +16,6 @@ use stance_common::services::{self, Receiver, Sender};
 use stance_controller::policy::Policy;
 use stance_controller::solver::budget::{Budget, Deadline, MonotonicClock};
 use stance_controller::{SolveInfo, Status};
-use std::time::Duration;
 
 /// Benchmarking aid: busy work at the end of every iteration, counted as iteration cost by
 /// the budget it wraps (or by nothing, without a budget).
@@ -72,7 +71,7 @@ pub fn run<const NX: usize, const NU: usize>(
     let mut h_iter = Recorder::new("iterations", "Newton iterations per solve", "iterations");
     let mut rejects = RejectCounts::default();
     let mut last_seq = None::<u64>;
-    let (mut solves, mut skipped) = (0u64, 0u64);
+    let (mut solves, mut skipped, mut late_wakeups) = (0u64, 0u64, 0u64);
     let mut statuses = [0u64; Status::ALL.len()];
     let dt_ns = (scenario.dt_s * 1e9).round() as u64;
     let margin_ns = (scenario.realtime.margin_ms * 1e6).round() as u64;
@@ -81,7 +80,7 @@ pub fn run<const NX: usize, const NU: usize>(
     let mut deadline = Deadline::new(MonotonicClock, 0.0);
     let mut unlimited = stance_controller::solver::Unlimited;
     while !stop_requested() {
-        rx.wait(Duration::from_millis(100))?;
+        let woke = rx.wait(super::WAIT_SLICE)?;
         let mut newest = None;
         while let Some(e) = rx.take()? {
             let received = monotonic_ns();
@@ -98,6 +97,9 @@ pub fn run<const NX: usize, const NU: usize>(
             }
         }
         let Some(e) = newest else { continue };
+        if woke.samples == 0 {
+            late_wakeups += 1;
+        }
         let x = SVector::<f64, NX>::from_fn(|i, _| e.x_control[i]);
         let (u, info): (SVector<f64, NU>, SolveInfo) = if args.bare {
             (
@@ -161,6 +163,6 @@ pub fn run<const NX: usize, const NU: usize>(
     write_json(
         args,
         "controller.json",
-        &json!({"solves": solves, "skipped_stale_estimates": skipped, "statuses": st, "rejected": reject_json(&rejects), "budgeted": budgeted, "margin_ms": scenario.realtime.margin_ms, "synthetic_iteration_load_us": scenario.realtime.synthetic_iteration_load_us, "realtime": rt_report}),
+        &json!({"solves": solves, "skipped_stale_estimates": skipped, "late_wakeups": late_wakeups, "statuses": st, "rejected": reject_json(&rejects), "budgeted": budgeted, "margin_ms": scenario.realtime.margin_ms, "synthetic_iteration_load_us": scenario.realtime.synthetic_iteration_load_us, "realtime": rt_report}),
     )
 }

@@ -16,7 +16,7 @@ use stance_common::messages::{
 };
 use stance_common::services::{self, Receiver, Sender};
 use stance_estimator::DelayKalman;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 /// Runs the estimator process until SIGTERM / SIGINT.
 pub fn run<const NX: usize, const NU: usize>(
@@ -49,9 +49,9 @@ pub fn run<const NX: usize, const NU: usize>(
     let mut table = Table::with_capacity(estimator_header(&model), scenario.samples());
     let (mut rejects, mut torque_rejects) = (RejectCounts::default(), RejectCounts::default());
     let (mut last_seq, mut last_torque) = (None::<u64>, None::<u64>);
-    let (mut updates, mut published, mut peer_deaths) = (0u64, 0u64, 0u64);
+    let (mut updates, mut published, mut peer_deaths, mut late_wakeups) = (0u64, 0u64, 0u64, 0u64);
     while !stop_requested() {
-        let w = rx.wait(Duration::from_millis(100))?;
+        let w = rx.wait(super::WAIT_SLICE)?;
         if w.peer_died {
             peer_deaths += 1;
         }
@@ -91,6 +91,9 @@ pub fn run<const NX: usize, const NU: usize>(
             updates += 1;
             newest = Some((m, out, ns));
         }
+        if newest.is_some() && w.samples == 0 {
+            late_wakeups += 1;
+        }
         if let Some((m, out, ns)) = newest {
             let mut e = Estimate {
                 seq: m.seq,
@@ -117,6 +120,6 @@ pub fn run<const NX: usize, const NU: usize>(
     write_json(
         args,
         "estimator.json",
-        &json!({"updates": updates, "published": published, "peer_deaths_seen": peer_deaths, "rejected_measurements": reject_json(&rejects), "rejected_torques": reject_json(&torque_rejects), "realtime": rt_report}),
+        &json!({"updates": updates, "published": published, "peer_deaths_seen": peer_deaths, "late_wakeups": late_wakeups, "rejected_measurements": reject_json(&rejects), "rejected_torques": reject_json(&torque_rejects), "realtime": rt_report}),
     )
 }

@@ -90,3 +90,9 @@ pub fn sleep_until(deadline_ns: u64) {
         }
     }
 }
+
+/// How long the estimator and controller block on their listener before looking at the
+/// subscriber anyway. A sample found after a wait that reported no event means a wake-up
+/// was lost or late; each process counts those (`late_wakeups` in its JSON), and this bound
+/// caps what one costs. Blocking, not polling: at most 200 idle wake-ups per second.
+pub const WAIT_SLICE: std::time::Duration = std::time::Duration::from_millis(5);

@@ -1,0 +1,63 @@
+//! Helpers shared by the integration tests that run the `stance` binary.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+/// A shipped scenario (or the scenarios folder for `""`).
+pub fn scenario(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenarios")
+        .join(name)
+}
+
+/// A fresh temporary directory for one test.
+pub fn tmp(label: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("stance-test-{label}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Runs `stance` to completion.
+pub fn stance(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_stance"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// The pid of the loop process `role` of `instance`, from /proc.
+pub fn find_pid(role: &str, instance: &str) -> Option<i32> {
+    for e in std::fs::read_dir("/proc").ok()? {
+        let e = e.ok()?;
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        let Ok(cmd) = std::fs::read(e.path().join("cmdline")) else {
+            continue;
+        };
+        let args: Vec<String> = cmd
+            .split(|b| *b == 0)
+            .map(|s| String::from_utf8_lossy(s).to_string())
+            .collect();
+        if args.get(1).is_some_and(|a| a == role) && args.iter().any(|a| a == instance) {
+            return Some(pid);
+        }
+    }
+    None
+}
+
+/// Waits until the plant of `instance` runs (then half a second more, so the loop ticks).
+pub fn wait_for_plant(instance: &str) {
+    let t = Instant::now();
+    while find_pid("plant", instance).is_none() {
+        assert!(
+            t.elapsed() < Duration::from_secs(20),
+            "loop {instance} did not start"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+}
