@@ -49,21 +49,10 @@ pub struct Term {
     pub power: u32,
 }
 
-impl Term {
-    /// Whether the term applies at the terminal state `x_N` (it does not involve an input).
-    pub fn applies_at_terminal(&self) -> bool {
-        match &self.kind {
-            TermKind::State { .. } => true,
-            TermKind::Input { .. } => false,
-            TermKind::Linear { e, .. } => e.iter().all(|&v| v == 0.0),
-        }
-    }
-}
-
 /// A resolved cost: stage terms and an optional terminal quadratic `x_N' P x_N`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CostSpec {
-    /// Stage terms (also applied at `x_N` where [`Term::applies_at_terminal`]).
+    /// Stage terms (also applied at `x_N` unless they involve an input; see the module docs).
     pub terms: Vec<Term>,
     /// Terminal weight `P` (symmetric, nx × nx, row-major rows), if any.
     pub terminal: Option<Vec<Vec<f64>>>,

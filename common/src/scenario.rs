@@ -891,6 +891,26 @@ impl Scenario {
         (s(self.delay.sensory_ms), s(self.delay.motor_ms))
     }
 
+    /// Disturbance torque standard deviation per input, N·m (zeros when not given).
+    pub fn process_torque_std(&self) -> Vec<f64> {
+        let n = &self.noise.process_torque_std_nm;
+        if n.is_empty() {
+            vec![0.0; self.model().nu()]
+        } else {
+            n.clone()
+        }
+    }
+
+    /// Measurement noise standard deviation per state, SI (zeros when not given).
+    pub fn measurement_std(&self) -> Vec<f64> {
+        let n = &self.noise.measurement_std;
+        if n.is_empty() {
+            vec![0.0; self.model().nx()]
+        } else {
+            n.clone()
+        }
+    }
+
     /// RK4 sub-steps per sample.
     pub fn substeps(&self) -> usize {
         self.plant

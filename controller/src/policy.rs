@@ -8,7 +8,7 @@
 use crate::lqr;
 use crate::setup::{self, SetupError};
 use crate::solver::budget::Budget;
-use crate::solver::{Settings, SolveInfo, Solver, Status, Unlimited, WarmStart};
+use crate::solver::{SolveInfo, Solver, Status, Unlimited, WarmStart};
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use stance_common::Scenario;
 use stance_common::scenario::ControllerKind;
@@ -49,12 +49,7 @@ impl<const NX: usize, const NU: usize> Policy<NX, NU> {
         Ok(match c.kind {
             ControllerKind::Mpc => {
                 let problem = setup::problem::<NX, NU>(scenario, dt_s, horizon)?;
-                let settings = Settings {
-                    max_iterations: c.max_iterations,
-                    tolerance: c.tolerance,
-                    ..Settings::default()
-                };
-                let solver = Solver::new(problem, settings).expect("scenario-validated settings");
+                let solver = Solver::new(problem, setup::settings(scenario))?;
                 Policy::Mpc {
                     solver: Box::new(solver),
                     cold: true,

@@ -296,7 +296,8 @@ impl<const NX: usize, const NU: usize> Problem<NX, NU> {
         }
     }
 
-    /// Gradient and Hessian of the terminal cost at `x`.
+    /// Gradient and Hessian of the terminal cost at `x`: the terms [`StageTerm::value_of`]
+    /// defines at `x_N` (states, input-free linear forms) plus `x_N' P x_N`.
     pub fn terminal_derivatives(
         &self,
         x: &SVector<f64, NX>,
@@ -306,22 +307,21 @@ impl<const NX: usize, const NU: usize> Problem<NX, NU> {
         q.fill(0.0);
         Q.fill(0.0);
         for t in &self.terms {
-            let w = t.weight;
+            let Some(v) = t.value_of(x, None) else {
+                continue;
+            };
+            let (_, d1, d2) = power_parts(v, t.power);
+            let (g, h) = (t.weight * d1, t.weight * d2);
             match &t.kind {
                 StageTermKind::State(i) => {
-                    let (_, d1, d2) = power_parts(x[*i], t.power);
-                    q[*i] += w * d1;
-                    Q[(*i, *i)] += w * d2;
+                    q[*i] += g;
+                    Q[(*i, *i)] += h;
                 }
-                StageTermKind::Input(_) => {}
-                StageTermKind::Linear(c, e) => {
-                    if e.iter().any(|&v| v != 0.0) {
-                        continue;
-                    }
-                    let (_, d1, d2) = power_parts(c.dot(x), t.power);
-                    q.axpy(w * d1, c, 1.0);
-                    Q.ger(w * d2, c, c, 1.0);
+                StageTermKind::Linear(c, _) => {
+                    q.axpy(g, c, 1.0);
+                    Q.ger(h, c, c, 1.0);
                 }
+                StageTermKind::Input(_) => unreachable!("value_of gives no input term at x_N"),
             }
         }
         if let Some(P) = &self.terminal {

@@ -17,6 +17,9 @@ pub enum SetupError {
     /// The problem does not fit the solver.
     #[error("problem: {0}")]
     Problem(#[from] ProblemError),
+    /// The solver settings are out of range.
+    #[error("solver: {0}")]
+    Settings(#[from] crate::solver::SettingsError),
 }
 
 /// The scenario's model discretised at `dt_s`.
@@ -44,6 +47,15 @@ pub fn terminal_matrix(
             Some(lqr::dare(&d.a, &d.b, &q, &r)?)
         }
     })
+}
+
+/// The solver settings the scenario asks for (`[controller]` max_iterations, tolerance).
+pub fn settings(scenario: &Scenario) -> crate::solver::Settings {
+    crate::solver::Settings {
+        max_iterations: scenario.controller.max_iterations,
+        tolerance: scenario.controller.tolerance,
+        ..crate::solver::Settings::default()
+    }
 }
 
 /// The fixed-size problem for the scenario, at sampling interval `dt_s` and horizon `horizon`.

@@ -35,7 +35,6 @@ pub struct DelayKalman<const NX: usize, const NU: usize> {
     applied: VecDeque<SVector<f64, NU>>,
     /// Commands by answered tick, the last `n_m` (front oldest).
     commands: VecDeque<(u64, SVector<f64, NU>)>,
-    last_command: SVector<f64, NU>,
 }
 
 /// What one update gives.
@@ -59,6 +58,18 @@ pub enum Filtering {
     None,
 }
 
+impl Filtering {
+    /// The filtering the scenario's controller expects upstream: none for `lqr` (full-state
+    /// feedback on the delay-compensated measurement), Kalman otherwise.
+    pub fn for_controller(kind: stance_common::scenario::ControllerKind) -> Self {
+        if kind == stance_common::scenario::ControllerKind::Lqr {
+            Filtering::None
+        } else {
+            Filtering::Kalman
+        }
+    }
+}
+
 impl<const NX: usize, const NU: usize> DelayKalman<NX, NU> {
     /// Builds the estimator for the scenario at its own sampling interval.
     pub fn new(scenario: &Scenario, filtering: Filtering) -> Result<Self, DareError> {
@@ -66,16 +77,7 @@ impl<const NX: usize, const NU: usize> DelayKalman<NX, NU> {
         let (ac, bc) = model.continuous();
         let d = discretize(&ac, &bc, scenario.dt_s);
         let (n_s, n_m) = scenario.delay_samples();
-        let sw: Vec<f64> = if scenario.noise.process_torque_std_nm.is_empty() {
-            vec![0.0; NU]
-        } else {
-            scenario.noise.process_torque_std_nm.clone()
-        };
-        let sv: Vec<f64> = if scenario.noise.measurement_std.is_empty() {
-            vec![0.0; NX]
-        } else {
-            scenario.noise.measurement_std.clone()
-        };
+        let (sw, sv) = (scenario.process_torque_std(), scenario.measurement_std());
         let w = &d.b
             * DMatrix::from_diagonal(&DVector::from_iterator(NU, sw.iter().map(|s| s * s)))
             * d.b.transpose();
@@ -106,7 +108,6 @@ impl<const NX: usize, const NU: usize> DelayKalman<NX, NU> {
             x_filt: None,
             applied: VecDeque::with_capacity(n_s + 3),
             commands: VecDeque::with_capacity(n_m + 1),
-            last_command: SVector::zeros(),
         })
     }
 
@@ -127,7 +128,6 @@ impl<const NX: usize, const NU: usize> DelayKalman<NX, NU> {
 
     /// Records the command answering tick `seq` (efference copy of the torque channel).
     pub fn record_command(&mut self, seq: u64, u: SVector<f64, NU>) {
-        self.last_command = u;
         if self.n_m == 0 {
             return;
         }
@@ -137,25 +137,14 @@ impl<const NX: usize, const NU: usize> DelayKalman<NX, NU> {
         self.commands.push_back((seq, u));
     }
 
-    /// The command answering tick `seq`, holding the last known one before it when missing
-    /// (the plant's hold rule).
+    /// The command answering tick `seq`: the newest recorded one not after it (the plant's
+    /// hold rule for a missing command), zero before the first.
     fn command_for(&self, seq: i64) -> SVector<f64, NU> {
-        if seq < 0 {
-            return SVector::zeros();
-        }
-        let mut best = None;
-        for (s, u) in &self.commands {
-            if *s as i64 <= seq {
-                best = Some(*u);
-            }
-        }
-        best.unwrap_or_else(|| {
-            if self.commands.is_empty() {
-                self.last_command
-            } else {
-                SVector::zeros()
-            }
-        })
+        self.commands
+            .iter()
+            .rev()
+            .find(|(s, _)| *s as i64 <= seq)
+            .map_or_else(SVector::zeros, |(_, u)| *u)
     }
 
     /// Updates on measurement `y_k` with the applied torque `a_k`; allocates nothing.

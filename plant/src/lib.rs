@@ -53,7 +53,6 @@ pub struct Plant<const NX: usize, const NU: usize> {
     history: VecDeque<SVector<f64, NX>>,
     /// Commands in the motor pathway (front is the next to apply).
     motor: VecDeque<SVector<f64, NU>>,
-    sensory_delay: usize,
     motor_delay: usize,
     held: SVector<f64, NU>,
     process_std: SVector<f64, NU>,
@@ -87,13 +86,6 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
         for _ in 0..n_m {
             motor.push_back(SVector::zeros());
         }
-        let vec_or_zero = |v: &Vec<f64>, n: usize| {
-            if v.is_empty() {
-                vec![0.0; n]
-            } else {
-                v.clone()
-            }
-        };
         Plant {
             dynamics: scenario.plant.dynamics,
             substeps: scenario.substeps(),
@@ -103,17 +95,10 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
             x: x0,
             history,
             motor,
-            sensory_delay: n_s,
             motor_delay: n_m,
             held: SVector::zeros(),
-            process_std: SVector::from_column_slice(&vec_or_zero(
-                &scenario.noise.process_torque_std_nm,
-                NU,
-            )),
-            measurement_std: SVector::from_column_slice(&vec_or_zero(
-                &scenario.noise.measurement_std,
-                NX,
-            )),
+            process_std: SVector::from_column_slice(&scenario.process_torque_std()),
+            measurement_std: SVector::from_column_slice(&scenario.measurement_std()),
             rng: ChaCha8Rng::seed_from_u64(scenario.seed),
             k: 0,
             current: None,
@@ -189,11 +174,8 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
                 x
             }
         };
-        if self.sensory_delay > 0 {
-            self.history.pop_front();
-        } else {
-            self.history.clear();
-        }
+        // The deque holds x_{k-n_s} .. x_k: drop the oldest, add the newest.
+        self.history.pop_front();
         self.history.push_back(self.x);
         self.k += 1;
     }

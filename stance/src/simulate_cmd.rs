@@ -9,20 +9,10 @@ use crate::{Failure, rundir};
 use nalgebra::SVector;
 use serde_json::json;
 use stance_common::Scenario;
-use stance_common::scenario::ControllerKind;
 use stance_controller::policy::Policy;
 use stance_estimator::{DelayKalman, Filtering};
 use stance_plant::Plant;
 use std::path::Path;
-
-/// The estimator's filtering for the scenario's controller.
-pub fn filtering_for(scenario: &Scenario) -> Filtering {
-    if scenario.controller.kind == ControllerKind::Lqr {
-        Filtering::None
-    } else {
-        Filtering::Kalman
-    }
-}
 
 /// Runs the scenario in one process and writes `dir`.
 pub fn simulate<const NX: usize, const NU: usize>(
@@ -32,8 +22,11 @@ pub fn simulate<const NX: usize, const NU: usize>(
     let model = scenario.model();
     let n = scenario.samples();
     let mut plant = Plant::<NX, NU>::new(scenario);
-    let mut est = DelayKalman::<NX, NU>::new(scenario, filtering_for(scenario))
-        .map_err(|e| Failure::runtime(format!("estimator: {e}")))?;
+    let mut est = DelayKalman::<NX, NU>::new(
+        scenario,
+        Filtering::for_controller(scenario.controller.kind),
+    )
+    .map_err(|e| Failure::runtime(format!("estimator: {e}")))?;
     let mut policy = Policy::<NX, NU>::new(scenario, scenario.dt_s, scenario.controller.horizon)
         .map_err(|e| Failure::runtime(format!("controller: {e}")))?;
     let mut tp = Table::with_capacity(plant_header(&model), n);

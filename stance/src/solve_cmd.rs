@@ -7,7 +7,7 @@ use serde_json::{Value, json};
 use stance_common::Scenario;
 use stance_common::scenario::MAX_HORIZON;
 use stance_controller::solver::SolveInfo;
-use stance_controller::{Settings, Solver, WarmStart, setup};
+use stance_controller::{Solver, WarmStart, setup};
 use std::path::Path;
 
 /// Solves the scenario's problem at `path` from `x0` and prints it.
@@ -73,18 +73,9 @@ fn solve<const NX: usize, const NU: usize>(
     repeat: Option<usize>,
 ) -> Result<Value, setup::SetupError> {
     let problem = setup::problem::<NX, NU>(scenario, scenario.dt_s, horizon)?;
-    let settings = Settings {
-        max_iterations: scenario.controller.max_iterations,
-        tolerance: scenario.controller.tolerance,
-        ..Settings::default()
-    };
+    let settings = setup::settings(scenario);
     let spec = problem.to_spec();
-    let mut solver = Solver::new(problem, settings).map_err(|e| {
-        setup::SetupError::Problem(stance_controller::ProblemError::Term {
-            index: 0,
-            why: e.to_string(),
-        })
-    })?;
+    let mut solver = Solver::new(problem, settings)?;
     let x0v = SVector::<f64, NX>::from_column_slice(x0);
     let info: SolveInfo = solver.solve(&x0v, WarmStart::Cold);
     let pb = solver.problem();

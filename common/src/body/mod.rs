@@ -131,11 +131,6 @@ impl Model {
             Model::AnkleHip(_) => &AH_INPUTS,
         }
     }
-    /// Which states are angles (rad) or angular rates (rad/s): all of them, for these models.
-    /// Used to convert `state_deg` initial conditions.
-    pub fn state_is_angular(&self) -> bool {
-        true
-    }
     /// Continuous-time linearisation `(A, B)` about upright, SI units per second.
     pub fn continuous(&self) -> (DMatrix<f64>, DMatrix<f64>) {
         fn dyn_of<const NX: usize, const NU: usize>(

@@ -85,10 +85,6 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
     pub fn settings(&self) -> &Settings {
         &self.settings
     }
-    /// Replaces the iteration cap (e.g. from the scenario).
-    pub fn set_max_iterations(&mut self, n: usize) {
-        self.settings.max_iterations = n.max(1);
-    }
     /// Planned states x_0..x_N.
     pub fn states(&self) -> &[SVector<f64, NX>] {
         &self.x

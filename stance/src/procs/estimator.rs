@@ -5,7 +5,6 @@ use super::{ProcArgs, write_json};
 use crate::Failure;
 use crate::records::{estimator_header, push_estimate};
 use crate::signals::stop_requested;
-use crate::simulate_cmd::filtering_for;
 use crate::table::Table;
 use nalgebra::SVector;
 use serde_json::json;
@@ -39,8 +38,11 @@ pub fn run<const NX: usize, const NU: usize>(
         "estimator compute time per measurement, ns",
         "ns",
     );
-    let mut est = DelayKalman::<NX, NU>::new(scenario, filtering_for(scenario))
-        .map_err(|e| Failure::runtime(format!("estimator: {e}")))?;
+    let mut est = DelayKalman::<NX, NU>::new(
+        scenario,
+        stance_estimator::Filtering::for_controller(scenario.controller.kind),
+    )
+    .map_err(|e| Failure::runtime(format!("estimator: {e}")))?;
     let node = services::node("estimator", &args.instance)?;
     let tx = Sender::<Estimate>::new(&node, &args.instance)?;
     let torque = Receiver::<Torque>::new(&node, &args.instance)?;
