@@ -14,6 +14,7 @@ use stance_common::messages::{
 };
 use stance_common::services::{self, Receiver, Sender};
 use stance_plant::Plant;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 /// How long the plant waits for the estimator and controller to appear.
@@ -79,7 +80,25 @@ pub fn run<const NX: usize, const NU: usize>(
     let mut command: Option<SVector<f64, NU>> = None;
     let mut latency_ns = f64::NAN;
     let t0 = monotonic_ns() + 20_000_000;
-    let mut progress_at = Instant::now();
+    // Progress is printed by a helper thread from two atomics: no terminal I/O in the loop.
+    let progress =
+        std::sync::Arc::new((AtomicU64::new(0), AtomicU64::new(0), AtomicBool::new(false)));
+    let reporter = {
+        let p = progress.clone();
+        let dt = scenario.dt_s;
+        std::thread::spawn(move || {
+            while !p.2.load(Ordering::Relaxed) {
+                std::thread::sleep(Duration::from_millis(250));
+                let (k, m) = (p.0.load(Ordering::Relaxed), p.1.load(Ordering::Relaxed));
+                if k > 0 {
+                    eprint!(
+                        "\rplant: tick {k} of {n} (t = {:.1} s), {m} misses   ",
+                        k as f64 * dt
+                    );
+                }
+            }
+        })
+    };
     let mut ticks = 0u64;
     let mut failure = None;
     let mut bare_misses: Vec<f64> = Vec::with_capacity(if args.bare { n } else { 0 });
@@ -222,16 +241,11 @@ pub fn run<const NX: usize, const NU: usize>(
             plant.end_tick();
         }
         ticks += 1;
-        if progress_at.elapsed() > Duration::from_secs(1) {
-            progress_at = Instant::now();
-            eprint!(
-                "\rplant: tick {} of {} (t = {:.1} s), {misses} misses   ",
-                k + 1,
-                n,
-                (k + 1) as f64 * scenario.dt_s
-            );
-        }
+        progress.0.store(ticks, Ordering::Relaxed);
+        progress.1.store(misses, Ordering::Relaxed);
     }
+    progress.2.store(true, Ordering::Relaxed);
+    let _ = reporter.join();
     eprintln!("\rplant: {ticks} ticks, {misses} deadline misses                        ");
     if args.bare {
         // The bare chain has no body: its table is the tick and the miss flag.
