@@ -10,7 +10,6 @@ use serde_json::Value;
 use stance_common::messages::{Estimate, MAX_INPUTS, MAX_STATES, Measurement, monotonic_ns};
 use stance_common::services::{self, Sender};
 use std::path::Path;
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// An edit of the SIP scenario text.
@@ -274,21 +273,16 @@ fn an_instance_in_use_is_refused_and_a_loop_killed_whole_is_cleaned_up_by_the_ne
     let dir = tmp("instance");
     let inst = format!("clash{}", std::process::id());
     let s = scenario("sip-2-2-transient.toml");
-    let first = Command::new(env!("CARGO_BIN_EXE_stance"))
-        .args([
-            "run",
-            s.to_str().unwrap(),
-            "--duration",
-            "30",
-            "--instance",
-            &inst,
-            "--out",
-            dir.join("a").to_str().unwrap(),
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let first = stance_bg(&[
+        "run",
+        s.to_str().unwrap(),
+        "--duration",
+        "30",
+        "--instance",
+        &inst,
+        "--out",
+        dir.join("a").to_str().unwrap(),
+    ]);
     wait_for_plant(&inst);
     let out = stance(&[
         "run",
@@ -356,21 +350,16 @@ fn rogue_samples_are_rejected_by_kind_and_the_loop_goes_on() {
     let dir = tmp("rogue");
     let inst = format!("rogue{}", std::process::id());
     let s = scenario("sip-2-2-transient.toml");
-    let run = Command::new(env!("CARGO_BIN_EXE_stance"))
-        .args([
-            "run",
-            s.to_str().unwrap(),
-            "--duration",
-            "3",
-            "--instance",
-            &inst,
-            "--out",
-            dir.to_str().unwrap(),
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let run = stance_bg(&[
+        "run",
+        s.to_str().unwrap(),
+        "--duration",
+        "3",
+        "--instance",
+        &inst,
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
     wait_for_plant(&inst);
     let node = services::node("rogue", &inst).unwrap();
     let meas = Sender::<Measurement>::new(&node, &inst).unwrap();
@@ -483,21 +472,16 @@ fn a_killed_launcher_takes_its_processes_with_it_and_they_still_write_their_tabl
     let dir = tmp("launcher");
     let inst = format!("orphan{}", std::process::id());
     let s = scenario("sip-2-2-transient.toml");
-    let mut run = Command::new(env!("CARGO_BIN_EXE_stance"))
-        .args([
-            "run",
-            s.to_str().unwrap(),
-            "--duration",
-            "30",
-            "--instance",
-            &inst,
-            "--out",
-            dir.to_str().unwrap(),
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut run = stance_bg(&[
+        "run",
+        s.to_str().unwrap(),
+        "--duration",
+        "30",
+        "--instance",
+        &inst,
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
     wait_for_plant(&inst);
     let kids: Vec<i32> = ["plant", "estimator", "controller"]
         .iter()

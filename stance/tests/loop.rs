@@ -7,18 +7,7 @@ use support::*;
 
 use serde_json::Value;
 use std::path::Path;
-use std::process::{Command, Output, Stdio};
-use std::time::{Duration, Instant};
-
-fn ok(out: &Output) {
-    assert!(
-        out.status.success(),
-        "status {:?}\nstdout: {}\nstderr: {}",
-        out.status,
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
+use std::time::Duration;
 
 struct Csv {
     header: Vec<String>,
@@ -214,31 +203,20 @@ fn killing_one_child_is_reported_and_the_run_directory_is_still_written() {
     let dir = tmp("kill");
     let inst = format!("kill{}", std::process::id());
     let s = scenario("sip-2-2-transient.toml");
-    let child = Command::new(env!("CARGO_BIN_EXE_stance"))
-        .args([
-            "run",
-            s.to_str().unwrap(),
-            "--duration",
-            "30",
-            "--instance",
-            &inst,
-            "--out",
-            dir.to_str().unwrap(),
-        ])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = stance_bg(&[
+        "run",
+        s.to_str().unwrap(),
+        "--duration",
+        "30",
+        "--instance",
+        &inst,
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
     // Wait until the loop is ticking (the plant has started), then SIGKILL the estimator.
-    let t = Instant::now();
-    let pid = loop {
-        if let (Some(p), Some(_)) = (find_pid("estimator", &inst), find_pid("plant", &inst)) {
-            break p;
-        }
-        assert!(t.elapsed() < Duration::from_secs(20), "loop did not start");
-        std::thread::sleep(Duration::from_millis(50));
-    };
-    std::thread::sleep(Duration::from_millis(1500));
+    wait_for_plant(&inst);
+    let pid = find_pid("estimator", &inst).expect("the estimator runs");
+    std::thread::sleep(Duration::from_millis(1000));
     // SAFETY: kill(2) on a pid we just found.
     assert_eq!(unsafe { libc::kill(pid, libc::SIGKILL) }, 0);
     let out = child.wait_with_output().unwrap();

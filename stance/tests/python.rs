@@ -6,9 +6,8 @@ mod support;
 
 use support::*;
 
-use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
@@ -53,15 +52,6 @@ fn python() -> &'static Path {
     })
 }
 
-fn stance_bg(args: &[&str]) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_stance"))
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
-}
-
 fn example(script: &str, args: &[&str]) -> Command {
     let mut c = Command::new(python());
     c.current_dir(root().join("examples/python"))
@@ -75,17 +65,6 @@ fn example(script: &str, args: &[&str]) -> Command {
 fn serial() -> std::sync::MutexGuard<'static, ()> {
     static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
     LOCK.lock().unwrap_or_else(|e| e.into_inner())
-}
-
-fn json(p: &Path) -> Value {
-    serde_json::from_str(
-        &std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display())),
-    )
-    .unwrap()
-}
-
-fn wait_output(c: Child) -> Output {
-    c.wait_with_output().unwrap()
 }
 
 #[test]
@@ -124,7 +103,7 @@ fn a_python_plant_closes_the_loop_in_real_time_at_50_hz() {
         "plant.py: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let run = wait_output(run);
+    let run = run.wait_with_output().unwrap();
     assert!(
         run.status.success(),
         "stance run: {}",
@@ -189,7 +168,7 @@ fn a_python_pd_controller_keeps_the_pendulum_upright() {
         "--out",
         dir.to_str().unwrap(),
     ]);
-    let run = wait_output(run);
+    let run = run.wait_with_output().unwrap();
     // SAFETY: kill(2) on our own child.
     unsafe { libc::kill(ctl.id() as i32, libc::SIGTERM) };
     let t = Instant::now();
@@ -281,7 +260,7 @@ fn a_payload_of_another_layout_is_refused_with_what_differs_and_the_loop_goes_on
         "{}",
         String::from_utf8_lossy(&good.stderr)
     );
-    let run = wait_output(run);
+    let run = run.wait_with_output().unwrap();
     assert!(
         run.status.success(),
         "stance run: {}",
