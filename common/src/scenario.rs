@@ -88,6 +88,59 @@ pub struct Scenario {
     /// Real-time settings: deadline margin and budget, per-process scheduling.
     #[serde(default)]
     pub realtime: RealtimeConfig,
+    /// What the plant applies while no torque arrives (a dead or late controller).
+    #[serde(default)]
+    pub fallback: FallbackConfig,
+}
+
+/// The plant's own law while torques are missing.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum FallbackKind {
+    /// Keep applying the last torque received.
+    #[default]
+    Hold,
+    /// Apply zero torque.
+    Zero,
+    /// An LQR law `u = -K y` on the plant's own (sensory-delayed, noisy) measurement.
+    Lqr,
+}
+
+/// `[fallback]`: what the plant applies when the torque answering a tick is missing.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct FallbackConfig {
+    /// `hold` (default), `zero` or `lqr`.
+    #[serde(default)]
+    pub kind: FallbackKind,
+    /// Consecutive missed ticks during which the last torque is still held before `zero` or
+    /// `lqr` takes over (0: from the first miss).
+    #[serde(default = "default_after_misses")]
+    pub after_misses: u32,
+    /// Weights of the `lqr` fallback's DARE (default: `[controller.lqr]`).
+    #[serde(default)]
+    pub lqr: Option<QuadraticWeights>,
+}
+
+fn default_after_misses() -> u32 {
+    1
+}
+
+impl Default for FallbackConfig {
+    fn default() -> Self {
+        FallbackConfig {
+            kind: FallbackKind::Hold,
+            after_misses: default_after_misses(),
+            lqr: None,
+        }
+    }
+}
+
+impl Scenario {
+    /// The weights of the `lqr` fallback: `[fallback.lqr]`, else `[controller.lqr]`.
+    pub fn fallback_weights(&self) -> Option<&QuadraticWeights> {
+        self.fallback.lqr.as_ref().or(self.controller.lqr.as_ref())
+    }
 }
 
 /// Scheduling of one process (all optional; refused settings are a warning, not a failure).
@@ -598,6 +651,12 @@ impl Scenario {
         }
         if matches!(c.kind, ControllerKind::Lqr | ControllerKind::Lqg) && c.lqr.is_none() {
             return Err(ck.fail("controller.lqr", "missing", "a [controller.lqr] table with state_weights and input_weights for an lqr or lqg controller"));
+        }
+        if let Some(w) = &self.fallback.lqr {
+            check_quadratic(&ck, "fallback.lqr", w, nx, nu)?;
+        }
+        if self.fallback.kind == FallbackKind::Lqr && self.fallback_weights().is_none() {
+            return Err(ck.fail("fallback.lqr", "missing", "a [fallback.lqr] (or [controller.lqr]) table with state_weights and input_weights for an lqr fallback"));
         }
         if let Some(p) = &c.pid {
             ck.len(

@@ -96,6 +96,19 @@ enum Command {
         /// and wait for it.
         #[arg(long, value_enum)]
         external: Option<run_cmd::Role>,
+        /// When the estimator or controller dies mid-run: stop the loop (default), continue
+        /// (the plant keeps its clock on its `[fallback]` law), or restart it.
+        #[arg(long, value_enum, default_value = "stop")]
+        on_death: run_cmd::OnDeath,
+        /// Shorthand for `--on-death restart`.
+        #[arg(long)]
+        restart: bool,
+        /// With restarts: how often each role may be restarted in one run.
+        #[arg(long, default_value_t = 3)]
+        max_restarts: u32,
+        /// With restarts: how soon after the death, ms.
+        #[arg(long, default_value_t = 200)]
+        restart_delay_ms: u64,
     },
     /// Run plant, estimator and controller step code in one process, no IPC.
     Simulate {
@@ -146,6 +159,9 @@ struct ProcCli {
     /// Bare chain: same channels and wake-ups, no work (benchmark baseline).
     #[arg(long)]
     bare: bool,
+    /// Restart number (set by `stance run --restart`): files are named `<role>.r<N>.*`.
+    #[arg(long, default_value_t = 0)]
+    incarnation: u32,
 }
 
 fn simulate(
@@ -173,6 +189,7 @@ fn run_process(role: &str, p: ProcCli) -> Result<(), Failure> {
         mode: p.mode,
         out: p.out,
         bare: p.bare,
+        incarnation: p.incarnation,
     };
     let model = scenario.model();
     dispatch::with_sizes!(model, |NX, NU| match role {
@@ -234,7 +251,20 @@ fn main() -> ExitCode {
             horizon,
             bare,
             external,
+            on_death,
+            restart,
+            max_restarts,
+            restart_delay_ms,
         } => run_cmd::run(run_cmd::RunOptions {
+            supervision: run_cmd::Supervision {
+                on_death: if restart {
+                    run_cmd::OnDeath::Restart
+                } else {
+                    on_death
+                },
+                max_restarts,
+                restart_delay: std::time::Duration::from_millis(restart_delay_ms),
+            },
             scenario,
             mode,
             duration_s: duration,

@@ -1,6 +1,6 @@
 //! What each role records per tick, shared by the processes and `stance simulate`.
 
-use crate::table::{Table, unit_suffix};
+use crate::table::{RowSink, unit_suffix};
 use nalgebra::SVector;
 use stance_common::Model;
 use stance_controller::SolveInfo;
@@ -77,7 +77,7 @@ impl<const N: usize> RowBuf<N> {
 
 /// Records the plant's view of a tick.
 pub fn push_plant<const NX: usize, const NU: usize>(
-    t: &mut Table,
+    t: &mut impl RowSink,
     tick: &Tick<NX, NU>,
     dt_s: f64,
     miss: bool,
@@ -99,7 +99,7 @@ pub fn push_plant<const NX: usize, const NU: usize>(
 
 /// Records an estimate.
 pub fn push_estimate<const NX: usize>(
-    t: &mut Table,
+    t: &mut impl RowSink,
     k: u64,
     now: &SVector<f64, NX>,
     control: &SVector<f64, NX>,
@@ -115,7 +115,7 @@ pub fn push_estimate<const NX: usize>(
 
 /// Records a command.
 pub fn push_command<const NU: usize>(
-    t: &mut Table,
+    t: &mut impl RowSink,
     k: u64,
     u: &SVector<f64, NU>,
     info: &SolveInfo,

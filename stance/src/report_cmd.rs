@@ -203,7 +203,7 @@ pub fn report(dir: &Path) -> Result<(), Failure> {
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok())
         .unwrap_or(Value::Null);
-    let traj = rundir::merge(dir).map_err(io)?;
+    let (traj, _) = rundir::merge(dir).map_err(io)?;
     let mode = previous["mode"].as_str().unwrap_or("unknown").to_string();
     let summary = rundir::summarize(dir, &scenario, &traj, &mode, previous["processes"].clone())
         .map_err(io)?;

@@ -32,6 +32,41 @@ pub struct RunOptions {
     pub bare: bool,
     /// A role left to an external program.
     pub external: Option<Role>,
+    /// What to do when the estimator or controller dies.
+    pub supervision: Supervision,
+}
+
+/// What `stance run` does when the estimator or controller dies mid-run (the plant owns the
+/// clock and the trajectory: its death always ends the run).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum OnDeath {
+    /// Stop the loop and write the run directory.
+    Stop,
+    /// Keep the plant running to the end on its `[fallback]` law.
+    Continue,
+    /// Start a new process of that role, which resumes from the live measurements.
+    Restart,
+}
+
+/// The supervision policy.
+#[derive(Clone, Copy, Debug)]
+pub struct Supervision {
+    /// What to do on a death.
+    pub on_death: OnDeath,
+    /// Restarts allowed per role and run.
+    pub max_restarts: u32,
+    /// Delay between a death and its restart.
+    pub restart_delay: Duration,
+}
+
+impl Default for Supervision {
+    fn default() -> Self {
+        Supervision {
+            on_death: OnDeath::Stop,
+            max_restarts: 3,
+            restart_delay: Duration::from_millis(200),
+        }
+    }
 }
 
 /// One of the loop's three processes.
@@ -239,9 +274,10 @@ pub fn run(opts: RunOptions) -> Result<(), Failure> {
     let exe = std::env::current_exe()
         .map_err(|e| Failure::runtime(format!("cannot find the stance executable: {e}")))?;
     let resolved = dir.join("scenario.toml");
-    let spawn = |role: &str| -> Result<Child, Failure> {
+    let spawn = |role: &str, incarnation: u32| -> Result<Child, Failure> {
         Command::new(&exe)
             .arg(role)
+            .args(["--incarnation", &incarnation.to_string()])
             .arg(&resolved)
             .args([
                 "--instance",
@@ -270,7 +306,7 @@ pub fn run(opts: RunOptions) -> Result<(), Failure> {
         if Some(role) == external {
             continue;
         }
-        match spawn(role) {
+        match spawn(role, 0) {
             Ok(c) => children.push((role, c)),
             Err(e) => {
                 for (_, c) in children.iter_mut() {
@@ -300,24 +336,89 @@ pub fn run(opts: RunOptions) -> Result<(), Failure> {
     let mut external_seen = false;
 
     let mut exits: Vec<Option<ExitStatus>> = vec![None; children.len()];
+    let mut incarnations: Vec<u32> = vec![0; children.len()];
+    let mut deaths: Vec<Value> = Vec::new();
+    let mut unrecovered: Option<String> = None;
     let mut failure: Option<String> = None;
     let mut interrupted = false;
     let plant_idx = children.iter().position(|(n, _)| *n == "plant");
+    let sup = opts.supervision;
     loop {
-        for (i, (name, c)) in children.iter_mut().enumerate() {
-            if exits[i].is_none()
-                && let Ok(Some(s)) = c.try_wait()
-            {
-                exits[i] = Some(s);
-                let is_plant = *name == "plant";
-                if !s.success() || !is_plant {
+        for i in 0..children.len() {
+            let (name, c) = &mut children[i];
+            let name = *name;
+            if exits[i].is_some() {
+                continue;
+            }
+            let Ok(Some(s)) = c.try_wait() else { continue };
+            let pid = c.id();
+            exits[i] = Some(s);
+            if name == "plant" {
+                if !s.success() {
                     failure.get_or_insert(format!(
-                        "{name} (pid {}) stopped during the run: {}",
-                        c.id(),
+                        "plant (pid {pid}) stopped during the run: {}",
                         describe(&s)
                     ));
                 }
+                continue;
             }
+            let what = format!(
+                "{name} (pid {pid}) stopped during the run: {}",
+                describe(&s)
+            );
+            let t_s = t_start.elapsed().as_secs_f64();
+            eprintln!("\nstance: {what} at {t_s:.2} s");
+            let mut event = json!({"role": name, "pid": pid, "exit": describe(&s), "at_s": t_s, "incarnation": incarnations[i]});
+            match sup.on_death {
+                OnDeath::Stop => {
+                    failure.get_or_insert(what);
+                }
+                OnDeath::Continue => {
+                    eprintln!(
+                        "stance: continuing without the {name}; the plant applies its fallback ({:?})",
+                        scenario.fallback.kind
+                    );
+                    unrecovered.get_or_insert(format!(
+                        "{what}; the run continued on the plant's fallback"
+                    ));
+                    event["action"] = json!("continued");
+                }
+                OnDeath::Restart if incarnations[i] >= sup.max_restarts => {
+                    failure.get_or_insert(format!(
+                        "{what}; not restarted: {} restarts of the {name} already (--max-restarts)",
+                        incarnations[i]
+                    ));
+                    event["action"] = json!("gave up");
+                }
+                OnDeath::Restart => {
+                    std::thread::sleep(sup.restart_delay);
+                    let (cleaned, _) = services::cleanup_dead_nodes_of(&instance);
+                    let n = incarnations[i] + 1;
+                    match spawn(name, n) {
+                        Ok(new) => {
+                            eprintln!(
+                                "stance: restarted the {name} (restart {n} of at most {}, pid {}; {cleaned} dead node(s) cleaned up)",
+                                sup.max_restarts,
+                                new.id()
+                            );
+                            event["action"] = json!("restarted");
+                            event["restarted_at_s"] = json!(t_start.elapsed().as_secs_f64());
+                            event["new_pid"] = json!(new.id());
+                            children[i].1 = new;
+                            exits[i] = None;
+                            incarnations[i] = n;
+                        }
+                        Err(e) => {
+                            failure.get_or_insert(format!(
+                                "{what}; the restart failed: {}",
+                                e.message
+                            ));
+                            event["action"] = json!("restart failed");
+                        }
+                    }
+                }
+            }
+            deaths.push(event);
         }
         if let (Some(r), Some(node)) = (opts.external, &ext_node) {
             let n = external_publishers(node, &instance, r)?;
@@ -365,7 +466,7 @@ pub fn run(opts: RunOptions) -> Result<(), Failure> {
     }
     for (i, (name, _)) in children.iter().enumerate() {
         let s = exits[i].expect("reaped");
-        if !s.success() && failure.is_none() && !interrupted {
+        if !s.success() && failure.is_none() && unrecovered.is_none() && !interrupted {
             failure = Some(format!("{name} did not stop cleanly: {}", describe(&s)));
             eprintln!("stance: {name} did not stop cleanly: {}", describe(&s));
         }
@@ -373,13 +474,18 @@ pub fn run(opts: RunOptions) -> Result<(), Failure> {
     let mut procs = serde_json::Map::new();
     for (i, (name, c)) in children.iter().enumerate() {
         let s = exits[i].expect("reaped");
-        let stats: Value = std::fs::read_to_string(dir.join(format!("{name}.json")))
+        let stem = if incarnations[i] == 0 {
+            name.to_string()
+        } else {
+            format!("{name}.r{}", incarnations[i])
+        };
+        let stats: Value = std::fs::read_to_string(dir.join(format!("{stem}.json")))
             .ok()
             .and_then(|t| serde_json::from_str(&t).ok())
             .unwrap_or(Value::Null);
         procs.insert(
             (*name).into(),
-            json!({"pid": c.id(), "exit": describe(&s), "success": s.success(), "stats": stats}),
+            json!({"pid": c.id(), "exit": describe(&s), "success": s.success(), "restarts": incarnations[i], "stats": stats}),
         );
     }
     let mut processes = Value::Object(procs);
@@ -390,11 +496,21 @@ pub fn run(opts: RunOptions) -> Result<(), Failure> {
     if interrupted {
         processes["interrupted"] = json!(true);
     }
+    if !deaths.is_empty() {
+        processes["deaths"] = Value::Array(deaths);
+        processes["on_death"] = json!(format!("{:?}", sup.on_death).to_lowercase());
+    }
     if let Some(r) = opts.external {
         processes["external"] = json!({"role": r.as_str(), "connected": external_seen});
     }
     let written = match rundir::merge(&dir) {
-        Ok(traj) => rundir::summarize(&dir, &scenario, &traj, opts.mode.as_str(), processes.clone()).map(Some),
+        Ok((traj, recovered)) => {
+            if !recovered.is_empty() {
+                eprintln!("stance: recovered from .partial spools: {}", Value::Array(recovered.clone()));
+                processes["recovered_tables"] = Value::Array(recovered);
+            }
+            rundir::summarize(&dir, &scenario, &traj, opts.mode.as_str(), processes.clone()).map(Some)
+        }
         Err(e) => {
             eprintln!("stance: no trajectory could be merged ({e}); summary.json records the processes only");
             let v = json!({"scenario": scenario.name, "mode": opts.mode.as_str(), "samples": 0, "processes": processes});
@@ -409,7 +525,7 @@ pub fn run(opts: RunOptions) -> Result<(), Failure> {
         }
     }
     println!("run directory: {}", dir.display());
-    match (failure, interrupted) {
+    match (failure.or(unrecovered), interrupted) {
         (Some(f), _) => Err(Failure::runtime(f)),
         (None, true) => Err(Failure {
             code: 130,

@@ -14,19 +14,66 @@ pub fn write_scenario(dir: &Path, scenario: &Scenario) -> std::io::Result<()> {
     std::fs::write(dir.join("scenario.toml"), text)
 }
 
-/// Joins `plant.csv`, `estimator.csv` and `controller.csv` by tick into `trajectory.csv`
-/// (missing rows and missing tables give NaN).
-pub fn merge(dir: &Path) -> std::io::Result<Table> {
+/// One role's rows: `<role>.csv`, then each restart's `<role>.r<i>.csv`, each read from its
+/// `.partial` spool when the process was killed before finishing it (a torn last line
+/// dropped). Later incarnations follow earlier ones. Notes say what was recovered.
+fn role_table(dir: &Path, role: &str, notes: &mut Vec<Value>) -> Option<Table> {
+    let mut out: Option<Table> = None;
+    for i in 0.. {
+        let stem = if i == 0 {
+            role.to_string()
+        } else {
+            format!("{role}.r{i}")
+        };
+        let path = dir.join(format!("{stem}.csv"));
+        let partial = crate::table::partial_path(&path);
+        let t = if path.exists() {
+            Table::read_csv(&path).ok()
+        } else if partial.exists() {
+            match crate::table::read_partial_csv(&partial) {
+                Ok((t, torn)) => {
+                    notes.push(json!({"file": partial.file_name().map(|f| f.to_string_lossy().to_string()), "rows": t.rows(), "torn_lines_dropped": torn}));
+                    Some(t)
+                }
+                Err(e) => {
+                    notes.push(json!({"file": partial.file_name().map(|f| f.to_string_lossy().to_string()), "error": e.to_string()}));
+                    None
+                }
+            }
+        } else if i == 0 {
+            None
+        } else {
+            break;
+        };
+        match (&mut out, t) {
+            (None, Some(t)) => out = Some(t),
+            (Some(o), Some(t)) if o.header == t.header => {
+                for r in 0..t.rows() {
+                    o.push(t.row(r));
+                }
+            }
+            _ => {}
+        }
+    }
+    out
+}
+
+/// Joins the plant's, estimator's and controller's tables by tick into `trajectory.csv`
+/// (missing rows and missing tables give NaN; restarted processes' tables are appended, and
+/// a tick answered twice keeps the later row). Returns the trajectory and notes on tables
+/// recovered from `.partial` spools.
+pub fn merge(dir: &Path) -> std::io::Result<(Table, Vec<Value>)> {
+    let mut notes = Vec::new();
     // The plant's table is the base (one row per tick); with an external plant, the
     // estimator's (one row per measurement), then the controller's.
-    let mut tables: Vec<Table> = ["plant.csv", "estimator.csv", "controller.csv"]
+    let mut tables: Vec<Table> = ["plant", "estimator", "controller"]
         .iter()
-        .filter_map(|f| Table::read_csv(&dir.join(f)).ok())
+        .filter_map(|r| role_table(dir, r, &mut notes))
         .collect();
     if tables.is_empty() {
         return Err(std::io::Error::new(
             std::io::ErrorKind::NotFound,
-            "none of plant.csv, estimator.csv, controller.csv was written",
+            "none of plant.csv, estimator.csv, controller.csv (or their .partial spools) was written",
         ));
     }
     let plant = tables.remove(0);
@@ -58,7 +105,38 @@ pub fn merge(dir: &Path) -> std::io::Result<Table> {
         out.push(&row);
     }
     out.write_csv(&dir.join("trajectory.csv"))?;
-    Ok(out)
+    Ok((out, notes))
+}
+
+/// Runs of consecutive missed ticks: count, total, and the longest (up to 20, longest first)
+/// as first tick, last tick, length.
+pub fn miss_gaps(traj: &Table) -> Value {
+    let (Some(c), Some(ck)) = (traj.column("deadline_miss"), traj.column("k")) else {
+        return Value::Null;
+    };
+    let mut runs: Vec<(u64, u64)> = Vec::new();
+    let mut open: Option<(u64, u64)> = None;
+    for i in 0..traj.rows() {
+        let (k, m) = (traj.row(i)[ck] as u64, traj.row(i)[c] > 0.5);
+        open = match (open, m) {
+            (None, true) => Some((k, k)),
+            (Some((a, _)), true) => Some((a, k)),
+            (Some(r), false) => {
+                runs.push(r);
+                None
+            }
+            (None, false) => None,
+        };
+    }
+    runs.extend(open);
+    let count = runs.len();
+    runs.sort_by_key(|(a, b)| std::cmp::Reverse(b - a));
+    let longest: Vec<Value> = runs
+        .iter()
+        .take(20)
+        .map(|(a, b)| json!({"first_tick": a, "last_tick": b, "ticks": b - a + 1}))
+        .collect();
+    json!({"runs": count, "longest": longest})
 }
 
 fn stats(v: impl Iterator<Item = f64>) -> Value {
@@ -196,6 +274,7 @@ pub fn summarize(
         "samples": samples,
         "expected_samples": scenario.samples(),
         "deadline_misses": misses,
+        "miss_gaps": miss_gaps(traj),
         "miss_rate": if samples > 0 { misses / samples as f64 } else { 0.0 },
         "controller": if processes["external"]["role"] == "controller" { "external".to_string() } else { format!("{:?}", scenario.controller.kind).to_lowercase() },
         "controller_statuses": statuses,

@@ -55,7 +55,7 @@ pub fn simulate<const NX: usize, const NU: usize>(
     tp.write_csv(&dir.join("plant.csv")).map_err(io)?;
     te.write_csv(&dir.join("estimator.csv")).map_err(io)?;
     tc.write_csv(&dir.join("controller.csv")).map_err(io)?;
-    let traj = rundir::merge(dir).map_err(io)?;
+    let (traj, _) = rundir::merge(dir).map_err(io)?;
     let s = rundir::summarize(
         dir,
         scenario,

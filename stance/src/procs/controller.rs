@@ -6,7 +6,6 @@ use super::{Mode, ProcArgs, write_json};
 use crate::Failure;
 use crate::records::{controller_header, push_command};
 use crate::signals::stop_requested;
-use crate::table::Table;
 use nalgebra::SVector;
 use serde_json::json;
 use stance_common::Scenario;
@@ -61,7 +60,12 @@ pub fn run<const NX: usize, const NU: usize>(
     let rx = Receiver::<Estimate>::new(&node, &args.instance)?;
     // Created last: the plant starts the clock once this publisher exists.
     let tx = Sender::<Torque>::new(&node, &args.instance)?;
-    let mut table = Table::with_capacity(controller_header(&model), scenario.samples());
+    let mut table = super::live_table(
+        args,
+        "controller",
+        controller_header(&model),
+        scenario.samples(),
+    )?;
     let mut h_hop = Recorder::new(
         "estimate_hop",
         "estimate hop, estimator publish to controller receive, ns",
@@ -151,18 +155,16 @@ pub fn run<const NX: usize, const NU: usize>(
         solves += 1;
         statuses[info.status.code() as usize] += 1;
     }
-    let path = args.out.join("controller.csv");
-    table
-        .write_csv(&path)
-        .map_err(|e| Failure::runtime(format!("{}: {e}", path.display())))?;
-    super::save_histograms(args, "controller", &[&h_hop, &h_solve, &h_iter])?;
+    let written = super::finish_table(table);
+    let histograms = super::save_histograms(args, "controller", &[&h_hop, &h_solve, &h_iter]);
     let mut st = serde_json::Map::new();
     for (i, s) in Status::ALL.iter().enumerate() {
         st.insert(s.as_str().into(), json!(statuses[i]));
     }
-    write_json(
+    let stats = write_json(
         args,
-        "controller.json",
+        "controller",
         &json!({"solves": solves, "skipped_stale_estimates": skipped, "late_wakeups": late_wakeups, "statuses": st, "rejected": reject_json(&rejects), "budgeted": budgeted, "margin_ms": scenario.realtime.margin_ms, "synthetic_iteration_load_us": scenario.realtime.synthetic_iteration_load_us, "realtime": rt_report}),
-    )
+    );
+    super::outcome("controller", None, written, histograms, stats)
 }

@@ -5,7 +5,6 @@ use super::{ProcArgs, write_json};
 use crate::Failure;
 use crate::records::{estimator_header, push_estimate};
 use crate::signals::stop_requested;
-use crate::table::Table;
 use nalgebra::SVector;
 use serde_json::json;
 use stance_common::Scenario;
@@ -48,7 +47,12 @@ pub fn run<const NX: usize, const NU: usize>(
     let torque = Receiver::<Torque>::new(&node, &args.instance)?;
     // Created last: the plant starts the clock once this subscriber exists.
     let rx = Receiver::<Measurement>::new(&node, &args.instance)?;
-    let mut table = Table::with_capacity(estimator_header(&model), scenario.samples());
+    let mut table = super::live_table(
+        args,
+        "estimator",
+        estimator_header(&model),
+        scenario.samples(),
+    )?;
     let (mut rejects, mut torque_rejects) = (RejectCounts::default(), RejectCounts::default());
     let (mut last_seq, mut last_torque) = (None::<u64>, None::<u64>);
     let (mut updates, mut published, mut peer_deaths, mut late_wakeups) = (0u64, 0u64, 0u64, 0u64);
@@ -114,14 +118,12 @@ pub fn run<const NX: usize, const NU: usize>(
             published += 1;
         }
     }
-    let path = args.out.join("estimator.csv");
-    table
-        .write_csv(&path)
-        .map_err(|e| Failure::runtime(format!("{}: {e}", path.display())))?;
-    super::save_histograms(args, "estimator", &[&h_hop, &h_compute])?;
-    write_json(
+    let written = super::finish_table(table);
+    let histograms = super::save_histograms(args, "estimator", &[&h_hop, &h_compute]);
+    let stats = write_json(
         args,
-        "estimator.json",
+        "estimator",
         &json!({"updates": updates, "published": published, "peer_deaths_seen": peer_deaths, "late_wakeups": late_wakeups, "rejected_measurements": reject_json(&rejects), "rejected_torques": reject_json(&torque_rejects), "realtime": rt_report}),
-    )
+    );
+    super::outcome("estimator", None, written, histograms, stats)
 }

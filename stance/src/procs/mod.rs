@@ -40,6 +40,77 @@ pub struct ProcArgs {
     pub out: PathBuf,
     /// Bare chain: the same channels and wake-ups, no work (the benchmark baseline).
     pub bare: bool,
+    /// 0 for the first process of a role, i for its i-th restart (`stance run --restart`).
+    pub incarnation: u32,
+}
+
+impl ProcArgs {
+    /// The stem of the role's files: `controller`, or `controller.r2` for a second restart.
+    pub fn file_stem(&self, role: &str) -> String {
+        if self.incarnation == 0 {
+            role.to_string()
+        } else {
+            format!("{role}.r{}", self.incarnation)
+        }
+    }
+}
+
+/// How often each process's table is spooled to `<role>.csv.partial` while the loop runs.
+pub const SPOOL_PERIOD: std::time::Duration = std::time::Duration::from_millis(500);
+
+/// The role's table, `rows` rows reserved, spooled into the run directory while the loop
+/// runs (file `<role>.csv`, or `<role>.r<i>.csv` for the i-th restart).
+pub fn live_table(
+    args: &ProcArgs,
+    role: &str,
+    header: Vec<String>,
+    rows: usize,
+) -> Result<crate::table::LiveTable, Failure> {
+    let path = args.out.join(format!("{}.csv", args.file_stem(role)));
+    crate::table::LiveTable::create(header, rows, &path, SPOOL_PERIOD).map_err(|e| {
+        Failure::runtime(format!(
+            "{}: cannot start the table: {e}",
+            crate::table::partial_path(&path).display()
+        ))
+    })
+}
+
+/// Finishes a live table: `Err` says which rows could not be written (the process still writes
+/// its statistics and histograms, then fails).
+pub fn finish_table(t: crate::table::LiveTable) -> Result<(), String> {
+    let dropped = t.dropped();
+    t.finish()
+        .map(|_| ())
+        .map_err(|e| e.to_string())
+        .and_then(|()| {
+            if dropped > 0 {
+                Err(format!(
+                    "{dropped} rows beyond the reserved capacity were not recorded"
+                ))
+            } else {
+                Ok(())
+            }
+        })
+}
+
+/// The end of a process: every error of the run and of writing its files, each on its own line
+/// (one failed write does not hide the others).
+pub fn outcome(
+    role: &str,
+    failure: Option<String>,
+    table: Result<(), String>,
+    histograms: Result<(), Failure>,
+    stats: Result<(), Failure>,
+) -> Result<(), Failure> {
+    let mut errors: Vec<String> = failure.into_iter().collect();
+    errors.extend(table.err().map(|w| format!("{role}: {w}")));
+    errors.extend(histograms.err().map(|e| e.message));
+    errors.extend(stats.err().map(|e| e.message));
+    if errors.is_empty() {
+        Ok(())
+    } else {
+        Err(Failure::runtime(errors.join("\n")))
+    }
 }
 
 /// Saves histograms into the run directory.
@@ -49,6 +120,7 @@ pub fn save_histograms(
     hs: &[&stance_common::histograms::Recorder],
 ) -> Result<(), Failure> {
     for h in hs {
+        let role = &args.file_stem(role);
         h.save(&args.out, role).map_err(|e| {
             Failure::runtime(format!("{}: {role}.{}: {e}", args.out.display(), h.name))
         })?;
@@ -63,8 +135,8 @@ impl From<IpcError> for Failure {
 }
 
 /// Writes a JSON value into the run directory.
-pub fn write_json(args: &ProcArgs, name: &str, v: &serde_json::Value) -> Result<(), Failure> {
-    let path = args.out.join(name);
+pub fn write_json(args: &ProcArgs, role: &str, v: &serde_json::Value) -> Result<(), Failure> {
+    let path = args.out.join(format!("{}.json", args.file_stem(role)));
     std::fs::write(&path, serde_json::to_string_pretty(v).expect("plain data"))
         .map_err(|e| Failure::runtime(format!("{}: {e}", path.display())))
 }

@@ -72,13 +72,20 @@ pub fn run<const NX: usize, const NU: usize>(
     let n = scenario.samples();
     let dt_ns = (scenario.dt_s * 1e9).round() as u64;
     let mut plant = Plant::<NX, NU>::new(scenario);
-    let mut table = Table::with_capacity(plant_header(&model), n);
+    let mut table = if args.bare {
+        None
+    } else {
+        Some(super::live_table(args, "plant", plant_header(&model), n)?)
+    };
     let mut rejects = RejectCounts::default();
     let (mut misses, mut first_miss, mut last_miss, mut stale) =
         (0u64, None::<u64>, None::<u64>, 0u64);
     let mut last_torque_seq: Option<u64> = None;
     let mut command: Option<SVector<f64, NU>> = None;
     let mut latency_ns = f64::NAN;
+    let fallback = Fallback::<NX, NU>::new(scenario)?;
+    let (mut consecutive_misses, mut fallback_ticks) = (0u32, 0u64);
+    let mut last_y = SVector::<f64, NX>::zeros();
     let t0 = monotonic_ns() + 20_000_000;
     // Progress is printed by a helper thread from two atomics: no terminal I/O in the loop.
     let progress =
@@ -194,6 +201,7 @@ pub fn run<const NX: usize, const NU: usize>(
             }
             match got {
                 Some((t, arrival)) => {
+                    consecutive_misses = 0;
                     command = Some(SVector::from_fn(|i, _| t.torque_nm[i]));
                     latency_ns = t.t_publish_ns.saturating_sub(t.t_sample_ns) as f64;
                     h_hop.record(arrival.saturating_sub(t.t_publish_ns));
@@ -207,7 +215,11 @@ pub fn run<const NX: usize, const NU: usize>(
                     misses += 1;
                     first_miss.get_or_insert(k);
                     last_miss = Some(k);
-                    command = None;
+                    consecutive_misses = consecutive_misses.saturating_add(1);
+                    command = fallback.command(consecutive_misses, &last_y);
+                    if command.is_some() {
+                        fallback_ticks += 1;
+                    }
                     latency_ns = f64::NAN;
                 }
             }
@@ -233,11 +245,14 @@ pub fn run<const NX: usize, const NU: usize>(
             bare_misses.push(if miss { 1.0 } else { 0.0 });
         } else {
             let tick = plant.begin_tick(command);
+            last_y = tick.y;
             m.y[..NX].copy_from_slice(tick.y.as_slice());
             m.applied_torque_nm[..NU].copy_from_slice(tick.applied.as_slice());
             m.t_publish_ns = monotonic_ns();
             tx.send(m)?;
-            push_plant(&mut table, &tick, scenario.dt_s, miss, latency_ns);
+            if let Some(t) = table.as_mut() {
+                push_plant(t, &tick, scenario.dt_s, miss, latency_ns);
+            }
             plant.end_tick();
         }
         ticks += 1;
@@ -247,38 +262,89 @@ pub fn run<const NX: usize, const NU: usize>(
     progress.2.store(true, Ordering::Relaxed);
     let _ = reporter.join();
     eprintln!("\rplant: {ticks} ticks, {misses} deadline misses                        ");
-    if args.bare {
-        // The bare chain has no body: its table is the tick and the miss flag.
-        let mut t =
-            Table::with_capacity(vec!["k".into(), "deadline_miss".into()], bare_misses.len());
-        for (k, m) in bare_misses.iter().enumerate() {
-            t.push(&[k as f64, *m]);
+    let written = match table {
+        Some(t) => super::finish_table(t),
+        None => {
+            // The bare chain has no body: its table is the tick and the miss flag.
+            let mut t =
+                Table::with_capacity(vec!["k".into(), "deadline_miss".into()], bare_misses.len());
+            for (k, m) in bare_misses.iter().enumerate() {
+                t.push(&[k as f64, *m]);
+            }
+            let path = args.out.join("plant.csv");
+            t.write_csv(&path)
+                .map_err(|e| format!("{}: {e}", path.display()))
         }
-        table = t;
-    }
-    let path = args.out.join("plant.csv");
-    table
-        .write_csv(&path)
-        .map_err(|e| Failure::runtime(format!("{}: {e}", path.display())))?;
-    super::save_histograms(args, "plant", &[&h_wake, &h_hop, &h_e2e, &h_slack])?;
-    write_json(
+    };
+    let histograms = super::save_histograms(args, "plant", &[&h_wake, &h_hop, &h_e2e, &h_slack]);
+    let stats = write_json(
         args,
-        "plant.json",
+        "plant",
         &json!({
             "ticks": ticks,
             "deadline_misses": misses,
             "first_miss_tick": first_miss,
             "last_miss_tick": last_miss,
             "stale_torques": stale,
+            "fallback": format!("{:?}", scenario.fallback.kind).to_lowercase(),
+            "fallback_ticks": fallback_ticks,
             "rejected": reject_json(&rejects),
             "mode": args.mode.as_str(),
             "bare": args.bare,
             "realtime": rt_report,
         }),
-    )?;
-    match failure {
-        Some(f) => Err(Failure::runtime(f)),
-        None => Ok(()),
+    );
+    super::outcome("plant", failure, written, histograms, stats)
+}
+
+/// The plant's own law while torques are missing (`[fallback]`).
+pub struct Fallback<const NX: usize, const NU: usize> {
+    kind: stance_common::scenario::FallbackKind,
+    after_misses: u32,
+    /// `u = -K y` for the `lqr` fallback.
+    k: nalgebra::SMatrix<f64, NU, NX>,
+}
+
+impl<const NX: usize, const NU: usize> Fallback<NX, NU> {
+    /// Built once at start-up (the LQR gain from the DARE at the scenario's interval).
+    pub fn new(scenario: &Scenario) -> Result<Self, Failure> {
+        use stance_common::scenario::FallbackKind;
+        let f = &scenario.fallback;
+        let mut k = nalgebra::SMatrix::<f64, NU, NX>::zeros();
+        if f.kind == FallbackKind::Lqr {
+            let w = scenario
+                .fallback_weights()
+                .expect("validated: lqr fallback weights");
+            let d = stance_controller::setup::discrete_model(scenario, scenario.dt_s);
+            let q = nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_row_slice(
+                &w.state_weights,
+            ));
+            let r = nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_row_slice(
+                &w.input_weights,
+            ));
+            let (gain, _) = stance_controller::lqr::lqr(&d.a, &d.b, &q, &r)
+                .map_err(|e| Failure::runtime(format!("plant: the lqr fallback's DARE: {e}")))?;
+            k = nalgebra::SMatrix::from_fn(|i, j| gain[(i, j)]);
+        }
+        Ok(Fallback {
+            kind: f.kind,
+            after_misses: f.after_misses,
+            k,
+        })
+    }
+
+    /// The command after `consecutive` missed ticks, given the last measurement; `None`
+    /// holds the last torque.
+    pub fn command(&self, consecutive: u32, y: &SVector<f64, NX>) -> Option<SVector<f64, NU>> {
+        use stance_common::scenario::FallbackKind;
+        if consecutive <= self.after_misses {
+            return None;
+        }
+        match self.kind {
+            FallbackKind::Hold => None,
+            FallbackKind::Zero => Some(SVector::zeros()),
+            FallbackKind::Lqr => Some(-self.k * y),
+        }
     }
 }
 
