@@ -7,6 +7,7 @@
 //! Units are SI in every interface (rad, rad/s, N·m, m, s) unless a name says otherwise
 //! (`_deg`, `_ms`, `_ns`).
 
+pub mod analysis;
 pub mod body;
 pub mod cost;
 pub mod discretize;
