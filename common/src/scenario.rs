@@ -452,6 +452,22 @@ pub struct NoiseConfig {
     /// Standard deviation of the measurement noise per state, SI.
     #[serde(default)]
     pub measurement_std: Vec<f64>,
+    /// A change of noise level during the run (thesis Table 6.4: 0.01 for 10 s, then 0.1).
+    #[serde(default)]
+    pub step: Option<NoiseStep>,
+}
+
+/// `[noise.step]`: from `at_s` on, the noise has these standard deviations. The estimator's
+/// steady-state gain stays the one of the initial levels.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseStep {
+    /// Time of the change, s.
+    pub at_s: f64,
+    /// Disturbance torque standard deviation per input from then on, N·m.
+    pub process_torque_std_nm: Vec<f64>,
+    /// Measurement noise standard deviation per state from then on, SI.
+    pub measurement_std: Vec<f64>,
 }
 
 /// Delays, in milliseconds, rounded to whole samples.
@@ -869,6 +885,22 @@ impl Scenario {
         }
         for (i, v) in n.measurement_std.iter().enumerate() {
             ck.nonneg(&format!("noise.measurement_std[{i}]"), *v)?;
+        }
+        if let Some(st) = &n.step {
+            ck.nonneg("noise.step.at_s", st.at_s)?;
+            ck.len(
+                "noise.step.process_torque_std_nm",
+                &st.process_torque_std_nm,
+                nu,
+                "input",
+            )?;
+            ck.len("noise.step.measurement_std", &st.measurement_std, nx, "state")?;
+            for (i, v) in st.process_torque_std_nm.iter().enumerate() {
+                ck.nonneg(&format!("noise.step.process_torque_std_nm[{i}]"), *v)?;
+            }
+            for (i, v) in st.measurement_std.iter().enumerate() {
+                ck.nonneg(&format!("noise.step.measurement_std[{i}]"), *v)?;
+            }
         }
         for (key, ms) in [
             ("delay.sensory_ms", self.delay.sensory_ms),

@@ -57,6 +57,8 @@ pub struct Plant<const NX: usize, const NU: usize> {
     held: SVector<f64, NU>,
     process_std: SVector<f64, NU>,
     measurement_std: SVector<f64, NX>,
+    /// `[noise.step]`: from tick `.0` on, these standard deviations.
+    step: Option<(u64, SVector<f64, NU>, SVector<f64, NX>)>,
     rng: ChaCha8Rng,
     k: u64,
     current: Option<Tick<NX, NU>>,
@@ -99,6 +101,13 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
             held: SVector::zeros(),
             process_std: SVector::from_column_slice(&scenario.process_torque_std()),
             measurement_std: SVector::from_column_slice(&scenario.measurement_std()),
+            step: scenario.noise.step.as_ref().map(|st| {
+                (
+                    (st.at_s / scenario.dt_s - 1e-9).ceil().max(0.0) as u64,
+                    SVector::from_column_slice(&st.process_torque_std_nm),
+                    SVector::from_column_slice(&st.measurement_std),
+                )
+            }),
             rng: ChaCha8Rng::seed_from_u64(scenario.seed),
             k: 0,
             current: None,
@@ -109,6 +118,13 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
     /// The true state now.
     pub fn state(&self) -> &SVector<f64, NX> {
         &self.x
+    }
+
+    /// The body has fallen: a joint angle beyond ±90° or a non-finite state. A run stops
+    /// there (the models are of quiet standing, not of a fall).
+    pub fn fallen(&self) -> bool {
+        !self.x.iter().all(|v| v.is_finite())
+            || self.x.iter().take(NU).any(|q| q.abs() > std::f64::consts::FRAC_PI_2)
     }
 
     /// The model.
@@ -128,6 +144,13 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
         } else {
             self.held
         };
+        if let Some((k0, p, m)) = self.step
+            && self.k >= k0
+        {
+            self.process_std = p;
+            self.measurement_std = m;
+            self.step = None;
+        }
         let mut y = self.history[0];
         for i in 0..NX {
             let n: f64 = StandardNormal.sample(&mut self.rng);

@@ -11,11 +11,14 @@
 //!
 //! Exit codes: 0 success, 1 a failure while running, 2 bad arguments or a bad scenario.
 
+mod analyze_cmd;
 mod dispatch;
 mod model_cmd;
 mod procs;
+mod plots;
 mod records;
 mod report_cmd;
+mod reproduce_cmd;
 mod rt;
 mod run_cmd;
 mod rundir;
@@ -23,6 +26,7 @@ mod signals;
 mod simulate_cmd;
 mod solve_cmd;
 mod table;
+mod torque_map_cmd;
 
 use clap::{Parser, Subcommand};
 use stance_common::Scenario;
@@ -110,6 +114,43 @@ enum Command {
         #[arg(long, default_value_t = 200)]
         restart_delay_ms: u64,
     },
+    /// The thesis's measures of a run: torque energy windows, sway, SDF with the Collins-De
+    /// Luca fit, motion shares (writes analysis.json and sdf.svg into the run directory).
+    Analyze {
+        /// A run directory (from `stance run` or `stance simulate`).
+        run_dir: PathBuf,
+        /// Print the whole analysis as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The first torque u0(x1, x2) of the open-loop problem over the thesis's grid (Fig. 4.4):
+    /// CSV and SVG.
+    TorqueMap {
+        /// A SIP scenario (TOML).
+        scenario: PathBuf,
+        /// Take every n-th grid point per axis (1: the full 201 × 601 grid of Table 4.2).
+        #[arg(long, default_value_t = 1)]
+        coarsen: usize,
+        /// Output directory.
+        #[arg(long, default_value = "runs/torque-map")]
+        out: PathBuf,
+    },
+    /// Run every experiment of the dissertation (scenarios/thesis), analyse, draw the figures
+    /// and write docs/EXPERIMENTS.md with a verdict per table and figure.
+    Reproduce {
+        /// Coarse torque maps (every 10th grid point per axis); the runs are the same.
+        #[arg(long)]
+        quick: bool,
+        /// Where the runs and the torque-map CSVs go.
+        #[arg(long, default_value = "runs/reproduce")]
+        out: PathBuf,
+        /// Where EXPERIMENTS.md and figures/ go.
+        #[arg(long, default_value = "docs")]
+        doc: PathBuf,
+        /// The folder of the thesis scenarios.
+        #[arg(long, default_value = "scenarios/thesis")]
+        scenarios: PathBuf,
+    },
     /// Run plant, estimator and controller step code in one process, no IPC.
     Simulate {
         /// Scenario file (TOML).
@@ -174,7 +215,7 @@ fn simulate(
     let s = run_cmd::resolve(scenario, duration, rate_hz, horizon)?;
     let dir = run_cmd::make_run_dir(out, &s)?;
     let model = s.model();
-    dispatch::with_sizes!(model, |NX, NU| simulate_cmd::simulate::<NX, NU>(&s, &dir))?;
+    dispatch::with_sizes!(model, |NX, NU| simulate_cmd::simulate::<NX, NU>(&s, &dir, true))?;
     println!("run directory: {}", dir.display());
     Ok(())
 }
@@ -234,6 +275,42 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Model { scenario, json } => model_cmd::run(&scenario, json),
+        Command::Analyze { run_dir, json } => analyze_cmd::analyze(&run_dir).map(|v| {
+            if json {
+                println!("{}", serde_json::to_string_pretty(&v).expect("plain data"));
+            } else {
+                analyze_cmd::print(&v);
+            }
+        }),
+        Command::TorqueMap {
+            scenario,
+            coarsen,
+            out,
+        } => Scenario::load(&scenario)
+            .map_err(Failure::from)
+            .and_then(|s| {
+                let stem = format!("torque-map-{}", s.name);
+                torque_map_cmd::torque_map(&s, coarsen, &out, &stem).map(|i| {
+                    println!(
+                        "torque map: {} solves ({} not converged) in {:.1} s → {}/{stem}.csv, .svg",
+                        i.solves,
+                        i.not_converged,
+                        i.seconds,
+                        out.display()
+                    )
+                })
+            }),
+        Command::Reproduce {
+            quick,
+            out,
+            doc,
+            scenarios,
+        } => reproduce_cmd::reproduce(&reproduce_cmd::ReproduceOptions {
+            quick,
+            out,
+            doc,
+            scenarios,
+        }),
         Command::Solve {
             scenario,
             x0,

@@ -18,6 +18,7 @@ use std::path::Path;
 pub fn simulate<const NX: usize, const NU: usize>(
     scenario: &Scenario,
     dir: &Path,
+    verbose: bool,
 ) -> Result<(), Failure> {
     let model = scenario.model();
     let n = scenario.samples();
@@ -33,6 +34,7 @@ pub fn simulate<const NX: usize, const NU: usize>(
     let mut te = Table::with_capacity(estimator_header(&model), n);
     let mut tc = Table::with_capacity(controller_header(&model), n);
     let mut command: Option<SVector<f64, NU>> = None;
+    let mut fell_at_s = None;
     for k in 0..n as u64 {
         let tick = plant.begin_tick(command);
         push_plant(&mut tp, &tick, scenario.dt_s, false, f64::NAN);
@@ -50,6 +52,14 @@ pub fn simulate<const NX: usize, const NU: usize>(
         est.record_command(k, u);
         command = Some(u);
         plant.end_tick();
+        if plant.fallen() {
+            let t = (k + 1) as f64 * scenario.dt_s;
+            if verbose {
+                eprintln!("stance: the body fell at t = {t:.2} s (a joint beyond 90°); the run stops there");
+            }
+            fell_at_s = Some(t);
+            break;
+        }
     }
     let io = |e: std::io::Error| Failure::runtime(format!("{}: {e}", dir.display()));
     tp.write_csv(&dir.join("plant.csv")).map_err(io)?;
@@ -61,10 +71,12 @@ pub fn simulate<const NX: usize, const NU: usize>(
         scenario,
         &traj,
         "simulate",
-        json!({"simulate": {"exit": 0}}),
+        json!({"simulate": {"exit": 0}, "fell_at_s": fell_at_s}),
     )
     .map_err(io)?;
-    rundir::print_summary(&s);
-    crate::report_cmd::report(dir)?;
+    if verbose {
+        rundir::print_summary(&s);
+        crate::report_cmd::report(dir)?;
+    }
     Ok(())
 }

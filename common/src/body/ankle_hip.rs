@@ -94,10 +94,11 @@ impl AnkleHip {
             -self.g * self.m2 * self.k2 * s12,
         );
         let m = self.mass_matrix(q2);
-        // 2x2 SPD: solve by Cholesky; the mass matrix is positive definite for all q.
+        // 2x2 SPD: solve by Cholesky; the mass matrix is positive definite for all finite q
+        // (a non-finite state gives non-finite accelerations, never a panic).
         m.cholesky()
-            .expect("mass matrix is positive definite")
-            .solve(&(u - c - g))
+            .map(|ch| ch.solve(&(u - c - g)))
+            .unwrap_or(Vector2::repeat(f64::NAN))
     }
 
     /// Horizontal and vertical ground reaction forces `(f_x, f_v)` in N.

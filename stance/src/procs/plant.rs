@@ -107,6 +107,7 @@ pub fn run<const NX: usize, const NU: usize>(
         })
     };
     let mut ticks = 0u64;
+    let mut fell_at_tick: Option<u64> = None;
     let mut failure = None;
     let mut bare_misses: Vec<f64> = Vec::with_capacity(if args.bare { n } else { 0 });
 
@@ -254,6 +255,11 @@ pub fn run<const NX: usize, const NU: usize>(
                 push_plant(t, &tick, scenario.dt_s, miss, latency_ns);
             }
             plant.end_tick();
+            if plant.fallen() {
+                fell_at_tick = Some(k + 1);
+                ticks += 1;
+                break;
+            }
         }
         ticks += 1;
         progress.0.store(ticks, Ordering::Relaxed);
@@ -262,6 +268,12 @@ pub fn run<const NX: usize, const NU: usize>(
     progress.2.store(true, Ordering::Relaxed);
     let _ = reporter.join();
     eprintln!("\rplant: {ticks} ticks, {misses} deadline misses                        ");
+    if let Some(k) = fell_at_tick {
+        eprintln!(
+            "plant: the body fell at tick {k} (t = {:.2} s, a joint beyond 90°); the run stops there",
+            k as f64 * scenario.dt_s
+        );
+    }
     let written = match table {
         Some(t) => super::finish_table(t),
         None => {
@@ -286,6 +298,7 @@ pub fn run<const NX: usize, const NU: usize>(
             "first_miss_tick": first_miss,
             "last_miss_tick": last_miss,
             "stale_torques": stale,
+            "fell_at_tick": fell_at_tick,
             "fallback": format!("{:?}", scenario.fallback.kind).to_lowercase(),
             "fallback_ticks": fallback_ticks,
             "rejected": reject_json(&rejects),

@@ -1,0 +1,197 @@
+//! `stance analyze RUN_DIR`: the thesis's measures of one run (torque energy over windows,
+//! sway of angles, COM and COP, the stabilogram diffusion function with the Collins-De Luca
+//! fit, motion shares), written to `analysis.json` and `sdf.svg`.
+
+use crate::table::{Table, unit_suffix};
+use crate::{Failure, plots};
+use serde_json::{Value, json};
+use stance_common::Scenario;
+use stance_common::analysis::{self, Sway};
+use std::path::Path;
+
+/// Lags of the SDF, s (thesis §4.7.2: Δt from 0 to 10 s).
+pub const SDF_MAX_LAG_S: f64 = 10.0;
+/// Energy windows of Table 4.4, s.
+pub const WINDOWS_S: [(f64, f64); 4] = [(0.0, 5.0), (5.0, 10.0), (10.0, 15.0), (15.0, 20.0)];
+
+fn sway_json(s: &Sway) -> Value {
+    json!({"rms": s.rms, "sd": s.sd, "mean": s.mean, "range": s.range})
+}
+
+fn col(t: &Table, name: &str) -> Result<Vec<f64>, Failure> {
+    let c = t
+        .column(name)
+        .ok_or_else(|| Failure::runtime(format!("trajectory.csv has no column `{name}`")))?;
+    Ok(t.values(c).collect())
+}
+
+/// SDF points and fit of `x`, JSON.
+pub fn sdf_json(x: &[f64], dt_s: f64) -> Value {
+    let pts = analysis::sdf(x, dt_s, SDF_MAX_LAG_S);
+    let fit = analysis::fit_sdf(&pts, 3);
+    // Points every 0.1 s (or every sample when coarser) keep the JSON small.
+    let stride = ((0.1 / dt_s).round() as usize).max(1);
+    let sampled: Vec<[f64; 2]> = pts.iter().step_by(stride).map(|(t, m)| [*t, *m]).collect();
+    json!({"fit": fit, "points": sampled})
+}
+
+/// Analyses the run directory `dir` (its `trajectory.csv` and `scenario.toml`).
+pub fn analyze(dir: &Path) -> Result<Value, Failure> {
+    let scenario = Scenario::load(&dir.join("scenario.toml"))?;
+    let traj = Table::read_csv(&dir.join("trajectory.csv"))
+        .map_err(|e| Failure::runtime(format!("{}: {e}", dir.join("trajectory.csv").display())))?;
+    let model = scenario.model();
+    let dt = scenario.dt_s;
+    let nu = model.nu();
+    let mut joints = Vec::new();
+    let t_end = traj.rows() as f64 * dt;
+    let half = |x: &[f64], first: bool| -> Vec<f64> {
+        let h = x.len() / 2;
+        if first { x[..h].to_vec() } else { x[h..].to_vec() }
+    };
+    let mut angles: Vec<Vec<f64>> = Vec::new();
+    for (i, u) in model.inputs().iter().enumerate() {
+        let (sa, sr) = (&model.states()[i], &model.states()[nu + i]);
+        let angle = col(&traj, &format!("true_{}_{}", sa.name, unit_suffix(sa.unit)))?;
+        let rate = col(&traj, &format!("true_{}_{}", sr.name, unit_suffix(sr.unit)))?;
+        let torque = col(&traj, &format!("applied_{}_nm", u.name))?;
+        let abs_u: Vec<f64> = torque.iter().map(|v| v.abs()).collect();
+        let windows: Vec<Value> = WINDOWS_S
+            .iter()
+            .copied()
+            .chain(std::iter::once((0.0, t_end)))
+            .map(|w| {
+                let signed = analysis::energy(&torque, &rate, dt, w);
+                let abs_rate: Vec<f64> = rate.iter().map(|v| v.abs()).collect();
+                let abs = analysis::energy(&abs_u, &abs_rate, dt, w);
+                json!({"from_s": w.0, "to_s": w.1, "signed": signed, "abs": abs})
+            })
+            .collect();
+        joints.push(json!({
+            "joint": sa.name,
+            "input": u.name,
+            "angle_rad": sway_json(&analysis::sway(&angle)),
+            "angle_first_half_rad": sway_json(&analysis::sway(&half(&angle, true))),
+            "angle_second_half_rad": sway_json(&analysis::sway(&half(&angle, false))),
+            "rate_rad_s": sway_json(&analysis::sway(&rate)),
+            "torque_nm": sway_json(&analysis::sway(&torque)),
+            "torque_first_half_nm": sway_json(&analysis::sway(&half(&torque, true))),
+            "torque_second_half_nm": sway_json(&analysis::sway(&half(&torque, false))),
+            "peak_torque_nm": abs_u.iter().copied().filter(|v| v.is_finite()).fold(0.0, f64::max),
+            "final_angle_rad": angle.last().copied(),
+            "energy": windows,
+        }));
+        angles.push(angle);
+    }
+    let cop = col(&traj, "cop_m")?;
+    let com = col(&traj, "com_m")?;
+    let share = (angles.len() == 2).then(|| {
+        json!({
+            "ankle_share": analysis::motion_share(&angles[0], &angles[1]),
+            "ankle_share_first_half": analysis::motion_share(&half(&angles[0], true), &half(&angles[1], true)),
+            "ankle_share_second_half": analysis::motion_share(&half(&angles[0], false), &half(&angles[1], false)),
+        })
+    });
+    let summary: Value = std::fs::read_to_string(dir.join("summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or(Value::Null);
+    let v = json!({
+        "scenario": scenario.name,
+        "description": scenario.description,
+        "dt_s": dt,
+        "samples": traj.rows(),
+        "expected_samples": scenario.samples(),
+        "fell_at_s": summary["processes"]["fell_at_s"],
+        "joints": joints,
+        "cop_m": sway_json(&analysis::sway(&cop)),
+        "cop_first_half_m": sway_json(&analysis::sway(&half(&cop, true))),
+        "cop_second_half_m": sway_json(&analysis::sway(&half(&cop, false))),
+        "com_m": sway_json(&analysis::sway(&com)),
+        "motion_share": share,
+        "sdf": {
+            "cop_m2": sdf_json(&cop, dt),
+            "cop_first_half_m2": sdf_json(&half(&cop, true), dt),
+            "cop_second_half_m2": sdf_json(&half(&cop, false), dt),
+            "angle0_rad2": sdf_json(&angles[0], dt),
+        },
+    });
+    std::fs::write(
+        dir.join("analysis.json"),
+        serde_json::to_string_pretty(&v).expect("plain data"),
+    )
+    .map_err(|e| Failure::runtime(format!("{}: {e}", dir.join("analysis.json").display())))?;
+    let pts = |key: &str| -> Vec<(f64, f64)> {
+        v["sdf"][key]["points"]
+            .as_array()
+            .map(|a| {
+                a.iter()
+                    .filter_map(|p| Some((p[0].as_f64()?, p[1].as_f64()?)))
+                    .collect()
+            })
+            .unwrap_or_default()
+    };
+    plots::xy(
+        &dir.join("sdf.svg"),
+        &format!("{}: stabilogram diffusion function", scenario.name),
+        "Δt [s]",
+        "<Δx²>",
+        &[
+            ("COP [m²]".to_string(), pts("cop_m2")),
+            (
+                format!("{} [rad²]", model.states()[0].name),
+                pts("angle0_rad2"),
+            ),
+        ],
+        true,
+    )?;
+    Ok(v)
+}
+
+/// Prints the analysis in a few lines.
+pub fn print(v: &Value) {
+    println!("── {} ──", v["scenario"].as_str().unwrap_or("?"));
+    for j in v["joints"].as_array().into_iter().flatten() {
+        let e: Vec<String> = j["energy"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .map(|w| {
+                format!(
+                    "[{},{}) {:.4}",
+                    w["from_s"],
+                    w["to_s"].as_f64().map_or("?".into(), |t| format!("{t}")),
+                    w["abs"].as_f64().unwrap_or(f64::NAN)
+                )
+            })
+            .collect();
+        println!(
+            "{:<12} angle rms {:.3e} rad  sd {:.3e}  torque rms {:.3e} N·m  Σ|u·ω| {}",
+            j["joint"].as_str().unwrap_or("?"),
+            j["angle_rad"]["rms"].as_f64().unwrap_or(f64::NAN),
+            j["angle_rad"]["sd"].as_f64().unwrap_or(f64::NAN),
+            j["torque_nm"]["rms"].as_f64().unwrap_or(f64::NAN),
+            e.join("  ")
+        );
+    }
+    println!(
+        "COP rms {:.3e} m  range {:.3e} m;  COM rms {:.3e} m",
+        v["cop_m"]["rms"].as_f64().unwrap_or(f64::NAN),
+        v["cop_m"]["range"].as_f64().unwrap_or(f64::NAN),
+        v["com_m"]["rms"].as_f64().unwrap_or(f64::NAN)
+    );
+    let f = &v["sdf"]["cop_m2"]["fit"];
+    if !f.is_null() {
+        println!(
+            "SDF of the COP: D_s {:.3e} m²/s, D_l {:.3e} m²/s, H_s {:.3}, H_l {:.3}, critical Δt {:.2} s",
+            f["d_short"].as_f64().unwrap_or(f64::NAN),
+            f["d_long"].as_f64().unwrap_or(f64::NAN),
+            f["h_short"].as_f64().unwrap_or(f64::NAN),
+            f["h_long"].as_f64().unwrap_or(f64::NAN),
+            f["critical_dt_s"].as_f64().unwrap_or(f64::NAN)
+        );
+    }
+    if let Some(s) = v["motion_share"]["ankle_share"].as_f64() {
+        println!("ankle share of the joint motion {s:.3} (0.5: equal)");
+    }
+}
