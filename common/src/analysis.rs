@@ -202,7 +202,10 @@ mod tests {
         let x: Vec<f64> = (0..100).map(|k| 0.3 * k as f64).collect();
         for (t, m) in sdf(&x, 0.1, 2.0) {
             let want = (0.3 * t / 0.1).powi(2);
-            assert!((m - want).abs() <= 1e-9 * want.max(1.0), "{t}: {m} vs {want}");
+            assert!(
+                (m - want).abs() <= 1e-9 * want.max(1.0),
+                "{t}: {m} vs {want}"
+            );
         }
     }
 

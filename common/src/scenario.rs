@@ -894,7 +894,12 @@ impl Scenario {
                 nu,
                 "input",
             )?;
-            ck.len("noise.step.measurement_std", &st.measurement_std, nx, "state")?;
+            ck.len(
+                "noise.step.measurement_std",
+                &st.measurement_std,
+                nx,
+                "state",
+            )?;
             for (i, v) in st.process_torque_std_nm.iter().enumerate() {
                 ck.nonneg(&format!("noise.step.process_torque_std_nm[{i}]"), *v)?;
             }

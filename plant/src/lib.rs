@@ -124,7 +124,11 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
     /// there (the models are of quiet standing, not of a fall).
     pub fn fallen(&self) -> bool {
         !self.x.iter().all(|v| v.is_finite())
-            || self.x.iter().take(NU).any(|q| q.abs() > std::f64::consts::FRAC_PI_2)
+            || self
+                .x
+                .iter()
+                .take(NU)
+                .any(|q| q.abs() > std::f64::consts::FRAC_PI_2)
     }
 
     /// The model.

@@ -37,7 +37,7 @@ pub fn sdf_json(x: &[f64], dt_s: f64) -> Value {
 
 /// Analyses the run directory `dir` (its `trajectory.csv` and `scenario.toml`).
 pub fn analyze(dir: &Path) -> Result<Value, Failure> {
-    let scenario = Scenario::load(&dir.join("scenario.toml"))?;
+    let scenario = Scenario::load(dir.join("scenario.toml"))?;
     let traj = Table::read_csv(&dir.join("trajectory.csv"))
         .map_err(|e| Failure::runtime(format!("{}: {e}", dir.join("trajectory.csv").display())))?;
     let model = scenario.model();
@@ -47,7 +47,11 @@ pub fn analyze(dir: &Path) -> Result<Value, Failure> {
     let t_end = traj.rows() as f64 * dt;
     let half = |x: &[f64], first: bool| -> Vec<f64> {
         let h = x.len() / 2;
-        if first { x[..h].to_vec() } else { x[h..].to_vec() }
+        if first {
+            x[..h].to_vec()
+        } else {
+            x[h..].to_vec()
+        }
     };
     let mut angles: Vec<Vec<f64>> = Vec::new();
     for (i, u) in model.inputs().iter().enumerate() {

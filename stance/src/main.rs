@@ -14,8 +14,8 @@
 mod analyze_cmd;
 mod dispatch;
 mod model_cmd;
-mod procs;
 mod plots;
+mod procs;
 mod records;
 mod report_cmd;
 mod reproduce_cmd;
@@ -215,7 +215,9 @@ fn simulate(
     let s = run_cmd::resolve(scenario, duration, rate_hz, horizon)?;
     let dir = run_cmd::make_run_dir(out, &s)?;
     let model = s.model();
-    dispatch::with_sizes!(model, |NX, NU| simulate_cmd::simulate::<NX, NU>(&s, &dir, true))?;
+    dispatch::with_sizes!(model, |NX, NU| simulate_cmd::simulate::<NX, NU>(
+        &s, &dir, true
+    ))?;
     println!("run directory: {}", dir.display());
     Ok(())
 }

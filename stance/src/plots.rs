@@ -69,10 +69,9 @@ pub fn xy(
                 .map_err(|e| err(format!("{e:?}")))?;
             for (i, (name, s)) in series.iter().enumerate() {
                 let c = COLORS[i % COLORS.len()];
-                let pts = s
-                    .iter()
-                    .copied()
-                    .filter(|(a, v)| a.is_finite() && v.is_finite() && (!log || (*a > 0.0 && *v > 0.0)));
+                let pts = s.iter().copied().filter(|(a, v)| {
+                    a.is_finite() && v.is_finite() && (!log || (*a > 0.0 && *v > 0.0))
+                });
                 chart
                     .draw_series(LineSeries::new(pts, c.stroke_width(1)))
                     .map_err(|e| err(format!("{e:?}")))?
@@ -122,7 +121,9 @@ pub fn heatmap(
     let (lo, hi) = z
         .iter()
         .filter(|v| v.is_finite())
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(*v), b.max(*v))
+        });
     let m = lo.abs().max(hi.abs()).max(1e-300);
     let root = SVGBackend::new(path, (720, 560)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(format!("{e:?}")))?;

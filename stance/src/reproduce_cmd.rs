@@ -103,14 +103,16 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
     names.sort();
     let runs_dir = o.out.join("runs");
     let fig = o.doc.join("figures");
-    std::fs::create_dir_all(&fig).map_err(|e| Failure::runtime(format!("{}: {e}", fig.display())))?;
+    std::fs::create_dir_all(&fig)
+        .map_err(|e| Failure::runtime(format!("{}: {e}", fig.display())))?;
     let mut runs = Runs(BTreeMap::new());
     for name in &names {
         let path = o.scenarios.join(format!("{name}.toml"));
         let s = Scenario::load(&path)?;
         let dir = runs_dir.join(name);
         let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).map_err(|e| Failure::runtime(format!("{}: {e}", dir.display())))?;
+        std::fs::create_dir_all(&dir)
+            .map_err(|e| Failure::runtime(format!("{}: {e}", dir.display())))?;
         crate::rundir::write_scenario(&dir, &s)
             .map_err(|e| Failure::runtime(format!("{}: {e}", dir.display())))?;
         let model = s.model();
@@ -131,12 +133,20 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
     let coarsen = if o.quick { 10 } else { 1 };
     let mut map_note = String::new();
     for m in mn {
-        let s = Scenario::load(&o.scenarios.join(format!("ch4-sip-{m}-transient.toml")))?;
+        let s = Scenario::load(o.scenarios.join(format!("ch4-sip-{m}-transient.toml")))?;
         let info = torque_map_cmd::torque_map(&s, coarsen, &o.out, &format!("torque-map-{m}"))?;
         for ext in ["svg", "slice.svg"] {
-            let src = o.out.join(format!("torque-map-{m}{}", if ext == "svg" { ".svg".to_string() } else { "-slice.svg".to_string() }));
+            let src = o.out.join(format!(
+                "torque-map-{m}{}",
+                if ext == "svg" {
+                    ".svg".to_string()
+                } else {
+                    "-slice.svg".to_string()
+                }
+            ));
             let dst = fig.join(src.file_name().expect("file"));
-            std::fs::copy(&src, &dst).map_err(|e| Failure::runtime(format!("{}: {e}", dst.display())))?;
+            std::fs::copy(&src, &dst)
+                .map_err(|e| Failure::runtime(format!("{}: {e}", dst.display())))?;
         }
         let _ = writeln!(
             map_note,
@@ -179,7 +189,11 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
         far.push(slope(m, 4.5, 5.0)?);
     }
     let linear = (far[0] / near[0] - 1.0).abs() < 0.05;
-    let flat_m2 = [2usize, 3].iter().all(|&i| far[i] > 5.0 * near[i]);
+    // "Nearly zero slope at 0": the edge slope at least 5× the slope at 0; "steeper at the
+    // edge" alone (≥ 1.5×) is the ordering.
+    let ratio = |i: usize| far[i].abs() / near[i].abs();
+    let flat_m2 = [2usize, 3].iter().all(|&i| ratio(i) > 5.0);
+    let steeper_m2 = [2usize, 3].iter().all(|&i| ratio(i) > 1.5);
     claims.push(Claim {
         id: "Fig. 4.4",
         section: "§4.7.1",
@@ -192,12 +206,18 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
                 .collect::<Vec<_>>()
                 .join("; ")
         ),
-        verdict: if linear && flat_m2 { REPRODUCED } else { NOT },
-        reason: if linear && flat_m2 {
-            "[1,1] slopes agree to 5 %; the m = 2 maps are > 5× steeper at the edge than at 0".into()
+        verdict: if linear && flat_m2 {
+            REPRODUCED
+        } else if linear && steeper_m2 {
+            ORDERING
         } else {
-            format!("linear [1,1]: {linear}; m = 2 flat near 0: {flat_m2}")
+            NOT
         },
+        reason: format!(
+            "[1,1] linear (slopes within 5 %): {linear}; m = 2 edge/centre slope ratio [2,1] {:.1}, [2,2] {:.1} (nearly flat at 0 needs > 5, steeper at the edge > 1.5). Near upright the SHOC torque still carries the stabilising term of the unstable pendulum, so its slope at 0 is not near zero in SI units",
+            ratio(2),
+            ratio(3)
+        ),
     });
 
     // ---------------------------------------------------------------- Table 4.4
@@ -218,7 +238,11 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
             "| [{}, {}] | {} | {} |",
             &m[..1],
             &m[1..],
-            t44[i].iter().map(|v| format!("{v}")).collect::<Vec<_>>().join(" / "),
+            t44[i]
+                .iter()
+                .map(|v| format!("{v}"))
+                .collect::<Vec<_>>()
+                .join(" / "),
             e.iter().map(|v| fmt_e(*v)).collect::<Vec<_>>().join(" / ")
         );
     }
@@ -268,7 +292,10 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
             .collect();
         let s: Vec<f64> = mn
             .iter()
-            .map(|m| runs.angle_rms(&format!("ch4-sip-{m}-steady-{eps}"), 0).to_degrees())
+            .map(|m| {
+                runs.angle_rms(&format!("ch4-sip-{m}-steady-{eps}"), 0)
+                    .to_degrees()
+            })
             .collect();
         lqr_most &= e[1..].iter().all(|v| *v < e[0]);
         mn22_least &= e[..3].iter().all(|v| *v > e[3]);
@@ -276,13 +303,20 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
         let _ = writeln!(
             t45_rows,
             "| ε = {eps} | {} | {} |",
-            t45[k].iter().map(|v| format!("{v}")).collect::<Vec<_>>().join(" / "),
+            t45[k]
+                .iter()
+                .map(|v| format!("{v}"))
+                .collect::<Vec<_>>()
+                .join(" / "),
             e.iter().map(|v| fmt_e(*v)).collect::<Vec<_>>().join(" / ")
         );
         let _ = writeln!(
             sway_rows,
             "| ε = {eps} | {} |",
-            s.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>().join(" / ")
+            s.iter()
+                .map(|v| format!("{v:.4}"))
+                .collect::<Vec<_>>()
+                .join(" / ")
         );
     }
     claims.push(Claim {
@@ -301,14 +335,58 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
         verdict: if shoc_sway_more { REPRODUCED } else { NOT },
         reason: format!("every SHOC rms > [1,1] rms at every level: {shoc_sway_more}"),
     });
+    {
+        let at = |m: &str, t_s: f64| -> Result<f64, Failure> {
+            let t = trajectory(&run(&format!("ch4-sip-{m}-transient")), &["true_theta_rad"])?;
+            Ok(t[0]
+                .iter()
+                .find(|(t, _)| *t >= t_s - 1e-9)
+                .map_or(f64::NAN, |p| p.1.to_degrees()))
+        };
+        let mut x5 = Vec::new();
+        let mut x20 = Vec::new();
+        for m in mn {
+            x5.push(at(m, 5.0)?);
+            x20.push(at(m, 19.98)?);
+        }
+        let aggressive = x5[1..].iter().all(|v| v.abs() < x5[0].abs());
+        let lazy = x20[1..].iter().filter(|v| v.abs() > x20[0].abs()).count();
+        claims.push(Claim {
+            id: "Fig. 4.5",
+            section: "§4.7.2",
+            thesis: "all SHOC controllers reduce the large initial deviation faster than LQR, and respond less to the small deviations left after ~10 s".into(),
+            ours: format!(
+                "x1 at 5 s / at 20 s [deg]: {}",
+                mn.iter()
+                    .enumerate()
+                    .map(|(i, m)| format!("[{},{}] {:.3} / {:.3}", &m[..1], &m[1..], x5[i], x20[i]))
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            ),
+            verdict: if aggressive && lazy == 3 { REPRODUCED } else if aggressive { ORDERING } else { NOT },
+            reason: format!(
+                "every SHOC closer to upright than LQR at 5 s: {aggressive}; SHOC farther from upright than LQR at 20 s: {lazy} of 3 ([1,2] and [2,2] hold a tilt: the finite horizon without terminal cost, erratum 4)"
+            ),
+        });
+    }
     // Fig. 4.5 / 4.6 / 4.7 figures.
     {
         let mut series = Vec::new();
         for m in mn {
             let t = trajectory(&run(&format!("ch4-sip-{m}-transient")), &["true_theta_rad"])?;
-            series.push((format!("[{},{}]", &m[..1], &m[1..]), t[0].iter().map(|(a, b)| (*a, b.to_degrees())).collect()));
+            series.push((
+                format!("[{},{}]", &m[..1], &m[1..]),
+                t[0].iter().map(|(a, b)| (*a, b.to_degrees())).collect(),
+            ));
         }
-        plots::xy(&fig.join("fig-4-5.svg"), "Fig. 4.5: restoration from 3°, x1", "t [s]", "x1 [deg]", &series, false)?;
+        plots::xy(
+            &fig.join("fig-4-5.svg"),
+            "Fig. 4.5: restoration from 3°, x1",
+            "t [s]",
+            "x1 [deg]",
+            &series,
+            false,
+        )?;
         figures.push(("Fig. 4.5".into(), "figures/fig-4-5.svg".into()));
         for eps in ["0.1", "0.3"] {
             let mut series = Vec::new();
@@ -316,31 +394,67 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
             for m in mn {
                 let n = format!("ch4-sip-{m}-steady-{eps}");
                 let t = trajectory(&run(&n), &["true_theta_rad"])?;
-                series.push((format!("[{},{}]", &m[..1], &m[1..]), t[0].iter().map(|(a, b)| (*a, b.to_degrees())).collect()));
-                sdfs.push((format!("[{},{}]", &m[..1], &m[1..]), sdf_points(runs.get(&n), "cop_m2")));
+                series.push((
+                    format!("[{},{}]", &m[..1], &m[1..]),
+                    t[0].iter().map(|(a, b)| (*a, b.to_degrees())).collect(),
+                ));
+                sdfs.push((
+                    format!("[{},{}]", &m[..1], &m[1..]),
+                    sdf_points(runs.get(&n), "cop_m2"),
+                ));
             }
             let tag = eps.replace('.', "");
-            plots::xy(&fig.join(format!("fig-4-6-{tag}.svg")), &format!("Fig. 4.6: maintenance, noise {eps}, x1"), "t [s]", "x1 [deg]", &series, false)?;
-            plots::xy(&fig.join(format!("fig-4-7-{tag}.svg")), &format!("Fig. 4.7: SDF of the COP, noise {eps}"), "Δt [s]", "<Δl²> [m²]", &sdfs, true)?;
-            figures.push((format!("Fig. 4.6 (ε = {eps})"), format!("figures/fig-4-6-{tag}.svg")));
-            figures.push((format!("Fig. 4.7 (ε = {eps})"), format!("figures/fig-4-7-{tag}.svg")));
+            plots::xy(
+                &fig.join(format!("fig-4-6-{tag}.svg")),
+                &format!("Fig. 4.6: maintenance, noise {eps}, x1"),
+                "t [s]",
+                "x1 [deg]",
+                &series,
+                false,
+            )?;
+            plots::xy(
+                &fig.join(format!("fig-4-7-{tag}.svg")),
+                &format!("Fig. 4.7: SDF of the COP, noise {eps}"),
+                "Δt [s]",
+                "<Δl²> [m²]",
+                &sdfs,
+                true,
+            )?;
+            figures.push((
+                format!("Fig. 4.6 (ε = {eps})"),
+                format!("figures/fig-4-6-{tag}.svg"),
+            ));
+            figures.push((
+                format!("Fig. 4.7 (ε = {eps})"),
+                format!("figures/fig-4-7-{tag}.svg"),
+            ));
         }
     }
 
     // ---------------------------------------------------------------- Tables 5.2-5.3, §5.2.1
-    let t53 = [[0.3161, 0.7243, 1.4204, 3.0829], [0.2145, 0.4795, 0.9591, 1.9658]];
+    let t53 = [
+        [0.3161, 0.7243, 1.4204, 3.0829],
+        [0.2145, 0.4795, 0.9591, 1.9658],
+    ];
     let x0s = ["0.1", "0.5", "2", "10"];
     let mut t53_rows = String::new();
     let mut lqr_more = 0;
     let mut delay_more = true;
     let mut delay_rows = String::new();
     for (k, kind) in ["lqr", "sdhoc"].iter().enumerate() {
-        let e: Vec<f64> = x0s.iter().map(|x| runs.energy(&format!("ch5-{kind}-{x}"), 0, 4)).collect();
+        let e: Vec<f64> = x0s
+            .iter()
+            .map(|x| runs.energy(&format!("ch5-{kind}-{x}"), 0, 4))
+            .collect();
         let _ = writeln!(
             t53_rows,
             "| {} | {} | {} |",
             kind.to_uppercase(),
-            t53[k].iter().map(|v| format!("{v}")).collect::<Vec<_>>().join(" / "),
+            t53[k]
+                .iter()
+                .map(|v| format!("{v}"))
+                .collect::<Vec<_>>()
+                .join(" / "),
             e.iter().map(|v| fmt_e(*v)).collect::<Vec<_>>().join(" / ")
         );
         let mut cells = Vec::new();
@@ -352,10 +466,16 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
             delay_more &= d > nd;
             cells.push(format!("{:.4} / {:.4}", d.to_degrees(), nd.to_degrees()));
         }
-        let _ = writeln!(delay_rows, "| {} | {} |", kind.to_uppercase(), cells.join(" | "));
+        let _ = writeln!(
+            delay_rows,
+            "| {} | {} |",
+            kind.to_uppercase(),
+            cells.join(" | ")
+        );
     }
     for x in x0s {
-        if runs.energy(&format!("ch5-lqr-{x}"), 0, 4) > runs.energy(&format!("ch5-sdhoc-{x}"), 0, 4) {
+        if runs.energy(&format!("ch5-lqr-{x}"), 0, 4) > runs.energy(&format!("ch5-sdhoc-{x}"), 0, 4)
+        {
             lqr_more += 1;
         }
     }
@@ -370,18 +490,40 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
     claims.push(Claim {
         id: "§5.2.1 delay (Fig. 5.2)",
         section: "§5.2.1",
-        thesis: "for both LQR and SDHOC the delay creates more sway than the model without delay".into(),
+        thesis: "for both LQR and SDHOC the delay creates more sway than the model without delay"
+            .into(),
         ours: "rms x1 [deg] with / without delay: see the table below".into(),
         verdict: if delay_more { REPRODUCED } else { NOT },
-        reason: format!("rms with delay > without, both controllers, all four initial states: {delay_more}"),
+        reason: format!(
+            "rms with delay > without, both controllers, all four initial states: {delay_more}"
+        ),
     });
     {
         let mut series = Vec::new();
-        for (kind, d) in [("lqr", ""), ("lqr", "-nodelay"), ("sdhoc", ""), ("sdhoc", "-nodelay")] {
+        for (kind, d) in [
+            ("lqr", ""),
+            ("lqr", "-nodelay"),
+            ("sdhoc", ""),
+            ("sdhoc", "-nodelay"),
+        ] {
             let t = trajectory(&run(&format!("ch5-{kind}-2{d}")), &["true_theta_rad"])?;
-            series.push((format!("{}{}", kind.to_uppercase(), if d.is_empty() { " delay" } else { " no delay" }), t[0].iter().map(|(a, b)| (*a, b.to_degrees())).collect()));
+            series.push((
+                format!(
+                    "{}{}",
+                    kind.to_uppercase(),
+                    if d.is_empty() { " delay" } else { " no delay" }
+                ),
+                t[0].iter().map(|(a, b)| (*a, b.to_degrees())).collect(),
+            ));
         }
-        plots::xy(&fig.join("fig-5-2.svg"), "Fig. 5.2: from [2°, 2°/s], x1", "t [s]", "x1 [deg]", &series, false)?;
+        plots::xy(
+            &fig.join("fig-5-2.svg"),
+            "Fig. 5.2: from [2°, 2°/s], x1",
+            "t [s]",
+            "x1 [deg]",
+            &series,
+            false,
+        )?;
         figures.push(("Fig. 5.2".into(), "figures/fig-5-2.svg".into()));
     }
 
@@ -419,15 +561,33 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
         reason: format!("PID fastest: {pid_fastest}; SEHOC second: {sehoc_second}; SEHOC largest peak torque: {sehoc_peak}"),
     });
     let t57 = [1.4157, 0.5787, 0.2159];
-    let e57: Vec<f64> = ctl.iter().map(|c| runs.energy(&format!("ch5-{c}-maintenance"), 0, 4)).collect();
-    let s57: Vec<f64> = ctl.iter().map(|c| runs.angle_rms(&format!("ch5-{c}-maintenance"), 0).to_degrees()).collect();
+    let e57: Vec<f64> = ctl
+        .iter()
+        .map(|c| runs.energy(&format!("ch5-{c}-maintenance"), 0, 4))
+        .collect();
+    let s57: Vec<f64> = ctl
+        .iter()
+        .map(|c| {
+            runs.angle_rms(&format!("ch5-{c}-maintenance"), 0)
+                .to_degrees()
+        })
+        .collect();
     let e_order = e57[0] > e57[1] && e57[1] > e57[2];
     let s_order = s57[2] > s57[1] && s57[2] > s57[0] && s57[0] <= s57[1];
     claims.push(Claim {
         id: "Table 5.7",
         section: "§5.3.2",
-        thesis: format!("maintenance: energy PID > LQG > SEHOC ({} / {} / {})", t57[0], t57[1], t57[2]),
-        ours: format!("Σ|u·ω| PID / LQG / SEHOC: {}", e57.iter().map(|v| fmt_e(*v)).collect::<Vec<_>>().join(" / ")),
+        thesis: format!(
+            "maintenance: energy PID > LQG > SEHOC ({} / {} / {})",
+            t57[0], t57[1], t57[2]
+        ),
+        ours: format!(
+            "Σ|u·ω| PID / LQG / SEHOC: {}",
+            e57.iter()
+                .map(|v| fmt_e(*v))
+                .collect::<Vec<_>>()
+                .join(" / ")
+        ),
         verdict: if e_order { ORDERING } else { NOT },
         reason: format!("PID > LQG > SEHOC: {e_order}"),
     });
@@ -435,7 +595,13 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
         id: "Figs. 5.6-5.7 sway",
         section: "§5.3.2",
         thesis: "maintenance: SEHOC sways the most, PID the least".into(),
-        ours: format!("rms x1 [deg] PID / LQG / SEHOC: {}", s57.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>().join(" / ")),
+        ours: format!(
+            "rms x1 [deg] PID / LQG / SEHOC: {}",
+            s57.iter()
+                .map(|v| format!("{v:.4}"))
+                .collect::<Vec<_>>()
+                .join(" / ")
+        ),
         verdict: if s_order { REPRODUCED } else { NOT },
         reason: format!("SEHOC most and PID least: {s_order}"),
     });
@@ -444,16 +610,41 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
             let mut series = Vec::new();
             for c in ctl {
                 let t = trajectory(&run(&format!("ch5-{c}-{case}")), &["true_theta_rad"])?;
-                series.push((c.to_uppercase(), t[0].iter().map(|(a, b)| (*a, b.to_degrees())).collect()));
+                series.push((
+                    c.to_uppercase(),
+                    t[0].iter().map(|(a, b)| (*a, b.to_degrees())).collect(),
+                ));
             }
-            plots::xy(&fig.join(format!("fig-{id}.svg")), &format!("Fig. {}: {case}, x1", id.replace('-', ".")), "t [s]", "x1 [deg]", &series, false)?;
-            figures.push((format!("Fig. {}", id.replace('-', ".")), format!("figures/fig-{id}.svg")));
+            plots::xy(
+                &fig.join(format!("fig-{id}.svg")),
+                &format!("Fig. {}: {case}, x1", id.replace('-', ".")),
+                "t [s]",
+                "x1 [deg]",
+                &series,
+                false,
+            )?;
+            figures.push((
+                format!("Fig. {}", id.replace('-', ".")),
+                format!("figures/fig-{id}.svg"),
+            ));
         }
         let sdfs: Vec<plots::Series> = ctl
             .iter()
-            .map(|c| (c.to_uppercase(), sdf_points(runs.get(&format!("ch5-{c}-maintenance")), "angle0_rad2")))
+            .map(|c| {
+                (
+                    c.to_uppercase(),
+                    sdf_points(runs.get(&format!("ch5-{c}-maintenance")), "angle0_rad2"),
+                )
+            })
             .collect();
-        plots::xy(&fig.join("fig-5-8.svg"), "Fig. 5.8: SDF of x1, maintenance", "Δt [s]", "<Δx1²> [rad²]", &sdfs, true)?;
+        plots::xy(
+            &fig.join("fig-5-8.svg"),
+            "Fig. 5.8: SDF of x1, maintenance",
+            "Δt [s]",
+            "<Δx1²> [rad²]",
+            &sdfs,
+            true,
+        )?;
         figures.push(("Fig. 5.8".into(), "figures/fig-5-8.svg".into()));
     }
     let two_slopes = ctl.iter().all(|c| {
@@ -468,7 +659,13 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
             .iter()
             .map(|c| {
                 let fit = &runs.get(&format!("ch5-{c}-maintenance"))["sdf"]["angle0_rad2"]["fit"];
-                format!("{} H_s {:.2}, H_l {:.2}, Δt_c {:.2} s", c.to_uppercase(), f(&fit["h_short"]), f(&fit["h_long"]), f(&fit["critical_dt_s"]))
+                format!(
+                    "{} H_s {:.2}, H_l {:.2}, Δt_c {:.2} s",
+                    c.to_uppercase(),
+                    f(&fit["h_short"]),
+                    f(&fit["h_long"]),
+                    f(&fit["critical_dt_s"])
+                )
             })
             .collect::<Vec<_>>()
             .join("; "),
@@ -478,7 +675,10 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
 
     // ---------------------------------------------------------------- chapter 6
     let ankle = "ch6-ankle-strategy";
-    let (ua, uh) = (runs.torque_rms(ankle, 0, "torque_nm"), runs.torque_rms(ankle, 1, "torque_nm"));
+    let (ua, uh) = (
+        runs.torque_rms(ankle, 0, "torque_nm"),
+        runs.torque_rms(ankle, 1, "torque_nm"),
+    );
     claims.push(Claim {
         id: "§6.3.1 ankle strategy (Figs. 6.3-6.4)",
         section: "§6.3.1",
@@ -504,9 +704,14 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
         reason: format!("peak hip torque > peak ankle torque: {}; hip back within half its start: {}", ph > pa, hip_final.abs() < 0.5 * hip_start),
     });
     let co = "ch6-coordination";
-    let (ua1, uh1) = (runs.torque_rms(co, 0, "torque_first_half_nm"), runs.torque_rms(co, 1, "torque_first_half_nm"));
-    let ankle_ratio = runs.angle_sd(co, 0, "angle_second_half_rad") / runs.angle_sd(co, 0, "angle_first_half_rad");
-    let hip_ratio = runs.angle_sd(co, 1, "angle_second_half_rad") / runs.angle_sd(co, 1, "angle_first_half_rad");
+    let (ua1, uh1) = (
+        runs.torque_rms(co, 0, "torque_first_half_nm"),
+        runs.torque_rms(co, 1, "torque_first_half_nm"),
+    );
+    let ankle_ratio = runs.angle_sd(co, 0, "angle_second_half_rad")
+        / runs.angle_sd(co, 0, "angle_first_half_rad");
+    let hip_ratio = runs.angle_sd(co, 1, "angle_second_half_rad")
+        / runs.angle_sd(co, 1, "angle_first_half_rad");
     let coord_ok = ua1 > uh1 && hip_ratio > ankle_ratio;
     claims.push(Claim {
         id: "§6.3.3 coordination (Figs. 6.7-6.8)",
@@ -525,29 +730,67 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
     claims.push(Claim {
         id: "Fig. 6.9",
         section: "§6.3.3",
-        thesis: "the higher noise level gives more sway of the whole body (SDF of the COP higher)".into(),
-        ours: format!("COP SDF at the largest lag: first half {m1:.3e} m², second half {m2:.3e} m²"),
+        thesis: "the higher noise level gives more sway of the whole body (SDF of the COP higher)"
+            .into(),
+        ours: format!(
+            "COP SDF at the largest lag: first half {m1:.3e} m², second half {m2:.3e} m²"
+        ),
         verdict: if m2 > m1 { REPRODUCED } else { NOT },
         reason: format!("second-half SDF above the first half's: {}", m2 > m1),
     });
     for (n, id, cols, label) in [
-        (ankle, "6-3", ["true_ankle_rad", "true_hip_rad"], "angle [deg]"),
-        (hip, "6-5", ["true_ankle_rad", "true_hip_rad"], "angle [deg]"),
+        (
+            ankle,
+            "6-3",
+            ["true_ankle_rad", "true_hip_rad"],
+            "angle [deg]",
+        ),
+        (
+            hip,
+            "6-5",
+            ["true_ankle_rad", "true_hip_rad"],
+            "angle [deg]",
+        ),
         (co, "6-7", ["true_ankle_rad", "true_hip_rad"], "angle [deg]"),
     ] {
         let t = trajectory(&run(n), &cols)?;
         let series: Vec<plots::Series> = cols
             .iter()
             .zip(t)
-            .map(|(c, s)| (c.replace("true_", "").replace("_rad", ""), s.iter().map(|(a, b)| (*a, b.to_degrees())).collect()))
+            .map(|(c, s)| {
+                (
+                    c.replace("true_", "").replace("_rad", ""),
+                    s.iter().map(|(a, b)| (*a, b.to_degrees())).collect(),
+                )
+            })
             .collect();
-        plots::xy(&fig.join(format!("fig-{id}.svg")), &format!("Fig. {}: {n}", id.replace('-', ".")), "t [s]", label, &series, false)?;
-        figures.push((format!("Fig. {}", id.replace('-', ".")), format!("figures/fig-{id}.svg")));
+        plots::xy(
+            &fig.join(format!("fig-{id}.svg")),
+            &format!("Fig. {}: {n}", id.replace('-', ".")),
+            "t [s]",
+            label,
+            &series,
+            false,
+        )?;
+        figures.push((
+            format!("Fig. {}", id.replace('-', ".")),
+            format!("figures/fig-{id}.svg"),
+        ));
     }
     {
         let t = trajectory(&run(co), &["com_m", "cop_m"])?;
-        let series = vec![("COM".to_string(), t[0].clone()), ("COP".to_string(), t[1].clone())];
-        plots::xy(&fig.join("fig-6-9.svg"), "Fig. 6.9: COM and COP, noise 0.01 then 0.1", "t [s]", "[m]", &series, false)?;
+        let series = vec![
+            ("COM".to_string(), t[0].clone()),
+            ("COP".to_string(), t[1].clone()),
+        ];
+        plots::xy(
+            &fig.join("fig-6-9.svg"),
+            "Fig. 6.9: COM and COP, noise 0.01 then 0.1",
+            "t [s]",
+            "[m]",
+            &series,
+            false,
+        )?;
         figures.push(("Fig. 6.9".into(), "figures/fig-6-9.svg".into()));
     }
 
@@ -610,32 +853,87 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
         verdict: if hip_torque { REPRODUCED } else { NOT },
         reason: format!("rms hip torque > rms ankle torque at both levels: {hip_torque}"),
     });
-    for (case, ids) in [("transient", ["7-3", "7-4", "7-5"]), ("steady", ["7-6", "7-8", "7-7"])] {
+    for (case, ids) in [
+        ("transient", ["7-3", "7-4", "7-5"]),
+        ("steady", ["7-6", "7-8", "7-7"]),
+    ] {
         let mut com_cop = Vec::new();
         let mut ang = Vec::new();
         let mut tq = Vec::new();
         for e in ["0.01", "0.1"] {
-            let t = trajectory(&run(&format!("ch7-cop-{case}-{e}")), &["com_m", "cop_m", "true_ankle_rad", "true_hip_rad", "applied_ankle_torque_nm", "applied_hip_torque_nm"])?;
+            let t = trajectory(
+                &run(&format!("ch7-cop-{case}-{e}")),
+                &[
+                    "com_m",
+                    "cop_m",
+                    "true_ankle_rad",
+                    "true_hip_rad",
+                    "applied_ankle_torque_nm",
+                    "applied_hip_torque_nm",
+                ],
+            )?;
             com_cop.push((format!("COM {e}"), t[0].clone()));
             com_cop.push((format!("COP {e}"), t[1].clone()));
-            ang.push((format!("ankle {e}"), t[2].iter().map(|(a, b)| (*a, b.to_degrees())).collect()));
-            ang.push((format!("hip {e}"), t[3].iter().map(|(a, b)| (*a, b.to_degrees())).collect()));
+            ang.push((
+                format!("ankle {e}"),
+                t[2].iter().map(|(a, b)| (*a, b.to_degrees())).collect(),
+            ));
+            ang.push((
+                format!("hip {e}"),
+                t[3].iter().map(|(a, b)| (*a, b.to_degrees())).collect(),
+            ));
             tq.push((format!("ankle {e}"), t[4].clone()));
             tq.push((format!("hip {e}"), t[5].clone()));
         }
-        plots::xy(&fig.join(format!("fig-{}.svg", ids[0])), &format!("Fig. {}: COM and COP, {case}", ids[0].replace('-', ".")), "t [s]", "[m]", &com_cop, false)?;
-        plots::xy(&fig.join(format!("fig-{}.svg", ids[1])), &format!("Fig. {}: angles, {case}", ids[1].replace('-', ".")), "t [s]", "[deg]", &ang, false)?;
-        plots::xy(&fig.join(format!("fig-{}.svg", ids[2])), &format!("Fig. {}: torques, {case}", ids[2].replace('-', ".")), "t [s]", "[N·m]", &tq, false)?;
+        plots::xy(
+            &fig.join(format!("fig-{}.svg", ids[0])),
+            &format!("Fig. {}: COM and COP, {case}", ids[0].replace('-', ".")),
+            "t [s]",
+            "[m]",
+            &com_cop,
+            false,
+        )?;
+        plots::xy(
+            &fig.join(format!("fig-{}.svg", ids[1])),
+            &format!("Fig. {}: angles, {case}", ids[1].replace('-', ".")),
+            "t [s]",
+            "[deg]",
+            &ang,
+            false,
+        )?;
+        plots::xy(
+            &fig.join(format!("fig-{}.svg", ids[2])),
+            &format!("Fig. {}: torques, {case}", ids[2].replace('-', ".")),
+            "t [s]",
+            "[N·m]",
+            &tq,
+            false,
+        )?;
         for id in ids {
-            figures.push((format!("Fig. {}", id.replace('-', ".")), format!("figures/fig-{id}.svg")));
+            figures.push((
+                format!("Fig. {}", id.replace('-', ".")),
+                format!("figures/fig-{id}.svg"),
+            ));
         }
     }
     {
         let sdfs: Vec<plots::Series> = ["0.01", "0.1"]
             .iter()
-            .map(|e| (format!("COP, noise {e}"), sdf_points(runs.get(&format!("ch7-cop-steady-{e}")), "cop_m2")))
+            .map(|e| {
+                (
+                    format!("COP, noise {e}"),
+                    sdf_points(runs.get(&format!("ch7-cop-steady-{e}")), "cop_m2"),
+                )
+            })
             .collect();
-        plots::xy(&fig.join("fig-7-9.svg"), "Fig. 7.9: SDF of the COP, steady state (model only: no experimental data here)", "Δt [s]", "<Δl²> [m²]", &sdfs, true)?;
+        plots::xy(
+            &fig.join("fig-7-9.svg"),
+            "Fig. 7.9: SDF of the COP, steady state (model only: no experimental data here)",
+            "Δt [s]",
+            "<Δl²> [m²]",
+            &sdfs,
+            true,
+        )?;
         figures.push(("Fig. 7.9 (model only)".into(), "figures/fig-7-9.svg".into()));
     }
 
@@ -652,7 +950,11 @@ the thesis prints its tables without units or seeds (erratum 12), so numbers are
 qualitative claims are judged.\n",
         if o.quick { " --quick" } else { "" },
         names.len(),
-        if o.quick { "coarse (every 10th point per axis: 21 × 61)" } else { "full Table 4.2 (201 × 601)" }
+        if o.quick {
+            "coarse (every 10th point per axis: 21 × 61)"
+        } else {
+            "full Table 4.2 (201 × 601)"
+        }
     );
     let _ = writeln!(
         md,
@@ -667,17 +969,46 @@ qualitative claims are judged.\n",
         count(ORDERING),
         count(NOT)
     );
-    let _ = writeln!(md, "## Verdicts\n\n| table / figure | section | thesis | ours | verdict | why |\n| --- | --- | --- | --- | --- | --- |");
+    let _ = writeln!(
+        md,
+        "## Verdicts\n\n| table / figure | section | thesis | ours | verdict | why |\n| --- | --- | --- | --- | --- | --- |"
+    );
     for c in &claims {
-        let _ = writeln!(md, "| {} | {} | {} | {} | **{}** | {} |", c.id, c.section, c.thesis, c.ours, c.verdict, c.reason);
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | **{}** | {} |",
+            c.id, c.section, c.thesis, c.ours, c.verdict, c.reason
+        );
     }
-    let _ = writeln!(md, "\n## Table 4.4 — torque energy per window, restoration from 3°\n\n| [m, n] | thesis E[0,5] / E[5,10] / E[10,15] / E[15,20] | ours |\n| --- | --- | --- |\n{t44_rows}");
-    let _ = writeln!(md, "## Table 4.5 — torque energy [0, 20 s], maintenance\n\n| noise | thesis [1,1] / [1,2] / [2,1] / [2,2] | ours |\n| --- | --- | --- |\n{t45_rows}");
-    let _ = writeln!(md, "## §4.7.2 — sway (rms x1, deg), maintenance\n\n| noise | [1,1] / [1,2] / [2,1] / [2,2] |\n| --- | --- |\n{sway_rows}");
-    let _ = writeln!(md, "## Table 5.3 — torque energy from four initial states, one unit of delay\n\n| controller | thesis [0.1] / [0.5] / [2] / [10] | ours |\n| --- | --- | --- |\n{t53_rows}");
-    let _ = writeln!(md, "## §5.2.1 — sway with / without delay (rms x1, deg)\n\n| controller | [0.1, 0.1] | [0.5, 0.5] | [2, 2] | [10, 10] |\n| --- | --- | --- | --- | --- |\n{delay_rows}");
-    let _ = writeln!(md, "## Chapter 7 — COP control\n\n| case | noise | sd ankle [deg] | sd hip [deg] | ankle share | rms COP [cm] | rms COM [cm] | rms ankle torque [N·m] | rms hip torque [N·m] |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n{c7}");
-    let _ = writeln!(md, "## Fig. 4.4 — torque maps\n\n| [m, n] | solves | not converged | seconds |\n| --- | --- | --- | --- |\n{map_note}\nThe closed-loop runs above use the live solver at every sample, not the interpolated map the thesis used; the map is drawn to compare its shape. CSVs: `{}/torque-map-<mn>.csv`.\n", o.out.display());
+    let _ = writeln!(
+        md,
+        "\n## Table 4.4 — torque energy per window, restoration from 3°\n\n| [m, n] | thesis E[0,5] / E[5,10] / E[10,15] / E[15,20] | ours |\n| --- | --- | --- |\n{t44_rows}"
+    );
+    let _ = writeln!(
+        md,
+        "## Table 4.5 — torque energy [0, 20 s], maintenance\n\n| noise | thesis [1,1] / [1,2] / [2,1] / [2,2] | ours |\n| --- | --- | --- |\n{t45_rows}"
+    );
+    let _ = writeln!(
+        md,
+        "## §4.7.2 — sway (rms x1, deg), maintenance\n\n| noise | [1,1] / [1,2] / [2,1] / [2,2] |\n| --- | --- |\n{sway_rows}"
+    );
+    let _ = writeln!(
+        md,
+        "## Table 5.3 — torque energy from four initial states, one unit of delay\n\n| controller | thesis [0.1] / [0.5] / [2] / [10] | ours |\n| --- | --- | --- |\n{t53_rows}"
+    );
+    let _ = writeln!(
+        md,
+        "## §5.2.1 — sway with / without delay (rms x1, deg)\n\n| controller | [0.1, 0.1] | [0.5, 0.5] | [2, 2] | [10, 10] |\n| --- | --- | --- | --- | --- |\n{delay_rows}"
+    );
+    let _ = writeln!(
+        md,
+        "## Chapter 7 — COP control\n\n| case | noise | sd ankle [deg] | sd hip [deg] | ankle share | rms COP [cm] | rms COM [cm] | rms ankle torque [N·m] | rms hip torque [N·m] |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n{c7}"
+    );
+    let _ = writeln!(
+        md,
+        "## Fig. 4.4 — torque maps\n\n| [m, n] | solves | not converged | seconds |\n| --- | --- | --- | --- |\n{map_note}\nThe closed-loop runs above use the live solver at every sample, not the interpolated map the thesis used; the map is drawn to compare its shape. CSVs: `{}/torque-map-<mn>.csv`.\n",
+        o.out.display()
+    );
     let _ = writeln!(md, "## Figures\n\n| figure | file |\n| --- | --- |");
     for (a, b) in &figures {
         let _ = writeln!(md, "| {a} | {b} |");
@@ -694,8 +1025,11 @@ qualitative claims are judged.\n",
         .map(|c| json!({"id": c.id, "section": c.section, "verdict": c.verdict, "ours": c.ours, "why": c.reason}))
         .collect();
     let vj = o.out.join("verdicts.json");
-    std::fs::write(&vj, serde_json::to_string_pretty(&verdicts).expect("plain data"))
-        .map_err(|e| Failure::runtime(format!("{}: {e}", vj.display())))?;
+    std::fs::write(
+        &vj,
+        serde_json::to_string_pretty(&verdicts).expect("plain data"),
+    )
+    .map_err(|e| Failure::runtime(format!("{}: {e}", vj.display())))?;
     println!(
         "reproduce: {} claims — {} reproduced, {} in ordering only, {} not reproduced; {} written in {took:.0} s",
         claims.len(),

@@ -55,7 +55,9 @@ pub fn simulate<const NX: usize, const NU: usize>(
         if plant.fallen() {
             let t = (k + 1) as f64 * scenario.dt_s;
             if verbose {
-                eprintln!("stance: the body fell at t = {t:.2} s (a joint beyond 90°); the run stops there");
+                eprintln!(
+                    "stance: the body fell at t = {t:.2} s (a joint beyond 90°); the run stops there"
+                );
             }
             fell_at_s = Some(t);
             break;

@@ -12,7 +12,10 @@ use std::path::Path;
 /// (201 × 601). `coarsen` takes every n-th point of each axis (1: the full grid).
 pub fn grid(coarsen: usize) -> (Vec<f64>, Vec<f64>) {
     let c = coarsen.max(1);
-    let x1: Vec<f64> = (0..=200).step_by(c).map(|i| -5.0 + 0.05 * i as f64).collect();
+    let x1: Vec<f64> = (0..=200)
+        .step_by(c)
+        .map(|i| -5.0 + 0.05 * i as f64)
+        .collect();
     let x2: Vec<f64> = (0..=600)
         .step_by(c)
         .map(|j| -1.5 + 0.005 * j as f64)
@@ -66,10 +69,12 @@ pub fn torque_map(
         }
     }
     let seconds = t0.elapsed().as_secs_f64();
-    std::fs::create_dir_all(out).map_err(|e| Failure::runtime(format!("{}: {e}", out.display())))?;
+    std::fs::create_dir_all(out)
+        .map_err(|e| Failure::runtime(format!("{}: {e}", out.display())))?;
     let csv = out.join(format!("{stem}.csv"));
     let mut w = std::io::BufWriter::new(
-        std::fs::File::create(&csv).map_err(|e| Failure::runtime(format!("{}: {e}", csv.display())))?,
+        std::fs::File::create(&csv)
+            .map_err(|e| Failure::runtime(format!("{}: {e}", csv.display())))?,
     );
     let io = |e: std::io::Error| Failure::runtime(format!("{}: {e}", csv.display()));
     writeln!(w, "x1_deg,x2_deg_s,u0_nm").map_err(io)?;
@@ -89,7 +94,10 @@ pub fn torque_map(
         &z,
     )?;
     // The slice through x2 = 0 shows the shape the thesis describes (flat near 0 for m = 2).
-    let j0 = x2.iter().position(|v| v.abs() < 1e-9).unwrap_or(x2.len() / 2);
+    let j0 = x2
+        .iter()
+        .position(|v| v.abs() < 1e-9)
+        .unwrap_or(x2.len() / 2);
     let slice: Vec<(f64, f64)> = x1
         .iter()
         .enumerate()
