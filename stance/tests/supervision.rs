@@ -403,3 +403,44 @@ fn the_loops_shared_memory_is_open_to_its_user_only() {
     ok(&finish(run));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// §7 item 6: Ctrl-C (SIGINT) or SIGTERM to the launcher mid-run: every process writes what
+/// it recorded, the trajectory is whole, the summary says the run was interrupted.
+#[test]
+fn an_interrupted_run_writes_everything_recorded_up_to_then() {
+    for (sig, label) in [(libc::SIGINT, "int"), (libc::SIGTERM, "term")] {
+        let dir = tmp(&format!("interrupt-{label}"));
+        let inst = format!("intr{label}{}", std::process::id());
+        let s = scenario("sip-2-2-transient.toml");
+        let run = stance_bg(&[
+            "run",
+            s.to_str().unwrap(),
+            "--duration",
+            "30",
+            "--instance",
+            &inst,
+            "--out",
+            dir.to_str().unwrap(),
+        ]);
+        wait_for_plant(&inst);
+        std::thread::sleep(Duration::from_secs(1));
+        // SAFETY: kill(2) on this test's own child.
+        unsafe { libc::kill(run.id() as i32, sig) };
+        let out = finish(run);
+        assert_eq!(out.status.code(), Some(130), "{label}: {out:?}");
+        let sum = json(&dir.join("summary.json"));
+        assert_eq!(sum["processes"]["interrupted"], true);
+        let (_, rows) = read_table(&dir.join("trajectory.csv"));
+        // ≥ 1.5 s of 50 Hz ticks, and all of what the plant recorded.
+        assert!(rows.len() >= 75, "{label}: {} rows", rows.len());
+        assert_eq!(sum["samples"].as_u64().unwrap(), rows.len() as u64);
+        for f in ["plant.csv", "estimator.csv", "controller.csv"] {
+            assert!(dir.join(f).exists(), "{label}: {f}");
+            assert!(
+                !dir.join(format!("{f}.partial")).exists(),
+                "{label}: {f}.partial left"
+            );
+        }
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
