@@ -125,16 +125,7 @@ pub fn analyze(dir: &Path) -> Result<Value, Failure> {
         serde_json::to_string_pretty(&v).expect("plain data"),
     )
     .map_err(|e| Failure::runtime(format!("{}: {e}", dir.join("analysis.json").display())))?;
-    let pts = |key: &str| -> Vec<(f64, f64)> {
-        v["sdf"][key]["points"]
-            .as_array()
-            .map(|a| {
-                a.iter()
-                    .filter_map(|p| Some((p[0].as_f64()?, p[1].as_f64()?)))
-                    .collect()
-            })
-            .unwrap_or_default()
-    };
+    let pts = |key: &str| sdf_points(&v, key);
     plots::xy(
         &dir.join("sdf.svg"),
         &format!("{}: stabilogram diffusion function", scenario.name),
@@ -150,6 +141,18 @@ pub fn analyze(dir: &Path) -> Result<Value, Failure> {
         true,
     )?;
     Ok(v)
+}
+
+/// The SDF points `(Δt, <Δx²>)` stored under `sdf.<key>` of an analysis.
+pub fn sdf_points(v: &Value, key: &str) -> Vec<(f64, f64)> {
+    v["sdf"][key]["points"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .filter_map(|p| Some((p[0].as_f64()?, p[1].as_f64()?)))
+                .collect()
+        })
+        .unwrap_or_default()
 }
 
 /// Prints the analysis in a few lines.

@@ -3,6 +3,7 @@
 //! `EXPERIMENTS.md`: for each table and figure the thesis's claim or numbers, ours, and a
 //! verdict computed from the runs.
 
+use crate::analyze_cmd::sdf_points;
 use crate::{Failure, analyze_cmd, plots, simulate_cmd, torque_map_cmd};
 use serde_json::{Value, json};
 use stance_common::Scenario;
@@ -73,17 +74,6 @@ fn trajectory(dir: &Path, cols: &[&str]) -> Result<Vec<Vec<(f64, f64)>>, Failure
             Ok((0..t.rows()).map(|r| (t.row(r)[ct], t.row(r)[i])).collect())
         })
         .collect()
-}
-
-fn sdf_points(v: &Value, key: &str) -> Vec<(f64, f64)> {
-    v["sdf"][key]["points"]
-        .as_array()
-        .map(|a| {
-            a.iter()
-                .filter_map(|p| Some((p[0].as_f64()?, p[1].as_f64()?)))
-                .collect()
-        })
-        .unwrap_or_default()
 }
 
 fn fmt_e(v: f64) -> String {
