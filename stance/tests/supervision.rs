@@ -53,19 +53,13 @@ fn a_killed_controller_is_restarted_from_the_live_state_and_the_gap_is_recorded(
     let dir = tmp("restart");
     let inst = format!("restart{}", std::process::id());
     let s = scenario("sip-2-2-transient.toml");
-    let run = stance_bg(&[
-        "run",
-        s.to_str().unwrap(),
-        "--duration",
+    let run = run_bg(
+        &s,
         "6",
-        "--instance",
         &inst,
-        "--out",
-        dir.to_str().unwrap(),
-        "--restart",
-        "--restart-delay-ms",
-        "300",
-    ]);
+        &dir,
+        &["--restart", "--restart-delay-ms", "300"],
+    );
     let killed = kill_after("controller", &inst, Duration::from_secs(2));
     let out = finish(run);
     ok(&out);
@@ -148,18 +142,13 @@ fn without_a_controller_the_plant_keeps_its_clock_on_its_lqr_fallback() {
     );
     let s = dir.join("fallback.toml");
     std::fs::write(&s, text).unwrap();
-    let run = stance_bg(&[
-        "run",
-        s.to_str().unwrap(),
-        "--duration",
+    let run = run_bg(
+        &s,
         "5",
-        "--instance",
         &inst,
-        "--out",
-        dir.join("run").to_str().unwrap(),
-        "--on-death",
-        "continue",
-    ]);
+        &dir.join("run"),
+        &["--on-death", "continue"],
+    );
     kill_after("controller", &inst, Duration::from_millis(1500));
     let out = finish(run);
     let err = String::from_utf8_lossy(&out.stderr);
@@ -225,16 +214,7 @@ fn a_killed_plant_loses_at_most_its_last_spool_period_and_the_trajectory_is_whol
     let dir = tmp("plantkill");
     let inst = format!("plantkill{}", std::process::id());
     let s = scenario("sip-2-2-transient.toml");
-    let run = stance_bg(&[
-        "run",
-        s.to_str().unwrap(),
-        "--duration",
-        "20",
-        "--instance",
-        &inst,
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
+    let run = run_bg(&s, "20", &inst, &dir, &[]);
     let t0 = Instant::now();
     kill_after("plant", &inst, Duration::from_millis(2500));
     let out = finish(run);
@@ -333,16 +313,7 @@ fn the_loops_shared_memory_is_open_to_its_user_only() {
     let inst = format!("perm{}", std::process::id());
     let s = scenario("sip-2-2-transient.toml");
     let t0 = std::time::SystemTime::now() - Duration::from_secs(1);
-    let run = stance_bg(&[
-        "run",
-        s.to_str().unwrap(),
-        "--duration",
-        "4",
-        "--instance",
-        &inst,
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
+    let run = run_bg(&s, "4", &inst, &dir, &[]);
     wait_for_plant(&inst);
     let me = unsafe { libc::geteuid() };
     let mut files = Vec::new();
@@ -412,16 +383,7 @@ fn an_interrupted_run_writes_everything_recorded_up_to_then() {
         let dir = tmp(&format!("interrupt-{label}"));
         let inst = format!("intr{label}{}", std::process::id());
         let s = scenario("sip-2-2-transient.toml");
-        let run = stance_bg(&[
-            "run",
-            s.to_str().unwrap(),
-            "--duration",
-            "30",
-            "--instance",
-            &inst,
-            "--out",
-            dir.to_str().unwrap(),
-        ]);
+        let run = run_bg(&s, "30", &inst, &dir, &[]);
         wait_for_plant(&inst);
         std::thread::sleep(Duration::from_secs(1));
         // SAFETY: kill(2) on this test's own child.

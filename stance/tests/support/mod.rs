@@ -90,3 +90,26 @@ pub fn json(p: &Path) -> serde_json::Value {
     )
     .unwrap()
 }
+
+/// Starts `stance run SCENARIO --duration S --instance I --out DIR [extra...]` in the
+/// background.
+pub fn run_bg(
+    scenario: &Path,
+    duration_s: &str,
+    instance: &str,
+    out: &Path,
+    extra: &[&str],
+) -> Child {
+    let mut args = vec![
+        "run",
+        scenario.to_str().unwrap(),
+        "--duration",
+        duration_s,
+        "--instance",
+        instance,
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    stance_bg(&args)
+}
