@@ -15,6 +15,7 @@ pub mod histograms;
 pub mod messages;
 pub mod scenario;
 pub mod services;
+pub mod table;
 
 pub use body::{AnkleHip, Body, Model, Sip};
 pub use cost::{CostSpec, Term, TermKind};

@@ -49,6 +49,25 @@ pub fn terminal_matrix(
     })
 }
 
+/// The gain `K` of the plant's `lqr` fallback (`u = -K y`): the DARE gain of
+/// `Scenario::fallback_weights` at the scenario's interval; zero for `hold` and `zero`.
+pub fn fallback_gain<const NX: usize, const NU: usize>(
+    scenario: &Scenario,
+) -> Result<nalgebra::SMatrix<f64, NU, NX>, DareError> {
+    use stance_common::scenario::FallbackKind;
+    if scenario.fallback.kind != FallbackKind::Lqr {
+        return Ok(nalgebra::SMatrix::zeros());
+    }
+    let w = scenario
+        .fallback_weights()
+        .expect("validated: an lqr fallback has weights");
+    let d = discrete_model(scenario, scenario.dt_s);
+    let q = DMatrix::from_diagonal(&DVector::from_row_slice(&w.state_weights));
+    let r = DMatrix::from_diagonal(&DVector::from_row_slice(&w.input_weights));
+    let (k, _) = lqr::lqr(&d.a, &d.b, &q, &r)?;
+    Ok(nalgebra::SMatrix::from_fn(|i, j| k[(i, j)]))
+}
+
 /// The solver settings the scenario asks for (`[controller]` max_iterations, tolerance).
 pub fn settings(scenario: &Scenario) -> crate::solver::Settings {
     crate::solver::Settings {

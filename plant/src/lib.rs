@@ -208,6 +208,39 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
     }
 }
 
+/// The plant's own law while torques are missing (`[fallback]`): hold, zero, or
+/// `u = -K y` on the plant's last measurement. Allocation-free.
+pub struct Fallback<const NX: usize, const NU: usize> {
+    kind: stance_common::scenario::FallbackKind,
+    after_misses: u32,
+    k: SMatrix<f64, NU, NX>,
+}
+
+impl<const NX: usize, const NU: usize> Fallback<NX, NU> {
+    /// The law of `[fallback]` with the gain `k` of its `lqr` kind (ignored otherwise).
+    pub fn new(config: &stance_common::scenario::FallbackConfig, k: SMatrix<f64, NU, NX>) -> Self {
+        Fallback {
+            kind: config.kind,
+            after_misses: config.after_misses,
+            k,
+        }
+    }
+
+    /// The command after `consecutive` missed ticks, given the last measurement `y`; `None`
+    /// holds the last torque.
+    pub fn command(&self, consecutive: u32, y: &SVector<f64, NX>) -> Option<SVector<f64, NU>> {
+        use stance_common::scenario::FallbackKind;
+        if consecutive <= self.after_misses {
+            return None;
+        }
+        match self.kind {
+            FallbackKind::Hold => None,
+            FallbackKind::Zero => Some(SVector::zeros()),
+            FallbackKind::Lqr => Some(-self.k * y),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -2,11 +2,11 @@
 //! sway of angles, COM and COP, the stabilogram diffusion function with the Collins-De Luca
 //! fit, motion shares), written to `analysis.json` and `sdf.svg`.
 
-use crate::table::{Table, unit_suffix};
 use crate::{Failure, plots};
 use serde_json::{Value, json};
 use stance_common::Scenario;
 use stance_common::analysis::{self, Sway};
+use stance_common::table::{Table, unit_suffix};
 use std::path::Path;
 
 /// Lags of the SDF, s (thesis §4.7.2: Δt from 0 to 10 s).

@@ -25,7 +25,6 @@ mod rundir;
 mod signals;
 mod simulate_cmd;
 mod solve_cmd;
-mod table;
 mod torque_map_cmd;
 
 use clap::{Parser, Subcommand};

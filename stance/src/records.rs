@@ -1,8 +1,8 @@
 //! What each role records per tick, shared by the processes and `stance simulate`.
 
-use crate::table::{RowSink, unit_suffix};
 use nalgebra::SVector;
 use stance_common::Model;
+use stance_common::table::{RowSink, unit_suffix};
 use stance_controller::SolveInfo;
 use stance_plant::Tick;
 

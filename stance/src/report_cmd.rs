@@ -5,11 +5,11 @@
 //!   the deadline misses marked;
 //! * `states.svg`, `torques.svg`, `cop_com.svg`: trajectories.
 
-use crate::table::Table;
 use crate::{Failure, rundir};
 use plotters::prelude::*;
 use serde_json::Value;
 use stance_common::Scenario;
+use stance_common::table::Table;
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -283,7 +283,7 @@ pub fn report(dir: &Path) -> Result<(), Failure> {
         .iter()
         .filter(|s| s.unit == "rad")
         .flat_map(|s| {
-            let u = crate::table::unit_suffix(s.unit);
+            let u = stance_common::table::unit_suffix(s.unit);
             [
                 format!("true_{}_{u}", s.name),
                 format!("est_{}_{u}", s.name),

@@ -63,7 +63,7 @@ impl Runs {
 }
 
 fn trajectory(dir: &Path, cols: &[&str]) -> Result<Vec<Vec<(f64, f64)>>, Failure> {
-    let t = crate::table::Table::read_csv(&dir.join("trajectory.csv"))
+    let t = stance_common::table::Table::read_csv(&dir.join("trajectory.csv"))
         .map_err(|e| Failure::runtime(format!("{}: {e}", dir.display())))?;
     let ct = t.column("t_s").expect("t_s");
     cols.iter()

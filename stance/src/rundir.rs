@@ -1,9 +1,9 @@
 //! The run directory: resolved scenario, per-role tables, the merged `trajectory.csv`, and
 //! `summary.json` (documented in `docs/run-directory.md`).
 
-use crate::table::Table;
 use serde_json::{Value, json};
 use stance_common::Scenario;
+use stance_common::table::Table;
 use stance_controller::Status;
 use std::path::Path;
 
@@ -26,11 +26,11 @@ fn role_table(dir: &Path, role: &str, notes: &mut Vec<Value>) -> Option<Table> {
             format!("{role}.r{i}")
         };
         let path = dir.join(format!("{stem}.csv"));
-        let partial = crate::table::partial_path(&path);
+        let partial = stance_common::table::partial_path(&path);
         let t = if path.exists() {
             Table::read_csv(&path).ok()
         } else if partial.exists() {
-            match crate::table::read_partial_csv(&partial) {
+            match stance_common::table::read_partial_csv(&partial) {
                 Ok((t, torn)) => {
                     notes.push(json!({"file": partial.file_name().map(|f| f.to_string_lossy().to_string()), "rows": t.rows(), "torn_lines_dropped": torn}));
                     Some(t)
@@ -238,7 +238,11 @@ pub fn summarize(
     }
     let mut sway = serde_json::Map::new();
     for s in model.states() {
-        let name = format!("true_{}_{}", s.name, crate::table::unit_suffix(s.unit));
+        let name = format!(
+            "true_{}_{}",
+            s.name,
+            stance_common::table::unit_suffix(s.unit)
+        );
         if let Some(c) = col(&name) {
             sway.insert(name, stats(traj.values(c)));
         }
@@ -253,7 +257,7 @@ pub fn summarize(
             col(&format!(
                 "true_{}_{}",
                 rate.name,
-                crate::table::unit_suffix(rate.unit)
+                stance_common::table::unit_suffix(rate.unit)
             )),
         ) else {
             continue;

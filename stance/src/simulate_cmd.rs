@@ -4,11 +4,11 @@
 use crate::records::{
     controller_header, estimator_header, plant_header, push_command, push_estimate, push_plant,
 };
-use crate::table::Table;
 use crate::{Failure, rundir};
 use nalgebra::SVector;
 use serde_json::json;
 use stance_common::Scenario;
+use stance_common::table::Table;
 use stance_controller::policy::Policy;
 use stance_estimator::{DelayKalman, Filtering};
 use stance_plant::Plant;

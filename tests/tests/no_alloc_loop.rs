@@ -1,5 +1,7 @@
 //! The loop's per-tick step code allocates nothing after start-up: plant tick, Kalman update
-//! with delay prediction, MPC / LQR / PID control, for both model sizes, with delays and noise.
+//! with delay prediction, MPC / LQR / PID control, for both model sizes, with delays and noise;
+//! the plant's fallback law on missed ticks; rows recorded into a spooled table (whose helper
+//! thread writes them to disk meanwhile: the count is per thread, the loop's).
 #![allow(missing_docs)]
 
 #[path = "../../controller/tests/alloc_counter/mod.rs"]
@@ -7,6 +9,7 @@ mod alloc_counter;
 
 use alloc_counter::{Counting, count};
 use stance_common::Scenario;
+use stance_common::table::{LiveTable, RowSink};
 use stance_controller::policy::Policy;
 use stance_estimator::{DelayKalman, Filtering};
 use stance_plant::Plant;
@@ -23,6 +26,27 @@ fn scenario(name: &str, extra: &str) -> Scenario {
 }
 
 fn steps<const NX: usize, const NU: usize>(s: &Scenario) -> usize {
+    // The lqr fallback of the same model (the gain is computed at start-up).
+    let mut sf = s.clone();
+    sf.fallback.kind = stance_common::scenario::FallbackKind::Lqr;
+    sf.fallback.after_misses = 0;
+    sf.fallback.lqr = Some(stance_common::scenario::QuadraticWeights {
+        state_weights: vec![1.0; NX],
+        input_weights: vec![1e-4; NU],
+    });
+    let gain = stance_controller::setup::fallback_gain::<NX, NU>(&sf).unwrap();
+    let fallback = stance_plant::Fallback::<NX, NU>::new(&sf.fallback, gain);
+    let dir = std::env::temp_dir().join(format!("stance-noalloc-{}-{NX}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let header: Vec<String> = (0..1 + NX + NU).map(|i| format!("c{i}")).collect();
+    let mut table = LiveTable::create(
+        header,
+        64,
+        &dir.join("t.csv"),
+        std::time::Duration::from_millis(1),
+    )
+    .unwrap();
+    let mut row = [0.0f64; 16];
     let mut plant = Plant::<NX, NU>::new(s);
     let mut est = DelayKalman::<NX, NU>::new(s, Filtering::Kalman).unwrap();
     let mut policy = Policy::<NX, NU>::new(s, s.dt_s, s.controller.horizon).unwrap();
@@ -42,10 +66,24 @@ fn steps<const NX: usize, const NU: usize>(s: &Scenario) -> usize {
             let out = est.update(k, &t.y, &t.applied);
             let (u, _) = policy.compute(&out.control);
             est.record_command(k, u);
-            cmd = Some(u);
+            // Every fourth tick is a miss: the plant's fallback law sets the torque.
+            cmd = if k % 4 == 0 {
+                fallback.command(1, &t.y)
+            } else {
+                Some(u)
+            };
+            row[0] = k as f64;
+            row[1..1 + NX].copy_from_slice(t.x.as_slice());
+            row[1 + NX..1 + NX + NU].copy_from_slice(u.as_slice());
+            table.push(&row[..1 + NX + NU]);
             plant.end_tick();
+            assert!(!plant.fallen());
+            std::thread::sleep(std::time::Duration::from_micros(200));
         }
     });
+    // The spooler wrote the rows while the loop ran.
+    assert_eq!(table.finish().unwrap(), 55);
+    std::fs::remove_dir_all(&dir).ok();
     n
 }
 

@@ -65,19 +65,19 @@ pub fn live_table(
     role: &str,
     header: Vec<String>,
     rows: usize,
-) -> Result<crate::table::LiveTable, Failure> {
+) -> Result<stance_common::table::LiveTable, Failure> {
     let path = args.out.join(format!("{}.csv", args.file_stem(role)));
-    crate::table::LiveTable::create(header, rows, &path, SPOOL_PERIOD).map_err(|e| {
+    stance_common::table::LiveTable::create(header, rows, &path, SPOOL_PERIOD).map_err(|e| {
         Failure::runtime(format!(
             "{}: cannot start the table: {e}",
-            crate::table::partial_path(&path).display()
+            stance_common::table::partial_path(&path).display()
         ))
     })
 }
 
 /// Finishes a live table: `Err` says which rows could not be written (the process still writes
 /// its statistics and histograms, then fails).
-pub fn finish_table(t: crate::table::LiveTable) -> Result<(), String> {
+pub fn finish_table(t: stance_common::table::LiveTable) -> Result<(), String> {
     let dropped = t.dropped();
     t.finish()
         .map(|_| ())

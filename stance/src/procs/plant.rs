@@ -4,7 +4,6 @@ use super::{Mode, ProcArgs, sleep_until, write_json};
 use crate::Failure;
 use crate::records::{plant_header, push_plant};
 use crate::signals::stop_requested;
-use crate::table::Table;
 use nalgebra::SVector;
 use serde_json::json;
 use stance_common::Scenario;
@@ -13,6 +12,7 @@ use stance_common::messages::{
     MAX_INPUTS, MAX_STATES, Measurement, RejectCounts, Torque, monotonic_ns,
 };
 use stance_common::services::{self, Receiver, Sender};
+use stance_common::table::Table;
 use stance_plant::Plant;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
@@ -83,7 +83,9 @@ pub fn run<const NX: usize, const NU: usize>(
     let mut last_torque_seq: Option<u64> = None;
     let mut command: Option<SVector<f64, NU>> = None;
     let mut latency_ns = f64::NAN;
-    let fallback = Fallback::<NX, NU>::new(scenario)?;
+    let gain = stance_controller::setup::fallback_gain::<NX, NU>(scenario)
+        .map_err(|e| Failure::runtime(format!("plant: the lqr fallback's DARE: {e}")))?;
+    let fallback = stance_plant::Fallback::<NX, NU>::new(&scenario.fallback, gain);
     let (mut consecutive_misses, mut fallback_ticks) = (0u32, 0u64);
     let mut last_y = SVector::<f64, NX>::zeros();
     let t0 = monotonic_ns() + 20_000_000;
@@ -308,57 +310,6 @@ pub fn run<const NX: usize, const NU: usize>(
         }),
     );
     super::outcome("plant", failure, written, histograms, stats)
-}
-
-/// The plant's own law while torques are missing (`[fallback]`).
-pub struct Fallback<const NX: usize, const NU: usize> {
-    kind: stance_common::scenario::FallbackKind,
-    after_misses: u32,
-    /// `u = -K y` for the `lqr` fallback.
-    k: nalgebra::SMatrix<f64, NU, NX>,
-}
-
-impl<const NX: usize, const NU: usize> Fallback<NX, NU> {
-    /// Built once at start-up (the LQR gain from the DARE at the scenario's interval).
-    pub fn new(scenario: &Scenario) -> Result<Self, Failure> {
-        use stance_common::scenario::FallbackKind;
-        let f = &scenario.fallback;
-        let mut k = nalgebra::SMatrix::<f64, NU, NX>::zeros();
-        if f.kind == FallbackKind::Lqr {
-            let w = scenario
-                .fallback_weights()
-                .expect("validated: lqr fallback weights");
-            let d = stance_controller::setup::discrete_model(scenario, scenario.dt_s);
-            let q = nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_row_slice(
-                &w.state_weights,
-            ));
-            let r = nalgebra::DMatrix::from_diagonal(&nalgebra::DVector::from_row_slice(
-                &w.input_weights,
-            ));
-            let (gain, _) = stance_controller::lqr::lqr(&d.a, &d.b, &q, &r)
-                .map_err(|e| Failure::runtime(format!("plant: the lqr fallback's DARE: {e}")))?;
-            k = nalgebra::SMatrix::from_fn(|i, j| gain[(i, j)]);
-        }
-        Ok(Fallback {
-            kind: f.kind,
-            after_misses: f.after_misses,
-            k,
-        })
-    }
-
-    /// The command after `consecutive` missed ticks, given the last measurement; `None`
-    /// holds the last torque.
-    pub fn command(&self, consecutive: u32, y: &SVector<f64, NX>) -> Option<SVector<f64, NU>> {
-        use stance_common::scenario::FallbackKind;
-        if consecutive <= self.after_misses {
-            return None;
-        }
-        match self.kind {
-            FallbackKind::Hold => None,
-            FallbackKind::Zero => Some(SVector::zeros()),
-            FallbackKind::Lqr => Some(-self.k * y),
-        }
-    }
 }
 
 /// Reject counts by kind, as JSON.
