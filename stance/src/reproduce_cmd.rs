@@ -76,6 +76,28 @@ fn trajectory(dir: &Path, cols: &[&str]) -> Result<Vec<Vec<(f64, f64)>>, Failure
         .collect()
 }
 
+/// Draws `figures/<file>` and lists it under its title.
+#[allow(clippy::too_many_arguments)]
+fn figure(
+    list: &mut Vec<(String, String)>,
+    dir: &Path,
+    file: &str,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[plots::Series],
+    log: bool,
+) -> Result<(), Failure> {
+    plots::xy(&dir.join(file), title, x_label, y_label, series, log)?;
+    list.push((title.to_string(), format!("figures/{file}")));
+    Ok(())
+}
+
+/// A series with its values converted from rad to degrees.
+fn deg(s: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    s.iter().map(|(t, v)| (*t, v.to_degrees())).collect()
+}
+
 fn fmt_e(v: f64) -> String {
     format!("{v:.4}")
 }
@@ -364,60 +386,51 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
         let mut series = Vec::new();
         for m in mn {
             let t = trajectory(&run(&format!("ch4-sip-{m}-transient")), &["true_theta_rad"])?;
-            series.push((
-                format!("[{},{}]", &m[..1], &m[1..]),
-                t[0].iter().map(|(a, b)| (*a, b.to_degrees())).collect(),
-            ));
+            series.push((format!("[{},{}]", &m[..1], &m[1..]), deg(&t[0])));
         }
-        plots::xy(
-            &fig.join("fig-4-5.svg"),
+        figure(
+            &mut figures,
+            &fig,
+            "fig-4-5.svg",
             "Fig. 4.5: restoration from 3°, x1",
             "t [s]",
             "x1 [deg]",
             &series,
             false,
         )?;
-        figures.push(("Fig. 4.5".into(), "figures/fig-4-5.svg".into()));
         for eps in ["0.1", "0.3"] {
             let mut series = Vec::new();
             let mut sdfs = Vec::new();
             for m in mn {
                 let n = format!("ch4-sip-{m}-steady-{eps}");
                 let t = trajectory(&run(&n), &["true_theta_rad"])?;
-                series.push((
-                    format!("[{},{}]", &m[..1], &m[1..]),
-                    t[0].iter().map(|(a, b)| (*a, b.to_degrees())).collect(),
-                ));
+                series.push((format!("[{},{}]", &m[..1], &m[1..]), deg(&t[0])));
                 sdfs.push((
                     format!("[{},{}]", &m[..1], &m[1..]),
                     sdf_points(runs.get(&n), "cop_m2"),
                 ));
             }
             let tag = eps.replace('.', "");
-            plots::xy(
-                &fig.join(format!("fig-4-6-{tag}.svg")),
+            figure(
+                &mut figures,
+                &fig,
+                &format!("fig-4-6-{tag}.svg"),
                 &format!("Fig. 4.6: maintenance, noise {eps}, x1"),
                 "t [s]",
                 "x1 [deg]",
                 &series,
                 false,
             )?;
-            plots::xy(
-                &fig.join(format!("fig-4-7-{tag}.svg")),
+            figure(
+                &mut figures,
+                &fig,
+                &format!("fig-4-7-{tag}.svg"),
                 &format!("Fig. 4.7: SDF of the COP, noise {eps}"),
                 "Δt [s]",
                 "<Δl²> [m²]",
                 &sdfs,
                 true,
             )?;
-            figures.push((
-                format!("Fig. 4.6 (ε = {eps})"),
-                format!("figures/fig-4-6-{tag}.svg"),
-            ));
-            figures.push((
-                format!("Fig. 4.7 (ε = {eps})"),
-                format!("figures/fig-4-7-{tag}.svg"),
-            ));
         }
     }
 
@@ -503,18 +516,19 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
                     kind.to_uppercase(),
                     if d.is_empty() { " delay" } else { " no delay" }
                 ),
-                t[0].iter().map(|(a, b)| (*a, b.to_degrees())).collect(),
+                deg(&t[0]),
             ));
         }
-        plots::xy(
-            &fig.join("fig-5-2.svg"),
+        figure(
+            &mut figures,
+            &fig,
+            "fig-5-2.svg",
             "Fig. 5.2: from [2°, 2°/s], x1",
             "t [s]",
             "x1 [deg]",
             &series,
             false,
         )?;
-        figures.push(("Fig. 5.2".into(), "figures/fig-5-2.svg".into()));
     }
 
     // ---------------------------------------------------------------- Tables 5.4-5.7
@@ -600,23 +614,18 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
             let mut series = Vec::new();
             for c in ctl {
                 let t = trajectory(&run(&format!("ch5-{c}-{case}")), &["true_theta_rad"])?;
-                series.push((
-                    c.to_uppercase(),
-                    t[0].iter().map(|(a, b)| (*a, b.to_degrees())).collect(),
-                ));
+                series.push((c.to_uppercase(), deg(&t[0])));
             }
-            plots::xy(
-                &fig.join(format!("fig-{id}.svg")),
+            figure(
+                &mut figures,
+                &fig,
+                &format!("fig-{id}.svg"),
                 &format!("Fig. {}: {case}, x1", id.replace('-', ".")),
                 "t [s]",
                 "x1 [deg]",
                 &series,
                 false,
             )?;
-            figures.push((
-                format!("Fig. {}", id.replace('-', ".")),
-                format!("figures/fig-{id}.svg"),
-            ));
         }
         let sdfs: Vec<plots::Series> = ctl
             .iter()
@@ -627,15 +636,16 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
                 )
             })
             .collect();
-        plots::xy(
-            &fig.join("fig-5-8.svg"),
+        figure(
+            &mut figures,
+            &fig,
+            "fig-5-8.svg",
             "Fig. 5.8: SDF of x1, maintenance",
             "Δt [s]",
             "<Δx1²> [rad²]",
             &sdfs,
             true,
         )?;
-        figures.push(("Fig. 5.8".into(), "figures/fig-5-8.svg".into()));
     }
     let two_slopes = ctl.iter().all(|c| {
         let fit = &runs.get(&format!("ch5-{c}-maintenance"))["sdf"]["angle0_rad2"]["fit"];
@@ -747,25 +757,18 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
         let series: Vec<plots::Series> = cols
             .iter()
             .zip(t)
-            .map(|(c, s)| {
-                (
-                    c.replace("true_", "").replace("_rad", ""),
-                    s.iter().map(|(a, b)| (*a, b.to_degrees())).collect(),
-                )
-            })
+            .map(|(c, s)| (c.replace("true_", "").replace("_rad", ""), deg(&s)))
             .collect();
-        plots::xy(
-            &fig.join(format!("fig-{id}.svg")),
+        figure(
+            &mut figures,
+            &fig,
+            &format!("fig-{id}.svg"),
             &format!("Fig. {}: {n}", id.replace('-', ".")),
             "t [s]",
             label,
             &series,
             false,
         )?;
-        figures.push((
-            format!("Fig. {}", id.replace('-', ".")),
-            format!("figures/fig-{id}.svg"),
-        ));
     }
     {
         let t = trajectory(&run(co), &["com_m", "cop_m"])?;
@@ -773,15 +776,16 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
             ("COM".to_string(), t[0].clone()),
             ("COP".to_string(), t[1].clone()),
         ];
-        plots::xy(
-            &fig.join("fig-6-9.svg"),
+        figure(
+            &mut figures,
+            &fig,
+            "fig-6-9.svg",
             "Fig. 6.9: COM and COP, noise 0.01 then 0.1",
             "t [s]",
             "[m]",
             &series,
             false,
         )?;
-        figures.push(("Fig. 6.9".into(), "figures/fig-6-9.svg".into()));
     }
 
     // ---------------------------------------------------------------- chapter 7
@@ -864,47 +868,41 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
             )?;
             com_cop.push((format!("COM {e}"), t[0].clone()));
             com_cop.push((format!("COP {e}"), t[1].clone()));
-            ang.push((
-                format!("ankle {e}"),
-                t[2].iter().map(|(a, b)| (*a, b.to_degrees())).collect(),
-            ));
-            ang.push((
-                format!("hip {e}"),
-                t[3].iter().map(|(a, b)| (*a, b.to_degrees())).collect(),
-            ));
+            ang.push((format!("ankle {e}"), deg(&t[2])));
+            ang.push((format!("hip {e}"), deg(&t[3])));
             tq.push((format!("ankle {e}"), t[4].clone()));
             tq.push((format!("hip {e}"), t[5].clone()));
         }
-        plots::xy(
-            &fig.join(format!("fig-{}.svg", ids[0])),
+        figure(
+            &mut figures,
+            &fig,
+            &format!("fig-{}.svg", ids[0]),
             &format!("Fig. {}: COM and COP, {case}", ids[0].replace('-', ".")),
             "t [s]",
             "[m]",
             &com_cop,
             false,
         )?;
-        plots::xy(
-            &fig.join(format!("fig-{}.svg", ids[1])),
+        figure(
+            &mut figures,
+            &fig,
+            &format!("fig-{}.svg", ids[1]),
             &format!("Fig. {}: angles, {case}", ids[1].replace('-', ".")),
             "t [s]",
             "[deg]",
             &ang,
             false,
         )?;
-        plots::xy(
-            &fig.join(format!("fig-{}.svg", ids[2])),
+        figure(
+            &mut figures,
+            &fig,
+            &format!("fig-{}.svg", ids[2]),
             &format!("Fig. {}: torques, {case}", ids[2].replace('-', ".")),
             "t [s]",
             "[N·m]",
             &tq,
             false,
         )?;
-        for id in ids {
-            figures.push((
-                format!("Fig. {}", id.replace('-', ".")),
-                format!("figures/fig-{id}.svg"),
-            ));
-        }
     }
     {
         let sdfs: Vec<plots::Series> = ["0.01", "0.1"]
@@ -916,15 +914,16 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
                 )
             })
             .collect();
-        plots::xy(
-            &fig.join("fig-7-9.svg"),
+        figure(
+            &mut figures,
+            &fig,
+            "fig-7-9.svg",
             "Fig. 7.9: SDF of the COP, steady state (model only: no experimental data here)",
             "Δt [s]",
             "<Δl²> [m²]",
             &sdfs,
             true,
         )?;
-        figures.push(("Fig. 7.9 (model only)".into(), "figures/fig-7-9.svg".into()));
     }
 
     // ---------------------------------------------------------------- the document
