@@ -273,16 +273,7 @@ fn an_instance_in_use_is_refused_and_a_loop_killed_whole_is_cleaned_up_by_the_ne
     let dir = tmp("instance");
     let inst = format!("clash{}", std::process::id());
     let s = scenario("sip-2-2-transient.toml");
-    let first = stance_bg(&[
-        "run",
-        s.to_str().unwrap(),
-        "--duration",
-        "30",
-        "--instance",
-        &inst,
-        "--out",
-        dir.join("a").to_str().unwrap(),
-    ]);
+    let first = run_bg(&s, "30", &inst, &dir.join("a"), &[]);
     wait_for_plant(&inst);
     let out = stance(&[
         "run",
@@ -350,16 +341,7 @@ fn rogue_samples_are_rejected_by_kind_and_the_loop_goes_on() {
     let dir = tmp("rogue");
     let inst = format!("rogue{}", std::process::id());
     let s = scenario("sip-2-2-transient.toml");
-    let run = stance_bg(&[
-        "run",
-        s.to_str().unwrap(),
-        "--duration",
-        "3",
-        "--instance",
-        &inst,
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
+    let run = run_bg(&s, "3", &inst, &dir, &[]);
     wait_for_plant(&inst);
     let node = services::node("rogue", &inst).unwrap();
     let meas = Sender::<Measurement>::new(&node, &inst).unwrap();
@@ -472,16 +454,7 @@ fn a_killed_launcher_takes_its_processes_with_it_and_they_still_write_their_tabl
     let dir = tmp("launcher");
     let inst = format!("orphan{}", std::process::id());
     let s = scenario("sip-2-2-transient.toml");
-    let mut run = stance_bg(&[
-        "run",
-        s.to_str().unwrap(),
-        "--duration",
-        "30",
-        "--instance",
-        &inst,
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
+    let mut run = run_bg(&s, "30", &inst, &dir, &[]);
     wait_for_plant(&inst);
     let kids: Vec<i32> = ["plant", "estimator", "controller"]
         .iter()

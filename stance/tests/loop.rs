@@ -203,16 +203,7 @@ fn killing_one_child_is_reported_and_the_run_directory_is_still_written() {
     let dir = tmp("kill");
     let inst = format!("kill{}", std::process::id());
     let s = scenario("sip-2-2-transient.toml");
-    let child = stance_bg(&[
-        "run",
-        s.to_str().unwrap(),
-        "--duration",
-        "30",
-        "--instance",
-        &inst,
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
+    let child = run_bg(&s, "30", &inst, &dir, &[]);
     // Wait until the loop is ticking (the plant has started), then SIGKILL the estimator.
     wait_for_plant(&inst);
     let pid = find_pid("estimator", &inst).expect("the estimator runs");
