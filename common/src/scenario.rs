@@ -311,6 +311,9 @@ pub enum ControllerKind {
     Lqg,
     /// Peterka-style PID on the estimate.
     Pid,
+    /// The thesis's chapter 4 law: the MPC's first torque tabulated over Table 4.2's grid
+    /// (`stance torque-map`) and interpolated bilinearly; a live solve off the grid. SIP only.
+    Map,
 }
 
 /// Controller and solver settings.
@@ -334,6 +337,13 @@ pub struct ControllerConfig {
     /// Gains of the PID baseline.
     #[serde(default)]
     pub pid: Option<PidConfig>,
+    /// For `kind = "map"`: every n-th point of each axis of Table 4.2's grid (1: 201 × 601).
+    #[serde(default = "default_map_coarsen")]
+    pub map_coarsen: usize,
+}
+
+fn default_map_coarsen() -> usize {
+    1
 }
 
 fn default_max_iterations() -> usize {
@@ -667,6 +677,16 @@ impl Scenario {
         }
         if matches!(c.kind, ControllerKind::Lqr | ControllerKind::Lqg) && c.lqr.is_none() {
             return Err(ck.fail("controller.lqr", "missing", "a [controller.lqr] table with state_weights and input_weights for an lqr or lqg controller"));
+        }
+        if c.kind == ControllerKind::Map && !matches!(self.body, BodyConfig::Sip { .. }) {
+            return Err(ck.fail(
+                "controller.kind",
+                "map",
+                "a sip body for a torque-map controller (the map is over the SIP's two states)",
+            ));
+        }
+        if !(1..=100).contains(&c.map_coarsen) {
+            return Err(ck.fail("controller.map_coarsen", c.map_coarsen, "from 1 to 100"));
         }
         if let Some(w) = &self.fallback.lqr {
             check_quadratic(&ck, "fallback.lqr", w, nx, nu)?;

@@ -10,6 +10,7 @@
 
 pub mod dense;
 pub mod lqr;
+pub mod map;
 pub mod policy;
 pub mod problem;
 pub mod setup;

@@ -1,6 +1,6 @@
 //! The control laws the loop can run: MPC (the Newton-KKT solver, warm-started from its
 //! shifted previous plan), LQR / LQG (`u = -K x̂`, K from the DARE of the stated quadratic
-//! cost), and a per-joint PID on the estimate.
+//! cost), a per-joint PID on the estimate, and the thesis's interpolated torque map (SIP).
 //!
 //! `lqr` and `lqg` apply the same law; they differ in the estimator upstream (`lqr`: no
 //! filtering, delay prediction on the raw measurement; `lqg`: the Kalman estimate).
@@ -21,6 +21,13 @@ pub enum Policy<const NX: usize, const NU: usize> {
         solver: Box<Solver<NX, NU>>,
         /// No plan yet: the next solve is cold.
         cold: bool,
+    },
+    /// The torque map (`map.rs`) interpolated on the grid; the solver, cold, off it.
+    Map {
+        /// `u0` over the grid.
+        map: Box<crate::map::TorqueMap>,
+        /// For states off the grid.
+        solver: Box<Solver<NX, NU>>,
     },
     /// Static state feedback `u = -K x`.
     Linear {
@@ -53,6 +60,19 @@ impl<const NX: usize, const NU: usize> Policy<NX, NU> {
                 Policy::Mpc {
                     solver: Box::new(solver),
                     cold: true,
+                }
+            }
+            ControllerKind::Map => {
+                assert!(
+                    NX == 2 && NU == 1,
+                    "validated: a map controller has a SIP body"
+                );
+                let (x1, x2) = crate::map::thesis_grid_deg(c.map_coarsen);
+                let map = crate::map::TorqueMap::build(scenario, dt_s, horizon, &x1, &x2)?;
+                let problem = setup::problem::<NX, NU>(scenario, dt_s, horizon)?;
+                Policy::Map {
+                    map: Box::new(map),
+                    solver: Box::new(Solver::new(problem, setup::settings(scenario))?),
                 }
             }
             ControllerKind::Lqr | ControllerKind::Lqg => {
@@ -112,6 +132,16 @@ impl<const NX: usize, const NU: usize> Policy<NX, NU> {
                 *cold = false;
                 (solver.inputs()[0], info)
             }
+            Policy::Map { map, solver } => match map.interpolate(x[0], x[1]) {
+                Some(u0) => (SVector::from_element(u0), plain(f64::NAN)),
+                None => {
+                    let info = solver.solve_with_budget(x, WarmStart::Cold, budget);
+                    if info.status == Status::InvalidInput {
+                        return (SVector::zeros(), info);
+                    }
+                    (solver.inputs()[0], info)
+                }
+            },
             Policy::Linear { k } => (-(*k * x), plain(f64::NAN)),
             Policy::Pid {
                 kp,

@@ -102,6 +102,26 @@ process_torque_std_nm = [{0.1 * U_REF!r}]
 measurement_std = [0.0, 0.0]
 """,
     )
+    map_common = common.replace('kind = "mpc"', 'kind = "map"\nmap_coarsen = 2')
+    write(
+        f"ch4-sip-{tag}-transient-map",
+        f"""
+# Thesis §4.7.2, balance restoration as the thesis closed the loop: through the torque map of
+# Fig. 4.4 (the first MPC torque solved on a grid of states, interpolated bilinearly), SHOC
+# [m, n] = [{m}, {n}], otherwise identical to ch4-sip-{tag}-transient. The grid is Table 4.2's
+# at every second point (0.1 deg x 0.01 deg/s, 101 x 301 solves at start-up); off the grid
+# (|x1| > 5 deg or |x2| > 1.5 deg/s) the controller solves live.{SIP_UNITS}
+name = "ch4-sip-{tag}-transient-map"
+description = "SIP, SHOC [{m},{n}], restoration from 3 deg through the interpolated torque map (thesis §4.7)"
+{map_common}
+[initial]
+state_deg = [3.0, 0.1]
+
+[noise]
+process_torque_std_nm = [{0.1 * U_REF!r}]
+measurement_std = [0.0, 0.0]
+""",
+    )
     for eps in [0.1, 0.2, 0.3]:
         write(
             f"ch4-sip-{tag}-steady-{eps}",

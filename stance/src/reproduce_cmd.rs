@@ -381,6 +381,45 @@ pub fn reproduce(o: &ReproduceOptions) -> Result<(), Failure> {
             ),
         });
     }
+    {
+        // The thesis closed the chapter 4 loop through the interpolated map; so can we.
+        let mut cells = Vec::new();
+        let mut worst = 0.0f64;
+        for m in mn {
+            let live = trajectory(&run(&format!("ch4-sip-{m}-transient")), &["true_theta_rad"])?;
+            let map = trajectory(
+                &run(&format!("ch4-sip-{m}-transient-map")),
+                &["true_theta_rad", "iterations"],
+            )?;
+            let dev = live[0]
+                .iter()
+                .zip(&map[0])
+                .map(|(a, b)| (a.1 - b.1).abs().to_degrees())
+                .fold(0.0, f64::max);
+            let off = map[1].iter().filter(|(_, it)| *it > 0.0).count();
+            worst = worst.max(dev);
+            cells.push(format!(
+                "[{},{}] {dev:.4}° ({off} of {} ticks off the grid)",
+                &m[..1],
+                &m[1..],
+                map[1].len()
+            ));
+        }
+        claims.push(Claim {
+            id: "§4.7.2 through the map",
+            section: "§4.7.1-4.7.2",
+            thesis: "the loop closed through the interpolated torque map (Fig. 4.4; the thesis's method) stands for the MPC law".into(),
+            ours: format!(
+                "max |x1(map) - x1(live solve)| over the restoration, same noise: {}",
+                cells.join("; ")
+            ),
+            verdict: if worst < 0.05 { REPRODUCED } else { NOT },
+            reason: format!(
+                "the largest deviation, {worst:.4}°, is {} 0.05° (grid every 0.1° × 0.01 °/s, bilinear)",
+                if worst < 0.05 { "below" } else { "above" }
+            ),
+        });
+    }
     // Fig. 4.5 / 4.6 / 4.7 figures.
     {
         let mut series = Vec::new();

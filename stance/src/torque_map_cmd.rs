@@ -2,26 +2,9 @@
 //! solved from every state of the thesis's grid (Fig. 4.4, Table 4.2), as CSV and SVG.
 
 use crate::{Failure, plots};
-use nalgebra::SVector;
 use stance_common::Scenario;
-use stance_controller::{Solver, WarmStart, setup};
 use std::io::Write;
 use std::path::Path;
-
-/// The grid of Table 4.2: x1 in [-5°, 5°] step 0.05°, x2 in [-1.5, 1.5] °/s step 0.005 °/s
-/// (201 × 601). `coarsen` takes every n-th point of each axis (1: the full grid).
-pub fn grid(coarsen: usize) -> (Vec<f64>, Vec<f64>) {
-    let c = coarsen.max(1);
-    let x1: Vec<f64> = (0..=200)
-        .step_by(c)
-        .map(|i| -5.0 + 0.05 * i as f64)
-        .collect();
-    let x2: Vec<f64> = (0..=600)
-        .step_by(c)
-        .map(|j| -1.5 + 0.005 * j as f64)
-        .collect();
-    (x1, x2)
-}
 
 /// What a map took.
 pub struct MapInfo {
@@ -50,25 +33,18 @@ pub fn torque_map(
             model.nu()
         )));
     }
-    let problem = setup::problem::<2, 1>(scenario, scenario.dt_s, scenario.controller.horizon)
-        .map_err(|e| Failure::runtime(format!("{}: {e}", scenario.name)))?;
-    let mut solver = Solver::new(problem, setup::settings(scenario))
-        .map_err(|e| Failure::runtime(format!("{}: {e}", scenario.name)))?;
-    let (x1, x2) = grid(coarsen);
+    let (x1, x2) = stance_controller::map::thesis_grid_deg(coarsen);
     let t0 = std::time::Instant::now();
-    let mut z = Vec::with_capacity(x1.len() * x2.len());
-    let mut not_converged = 0;
-    for b in &x2 {
-        for a in &x1 {
-            let x0 = SVector::<f64, 2>::new(a.to_radians(), b.to_radians());
-            let info = solver.solve(&x0, WarmStart::Cold);
-            if info.status != stance_controller::Status::Converged {
-                not_converged += 1;
-            }
-            z.push(solver.inputs()[0][0]);
-        }
-    }
+    let map = stance_controller::map::TorqueMap::build(
+        scenario,
+        scenario.dt_s,
+        scenario.controller.horizon,
+        &x1,
+        &x2,
+    )
+    .map_err(|e| Failure::runtime(format!("{}: {e}", scenario.name)))?;
     let seconds = t0.elapsed().as_secs_f64();
+    let (z, not_converged) = (&map.u0_nm, map.not_converged);
     std::fs::create_dir_all(out)
         .map_err(|e| Failure::runtime(format!("{}: {e}", out.display())))?;
     let csv = out.join(format!("{stem}.csv"));
@@ -91,7 +67,7 @@ pub fn torque_map(
         "x2 [deg/s]",
         &x1,
         &x2,
-        &z,
+        z,
     )?;
     // The slice through x2 = 0 shows the shape the thesis describes (flat near 0 for m = 2).
     let j0 = x2

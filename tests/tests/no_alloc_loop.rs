@@ -116,4 +116,8 @@ fn the_loop_step_code_allocates_nothing_after_start_up() {
         kd_nm_s_per_rad: vec![350.0],
     });
     assert_eq!(steps::<2, 1>(&s_pid), 0, "SIP, PID");
+    let mut s_map = scenario("sip-2-2-transient.toml", "");
+    s_map.controller.kind = stance_common::scenario::ControllerKind::Map;
+    s_map.controller.map_coarsen = 10;
+    assert_eq!(steps::<2, 1>(&s_map), 0, "SIP, torque map");
 }
