@@ -406,3 +406,33 @@ fn an_interrupted_run_writes_everything_recorded_up_to_then() {
         std::fs::remove_dir_all(&dir).ok();
     }
 }
+
+/// `--on-death continue` with the default `hold` fallback: the plant keeps applying the last
+/// torque after the controller dies, the unstable body falls, and the plant stops the run
+/// there, saying so (no panic, the run directory written).
+#[test]
+fn holding_the_last_torque_lets_the_body_fall_and_the_plant_stops_the_run_there() {
+    let dir = tmp("hold");
+    let inst = format!("hold{}", std::process::id());
+    let s = scenario("sip-2-2-transient.toml");
+    let run = run_bg(&s, "30", &inst, &dir, &["--on-death", "continue"]);
+    kill_after("controller", &inst, Duration::from_millis(500));
+    let out = finish(run);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("the body fell at tick"), "{err}");
+    let pj = json(&dir.join("plant.json"));
+    let fell = pj["fell_at_tick"].as_u64().expect("fell_at_tick");
+    assert!(fell < 1500, "fell at tick {fell} of a 30-s run");
+    assert_eq!(pj["ticks"].as_u64().unwrap(), fell);
+    let (h, rows) = read_table(&dir.join("trajectory.csv"));
+    assert_eq!(rows.len() as u64, fell);
+    // After the death every torque is the held one.
+    let (cm, ca) = (col(&h, "deadline_miss"), col(&h, "applied_ankle_torque_nm"));
+    let first = rows.iter().position(|r| r[cm] == 1.0).unwrap();
+    let held = rows[first][ca];
+    assert!(rows[first..].iter().all(|r| r[ca] == held && r[cm] == 1.0));
+    let last = rows.last().unwrap()[col(&h, "true_theta_rad")].abs();
+    assert!(last > 1.0, "|θ| = {last} rad at the last tick");
+    std::fs::remove_dir_all(&dir).ok();
+}
