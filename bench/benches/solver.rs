@@ -13,7 +13,7 @@ use criterion::{BenchmarkId, Criterion};
 use nalgebra::SVector;
 use stance_common::Scenario;
 use stance_controller::solver::riccati::{self, Workspace};
-use stance_controller::{Settings, Solver, WarmStart, dense, setup};
+use stance_controller::{Settings, Solver, WarmStart, dense, from_scenario};
 use std::hint::black_box;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -34,7 +34,7 @@ fn bench_case<const NX: usize, const NU: usize>(
     horizon: usize,
 ) {
     let sc = scenario(file);
-    let pb = setup::problem::<NX, NU>(&sc, sc.dt_s, horizon).unwrap();
+    let pb = from_scenario::problem::<NX, NU>(&sc, sc.dt_s, horizon).unwrap();
     let settings = Settings {
         max_iterations: 100,
         ..Settings::default()

@@ -56,7 +56,7 @@ fn spec(v: &Value) -> CostSpec {
                 e: serde_json::from_value(t["e"].clone()).unwrap(),
             },
             "terminal_quadratic" => {
-                terminal = Some(serde_json::from_value(t["p"].clone()).unwrap());
+                terminal = Some(matrix(&t["p"]));
                 continue;
             }
             k => panic!("unknown term kind {k}"),

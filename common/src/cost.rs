@@ -12,6 +12,7 @@
 //! A linear form that involves an input is not defined at the terminal state and is left out
 //! there.
 
+use nalgebra::DMatrix;
 use serde::Serialize;
 
 /// What a term penalises.
@@ -54,6 +55,6 @@ pub struct Term {
 pub struct CostSpec {
     /// Stage terms (also applied at `x_N` unless they involve an input; see the module docs).
     pub terms: Vec<Term>,
-    /// Terminal weight `P` (symmetric, nx × nx, row-major rows), if any.
-    pub terminal: Option<Vec<Vec<f64>>>,
+    /// Terminal weight `P` (symmetric, nx × nx), if any.
+    pub terminal: Option<DMatrix<f64>>,
 }

@@ -125,13 +125,18 @@ impl Reject {
 pub struct RejectCounts(pub [u64; 4]);
 
 impl RejectCounts {
+    /// The counts by kind, as a JSON object (`{"non_finite": 0, ...}`).
+    pub fn to_json(&self) -> serde_json::Value {
+        let mut m = serde_json::Map::new();
+        for (i, k) in Reject::ALL.iter().enumerate() {
+            m.insert(k.as_str().into(), self.0[i].into());
+        }
+        serde_json::Value::Object(m)
+    }
+
     /// Counts one refusal.
     pub fn count(&mut self, r: Reject) {
         self.0[Reject::ALL.iter().position(|k| *k == r).unwrap_or(0)] += 1;
-    }
-    /// Total refusals.
-    pub fn total(&self) -> u64 {
-        self.0.iter().sum()
     }
 }
 

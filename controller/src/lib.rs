@@ -1,6 +1,7 @@
 //! The controller library of stance: model predictive control with costs of high even order,
 //! solved by a structured Newton-KKT method (Riccati recursion over the stages), and the
-//! baselines it is compared with (LQR by DARE, finite-horizon LQR).
+//! baseline laws it is compared with (LQR / LQG, PID, the thesis's torque map). The DARE and
+//! LQR algebra they share with the estimator and the plant is in `stance_common::lqr`.
 //!
 //! Pure library: nothing here knows about processes or IPC.
 //!
@@ -9,11 +10,10 @@
 #![allow(non_snake_case)] // matrix names as in the equations (A, B, Q_k, P_k, ...)
 
 pub mod dense;
-pub mod lqr;
+pub mod from_scenario;
 pub mod map;
 pub mod policy;
 pub mod problem;
-pub mod setup;
 pub mod solver;
 
 pub use problem::{Problem, ProblemError, StageTerm, StageTermKind};

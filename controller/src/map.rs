@@ -2,7 +2,7 @@
 //! problem solved cold from every state of a grid over `(x1, x2)`, and its bilinear
 //! interpolation as a feedback law (how the thesis closed the loop in chapter 4).
 
-use crate::setup::{self, SetupError};
+use crate::from_scenario::{self, SetupError};
 use crate::solver::Status;
 use crate::{Solver, WarmStart};
 use nalgebra::SVector;
@@ -47,8 +47,8 @@ impl TorqueMap {
         x1_deg: &[f64],
         x2_deg_s: &[f64],
     ) -> Result<Self, SetupError> {
-        let problem = setup::problem::<2, 1>(scenario, dt_s, horizon)?;
-        let mut solver = Solver::new(problem, setup::settings(scenario))?;
+        let problem = from_scenario::problem::<2, 1>(scenario, dt_s, horizon)?;
+        let mut solver = Solver::new(problem, from_scenario::settings(scenario))?;
         let mut u0_nm = Vec::with_capacity(x1_deg.len() * x2_deg_s.len());
         let mut not_converged = 0;
         for b in x2_deg_s {

@@ -5,11 +5,11 @@
 //! `lqr` and `lqg` apply the same law; they differ in the estimator upstream (`lqr`: no
 //! filtering, delay prediction on the raw measurement; `lqg`: the Kalman estimate).
 
-use crate::lqr;
-use crate::setup::{self, SetupError};
+use crate::from_scenario::{self, SetupError};
+use stance_common::lqr;
 use crate::solver::budget::Budget;
 use crate::solver::{SolveInfo, Solver, Status, Unlimited, WarmStart};
-use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+use nalgebra::{SMatrix, SVector};
 use stance_common::Scenario;
 use stance_common::scenario::ControllerKind;
 
@@ -55,8 +55,8 @@ impl<const NX: usize, const NU: usize> Policy<NX, NU> {
         let c = &scenario.controller;
         Ok(match c.kind {
             ControllerKind::Mpc => {
-                let problem = setup::problem::<NX, NU>(scenario, dt_s, horizon)?;
-                let solver = Solver::new(problem, setup::settings(scenario))?;
+                let problem = from_scenario::problem::<NX, NU>(scenario, dt_s, horizon)?;
+                let solver = Solver::new(problem, from_scenario::settings(scenario))?;
                 Policy::Mpc {
                     solver: Box::new(solver),
                     cold: true,
@@ -69,18 +69,15 @@ impl<const NX: usize, const NU: usize> Policy<NX, NU> {
                 );
                 let (x1, x2) = crate::map::thesis_grid_deg(c.map_coarsen);
                 let map = crate::map::TorqueMap::build(scenario, dt_s, horizon, &x1, &x2)?;
-                let problem = setup::problem::<NX, NU>(scenario, dt_s, horizon)?;
+                let problem = from_scenario::problem::<NX, NU>(scenario, dt_s, horizon)?;
                 Policy::Map {
                     map: Box::new(map),
-                    solver: Box::new(Solver::new(problem, setup::settings(scenario))?),
+                    solver: Box::new(Solver::new(problem, from_scenario::settings(scenario))?),
                 }
             }
             ControllerKind::Lqr | ControllerKind::Lqg => {
                 let w = c.lqr.as_ref().expect("validated: lqr weights present");
-                let d = setup::discrete_model(scenario, dt_s);
-                let q = DMatrix::from_diagonal(&DVector::from_row_slice(&w.state_weights));
-                let r = DMatrix::from_diagonal(&DVector::from_row_slice(&w.input_weights));
-                let (k, _) = lqr::lqr(&d.a, &d.b, &q, &r)?;
+                let k = lqr::gain_from_weights(&scenario.discrete_model(dt_s), w)?;
                 Policy::Linear {
                     k: SMatrix::from_fn(|i, j| k[(i, j)]),
                 }
@@ -111,13 +108,8 @@ impl<const NX: usize, const NU: usize> Policy<NX, NU> {
         budget: &mut impl Budget,
     ) -> (SVector<f64, NU>, SolveInfo) {
         let t0 = std::time::Instant::now();
-        let plain = |objective: f64| SolveInfo {
-            status: Status::Converged,
-            iterations: 0,
-            decrement: 0.0,
-            objective,
-            solve_ns: t0.elapsed().as_nanos() as u64,
-        };
+        let plain =
+            |objective: f64| SolveInfo::without_iterations(objective, t0.elapsed().as_nanos() as u64);
         match self {
             Policy::Mpc { solver, cold } => {
                 let warm = if *cold {
@@ -158,5 +150,40 @@ impl<const NX: usize, const NU: usize> Policy<NX, NU> {
                 (u, plain(f64::NAN))
             }
         }
+    }
+}
+
+/// What the controller process runs: a [`Policy`], or the bare chain's zero torque.
+pub trait ControlLaw<const NX: usize, const NU: usize> {
+    /// The torque for the estimate `x`, a solver asking `budget` between iterations.
+    /// Allocates nothing.
+    fn compute_with_budget(
+        &mut self,
+        x: &SVector<f64, NX>,
+        budget: &mut impl Budget,
+    ) -> (SVector<f64, NU>, SolveInfo);
+}
+
+impl<const NX: usize, const NU: usize> ControlLaw<NX, NU> for Policy<NX, NU> {
+    fn compute_with_budget(
+        &mut self,
+        x: &SVector<f64, NX>,
+        budget: &mut impl Budget,
+    ) -> (SVector<f64, NU>, SolveInfo) {
+        Policy::compute_with_budget(self, x, budget)
+    }
+}
+
+/// The bare chain's controller (the benchmark baseline): zero torque, no work.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ZeroTorque;
+
+impl<const NX: usize, const NU: usize> ControlLaw<NX, NU> for ZeroTorque {
+    fn compute_with_budget(
+        &mut self,
+        _x: &SVector<f64, NX>,
+        _budget: &mut impl Budget,
+    ) -> (SVector<f64, NU>, SolveInfo) {
+        (SVector::zeros(), SolveInfo::without_iterations(f64::NAN, 0))
     }
 }

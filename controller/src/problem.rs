@@ -136,15 +136,9 @@ impl<const NX: usize, const NU: usize> Problem<NX, NU> {
         }
         let terminal = match &cost.terminal {
             None => None,
-            Some(rows) => {
-                if rows.len() != NX || rows.iter().any(|r| r.len() != NX) {
-                    return Err(ProblemError::Size {
-                        what: "terminal P",
-                        got: format!("{} rows", rows.len()),
-                        expected: format!("{NX}x{NX}"),
-                    });
-                }
-                Some(SMatrix::<f64, NX, NX>::from_fn(|i, j| rows[i][j]))
+            Some(p) => {
+                size("terminal P", p, NX, NX)?;
+                Some(SMatrix::<f64, NX, NX>::from_iterator(p.iter().copied()))
             }
         };
         Ok(Problem {
@@ -208,11 +202,9 @@ impl<const NX: usize, const NU: usize> Problem<NX, NU> {
                     power: t.power,
                 })
                 .collect(),
-            terminal: self.terminal.map(|p| {
-                (0..NX)
-                    .map(|i| (0..NX).map(|j| p[(i, j)]).collect())
-                    .collect()
-            }),
+            terminal: self
+                .terminal
+                .map(|p| DMatrix::from_iterator(NX, NX, p.iter().copied())),
         }
     }
 

@@ -6,8 +6,9 @@ mod common;
 use common::*;
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use stance_controller::solver::riccati::{Workspace, newton_step};
+use stance_common::lqr;
 use stance_controller::{
-    Problem, Settings, Solver, StageTerm, StageTermKind, Status, WarmStart, dense, lqr,
+    Problem, Settings, Solver, StageTerm, StageTermKind, Status, WarmStart, dense,
 };
 
 fn step_matches_dense<const NX: usize, const NU: usize>(seed: u64) {

@@ -18,7 +18,7 @@
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use stance_common::{Scenario, discretize};
-use stance_controller::lqr::{self, DareError};
+use stance_common::lqr::{self, DareError};
 use std::collections::VecDeque;
 
 /// Steady-state Kalman filter with delay prediction.
@@ -116,11 +116,6 @@ impl<const NX: usize, const NU: usize> DelayKalman<NX, NU> {
         &self.gain
     }
 
-    /// The steady-state prediction covariance `P` (zero without filtering).
-    pub fn prediction_covariance(&self) -> &SMatrix<f64, NX, NX> {
-        &self.p_pred
-    }
-
     /// The steady-state filtered covariance `(I - K) P` of `x - x̂_{j|j}`.
     pub fn filtered_covariance(&self) -> SMatrix<f64, NX, NX> {
         (SMatrix::<f64, NX, NX>::identity() - self.gain) * self.p_pred
@@ -198,4 +193,43 @@ impl<const NX: usize, const NU: usize> DelayKalman<NX, NU> {
             delayed: x_filt,
         }
     }
+}
+
+/// What the estimator process runs: the filter, or the bare chain's pass-through.
+pub trait StateEstimator<const NX: usize, const NU: usize> {
+    /// Updates on measurement `y_k` with the applied torque `a_k`; allocates nothing.
+    fn update(&mut self, k: u64, y: &SVector<f64, NX>, applied: &SVector<f64, NU>)
+    -> EstimateOut<NX>;
+    /// Records the command answering tick `seq` (efference copy of the torque channel).
+    fn record_command(&mut self, seq: u64, u: SVector<f64, NU>);
+}
+
+impl<const NX: usize, const NU: usize> StateEstimator<NX, NU> for DelayKalman<NX, NU> {
+    fn update(
+        &mut self,
+        k: u64,
+        y: &SVector<f64, NX>,
+        applied: &SVector<f64, NU>,
+    ) -> EstimateOut<NX> {
+        DelayKalman::update(self, k, y, applied)
+    }
+    fn record_command(&mut self, seq: u64, u: SVector<f64, NU>) {
+        DelayKalman::record_command(self, seq, u)
+    }
+}
+
+/// The bare chain's estimator (the benchmark baseline): every estimate is the measurement,
+/// no work.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PassThrough;
+
+impl<const NX: usize, const NU: usize> StateEstimator<NX, NU> for PassThrough {
+    fn update(&mut self, _k: u64, y: &SVector<f64, NX>, _: &SVector<f64, NU>) -> EstimateOut<NX> {
+        EstimateOut {
+            now: *y,
+            control: *y,
+            delayed: *y,
+        }
+    }
+    fn record_command(&mut self, _seq: u64, _u: SVector<f64, NU>) {}
 }

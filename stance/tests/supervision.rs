@@ -169,8 +169,8 @@ fn without_a_controller_the_plant_keeps_its_clock_on_its_lqr_fallback() {
 
     // The same gain, computed here from the scenario's model.
     let sc = stance_common::Scenario::load(&s).unwrap();
-    let d = stance_controller::setup::discrete_model(&sc, sc.dt_s);
-    let (k, _) = stance_controller::lqr::lqr(
+    let d = sc.discrete_model(sc.dt_s);
+    let (k, _) = stance_common::lqr::lqr(
         &d.a,
         &d.b,
         &DMatrix::from_diagonal(&DVector::from_row_slice(&q)),

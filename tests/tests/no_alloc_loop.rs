@@ -1,18 +1,59 @@
 //! The loop's per-tick step code allocates nothing after start-up: plant tick, Kalman update
 //! with delay prediction, MPC / LQR / PID control, for both model sizes, with delays and noise;
-//! the plant's fallback law on missed ticks; rows recorded into a spooled table (whose helper
-//! thread writes them to disk meanwhile: the count is per thread, the loop's).
+//! the plant's pacer (deadlines, misses, the fallback law on missed ticks, driven by a fake
+//! clock and channel); rows recorded into a spooled table (whose helper thread writes them to
+//! disk meanwhile: the count is per thread, the loop's).
 #![allow(missing_docs)]
 
 #[path = "../../controller/tests/alloc_counter/mod.rs"]
 mod alloc_counter;
 
 use alloc_counter::{Counting, count};
-use stance_common::Scenario;
+use stance_common::clock::{Clock, Sleep};
+use stance_common::messages::{MAX_INPUTS, Torque};
 use stance_common::table::{LiveTable, RowSink};
+use stance_common::{Mode, Scenario};
 use stance_controller::policy::Policy;
 use stance_estimator::{DelayKalman, Filtering};
-use stance_plant::Plant;
+use stance_plant::pacer::Next;
+use stance_plant::{MissPolicy, Pacer, Plant, TorqueSource};
+use std::cell::Cell;
+use std::collections::VecDeque;
+use std::rc::Rc;
+
+/// Time that moves only by sleeps and waits.
+struct FakeClock(Rc<Cell<u64>>);
+impl Clock for FakeClock {
+    fn now_ns(&self) -> u64 {
+        self.0.get()
+    }
+}
+impl Sleep for FakeClock {
+    fn sleep_until(&mut self, deadline_ns: u64) {
+        self.0.set(self.0.get().max(deadline_ns));
+    }
+}
+
+/// Torques arriving at given times (capacity reserved up front).
+struct FakeChannel {
+    now: Rc<Cell<u64>>,
+    queue: VecDeque<(u64, Torque)>,
+}
+impl TorqueSource for FakeChannel {
+    type Error = std::convert::Infallible;
+    fn wait(&mut self, timeout: std::time::Duration) -> Result<(), Self::Error> {
+        let limit = self.now.get() + timeout.as_nanos() as u64;
+        let next = self.queue.front().map_or(u64::MAX, |q| q.0);
+        self.now.set(self.now.get().max(next.min(limit)));
+        Ok(())
+    }
+    fn take(&mut self) -> Result<Option<Torque>, Self::Error> {
+        match self.queue.front() {
+            Some(q) if q.0 <= self.now.get() => Ok(self.queue.pop_front().map(|q| q.1)),
+            _ => Ok(None),
+        }
+    }
+}
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
@@ -34,8 +75,18 @@ fn steps<const NX: usize, const NU: usize>(s: &Scenario) -> usize {
         state_weights: vec![1.0; NX],
         input_weights: vec![1e-4; NU],
     });
-    let gain = stance_controller::setup::fallback_gain::<NX, NU>(&sf).unwrap();
-    let fallback = stance_plant::Fallback::<NX, NU>::new(&sf.fallback, gain);
+    let now = Rc::new(Cell::new(1_000_000_000u64));
+    let dt_ns = (s.dt_s * 1e9) as u64;
+    let mut pacer = Pacer::<NX, NU, _>::new(
+        FakeClock(now.clone()),
+        Mode::Realtime,
+        dt_ns,
+        MissPolicy::for_scenario(&sf).unwrap(),
+    );
+    let mut channel = FakeChannel {
+        now,
+        queue: VecDeque::with_capacity(8),
+    };
     let dir = std::env::temp_dir().join(format!("stance-noalloc-{}-{NX}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let header: Vec<String> = (0..1 + NX + NU).map(|i| format!("c{i}")).collect();
@@ -50,39 +101,61 @@ fn steps<const NX: usize, const NU: usize>(s: &Scenario) -> usize {
     let mut plant = Plant::<NX, NU>::new(s);
     let mut est = DelayKalman::<NX, NU>::new(s, Filtering::Kalman).unwrap();
     let mut policy = Policy::<NX, NU>::new(s, s.dt_s, s.controller.horizon).unwrap();
-    let mut cmd = None;
-    // Warm up: the first solve is cold, buffers fill.
-    for k in 0..5u64 {
-        let t = plant.begin_tick(cmd);
+    let mut last_y = nalgebra::SVector::<f64, NX>::zeros();
+    // One tick: the pacer decides the command, the plant runs, the estimate and the control
+    // follow; the answer is on the channel 100 µs after the tick, except every fourth (a miss:
+    // the plant's fallback law sets the torque).
+    let mut tick = |k: u64, row: &mut [f64; 16], table: Option<&mut LiveTable>| {
+        let Ok(Next::Tick(plan)) = pacer.next_tick(k, &mut channel, &last_y, || false) else {
+            panic!("a realtime tick");
+        };
+        assert_eq!(plan.miss, k > 0 && k % 4 == 1, "tick {k}");
+        let t = plant.begin_tick(plan.command);
+        last_y = t.y;
         let out = est.update(k, &t.y, &t.applied);
         let (u, _) = policy.compute(&out.control);
         est.record_command(k, u);
-        cmd = Some(u);
-        plant.end_tick();
-    }
-    let (_, n) = count(|| {
-        for k in 5..60u64 {
-            let t = plant.begin_tick(cmd);
-            let out = est.update(k, &t.y, &t.applied);
-            let (u, _) = policy.compute(&out.control);
-            est.record_command(k, u);
-            // Every fourth tick is a miss: the plant's fallback law sets the torque.
-            cmd = if k % 4 == 0 {
-                fallback.command(1, &t.y)
-            } else {
-                Some(u)
+        if k % 4 != 0 {
+            let t_k = pacer.deadline_ns(k);
+            let mut torque_nm = [0.0; MAX_INPUTS];
+            torque_nm[..NU].copy_from_slice(u.as_slice());
+            let answer = Torque {
+                seq: k,
+                t_sample_ns: t_k,
+                t_publish_ns: t_k + 100_000,
+                n_inputs: NU as u32,
+                status: 0,
+                torque_nm,
+                iterations: 1,
+                reserved: 0,
+                solve_ns: 0,
+                objective: 0.0,
             };
+            channel.queue.push_back((t_k + 100_000, answer));
+        }
+        if let Some(table) = table {
             row[0] = k as f64;
             row[1..1 + NX].copy_from_slice(t.x.as_slice());
             row[1 + NX..1 + NX + NU].copy_from_slice(u.as_slice());
             table.push(&row[..1 + NX + NU]);
-            plant.end_tick();
-            assert!(!plant.fallen());
+        }
+        plant.end_tick();
+        assert!(!plant.fallen());
+    };
+    // Warm up: the first solve is cold, buffers fill.
+    for k in 0..5u64 {
+        tick(k, &mut row, None);
+    }
+    let (_, n) = count(|| {
+        for k in 5..60u64 {
+            tick(k, &mut row, Some(&mut table));
             std::thread::sleep(std::time::Duration::from_micros(200));
         }
     });
-    // The spooler wrote the rows while the loop ran.
+    // The spooler wrote the rows while the loop ran; the pacer counted the misses.
     assert_eq!(table.finish().unwrap(), 55);
+    let c = pacer.counts();
+    assert_eq!((c.misses, c.fallback_ticks), (15, 15), "ticks 1, 5, ..., 57 missed");
     std::fs::remove_dir_all(&dir).ok();
     n
 }

@@ -25,21 +25,7 @@ impl Budget for Unlimited {
     }
 }
 
-/// A monotonic clock in nanoseconds.
-pub trait Clock {
-    /// Now, ns, on the same time base as the deadline.
-    fn now_ns(&self) -> u64;
-}
-
-/// `CLOCK_MONOTONIC`, ns: the time base of the loop's `t_sample_ns` and deadlines.
-#[derive(Default, Clone, Copy)]
-pub struct MonotonicClock;
-
-impl Clock for MonotonicClock {
-    fn now_ns(&self) -> u64 {
-        stance_common::messages::monotonic_ns()
-    }
-}
+pub use stance_common::clock::{Clock, MonotonicClock};
 
 /// Allows an iteration only if it is predicted to finish by `deadline_ns`.
 pub struct Deadline<C: Clock> {
@@ -91,5 +77,37 @@ impl<C: Clock> Budget for Deadline<C> {
         self.started_ns = now;
         self.last_ns = took;
         self.estimate_ns = 0.8 * self.estimate_ns + 0.2 * took;
+    }
+}
+
+/// Benchmarking aid (`[realtime] synthetic_iteration_load_us`): busy work at the end of every
+/// iteration, counted as iteration cost by the budget it wraps (or by nothing, without one).
+pub struct SyntheticLoad<'a, B: Budget> {
+    inner: &'a mut B,
+    spin_ns: u64,
+}
+
+impl<'a, B: Budget> SyntheticLoad<'a, B> {
+    /// Wraps `inner`, adding `spin_ns` of busy work per iteration (0: none).
+    pub fn new(inner: &'a mut B, spin_ns: u64) -> Self {
+        SyntheticLoad { inner, spin_ns }
+    }
+}
+
+impl<B: Budget> Budget for SyntheticLoad<'_, B> {
+    fn start(&mut self) {
+        self.inner.start()
+    }
+    fn allows_iteration(&mut self, done: usize) -> bool {
+        self.inner.allows_iteration(done)
+    }
+    fn iteration_done(&mut self, index: usize) {
+        if self.spin_ns > 0 {
+            let until = stance_common::messages::monotonic_ns() + self.spin_ns;
+            while stance_common::messages::monotonic_ns() < until {
+                std::hint::spin_loop();
+            }
+        }
+        self.inner.iteration_done(index)
     }
 }

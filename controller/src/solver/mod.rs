@@ -21,7 +21,7 @@ pub use settings::{Settings, SettingsError};
 pub use status::{SolveInfo, Status};
 
 use crate::problem::Problem;
-use nalgebra::{SMatrix, SVector};
+use nalgebra::SVector;
 use std::time::Instant;
 
 /// Where the iterations start.
@@ -92,14 +92,6 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
     /// Planned inputs u_0..u_{N-1}.
     pub fn inputs(&self) -> &[SVector<f64, NU>] {
         &self.u
-    }
-    /// The last Newton step `(dx, du)` computed by [`Solver::newton_step`].
-    pub fn step(&self) -> (&[SVector<f64, NX>], &[SVector<f64, NU>]) {
-        (&self.dx, &self.du)
-    }
-    /// The feedback gains `K_k` of the last Newton step (`du_k = K_k dx_k + k_k`).
-    pub fn feedback_gains(&self) -> &[SMatrix<f64, NU, NX>] {
-        &self.ws.K
     }
 
     /// Sets the plan to the rollout of `u` from `x0` (no optimisation).

@@ -49,11 +49,6 @@ impl Status {
     pub fn code(self) -> u32 {
         Status::ALL.iter().position(|s| *s == self).unwrap_or(0) as u32
     }
-
-    /// Inverse of [`Status::code`].
-    pub fn from_code(code: u32) -> Option<Status> {
-        Status::ALL.get(code as usize).copied()
-    }
 }
 
 /// What a solve did.
@@ -69,4 +64,18 @@ pub struct SolveInfo {
     pub objective: f64,
     /// Wall time of the solve, ns.
     pub solve_ns: u64,
+}
+
+impl SolveInfo {
+    /// A law that needs no iterations (a gain, a map lookup, the bare chain): converged in 0
+    /// iterations, with the objective (NaN where there is none) and the time it took.
+    pub fn without_iterations(objective: f64, solve_ns: u64) -> Self {
+        SolveInfo {
+            status: Status::Converged,
+            iterations: 0,
+            decrement: 0.0,
+            objective,
+            solve_ns,
+        }
+    }
 }

@@ -1,10 +1,10 @@
-//! `stance estimator`: Kalman filter with delay prediction between measurement and estimate.
+//! `stance estimator`: between measurement and estimate. Wiring: the measurement, torque and
+//! estimate channels around a [`StateEstimator`] (the Kalman filter with delay prediction,
+//! or the bare chain's pass-through).
 
-use super::plant::reject_json;
-use super::{ProcArgs, write_json};
-use crate::Failure;
-use crate::records::{estimator_header, push_estimate};
-use crate::signals::stop_requested;
+use super::{ProcArgs, ProcessFiles, WAIT_SLICE};
+use crate::core::records::{estimator_header, push_estimate};
+use crate::core::{Failure, Role};
 use nalgebra::SVector;
 use serde_json::json;
 use stance_common::Scenario;
@@ -13,7 +13,8 @@ use stance_common::messages::{
     Estimate, MAX_STATES, Measurement, RejectCounts, Torque, monotonic_ns,
 };
 use stance_common::services::{self, Receiver, Sender};
-use stance_estimator::DelayKalman;
+use stance_common::signals::stop_requested;
+use stance_estimator::{DelayKalman, EstimateOut, Filtering, PassThrough, StateEstimator};
 use std::time::Instant;
 
 /// Runs the estimator process until SIGTERM / SIGINT.
@@ -21,43 +22,42 @@ pub fn run<const NX: usize, const NU: usize>(
     args: &ProcArgs,
     scenario: &Scenario,
 ) -> Result<(), Failure> {
-    let model = scenario.model();
-    let (_rt, rt_report) = crate::rt::apply(
-        "estimator",
-        &scenario.realtime,
-        &scenario.realtime.estimator,
-    );
+    if args.bare {
+        return update_loop::<NX, NU, _>(args, scenario, PassThrough);
+    }
+    let filter = DelayKalman::<NX, NU>::new(
+        scenario,
+        Filtering::for_controller(scenario.controller.kind),
+    )
+    .map_err(|e| Failure::runtime(format!("estimator: {e}")))?;
+    update_loop::<NX, NU, _>(args, scenario, filter)
+}
+
+fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
+    args: &ProcArgs,
+    scenario: &Scenario,
+    mut est: E,
+) -> Result<(), Failure> {
+    let r = &scenario.realtime;
+    let (_rt, rt_report) = super::rt::apply(Role::Estimator, r, &r.estimator);
     let mut h_hop = Recorder::new(
         "measurement_hop",
         "measurement hop, plant publish to estimator receive, ns",
         "ns",
     );
-    let mut h_compute = Recorder::new(
-        "compute",
-        "estimator compute time per measurement, ns",
-        "ns",
-    );
-    let mut est = DelayKalman::<NX, NU>::new(
-        scenario,
-        stance_estimator::Filtering::for_controller(scenario.controller.kind),
-    )
-    .map_err(|e| Failure::runtime(format!("estimator: {e}")))?;
+    let mut h_compute = Recorder::new("compute", "estimator compute time per measurement, ns", "ns");
     let node = services::node("estimator", &args.instance)?;
     let tx = Sender::<Estimate>::new(&node, &args.instance)?;
     let torque = Receiver::<Torque>::new(&node, &args.instance)?;
     // Created last: the plant starts the clock once this subscriber exists.
     let rx = Receiver::<Measurement>::new(&node, &args.instance)?;
-    let mut table = super::live_table(
-        args,
-        "estimator",
-        estimator_header(&model),
-        scenario.samples(),
-    )?;
+    let files = ProcessFiles::new(Role::Estimator, args);
+    let mut table = files.live_table(estimator_header(&scenario.model()), scenario.samples())?;
     let (mut rejects, mut torque_rejects) = (RejectCounts::default(), RejectCounts::default());
     let (mut last_seq, mut last_torque) = (None::<u64>, None::<u64>);
     let (mut updates, mut published, mut peer_deaths, mut late_wakeups) = (0u64, 0u64, 0u64, 0u64);
     while !stop_requested() {
-        let w = rx.wait(super::WAIT_SLICE)?;
+        let w = rx.wait(WAIT_SLICE)?;
         if w.peer_died {
             peer_deaths += 1;
         }
@@ -82,15 +82,7 @@ pub fn run<const NX: usize, const NU: usize>(
             let t0 = Instant::now();
             let y = SVector::<f64, NX>::from_fn(|i, _| m.y[i]);
             let a = SVector::<f64, NU>::from_fn(|i, _| m.applied_torque_nm[i]);
-            let out = if args.bare {
-                stance_estimator::EstimateOut {
-                    now: y,
-                    control: y,
-                    delayed: y,
-                }
-            } else {
-                est.update(m.seq, &y, &a)
-            };
+            let out = est.update(m.seq, &y, &a);
             let ns = t0.elapsed().as_nanos() as u64;
             h_compute.record(ns);
             push_estimate(&mut table, m.seq, &out.now, &out.control, ns);
@@ -101,29 +93,28 @@ pub fn run<const NX: usize, const NU: usize>(
             late_wakeups += 1;
         }
         if let Some((m, out, ns)) = newest {
-            let mut e = Estimate {
-                seq: m.seq,
-                t_sample_ns: m.t_sample_ns,
-                t_publish_ns: 0,
-                n_states: NX as u32,
-                reserved: 0,
-                x_control: [0.0; MAX_STATES],
-                x_now: [0.0; MAX_STATES],
-                compute_ns: ns,
-            };
-            e.x_control[..NX].copy_from_slice(out.control.as_slice());
-            e.x_now[..NX].copy_from_slice(out.now.as_slice());
-            e.t_publish_ns = monotonic_ns();
-            tx.send(e)?;
+            tx.send(estimate(&m, &out, ns))?;
             published += 1;
         }
     }
-    let written = super::finish_table(table);
-    let histograms = super::save_histograms(args, "estimator", &[&h_hop, &h_compute]);
-    let stats = write_json(
-        args,
-        "estimator",
-        &json!({"updates": updates, "published": published, "peer_deaths_seen": peer_deaths, "late_wakeups": late_wakeups, "rejected_measurements": reject_json(&rejects), "rejected_torques": reject_json(&torque_rejects), "realtime": rt_report}),
-    );
-    super::outcome("estimator", None, written, histograms, stats)
+    let stats = json!({"updates": updates, "published": published, "peer_deaths_seen": peer_deaths, "late_wakeups": late_wakeups, "rejected_measurements": rejects.to_json(), "rejected_torques": torque_rejects.to_json(), "realtime": rt_report});
+    files.finish(None, table, &[&h_hop, &h_compute], &stats)
+}
+
+/// The estimate answering measurement `m`, stamped last with its publish time.
+fn estimate<const NX: usize>(m: &Measurement, out: &EstimateOut<NX>, compute_ns: u64) -> Estimate {
+    let mut e = Estimate {
+        seq: m.seq,
+        t_sample_ns: m.t_sample_ns,
+        t_publish_ns: 0,
+        n_states: NX as u32,
+        reserved: 0,
+        x_control: [0.0; MAX_STATES],
+        x_now: [0.0; MAX_STATES],
+        compute_ns,
+    };
+    e.x_control[..NX].copy_from_slice(out.control.as_slice());
+    e.x_now[..NX].copy_from_slice(out.now.as_slice());
+    e.t_publish_ns = monotonic_ns();
+    e
 }

@@ -1,4 +1,5 @@
-//! SIGINT / SIGTERM set a stop flag that every loop checks between waits.
+//! SIGINT / SIGTERM set a stop flag that every process loop checks between waits (and that
+//! ends an absolute sleep early, `clock::MonotonicClock`).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 

@@ -5,8 +5,14 @@
 //! `P = Q + A'PA - A'PB (R + B'PB)⁻¹ B'PA` is solved by the structure-preserving doubling
 //! algorithm (quadratic convergence, no eigen-decomposition); the result is checked by its
 //! residual. These run at start-up, so they use dynamic matrices.
+//!
+//! Here, in `common`, because the controller (LQR / LQG laws, the DARE terminal cost), the
+//! estimator (the filter DARE, the dual problem) and the plant (its `lqr` fallback) all need
+//! them, and siblings do not import each other.
 
-use nalgebra::DMatrix;
+use crate::discretize::Discrete;
+use crate::scenario::QuadraticWeights;
+use nalgebra::{DMatrix, DVector};
 
 /// Why the DARE has no usable solution.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -93,6 +99,28 @@ pub fn lqr(
         .try_inverse()
         .ok_or(DareError::Singular("R + B'PB"))?;
     Ok((s * btp * a, p))
+}
+
+/// The diagonal `Q`, `R` of `Σ x'Qx + u'Ru` from per-state and per-input weights.
+pub fn diagonal_weights(w: &QuadraticWeights) -> (DMatrix<f64>, DMatrix<f64>) {
+    (
+        DMatrix::from_diagonal(&DVector::from_row_slice(&w.state_weights)),
+        DMatrix::from_diagonal(&DVector::from_row_slice(&w.input_weights)),
+    )
+}
+
+/// The infinite-horizon LQR gain `K` (`u = -K x`) of the diagonal weights `w` on the discrete
+/// model `d`: the one function that turns weights into a gain (the `lqr` / `lqg` laws and the
+/// plant's `lqr` fallback).
+pub fn gain_from_weights(d: &Discrete, w: &QuadraticWeights) -> Result<DMatrix<f64>, DareError> {
+    let (q, r) = diagonal_weights(w);
+    lqr(&d.a, &d.b, &q, &r).map(|(k, _)| k)
+}
+
+/// The DARE solution `P` of the diagonal weights `w` on `d` (a `[terminal] kind = "dare"` cost).
+pub fn dare_from_weights(d: &Discrete, w: &QuadraticWeights) -> Result<DMatrix<f64>, DareError> {
+    let (q, r) = diagonal_weights(w);
+    dare(&d.a, &d.b, &q, &r)
 }
 
 /// Finite-horizon LQR by backward Riccati recursion from `P_N = p_n`: returns the gains

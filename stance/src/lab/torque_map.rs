@@ -1,7 +1,8 @@
 //! `stance torque-map SCENARIO`: the first torque `u0(x1, x2)` of the open-loop problem
 //! solved from every state of the thesis's grid (Fig. 4.4, Table 4.2), as CSV and SVG.
 
-use crate::{Failure, plots};
+use super::plots;
+use crate::core::Failure;
 use stance_common::Scenario;
 use std::io::Write;
 use std::path::Path;

@@ -1,11 +1,61 @@
 //! The run directory: resolved scenario, per-role tables, the merged `trajectory.csv`, and
 //! `summary.json` (documented in `docs/run-directory.md`).
 
+use super::Role;
 use serde_json::{Value, json};
 use stance_common::Scenario;
 use stance_common::table::Table;
 use stance_controller::Status;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+
+/// Creates the run directory (default `runs/<scenario>-<unix seconds>`) and writes the
+/// resolved scenario into it.
+pub fn create(out: Option<PathBuf>, scenario: &Scenario) -> Result<PathBuf, super::Failure> {
+    let dir = out.unwrap_or_else(|| {
+        let secs = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_secs())
+            .unwrap_or(0);
+        PathBuf::from("runs").join(format!("{}-{secs}", scenario.name))
+    });
+    std::fs::create_dir_all(&dir).map_err(|e| {
+        super::Failure::runtime(format!(
+            "cannot create run directory {}: {e}",
+            dir.display()
+        ))
+    })?;
+    write_scenario(&dir, scenario).map_err(super::Failure::io(&dir))?;
+    Ok(dir)
+}
+
+/// A role's statistics, `<stem>.json`, or `null` when it was not written.
+pub fn read_stats(dir: &Path, stem: &str) -> Value {
+    std::fs::read_to_string(dir.join(format!("{stem}.json")))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .unwrap_or(Value::Null)
+}
+
+/// A merged and summarised run: what `run`, `simulate` and `report` hand to the report.
+pub struct Summarised {
+    /// The merged trajectory (as written to `trajectory.csv`).
+    pub trajectory: Table,
+    /// `summary.json`.
+    pub summary: Value,
+}
+
+/// Merges and summarises a run directory again from its files (`stance report`): the
+/// mode and processes are those of the `summary.json` already there.
+pub fn resummarise(dir: &Path, scenario: &Scenario) -> std::io::Result<Summarised> {
+    let previous = read_stats(dir, "summary");
+    let (trajectory, _) = merge(dir)?;
+    let mode = previous["mode"].as_str().unwrap_or("unknown").to_string();
+    let summary = summarize(dir, scenario, &trajectory, &mode, previous["processes"].clone())?;
+    Ok(Summarised {
+        trajectory,
+        summary,
+    })
+}
 
 /// Writes the resolved scenario as TOML.
 pub fn write_scenario(dir: &Path, scenario: &Scenario) -> std::io::Result<()> {
@@ -17,15 +67,10 @@ pub fn write_scenario(dir: &Path, scenario: &Scenario) -> std::io::Result<()> {
 /// One role's rows: `<role>.csv`, then each restart's `<role>.r<i>.csv`, each read from its
 /// `.partial` spool when the process was killed before finishing it (a torn last line
 /// dropped). Later incarnations follow earlier ones. Notes say what was recovered.
-fn role_table(dir: &Path, role: &str, notes: &mut Vec<Value>) -> Option<Table> {
+fn role_table(dir: &Path, role: Role, notes: &mut Vec<Value>) -> Option<Table> {
     let mut out: Option<Table> = None;
     for i in 0.. {
-        let stem = if i == 0 {
-            role.to_string()
-        } else {
-            format!("{role}.r{i}")
-        };
-        let path = dir.join(format!("{stem}.csv"));
+        let path = dir.join(format!("{}.csv", role.file_stem(i)));
         let partial = stance_common::table::partial_path(&path);
         let t = if path.exists() {
             Table::read_csv(&path).ok()
@@ -66,9 +111,9 @@ pub fn merge(dir: &Path) -> std::io::Result<(Table, Vec<Value>)> {
     let mut notes = Vec::new();
     // The plant's table is the base (one row per tick); with an external plant, the
     // estimator's (one row per measurement), then the controller's.
-    let mut tables: Vec<Table> = ["plant", "estimator", "controller"]
+    let mut tables: Vec<Table> = Role::ALL
         .iter()
-        .filter_map(|r| role_table(dir, r, &mut notes))
+        .filter_map(|r| role_table(dir, *r, &mut notes))
         .collect();
     if tables.is_empty() {
         return Err(std::io::Error::new(

@@ -1,7 +1,7 @@
 //! `stance model`.
 
-use crate::Failure;
-use crate::dispatch::rows;
+use crate::core::Failure;
+use crate::core::sizes::rows;
 use serde_json::json;
 use stance_common::{Scenario, discretize};
 use std::path::Path;

@@ -5,104 +5,37 @@
 //!   the deadline misses marked;
 //! * `states.svg`, `torques.svg`, `cop_com.svg`: trajectories.
 
-use crate::{Failure, rundir};
+use super::plots::{self, COLORS, Series};
+use crate::core::Failure;
+use crate::core::rundir::{self, Summarised};
 use plotters::prelude::*;
-use serde_json::Value;
 use stance_common::Scenario;
 use stance_common::table::Table;
 use std::fmt::Write as _;
 use std::path::Path;
 
-const COLORS: [RGBColor; 8] = [
-    RGBColor(31, 119, 180),
-    RGBColor(255, 127, 14),
-    RGBColor(44, 160, 44),
-    RGBColor(214, 39, 40),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(127, 127, 127),
-];
-
 fn draw_err<E: std::fmt::Debug>(what: &str) -> impl FnOnce(E) -> Failure + '_ {
     move |e| Failure::runtime(format!("drawing {what}: {e:?}"))
 }
 
-fn lines(
+/// A time plot of `columns` of the trajectory (those it has), and whether it was drawn.
+fn columns_plot(
     path: &Path,
     title: &str,
     y_label: &str,
-    x: &[f64],
-    series: &[(String, Vec<f64>)],
-) -> Result<(), Failure> {
-    let finite = |v: &f64| v.is_finite();
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for (_, s) in series {
-        for v in s.iter().filter(|v| finite(v)) {
-            lo = lo.min(*v);
-            hi = hi.max(*v);
-        }
+    traj: &Table,
+    t: &[f64],
+    columns: &[String],
+) -> Result<bool, Failure> {
+    let series: Vec<Series> = columns
+        .iter()
+        .filter_map(|c| column(traj, c).map(|v| plots::over(t, c.as_str(), &v)))
+        .collect();
+    if series.is_empty() {
+        return Ok(false);
     }
-    if !lo.is_finite() {
-        lo = -1.0;
-        hi = 1.0;
-    }
-    if hi - lo < 1e-12 {
-        hi = lo + 1e-12 + lo.abs() * 1e-3;
-    }
-    let pad = 0.05 * (hi - lo);
-    let (x0, x1) = (
-        x.first().copied().unwrap_or(0.0),
-        x.last()
-            .copied()
-            .unwrap_or(1.0)
-            .max(x.first().copied().unwrap_or(0.0) + 1e-9),
-    );
-    let root = SVGBackend::new(path, (900, 420)).into_drawing_area();
-    root.fill(&WHITE).map_err(draw_err(title))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 18))
-        .margin(12)
-        .x_label_area_size(36)
-        .y_label_area_size(70)
-        .build_cartesian_2d(x0..x1, (lo - pad)..(hi + pad))
-        .map_err(draw_err(title))?;
-    chart
-        .configure_mesh()
-        .x_desc("t [s]")
-        .y_desc(y_label)
-        .draw()
-        .map_err(draw_err(title))?;
-    for (i, (name, s)) in series.iter().enumerate() {
-        let c = COLORS[i % COLORS.len()];
-        let pts = x
-            .iter()
-            .zip(s)
-            .filter(|(_, v)| v.is_finite())
-            .map(|(a, b)| (*a, *b));
-        if name.starts_with("deadline miss") {
-            // Events, not a curve.
-            chart
-                .draw_series(pts.map(|p| Circle::new(p, 3, c.filled())))
-                .map_err(draw_err(title))?
-                .label(name.clone())
-                .legend(move |(px, py)| Circle::new((px + 9, py), 3, c.filled()));
-            continue;
-        }
-        chart
-            .draw_series(LineSeries::new(pts, c.stroke_width(1)))
-            .map_err(draw_err(title))?
-            .label(name.clone())
-            .legend(move |(px, py)| PathElement::new(vec![(px, py), (px + 18, py)], c));
-    }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(draw_err(title))?;
-    root.present().map_err(draw_err(title))?;
-    Ok(())
+    plots::xy(path, title, "t [s]", y_label, &series, false)?;
+    Ok(true)
 }
 
 fn latency_plot(dir: &Path, path: &Path) -> Result<bool, Failure> {
@@ -195,20 +128,21 @@ fn column(t: &Table, name: &str) -> Option<Vec<f64>> {
     t.column(name).map(|c| t.values(c).collect())
 }
 
-/// Regenerates the summary and draws the report of `dir`.
-pub fn report(dir: &Path) -> Result<(), Failure> {
+/// `stance report RUN_DIR`: merges and summarises the run directory again from its files,
+/// then draws its report.
+pub fn regenerate(dir: &Path) -> Result<(), Failure> {
     let scenario = Scenario::load(dir.join("scenario.toml"))?;
-    let io = |e: std::io::Error| Failure::runtime(format!("{}: {e}", dir.display()));
-    let previous: Value = std::fs::read_to_string(dir.join("summary.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .unwrap_or(Value::Null);
-    let (traj, _) = rundir::merge(dir).map_err(io)?;
-    let mode = previous["mode"].as_str().unwrap_or("unknown").to_string();
-    let summary = rundir::summarize(dir, &scenario, &traj, &mode, previous["processes"].clone())
-        .map_err(io)?;
+    let s = rundir::resummarise(dir, &scenario).map_err(Failure::io(dir))?;
+    draw(dir, &scenario, &s)
+}
+
+/// Draws the report of a run already merged and summarised (`s`).
+pub fn draw(dir: &Path, scenario: &Scenario, s: &Summarised) -> Result<(), Failure> {
+    let io = Failure::io(dir);
+    let (traj, summary) = (&s.trajectory, &s.summary);
+    let mode = summary["mode"].as_str().unwrap_or("unknown");
     let model = scenario.model();
-    let t = column(&traj, "t_s").unwrap_or_default();
+    let t = column(traj, "t_s").unwrap_or_default();
     let mut md = String::new();
     let _ = writeln!(md, "# Run report: {}\n", scenario.name);
     let _ = writeln!(
@@ -256,80 +190,56 @@ pub fn report(dir: &Path) -> Result<(), Failure> {
     if latency_plot(dir, &dir.join("latency.svg"))? {
         let _ = writeln!(md, "![latency](latency.svg)\n");
     }
-    if let Some(lat) = column(&traj, "torque_latency_ns") {
+    if let Some(lat) = column(traj, "torque_latency_ns") {
         let slack: Vec<f64> = lat
             .iter()
             .map(|l| (scenario.dt_s * 1e9 - l) / 1e3)
             .collect();
-        let miss: Vec<f64> = column(&traj, "deadline_miss")
+        let miss: Vec<f64> = column(traj, "deadline_miss")
             .unwrap_or_default()
             .iter()
             .map(|m| if *m > 0.5 { 0.0 } else { f64::NAN })
             .collect();
-        lines(
+        plots::xy_with_markers(
             &dir.join("slack.svg"),
             "deadline slack per tick (misses at 0)",
+            "t [s]",
             "slack [µs]",
-            &t,
-            &[
-                ("δ − (publish − sample)".into(), slack),
-                ("deadline miss".into(), miss),
-            ],
+            &[plots::over(&t, "δ − (publish − sample)", &slack)],
+            &[plots::over(&t, "deadline miss", &miss)],
+            false,
         )?;
         let _ = writeln!(md, "![deadline slack](slack.svg)\n");
     }
-    let states: Vec<(String, Vec<f64>)> = model
+    let angles: Vec<String> = model
         .states()
         .iter()
         .filter(|s| s.unit == "rad")
         .flat_map(|s| {
             let u = stance_common::table::unit_suffix(s.unit);
-            [
-                format!("true_{}_{u}", s.name),
-                format!("est_{}_{u}", s.name),
-            ]
+            [format!("true_{}_{u}", s.name), format!("est_{}_{u}", s.name)]
         })
-        .filter_map(|c| column(&traj, &c).map(|v| (c, v)))
         .collect();
-    if !states.is_empty() {
-        lines(
-            &dir.join("states.svg"),
-            "joint angles: true and estimated",
-            "rad",
-            &t,
-            &states,
-        )?;
-        let _ = writeln!(md, "![states](states.svg)\n");
-    }
-    let torques: Vec<(String, Vec<f64>)> = model
+    let torques: Vec<String> = model
         .inputs()
         .iter()
         .map(|u| format!("applied_{}_nm", u.name))
-        .filter_map(|c| column(&traj, &c).map(|v| (c, v)))
         .collect();
-    if !torques.is_empty() {
-        lines(
-            &dir.join("torques.svg"),
-            "applied joint torques",
-            "N·m",
-            &t,
-            &torques,
-        )?;
-        let _ = writeln!(md, "![torques](torques.svg)\n");
-    }
-    let cc: Vec<(String, Vec<f64>)> = ["cop_m", "com_m"]
-        .iter()
-        .filter_map(|c| column(&traj, c).map(|v| (c.to_string(), v)))
-        .collect();
-    if !cc.is_empty() {
-        lines(
-            &dir.join("cop_com.svg"),
+    let cop_com = vec!["cop_m".to_string(), "com_m".to_string()];
+    for (file, title, y_label, columns, alt) in [
+        ("states.svg", "joint angles: true and estimated", "rad", &angles, "states"),
+        ("torques.svg", "applied joint torques", "N·m", &torques, "torques"),
+        (
+            "cop_com.svg",
             "centre of pressure and centre of mass",
             "m ahead of the ankle",
-            &t,
-            &cc,
-        )?;
-        let _ = writeln!(md, "![COP and COM](cop_com.svg)\n");
+            &cop_com,
+            "COP and COM",
+        ),
+    ] {
+        if columns_plot(&dir.join(file), title, y_label, traj, &t, columns)? {
+            let _ = writeln!(md, "![{alt}]({file})\n");
+        }
     }
     let _ = writeln!(
         md,

@@ -2,6 +2,7 @@
 //! `/dev/cpu_dma_latency` at 0. What was asked and what was granted is printed once and
 //! returned for the process's statistics; a refused setting is one warning, not a failure.
 
+use crate::core::Role;
 use serde_json::{Value, json};
 use stance_common::scenario::{ProcessRt, RealtimeConfig};
 use std::io::Write;
@@ -16,7 +17,7 @@ fn os_err() -> String {
 }
 
 /// Applies the settings for `role`; returns the guard and `{asked, granted, warnings}`.
-pub fn apply(role: &str, cfg: &RealtimeConfig, p: &ProcessRt) -> (RtGuard, Value) {
+pub fn apply(role: Role, cfg: &RealtimeConfig, p: &ProcessRt) -> (RtGuard, Value) {
     let mut granted = serde_json::Map::new();
     let mut warnings: Vec<String> = Vec::new();
     if let Some(cpus) = &p.cpus {

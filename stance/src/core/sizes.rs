@@ -1,4 +1,4 @@
-//! From a runtime model (states, inputs) to the fixed-size solver types.
+//! From a runtime model (states, inputs) to the fixed-size library types.
 
 use stance_common::Model;
 

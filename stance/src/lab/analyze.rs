@@ -2,7 +2,8 @@
 //! sway of angles, COM and COP, the stabilogram diffusion function with the Collins-De Luca
 //! fit, motion shares), written to `analysis.json` and `sdf.svg`.
 
-use crate::{Failure, plots};
+use super::plots;
+use crate::core::Failure;
 use serde_json::{Value, json};
 use stance_common::Scenario;
 use stance_common::analysis::{self, Sway};

@@ -1,13 +1,13 @@
 //! `stance solve`: one open-loop problem, exactly as solved.
 
-use crate::Failure;
-use crate::dispatch::{describe, with_sizes};
+use crate::core::Failure;
+use crate::core::sizes::{describe, rows, with_sizes};
 use nalgebra::SVector;
 use serde_json::{Value, json};
 use stance_common::Scenario;
 use stance_common::scenario::MAX_HORIZON;
 use stance_controller::solver::SolveInfo;
-use stance_controller::{Solver, WarmStart, setup};
+use stance_controller::{Solver, WarmStart, from_scenario};
 use std::path::Path;
 
 /// Solves the scenario's problem at `path` from `x0` and prints it.
@@ -71,9 +71,9 @@ fn solve<const NX: usize, const NU: usize>(
     x0: &[f64],
     horizon: usize,
     repeat: Option<usize>,
-) -> Result<Value, setup::SetupError> {
-    let problem = setup::problem::<NX, NU>(scenario, scenario.dt_s, horizon)?;
-    let settings = setup::settings(scenario);
+) -> Result<Value, from_scenario::SetupError> {
+    let problem = from_scenario::problem::<NX, NU>(scenario, scenario.dt_s, horizon)?;
+    let settings = from_scenario::settings(scenario);
     let spec = problem.to_spec();
     let mut solver = Solver::new(problem, settings)?;
     let x0v = SVector::<f64, NX>::from_column_slice(x0);
@@ -85,7 +85,7 @@ fn solve<const NX: usize, const NU: usize>(
         .map(|t| serde_json::to_value(t).expect("plain data"))
         .collect();
     if let Some(p) = &spec.terminal {
-        terms.push(json!({"kind": "terminal_quadratic", "p": p}));
+        terms.push(json!({"kind": "terminal_quadratic", "p": rows(p)}));
     }
     let mut out = json!({
         "model": scenario.model().name(),

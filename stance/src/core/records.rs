@@ -1,4 +1,5 @@
-//! What each role records per tick, shared by the processes and `stance simulate`.
+//! What each role records per tick (the columns of `<role>.csv`), shared by the processes and
+//! `stance simulate`.
 
 use nalgebra::SVector;
 use stance_common::Model;
@@ -23,6 +24,22 @@ pub fn plant_header(model: &Model) -> Vec<String> {
     }
     h.extend(["cop_m", "com_m", "deadline_miss", "torque_latency_ns"].map(String::from));
     h
+}
+
+/// The bare chain's plant table: it has no body, so the tick and the miss flag.
+pub fn bare_plant_header(_model: &Model) -> Vec<String> {
+    vec!["k".into(), "deadline_miss".into()]
+}
+
+/// Records the bare chain's view of a tick (see [`bare_plant_header`]).
+pub fn push_bare_plant<const NX: usize, const NU: usize>(
+    t: &mut dyn RowSink,
+    tick: &Tick<NX, NU>,
+    _dt_s: f64,
+    miss: bool,
+    _latency_ns: f64,
+) {
+    t.push(&[tick.k as f64, if miss { 1.0 } else { 0.0 }]);
 }
 
 /// Estimator table columns.
@@ -77,7 +94,7 @@ impl<const N: usize> RowBuf<N> {
 
 /// Records the plant's view of a tick.
 pub fn push_plant<const NX: usize, const NU: usize>(
-    t: &mut impl RowSink,
+    t: &mut dyn RowSink,
     tick: &Tick<NX, NU>,
     dt_s: f64,
     miss: bool,
@@ -99,7 +116,7 @@ pub fn push_plant<const NX: usize, const NU: usize>(
 
 /// Records an estimate.
 pub fn push_estimate<const NX: usize>(
-    t: &mut impl RowSink,
+    t: &mut dyn RowSink,
     k: u64,
     now: &SVector<f64, NX>,
     control: &SVector<f64, NX>,
@@ -115,7 +132,7 @@ pub fn push_estimate<const NX: usize>(
 
 /// Records a command.
 pub fn push_command<const NU: usize>(
-    t: &mut impl RowSink,
+    t: &mut dyn RowSink,
     k: u64,
     u: &SVector<f64, NU>,
     info: &SolveInfo,

@@ -1,10 +1,13 @@
-//! `stance simulate`: plant, estimator and controller step code in one process, no IPC, as fast
-//! as possible; the same run directory as `stance run`.
+//! `stance simulate`: plant, estimator and controller step code in one process, no IPC, as
+//! fast as possible; the same run directory as `stance run` (lockstep runs equal it bit for
+//! bit).
 
-use crate::records::{
+use crate::core::records::{
     controller_header, estimator_header, plant_header, push_command, push_estimate, push_plant,
 };
-use crate::{Failure, rundir};
+use crate::core::rundir::{self, Summarised};
+use crate::core::sizes::with_sizes;
+use crate::core::Failure;
 use nalgebra::SVector;
 use serde_json::json;
 use stance_common::Scenario;
@@ -14,12 +17,18 @@ use stance_estimator::{DelayKalman, Filtering};
 use stance_plant::Plant;
 use std::path::Path;
 
-/// Runs the scenario in one process and writes `dir`.
-pub fn simulate<const NX: usize, const NU: usize>(
+/// Runs the scenario in one process, writes `dir` (tables, trajectory, summary) and returns
+/// the merged trajectory and summary. `verbose`: say so when the body falls.
+pub fn simulate(scenario: &Scenario, dir: &Path, verbose: bool) -> Result<Summarised, Failure> {
+    let model = scenario.model();
+    with_sizes!(model, |NX, NU| simulate_sized::<NX, NU>(scenario, dir, verbose))
+}
+
+fn simulate_sized<const NX: usize, const NU: usize>(
     scenario: &Scenario,
     dir: &Path,
     verbose: bool,
-) -> Result<(), Failure> {
+) -> Result<Summarised, Failure> {
     let model = scenario.model();
     let n = scenario.samples();
     let mut plant = Plant::<NX, NU>::new(scenario);
@@ -40,13 +49,7 @@ pub fn simulate<const NX: usize, const NU: usize>(
         push_plant(&mut tp, &tick, scenario.dt_s, false, f64::NAN);
         let t0 = std::time::Instant::now();
         let out = est.update(k, &tick.y, &tick.applied);
-        push_estimate(
-            &mut te,
-            k,
-            &out.now,
-            &out.control,
-            t0.elapsed().as_nanos() as u64,
-        );
+        push_estimate(&mut te, k, &out.now, &out.control, t0.elapsed().as_nanos() as u64);
         let (u, info) = policy.compute(&out.control);
         push_command(&mut tc, k, &u, &info);
         est.record_command(k, u);
@@ -63,22 +66,21 @@ pub fn simulate<const NX: usize, const NU: usize>(
             break;
         }
     }
-    let io = |e: std::io::Error| Failure::runtime(format!("{}: {e}", dir.display()));
-    tp.write_csv(&dir.join("plant.csv")).map_err(io)?;
-    te.write_csv(&dir.join("estimator.csv")).map_err(io)?;
-    tc.write_csv(&dir.join("controller.csv")).map_err(io)?;
-    let (traj, _) = rundir::merge(dir).map_err(io)?;
-    let s = rundir::summarize(
+    let io = Failure::io(dir);
+    for (t, name) in [(&tp, "plant"), (&te, "estimator"), (&tc, "controller")] {
+        t.write_csv(&dir.join(format!("{name}.csv"))).map_err(Failure::io(dir))?;
+    }
+    let (trajectory, _) = rundir::merge(dir).map_err(Failure::io(dir))?;
+    let summary = rundir::summarize(
         dir,
         scenario,
-        &traj,
+        &trajectory,
         "simulate",
         json!({"simulate": {"exit": 0}, "fell_at_s": fell_at_s}),
     )
     .map_err(io)?;
-    if verbose {
-        rundir::print_summary(&s);
-        crate::report_cmd::report(dir)?;
-    }
-    Ok(())
+    Ok(Summarised {
+        trajectory,
+        summary,
+    })
 }

@@ -1,17 +1,21 @@
-//! Line plots of (x, y) series as SVG (plotters), linear or log-log, for analyses and the
-//! reproduced figures.
+//! Every picture stance draws, as SVG (plotters), in one palette: line plots of (x, y)
+//! series, linear or log-log, with optional event markers (run reports, analyses, the
+//! reproduced figures), and heat maps (torque maps).
 
-use crate::Failure;
+use crate::core::Failure;
 use plotters::prelude::*;
 use std::path::Path;
 
-const COLORS: [RGBColor; 6] = [
+/// The palette of every picture.
+pub const COLORS: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
     RGBColor(44, 160, 44),
     RGBColor(148, 103, 189),
     RGBColor(255, 127, 14),
     RGBColor(23, 190, 207),
+    RGBColor(140, 86, 75),
+    RGBColor(127, 127, 127),
 ];
 
 /// One curve: label and points.
@@ -38,6 +42,11 @@ fn bounds(series: &[Series], pick: impl Fn(&(f64, f64)) -> f64, log: bool) -> (f
     }
 }
 
+/// A time series sampled at `t` as a [`Series`].
+pub fn over(t: &[f64], name: impl Into<String>, v: &[f64]) -> Series {
+    (name.into(), t.iter().copied().zip(v.iter().copied()).collect())
+}
+
 /// Draws `series` into `path` (SVG, 900 × 420). `log`: both axes logarithmic (points ≤ 0
 /// are left out).
 pub fn xy(
@@ -48,9 +57,24 @@ pub fn xy(
     series: &[Series],
     log: bool,
 ) -> Result<(), Failure> {
+    xy_with_markers(path, title, x_label, y_label, series, &[], log)
+}
+
+/// As [`xy`], with `markers` drawn as dots (events, such as deadline misses), after the
+/// lines and in the palette's next colours.
+pub fn xy_with_markers(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[Series],
+    markers: &[Series],
+    log: bool,
+) -> Result<(), Failure> {
     let err = |e: String| Failure::runtime(format!("{}: {title}: {e}", path.display()));
-    let (x0, x1) = bounds(series, |p| p.0, log);
-    let (y0, y1) = bounds(series, |p| p.1, log);
+    let all: Vec<Series> = series.iter().chain(markers).cloned().collect();
+    let (x0, x1) = bounds(&all, |p| p.0, log);
+    let (y0, y1) = bounds(&all, |p| p.1, log);
     let root = SVGBackend::new(path, (900, 420)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(format!("{e:?}")))?;
     let mut b = ChartBuilder::on(&root);
@@ -77,6 +101,17 @@ pub fn xy(
                     .map_err(|e| err(format!("{e:?}")))?
                     .label(name.clone())
                     .legend(move |(px, py)| PathElement::new(vec![(px, py), (px + 18, py)], c));
+            }
+            for (i, (name, s)) in markers.iter().enumerate() {
+                let c = COLORS[(series.len() + i) % COLORS.len()];
+                let pts = s.iter().copied().filter(|(a, v)| {
+                    a.is_finite() && v.is_finite() && (!log || (*a > 0.0 && *v > 0.0))
+                });
+                chart
+                    .draw_series(pts.map(|p| Circle::new(p, 3, c.filled())))
+                    .map_err(|e| err(format!("{e:?}")))?
+                    .label(name.clone())
+                    .legend(move |(px, py)| Circle::new((px + 9, py), 3, c.filled()));
             }
             chart
                 .configure_series_labels()

@@ -1,0 +1,191 @@
+//! Quantities derived from a validated scenario: the body model in SI, the initial state,
+//! delays in samples, noise levels, the discrete model and the resolved cost.
+
+use super::*;
+use crate::discretize::{Discrete, discretize};
+use crate::cost::{CostSpec, Term, TermKind};
+use crate::lqr::{self, DareError};
+use nalgebra::DMatrix;
+
+impl Scenario {
+    /// The body model with its parameters resolved to SI.
+    pub fn model(&self) -> Model {
+        match &self.body {
+            BodyConfig::Sip {
+                mass_kg,
+                inertia_kg_m2,
+                com_height_m,
+                gravity_m_s2,
+            } => Model::Sip(Sip {
+                mass_kg: *mass_kg,
+                inertia_kg_m2: *inertia_kg_m2,
+                com_height_m: *com_height_m,
+                gravity_m_s2: *gravity_m_s2,
+            }),
+            BodyConfig::AnkleHip {
+                mass_kg: m,
+                height_m: l,
+                gravity_m_s2,
+                leg_mass_fraction,
+                trunk_mass_fraction,
+                leg_com_fraction,
+                leg_length_fraction,
+                trunk_com_fraction,
+                leg_inertia_kg_m2,
+                trunk_inertia_kg_m2,
+                foot,
+            } => Model::AnkleHip(AnkleHip {
+                m1: m * leg_mass_fraction,
+                m2: m * trunk_mass_fraction,
+                k1: l * leg_com_fraction,
+                l1: l * leg_length_fraction,
+                k2: l * trunk_com_fraction,
+                i1: *leg_inertia_kg_m2,
+                i2: *trunk_inertia_kg_m2,
+                g: *gravity_m_s2,
+                foot: foot.as_ref().map(|f| Foot {
+                    mass_kg: m * f.mass_fraction,
+                    ankle_height_m: l * f.ankle_height_fraction,
+                    com_forward_m: l * f.com_forward_fraction,
+                }),
+            }),
+        }
+    }
+
+    /// The initial state in SI units.
+    pub fn initial_state(&self) -> Vec<f64> {
+        match (&self.initial.state, &self.initial.state_deg) {
+            (Some(v), _) => v.clone(),
+            (None, Some(v)) => v.iter().map(|d| d.to_radians()).collect(),
+            (None, None) => vec![0.0; self.model().nx()],
+        }
+    }
+
+    /// Sensory and motor delays in whole samples (rounded).
+    pub fn delay_samples(&self) -> (usize, usize) {
+        let s = |ms: f64| (ms / 1000.0 / self.dt_s).round() as usize;
+        (s(self.delay.sensory_ms), s(self.delay.motor_ms))
+    }
+
+    /// Disturbance torque standard deviation per input, N·m (zeros when not given).
+    pub fn process_torque_std(&self) -> Vec<f64> {
+        let n = &self.noise.process_torque_std_nm;
+        if n.is_empty() {
+            vec![0.0; self.model().nu()]
+        } else {
+            n.clone()
+        }
+    }
+
+    /// Measurement noise standard deviation per state, SI (zeros when not given).
+    pub fn measurement_std(&self) -> Vec<f64> {
+        let n = &self.noise.measurement_std;
+        if n.is_empty() {
+            vec![0.0; self.model().nx()]
+        } else {
+            n.clone()
+        }
+    }
+
+    /// RK4 sub-steps per sample.
+    pub fn substeps(&self) -> usize {
+        self.plant
+            .substeps
+            .unwrap_or_else(|| (self.dt_s / 1e-3).ceil().max(1.0) as usize)
+    }
+
+    /// Number of samples in the run.
+    pub fn samples(&self) -> usize {
+        (self.duration_s / self.dt_s).round() as usize
+    }
+
+    /// The stage terms resolved to SI with scales folded in.
+    pub fn stage_terms(&self) -> Vec<Term> {
+        let model = self.model();
+        self.cost
+            .iter()
+            .map(|t| {
+                let (kind, weight, power, scale) = match t {
+                    CostTermConfig::State {
+                        index,
+                        weight,
+                        power,
+                        scale,
+                    } => (TermKind::State { index: *index }, *weight, *power, *scale),
+                    CostTermConfig::Input {
+                        index,
+                        weight,
+                        power,
+                        scale,
+                    } => (TermKind::Input { index: *index }, *weight, *power, *scale),
+                    CostTermConfig::Cop {
+                        weight,
+                        power,
+                        scale,
+                    } => {
+                        let (c, e) = model.cop_linear();
+                        (TermKind::Linear { c, e }, *weight, *power, *scale)
+                    }
+                    CostTermConfig::Linear {
+                        c,
+                        e,
+                        weight,
+                        power,
+                        scale,
+                    } => (
+                        TermKind::Linear {
+                            c: c.clone(),
+                            e: e.clone(),
+                        },
+                        *weight,
+                        *power,
+                        *scale,
+                    ),
+                };
+                Term {
+                    kind,
+                    weight: weight / scale.powi(power as i32),
+                    power,
+                }
+            })
+            .collect()
+    }
+
+    /// The scenario's model linearised about upright and discretised at `dt_s` (zero-order
+    /// hold; the scenario's own `dt_s`, or an overriding rate).
+    pub fn discrete_model(&self, dt_s: f64) -> Discrete {
+        let (a, b) = self.model().continuous();
+        discretize(&a, &b, dt_s)
+    }
+
+    /// The resolved cost on the discrete model `d`: the stage terms, and the terminal `P`
+    /// built once (an explicit matrix, or the DARE of the stated quadratic cost on `d`, so a
+    /// re-discretised scenario gets the DARE of its own interval).
+    pub fn cost(&self, d: &Discrete) -> Result<CostSpec, DareError> {
+        let terminal = match &self.terminal {
+            None => None,
+            Some(TerminalConfig::Matrix { p }) => {
+                Some(DMatrix::from_fn(p.len(), p.len(), |i, j| p[i][j]))
+            }
+            Some(TerminalConfig::Dare {
+                state_weights,
+                input_weights,
+            }) => Some(lqr::dare_from_weights(
+                d,
+                &QuadraticWeights {
+                    state_weights: state_weights.clone(),
+                    input_weights: input_weights.clone(),
+                },
+            )?),
+        };
+        Ok(CostSpec {
+            terms: self.stage_terms(),
+            terminal,
+        })
+    }
+
+    /// The weights of the `lqr` fallback: `[fallback.lqr]`, else `[controller.lqr]`.
+    pub fn fallback_weights(&self) -> Option<&QuadraticWeights> {
+        self.fallback.lqr.as_ref().or(self.controller.lqr.as_ref())
+    }
+}

@@ -1,0 +1,351 @@
+//! The simulated body under torque, disturbance and measurement noise, with sensory and motor
+//! delay.
+//!
+//! Timing of tick `k` (time `t_k = kδ`), shared by the process and `stance simulate`:
+//! 1. [`Plant::begin_tick`] takes the command answering tick `k-1` (or `None` after a deadline
+//!    miss: the last command is held), pushes it through the motor delay of `n_m` samples, and
+//!    returns the measurement `y_k = x_{k-n_s} + v_k` and the torque `a_k` applied over
+//!    `[t_k, t_{k+1})`: `a_k = u_{k-1-n_m}` (one sample of computation, then the motor delay).
+//! 2. [`Plant::end_tick`] integrates the body over `[t_k, t_{k+1}]` under `a_k + w_k`, with
+//!    `w_k` the disturbance torque of the sample (zero-order hold).
+//!
+//! Random numbers: one ChaCha8 stream from the scenario's seed; per tick, the `nx` measurement
+//! normals, then the `nu` disturbance normals.
+
+use nalgebra::{SMatrix, SVector};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use stance_common::scenario::Dynamics;
+use stance_common::{Body, Model, Scenario, discretize};
+use std::collections::VecDeque;
+
+/// What the plant shows at the start of a tick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tick<const NX: usize, const NU: usize> {
+    /// Tick index.
+    pub k: u64,
+    /// True state `x_k`.
+    pub x: SVector<f64, NX>,
+    /// Measurement `y_k` (delayed, noisy).
+    pub y: SVector<f64, NX>,
+    /// Commanded torque applied over the sample, `a_k`.
+    pub applied: SVector<f64, NU>,
+    /// Disturbance torque of the sample, `w_k`.
+    pub disturbance: SVector<f64, NU>,
+    /// COP under the total joint torque `a_k + w_k`, m.
+    pub cop_m: f64,
+    /// COM of the segments above the ankle, m.
+    pub com_m: f64,
+}
+
+/// The plant for `NX` states and `NU` inputs.
+pub struct Plant<const NX: usize, const NU: usize> {
+    model: Model,
+    dynamics: Dynamics,
+    substeps: usize,
+    dt_s: f64,
+    ad: SMatrix<f64, NX, NX>,
+    bd: SMatrix<f64, NX, NU>,
+    x: SVector<f64, NX>,
+    /// Past true states x_{k-n_s} .. x_k (front is oldest).
+    history: VecDeque<SVector<f64, NX>>,
+    /// Commands in the motor pathway (front is the next to apply).
+    motor: VecDeque<SVector<f64, NU>>,
+    motor_delay: usize,
+    held: SVector<f64, NU>,
+    process_std: SVector<f64, NU>,
+    measurement_std: SVector<f64, NX>,
+    /// `[noise.step]`: from tick `.0` on, these standard deviations.
+    step: Option<(u64, SVector<f64, NU>, SVector<f64, NX>)>,
+    rng: ChaCha8Rng,
+    k: u64,
+    current: Option<Tick<NX, NU>>,
+}
+
+impl<const NX: usize, const NU: usize> Plant<NX, NU> {
+    /// A plant at the scenario's initial state, delays and noise; allocates its buffers.
+    ///
+    /// # Panics
+    /// If `NX`, `NU` are not the scenario model's sizes.
+    pub fn new(scenario: &Scenario) -> Self {
+        let model = scenario.model();
+        assert!(
+            model.nx() == NX && model.nu() == NU,
+            "plant sizes {NX}/{NU} do not fit {}",
+            model.name()
+        );
+        let (a, b) = model.continuous();
+        let d = discretize(&a, &b, scenario.dt_s);
+        let (n_s, n_m) = scenario.delay_samples();
+        let x0 = SVector::<f64, NX>::from_column_slice(&scenario.initial_state());
+        let mut history = VecDeque::with_capacity(n_s + 1);
+        for _ in 0..=n_s {
+            history.push_back(x0);
+        }
+        let mut motor = VecDeque::with_capacity(n_m + 1);
+        for _ in 0..n_m {
+            motor.push_back(SVector::zeros());
+        }
+        Plant {
+            dynamics: scenario.plant.dynamics,
+            substeps: scenario.substeps(),
+            dt_s: scenario.dt_s,
+            ad: SMatrix::from_fn(|i, j| d.a[(i, j)]),
+            bd: SMatrix::from_fn(|i, j| d.b[(i, j)]),
+            x: x0,
+            history,
+            motor,
+            motor_delay: n_m,
+            held: SVector::zeros(),
+            process_std: SVector::from_column_slice(&scenario.process_torque_std()),
+            measurement_std: SVector::from_column_slice(&scenario.measurement_std()),
+            step: scenario.noise.step.as_ref().map(|st| {
+                (
+                    (st.at_s / scenario.dt_s - 1e-9).ceil().max(0.0) as u64,
+                    SVector::from_column_slice(&st.process_torque_std_nm),
+                    SVector::from_column_slice(&st.measurement_std),
+                )
+            }),
+            rng: ChaCha8Rng::seed_from_u64(scenario.seed),
+            k: 0,
+            current: None,
+            model,
+        }
+    }
+
+    /// The true state now.
+    pub fn state(&self) -> &SVector<f64, NX> {
+        &self.x
+    }
+
+    /// The body has fallen: a joint angle beyond ±90° or a non-finite state. A run stops
+    /// there (the models are of quiet standing, not of a fall).
+    pub fn fallen(&self) -> bool {
+        !self.x.iter().all(|v| v.is_finite())
+            || self
+                .x
+                .iter()
+                .take(NU)
+                .any(|q| q.abs() > std::f64::consts::FRAC_PI_2)
+    }
+
+    /// Starts tick `k`: takes the command answering tick `k-1` (`None`: missed, hold the last),
+    /// and returns what the tick shows. Allocates nothing.
+    pub fn begin_tick(&mut self, command: Option<SVector<f64, NU>>) -> Tick<NX, NU> {
+        if let Some(u) = command {
+            self.held = u;
+        }
+        let applied = if self.motor_delay > 0 {
+            self.motor.push_back(self.held);
+            self.motor.pop_front().unwrap_or(self.held)
+        } else {
+            self.held
+        };
+        if let Some((k0, p, m)) = self.step
+            && self.k >= k0
+        {
+            self.process_std = p;
+            self.measurement_std = m;
+            self.step = None;
+        }
+        let mut y = self.history[0];
+        for i in 0..NX {
+            let n: f64 = StandardNormal.sample(&mut self.rng);
+            y[i] += self.measurement_std[i] * n;
+        }
+        let mut w = SVector::<f64, NU>::zeros();
+        for i in 0..NU {
+            let n: f64 = StandardNormal.sample(&mut self.rng);
+            w[i] = self.process_std[i] * n;
+        }
+        let total = applied + w;
+        let tick = Tick {
+            k: self.k,
+            x: self.x,
+            y,
+            applied,
+            disturbance: w,
+            cop_m: Body::<NX, NU>::cop_m(&self.model, &self.x, &total),
+            com_m: Body::<NX, NU>::com_m(&self.model, &self.x),
+        };
+        self.current = Some(tick);
+        tick
+    }
+
+    /// Ends the tick: integrates over the sample and advances `k`.
+    ///
+    /// # Panics
+    /// If no tick was begun.
+    pub fn end_tick(&mut self) {
+        let tick = self.current.take().expect("end_tick without begin_tick");
+        let tau = tick.applied + tick.disturbance;
+        self.x = match self.dynamics {
+            Dynamics::Linear => self.ad * self.x + self.bd * tau,
+            Dynamics::Nonlinear => {
+                let h = self.dt_s / self.substeps as f64;
+                let mut x = self.x;
+                for _ in 0..self.substeps {
+                    let k1 = self.model.vector_field(&x, &tau);
+                    let k2 = self.model.vector_field(&(x + k1 * (h / 2.0)), &tau);
+                    let k3 = self.model.vector_field(&(x + k2 * (h / 2.0)), &tau);
+                    let k4 = self.model.vector_field(&(x + k3 * h), &tau);
+                    x += (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
+                }
+                x
+            }
+        };
+        // The deque holds x_{k-n_s} .. x_k: drop the oldest, add the newest.
+        self.history.pop_front();
+        self.history.push_back(self.x);
+        self.k += 1;
+    }
+}
+
+
+/// What the plant process advances each tick: the simulated body, or the bare chain's
+/// [`NoBody`].
+pub trait Simulator<const NX: usize, const NU: usize> {
+    /// Starts tick `k` with the command answering tick `k-1` (`None`: hold the last).
+    fn begin_tick(&mut self, command: Option<SVector<f64, NU>>) -> Tick<NX, NU>;
+    /// Ends the tick.
+    fn end_tick(&mut self);
+    /// Whether the run must stop here (the body fell).
+    fn fallen(&self) -> bool;
+}
+
+impl<const NX: usize, const NU: usize> Simulator<NX, NU> for Plant<NX, NU> {
+    fn begin_tick(&mut self, command: Option<SVector<f64, NU>>) -> Tick<NX, NU> {
+        Plant::begin_tick(self, command)
+    }
+    fn end_tick(&mut self) {
+        Plant::end_tick(self)
+    }
+    fn fallen(&self) -> bool {
+        Plant::fallen(self)
+    }
+}
+
+/// The bare chain's plant (the benchmark baseline): the same ticks and messages, no body;
+/// every value is zero and it never falls.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct NoBody {
+    k: u64,
+}
+
+impl<const NX: usize, const NU: usize> Simulator<NX, NU> for NoBody {
+    fn begin_tick(&mut self, _command: Option<SVector<f64, NU>>) -> Tick<NX, NU> {
+        Tick {
+            k: self.k,
+            x: SVector::zeros(),
+            y: SVector::zeros(),
+            applied: SVector::zeros(),
+            disturbance: SVector::zeros(),
+            cop_m: 0.0,
+            com_m: 0.0,
+        }
+    }
+    fn end_tick(&mut self) {
+        self.k += 1;
+    }
+    fn fallen(&self) -> bool {
+        false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scenario(extra: &str) -> Scenario {
+        let text = format!(
+            r#"
+name = "t"
+dt_s = 0.01
+duration_s = 1.0
+seed = 3
+[body]
+model = "sip"
+mass_kg = 76.0
+inertia_kg_m2 = 66.0
+com_height_m = 0.87
+gravity_m_s2 = 9.8
+[controller]
+kind = "lqr"
+horizon = 10
+[controller.lqr]
+state_weights = [1.0, 1.0]
+input_weights = [1.0]
+[initial]
+state = [0.01, 0.0]
+{extra}
+"#
+        );
+        Scenario::from_toml_str(&text, "t.toml").unwrap()
+    }
+
+    #[test]
+    fn delays_shift_measurement_and_torque_by_whole_samples() {
+        let s =
+            scenario("[delay]\nsensory_ms = 30.0\nmotor_ms = 20.0\n[plant]\ndynamics = \"linear\"");
+        let mut p = Plant::<2, 1>::new(&s);
+        let mut states = vec![];
+        let mut applied = vec![];
+        let mut meas = vec![];
+        for k in 0..10 {
+            let t = p.begin_tick(Some(SVector::from([k as f64])));
+            states.push(t.x);
+            applied.push(t.applied[0]);
+            meas.push(t.y);
+            p.end_tick();
+        }
+        // y_k = x_{k-3} (x_0 before the start).
+        for k in 0..10 {
+            let src = if k >= 3 { states[k - 3] } else { states[0] };
+            assert_eq!(meas[k], src, "k {k}");
+        }
+        // The command given at tick k answers tick k-1 (value k); applied 2 samples later.
+        assert_eq!(&applied[..4], &[0.0, 0.0, 0.0, 1.0]);
+        assert_eq!(applied[9], 7.0);
+    }
+
+    #[test]
+    fn nonlinear_and_linear_plants_agree_for_small_motion() {
+        let lin = scenario("[plant]\ndynamics = \"linear\"");
+        let non = scenario("");
+        let mut a = Plant::<2, 1>::new(&lin);
+        let mut b = Plant::<2, 1>::new(&non);
+        for _ in 0..20 {
+            a.begin_tick(Some(SVector::from([-70.0])));
+            b.begin_tick(Some(SVector::from([-70.0])));
+            a.end_tick();
+            b.end_tick();
+        }
+        // θ ≈ 0.01 rad: sin θ - θ ≈ 1.7e-7 relative effect; RK4 error far below.
+        assert!(
+            (a.state() - b.state()).amax() < 1e-5,
+            "{} vs {}",
+            a.state(),
+            b.state()
+        );
+    }
+
+    #[test]
+    fn rk4_converges_at_fourth_order() {
+        let mk = |n: usize| {
+            let s = scenario(&format!("[plant]\nsubsteps = {n}"));
+            let mut p = Plant::<2, 1>::new(&s);
+            for _ in 0..50 {
+                p.begin_tick(Some(SVector::from([-40.0])));
+                p.end_tick();
+            }
+            *p.state()
+        };
+        let (x1, x2, x4) = (mk(1), mk(2), mk(4));
+        let r = (x1 - x2).amax() / (x2 - x4).amax();
+        assert!(
+            (r - 16.0).abs() < 2.0,
+            "error ratio {r}, expected ~16 for RK4"
+        );
+    }
+}

@@ -1,0 +1,156 @@
+//! Each command, handed to its room; what a finished run or simulation prints.
+
+use super::{Cli, Command, ProcCli};
+use crate::core::rundir::{self, Summarised};
+use crate::core::{Failure, Role};
+use crate::lab::{analyze, model, report, reproduce, solve, torque_map};
+use crate::launcher::run::{RunOptions, run};
+use crate::launcher::simulate::simulate;
+use crate::launcher::supervise::{OnDeath, Supervision};
+use crate::procs::{self, ProcArgs};
+use stance_common::Scenario;
+use std::path::Path;
+use std::time::Duration;
+
+/// Runs the command.
+pub fn execute(cli: Cli) -> Result<(), Failure> {
+    match cli.command {
+        Command::Model { scenario, json } => model::run(&scenario, json),
+        Command::Solve {
+            scenario,
+            x0,
+            horizon,
+            repeat,
+            json,
+        } => solve::run(&scenario, x0, horizon, repeat, json),
+        Command::Run {
+            scenario,
+            mode,
+            overrides,
+            instance,
+            out,
+            bare,
+            external,
+            on_death,
+            restart,
+            max_restarts,
+            restart_delay_ms,
+        } => {
+            let finished = run(RunOptions {
+                scenario,
+                mode,
+                overrides,
+                instance,
+                out,
+                bare,
+                external,
+                supervision: Supervision {
+                    on_death: if restart { OnDeath::Restart } else { on_death },
+                    max_restarts,
+                    restart_delay: Duration::from_millis(restart_delay_ms),
+                },
+            })?;
+            if let Some(s) = &finished.summarised {
+                finish(&finished.dir, s);
+            }
+            println!("run directory: {}", finished.dir.display());
+            finished.result
+        }
+        Command::Simulate {
+            scenario,
+            overrides,
+            out,
+        } => {
+            let s = overrides.resolve(&scenario)?;
+            let dir = rundir::create(out, &s)?;
+            let summarised = simulate(&s, &dir, true)?;
+            rundir::print_summary(&summarised.summary);
+            report::draw(&dir, &s, &summarised)?;
+            println!("run directory: {}", dir.display());
+            Ok(())
+        }
+        Command::Analyze { run_dir, json } => analyze::analyze(&run_dir).map(|v| {
+            if json {
+                println!("{}", serde_json::to_string_pretty(&v).expect("plain data"));
+            } else {
+                analyze::print(&v);
+            }
+        }),
+        Command::TorqueMap {
+            scenario,
+            coarsen,
+            out,
+        } => {
+            let s = Scenario::load(&scenario)?;
+            let stem = format!("torque-map-{}", s.name);
+            let i = torque_map::torque_map(&s, coarsen, &out, &stem)?;
+            println!(
+                "torque map: {} solves ({} not converged) in {:.1} s → {}/{stem}.csv, .svg",
+                i.solves,
+                i.not_converged,
+                i.seconds,
+                out.display()
+            );
+            Ok(())
+        }
+        Command::Reproduce {
+            quick,
+            out,
+            doc,
+            scenarios,
+        } => reproduce::reproduce(&reproduce::ReproduceOptions {
+            quick,
+            out,
+            doc,
+            scenarios,
+        }),
+        Command::Report { run_dir } => {
+            report::regenerate(&run_dir)?;
+            println!("report: {}", run_dir.join("report.md").display());
+            Ok(())
+        }
+        Command::Cleanup => cleanup(),
+        Command::Plant(p) => process(Role::Plant, p),
+        Command::Estimator(p) => process(Role::Estimator, p),
+        Command::Controller(p) => process(Role::Controller, p),
+    }
+}
+
+/// The end of a run with a merged trajectory: the summary table, then the report.
+fn finish(dir: &Path, s: &Summarised) {
+    rundir::print_summary(&s.summary);
+    let drawn = Scenario::load(dir.join("scenario.toml"))
+        .map_err(Failure::from)
+        .and_then(|scenario| report::draw(dir, &scenario, s));
+    if let Err(e) = drawn {
+        eprintln!("stance: the report could not be drawn: {}", e.message);
+    }
+}
+
+/// One process of the loop, started by hand or by `stance run`.
+fn process(role: Role, p: ProcCli) -> Result<(), Failure> {
+    let scenario = Scenario::load(&p.scenario)?;
+    let args = ProcArgs {
+        instance: p.instance,
+        mode: p.mode,
+        out: p.out,
+        bare: p.bare,
+        incarnation: p.incarnation,
+    };
+    procs::run(role, &args, &scenario)
+}
+
+/// `stance cleanup`.
+fn cleanup() -> Result<(), Failure> {
+    let node = stance_common::services::node("cleanup", &format!("c{}", std::process::id()))?;
+    let (c, f) = stance_common::services::cleanup_all_dead_nodes(&node);
+    println!(
+        "removed the stale iceoryx2 resources of {c} dead node(s){}",
+        if f > 0 {
+            format!("; {f} could not be removed")
+        } else {
+            String::new()
+        }
+    );
+    Ok(())
+}

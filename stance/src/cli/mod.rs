@@ -1,0 +1,183 @@
+//! The command line: argument structs (clap) and the dispatch of each command to its room
+//! (`launcher` for run / simulate, `procs` for one loop process, `lab` for the rest).
+
+mod dispatch;
+
+pub use dispatch::execute;
+
+use crate::core::Role;
+use crate::launcher::Overrides;
+use crate::launcher::supervise::OnDeath;
+use clap::{Parser, Subcommand};
+use stance_common::Mode;
+use std::path::PathBuf;
+
+/// The `stance` command.
+#[derive(Parser)]
+#[command(
+    name = "stance",
+    version,
+    about = "Optimal-control model of human quiet standing as a real-time loop"
+)]
+pub struct Cli {
+    /// The command.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// `--mode realtime|lockstep`.
+fn mode_parser() -> impl clap::builder::TypedValueParser<Value = Mode> {
+    use clap::builder::TypedValueParser;
+    clap::builder::PossibleValuesParser::new(Mode::ALL.map(|m| m.as_str()))
+        .map(|s| s.parse::<Mode>().expect("one of the possible values"))
+}
+
+/// The commands.
+#[derive(Subcommand)]
+pub enum Command {
+    /// Print the scenario's body model: parameters, linearisation, discretisation.
+    Model {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Machine-readable JSON on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Solve the scenario's open-loop MPC problem once and print problem and solution.
+    Solve {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Initial state, SI units (rad, rad/s), comma-separated; default: the scenario's.
+        #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+        x0: Option<Vec<f64>>,
+        /// Horizon in stages, overriding the scenario's.
+        #[arg(long)]
+        horizon: Option<usize>,
+        /// Also time K cold solves and report median and p99.
+        #[arg(long)]
+        repeat: Option<usize>,
+        /// Machine-readable JSON on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run the three-process loop (plant, estimator, controller) over iceoryx2.
+    Run {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Real-time ticks with deadlines, or lockstep (deterministic, as fast as possible).
+        #[arg(long, default_value = "realtime", value_parser = mode_parser())]
+        mode: Mode,
+        /// Duration, rate and horizon.
+        #[command(flatten)]
+        overrides: Overrides,
+        /// Instance name: part of every service name, so loops run side by side.
+        #[arg(long)]
+        instance: Option<String>,
+        /// Run directory (default runs/<scenario>-<unix time>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Bare chain: the same three processes, channels and wake-ups doing no work.
+        #[arg(long)]
+        bare: bool,
+        /// Leave this role to an external program (docs/protocol.md): start the other two
+        /// and wait for it.
+        #[arg(long, value_enum)]
+        external: Option<Role>,
+        /// When the estimator or controller dies mid-run: stop the loop (default), continue
+        /// (the plant keeps its clock on its `[fallback]` law), or restart it.
+        #[arg(long, value_enum, default_value = "stop")]
+        on_death: OnDeath,
+        /// Shorthand for `--on-death restart`.
+        #[arg(long)]
+        restart: bool,
+        /// With restarts: how often each role may be restarted in one run.
+        #[arg(long, default_value_t = 3)]
+        max_restarts: u32,
+        /// With restarts: how soon after the death, ms.
+        #[arg(long, default_value_t = 200)]
+        restart_delay_ms: u64,
+    },
+    /// The thesis's measures of a run: torque energy windows, sway, SDF with the Collins-De
+    /// Luca fit, motion shares (writes analysis.json and sdf.svg into the run directory).
+    Analyze {
+        /// A run directory (from `stance run` or `stance simulate`).
+        run_dir: PathBuf,
+        /// Print the whole analysis as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// The first torque u0(x1, x2) of the open-loop problem over the thesis's grid (Fig. 4.4):
+    /// CSV and SVG.
+    TorqueMap {
+        /// A SIP scenario (TOML).
+        scenario: PathBuf,
+        /// Take every n-th grid point per axis (1: the full 201 × 601 grid of Table 4.2).
+        #[arg(long, default_value_t = 1)]
+        coarsen: usize,
+        /// Output directory.
+        #[arg(long, default_value = "runs/torque-map")]
+        out: PathBuf,
+    },
+    /// Run every experiment of the dissertation (scenarios/thesis), analyse, draw the figures
+    /// and write docs/EXPERIMENTS.md with a verdict per table and figure.
+    Reproduce {
+        /// Coarse torque maps (every 10th grid point per axis); the runs are the same.
+        #[arg(long)]
+        quick: bool,
+        /// Where the runs and the torque-map CSVs go.
+        #[arg(long, default_value = "runs/reproduce")]
+        out: PathBuf,
+        /// Where EXPERIMENTS.md and figures/ go.
+        #[arg(long, default_value = "docs")]
+        doc: PathBuf,
+        /// The folder of the thesis scenarios.
+        #[arg(long, default_value = "scenarios/thesis")]
+        scenarios: PathBuf,
+    },
+    /// Run plant, estimator and controller step code in one process, no IPC.
+    Simulate {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Duration, rate and horizon.
+        #[command(flatten)]
+        overrides: Overrides,
+        /// Run directory (default runs/<scenario>-<unix time>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Regenerate a run directory's summary and draw its report (SVG pictures, report.md).
+    Report {
+        /// Run directory written by `stance run` or `stance simulate`.
+        run_dir: PathBuf,
+    },
+    /// Remove the stale iceoryx2 resources of every dead node on this machine.
+    Cleanup,
+    /// The plant process (owns the clock).
+    Plant(ProcCli),
+    /// The estimator process.
+    Estimator(ProcCli),
+    /// The controller process.
+    Controller(ProcCli),
+}
+
+/// Arguments of a single loop process.
+#[derive(clap::Args)]
+pub struct ProcCli {
+    /// Scenario file (TOML); all three processes of a loop must use the same one.
+    pub scenario: PathBuf,
+    /// Instance name shared by the three processes.
+    #[arg(long)]
+    pub instance: String,
+    /// Pacing (read by the plant).
+    #[arg(long, default_value = "realtime", value_parser = mode_parser())]
+    pub mode: Mode,
+    /// Run directory to write the process's table and statistics into.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Bare chain: same channels and wake-ups, no work (benchmark baseline).
+    #[arg(long)]
+    pub bare: bool,
+    /// Restart number (set by `stance run --restart`): files are named `<role>.r<N>.*`.
+    #[arg(long, default_value_t = 0)]
+    pub incarnation: u32,
+}

@@ -1,0 +1,62 @@
+//! The loop's three roles and the names of their files in a run directory.
+
+/// One of the loop's three processes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, clap::ValueEnum)]
+pub enum Role {
+    /// The plant (owns the clock).
+    Plant,
+    /// The estimator.
+    Estimator,
+    /// The controller.
+    Controller,
+}
+
+impl Role {
+    /// Every role, in the order their tables are merged (the plant's is the base).
+    pub const ALL: [Role; 3] = [Role::Plant, Role::Estimator, Role::Controller];
+
+    /// The subcommand name, and the stem of the role's files.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Role::Plant => "plant",
+            Role::Estimator => "estimator",
+            Role::Controller => "controller",
+        }
+    }
+
+    /// The service the role publishes on (`stance/<instance>/<service>`).
+    pub fn publishes(self) -> &'static str {
+        match self {
+            Role::Plant => "measurement",
+            Role::Estimator => "estimate",
+            Role::Controller => "torque",
+        }
+    }
+
+    /// The stem of the files of the role's `incarnation`-th process: `controller` for the
+    /// first, `controller.r2` for its second restart.
+    pub fn file_stem(self, incarnation: u32) -> String {
+        if incarnation == 0 {
+            self.as_str().to_string()
+        } else {
+            format!("{}.r{incarnation}", self.as_str())
+        }
+    }
+}
+
+impl std::fmt::Display for Role {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn file_stems_name_restarts() {
+        assert_eq!(Role::Controller.file_stem(0), "controller");
+        assert_eq!(Role::Estimator.file_stem(2), "estimator.r2");
+    }
+}

@@ -1,0 +1,179 @@
+//! `stance run`: starts estimator, controller and plant as child processes, supervises them,
+//! and writes the run directory (also when a process fails or the run is interrupted).
+
+use super::Overrides;
+use super::children::Spawner;
+use super::supervise::{Ending, ExternalWatch, Supervision, Supervisor};
+use crate::core::rundir::{self, Summarised};
+use crate::core::{Failure, Role};
+use serde_json::{Value, json};
+use stance_common::services;
+use stance_common::{Mode, Scenario};
+use std::path::PathBuf;
+
+/// Options of `stance run`.
+pub struct RunOptions {
+    /// Scenario file.
+    pub scenario: PathBuf,
+    /// Pacing.
+    pub mode: Mode,
+    /// Duration, rate and horizon overrides.
+    pub overrides: Overrides,
+    /// Instance name (default `run<pid>`).
+    pub instance: Option<String>,
+    /// Run directory (default `runs/<scenario>-<unix seconds>`).
+    pub out: Option<PathBuf>,
+    /// Bare chain (no work): the benchmark baseline.
+    pub bare: bool,
+    /// A role left to an external program.
+    pub external: Option<Role>,
+    /// What to do when the estimator or controller dies.
+    pub supervision: Supervision,
+}
+
+/// A finished run: its directory, what was merged and summarised (`None` when no table
+/// could be merged), and how it ended.
+pub struct Finished {
+    /// The run directory.
+    pub dir: PathBuf,
+    /// The merged trajectory and `summary.json`.
+    pub summarised: Option<Summarised>,
+    /// `Err` when a process failed or the run was interrupted (the directory is written).
+    pub result: Result<(), Failure>,
+}
+
+/// Runs the loop. `Err` only when the run could not start (bad input, an instance in use);
+/// after that, every outcome is a [`Finished`] with its run directory.
+pub fn run(opts: RunOptions) -> Result<Finished, Failure> {
+    let scenario = opts.overrides.resolve(&opts.scenario)?;
+    let instance = opts
+        .instance
+        .clone()
+        .unwrap_or_else(|| format!("run{}", std::process::id()));
+    claim_instance(&instance)?;
+    let dir = rundir::create(opts.out.clone(), &scenario)?;
+    stance_common::signals::install();
+    let spawner = Spawner::new(
+        dir.join("scenario.toml"),
+        instance.clone(),
+        opts.mode,
+        dir.clone(),
+        opts.bare,
+    )?;
+    println!(
+        "stance: run {} ({} mode, {} s, instance {instance}) → {}",
+        scenario.name,
+        opts.mode,
+        scenario.duration_s,
+        dir.display()
+    );
+    let mut sup = Supervisor::start(&spawner, opts.external, opts.supervision)?;
+    let mut external = opts
+        .external
+        .map(|r| ExternalWatch::new(r, &instance))
+        .transpose()?;
+    let mut ending = sup.watch(scenario.fallback.kind, external.as_mut())?;
+    if let Some(f) = &ending.failure {
+        eprintln!("stance: {f}; stopping the others");
+    }
+    if ending.interrupted {
+        eprintln!("stance: interrupted; stopping the loop and writing what was recorded");
+    }
+    sup.stop_all(&mut ending);
+    let mut processes = sup.processes_json(&dir, &ending);
+    if let Some(x) = &external {
+        processes["external"] = x.to_json();
+    }
+    drop(external);
+    let summarised = summarise(&dir, &scenario, opts.mode, processes)?;
+    let Ending {
+        failure,
+        unrecovered,
+        interrupted,
+    } = ending;
+    let result = match (failure.or(unrecovered), interrupted) {
+        (Some(f), _) => Err(Failure::runtime(f)),
+        (None, true) => Err(Failure::interrupted()),
+        _ => Ok(()),
+    };
+    Ok(Finished {
+        dir,
+        summarised,
+        result,
+    })
+}
+
+/// Checks the instance name, removes the stale resources of its dead nodes, and refuses an
+/// instance a live loop is using.
+fn claim_instance(instance: &str) -> Result<(), Failure> {
+    if instance.is_empty()
+        || !instance
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_".contains(c))
+    {
+        return Err(Failure::usage(format!(
+            "--instance {instance:?}: expected letters, digits, '-' or '_'"
+        )));
+    }
+    let node = services::node("launcher", instance)?;
+    let (cleaned, failed) = services::cleanup_dead_nodes_of(instance);
+    if cleaned > 0 || failed > 0 {
+        eprintln!(
+            "stance: removed the stale iceoryx2 resources of {cleaned} dead node(s){}",
+            if failed > 0 {
+                format!(" ({failed} could not be removed)")
+            } else {
+                String::new()
+            }
+        );
+    }
+    let live = services::live_nodes_of(instance);
+    drop(node);
+    if !live.is_empty() {
+        let who: Vec<String> = live.iter().map(|(r, p)| format!("{r} (pid {p})")).collect();
+        return Err(Failure::usage(format!(
+            "instance `{instance}` is in use by a live loop: {}; choose another --instance",
+            who.join(", ")
+        )));
+    }
+    Ok(())
+}
+
+/// Merges the tables and writes `summary.json`, once; when no table could be merged,
+/// `summary.json` records the processes only.
+fn summarise(
+    dir: &std::path::Path,
+    scenario: &Scenario,
+    mode: Mode,
+    mut processes: Value,
+) -> Result<Option<Summarised>, Failure> {
+    match rundir::merge(dir) {
+        Ok((trajectory, recovered)) => {
+            if !recovered.is_empty() {
+                eprintln!(
+                    "stance: recovered from .partial spools: {}",
+                    Value::Array(recovered.clone())
+                );
+                processes["recovered_tables"] = Value::Array(recovered);
+            }
+            let summary = rundir::summarize(dir, scenario, &trajectory, mode.as_str(), processes)
+                .map_err(Failure::io(dir))?;
+            Ok(Some(Summarised {
+                trajectory,
+                summary,
+            }))
+        }
+        Err(e) => {
+            eprintln!(
+                "stance: no trajectory could be merged ({e}); summary.json records the processes only"
+            );
+            let v = json!({"scenario": scenario.name, "mode": mode.as_str(), "samples": 0, "processes": processes});
+            std::fs::write(
+                dir.join("summary.json"),
+                serde_json::to_string_pretty(&v).expect("plain data"),
+            )
+            .map_err(Failure::io(dir))?;
+            Ok(None)
+        }
+    }
+}
