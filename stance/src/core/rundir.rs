@@ -229,32 +229,46 @@ pub fn histogram_files(dir: &Path) -> Vec<std::path::PathBuf> {
     files
 }
 
+/// The percentile columns of the latency table.
+pub const LATENCY_COLUMNS: [&str; 6] = ["p50", "p90", "p99", "p99_9", "p99_99", "max"];
+
+/// One row of the latency table per histogram of `l` (`summary.json`'s `latency_ns`): the
+/// name, its unit (`µs`, or `iterations`), the columns of [`LATENCY_COLUMNS`] in that unit
+/// (`-` where missing, one decimal) and the count.
+pub fn latency_rows(l: &Value) -> Vec<(String, &'static str, [String; 6], Value)> {
+    let Some(m) = l.as_object() else {
+        return Vec::new();
+    };
+    m.iter()
+        .map(|(k, v)| {
+            let (unit, scale) = if k.ends_with(".iterations") {
+                ("iterations", 1.0)
+            } else {
+                ("µs", 1e3)
+            };
+            let cells = LATENCY_COLUMNS.map(|q| {
+                v[q].as_f64()
+                    .map_or("-".to_string(), |x| format!("{:.1}", x / scale))
+            });
+            (k.clone(), unit, cells, v["count"].clone())
+        })
+        .collect()
+}
+
 /// Prints the latency table.
 pub fn print_latency(l: &Value) {
-    let Some(m) = l.as_object() else { return };
-    if m.is_empty() {
+    let rows = latency_rows(l);
+    if rows.is_empty() {
         return;
     }
     println!(
         "{:<30} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8}",
         "histogram (µs; iterations)", "p50", "p90", "p99", "p99.9", "p99.99", "max", "count"
     );
-    for (k, v) in m {
-        let scale = if k.ends_with(".iterations") { 1.0 } else { 1e3 };
-        let f = |key: &str| {
-            v[key]
-                .as_f64()
-                .map_or("-".to_string(), |x| format!("{:.1}", x / scale))
-        };
+    for (k, _, c, count) in rows {
         println!(
-            "{k:<30} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8}",
-            f("p50"),
-            f("p90"),
-            f("p99"),
-            f("p99_9"),
-            f("p99_99"),
-            f("max"),
-            v["count"]
+            "{k:<30} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {count:>8}",
+            c[0], c[1], c[2], c[3], c[4], c[5]
         );
     }
 }

@@ -38,3 +38,20 @@ pub fn describe(model: &Model) -> String {
         model.nu()
     )
 }
+
+/// The model's states with their units, `theta [rad], theta_rate [rad/s]`.
+pub fn describe_states(model: &Model) -> String {
+    named_with_units(model.states())
+}
+
+/// The model's inputs with their units.
+pub fn describe_inputs(model: &Model) -> String {
+    named_with_units(model.inputs())
+}
+
+fn named_with_units(v: &[stance_common::body::Signal]) -> String {
+    v.iter()
+        .map(|s| format!("{} [{}]", s.name, s.unit))
+        .collect::<Vec<_>>()
+        .join(", ")
+}

@@ -1,7 +1,7 @@
 //! `stance model`.
 
 use crate::core::Failure;
-use crate::core::sizes::rows;
+use crate::core::sizes::{describe_inputs, describe_states, rows};
 use serde_json::json;
 use stance_common::{Scenario, discretize};
 use std::path::Path;
@@ -30,24 +30,8 @@ pub fn run(path: &Path, as_json: bool) -> Result<(), Failure> {
         );
     } else {
         println!("model      {}", model.name());
-        println!(
-            "states     {}",
-            model
-                .states()
-                .iter()
-                .map(|s| format!("{} [{}]", s.name, s.unit))
-                .collect::<Vec<_>>()
-                .join(", ")
-        );
-        println!(
-            "inputs     {}",
-            model
-                .inputs()
-                .iter()
-                .map(|s| format!("{} [{}]", s.name, s.unit))
-                .collect::<Vec<_>>()
-                .join(", ")
-        );
+        println!("states     {}", describe_states(&model));
+        println!("inputs     {}", describe_inputs(&model));
         println!("dt         {} s", scenario.dt_s);
         println!("parameters");
         for (k, v) in model.parameters() {

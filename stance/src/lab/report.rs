@@ -161,29 +161,14 @@ pub fn draw(dir: &Path, scenario: &Scenario, s: &Summarised) -> Result<(), Failu
         summary["deadline_misses"],
         100.0 * summary["miss_rate"].as_f64().unwrap_or(0.0)
     );
-    if let Some(m) = summary["latency_ns"].as_object().filter(|m| !m.is_empty()) {
+    let rows = rundir::latency_rows(&summary["latency_ns"]);
+    if !rows.is_empty() {
         let _ = writeln!(
             md,
             "| histogram | p50 | p90 | p99 | p99.9 | p99.99 | max | count |\n| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
         );
-        for (k, v) in m {
-            let scale = if k.ends_with(".iterations") { 1.0 } else { 1e3 };
-            let f = |q: &str| {
-                v[q].as_f64()
-                    .map_or("-".into(), |x| format!("{:.1}", x / scale))
-            };
-            let _ = writeln!(
-                md,
-                "| {k} ({}) | {} | {} | {} | {} | {} | {} | {} |",
-                if scale == 1.0 { "iterations" } else { "µs" },
-                f("p50"),
-                f("p90"),
-                f("p99"),
-                f("p99_9"),
-                f("p99_99"),
-                f("max"),
-                v["count"]
-            );
+        for (k, unit, c, count) in rows {
+            let _ = writeln!(md, "| {k} ({unit}) | {} | {count} |", c.join(" | "));
         }
         let _ = writeln!(md);
     }

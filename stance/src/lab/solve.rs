@@ -1,7 +1,7 @@
 //! `stance solve`: one open-loop problem, exactly as solved.
 
 use crate::core::Failure;
-use crate::core::sizes::{describe, rows, with_sizes};
+use crate::core::sizes::{describe, describe_states, rows, with_sizes};
 use nalgebra::SVector;
 use serde_json::{Value, json};
 use stance_common::Scenario;
@@ -28,12 +28,7 @@ pub fn run(
             x0.len(),
             model.nx(),
             describe(&model),
-            model
-                .states()
-                .iter()
-                .map(|s| format!("{} [{}]", s.name, s.unit))
-                .collect::<Vec<_>>()
-                .join(", ")
+            describe_states(&model)
         )));
     }
     if let Some(i) = x0.iter().position(|v| !v.is_finite()) {
