@@ -6,11 +6,11 @@
 //! filtering, delay prediction on the raw measurement; `lqg`: the Kalman estimate).
 
 use crate::from_scenario::{self, SetupError};
-use stance_common::lqr;
 use crate::solver::budget::Budget;
 use crate::solver::{SolveInfo, Solver, Status, Unlimited, WarmStart};
 use nalgebra::{SMatrix, SVector};
 use stance_common::Scenario;
+use stance_common::lqr;
 use stance_common::scenario::ControllerKind;
 
 /// A control law for `NX` states and `NU` inputs.
@@ -108,8 +108,9 @@ impl<const NX: usize, const NU: usize> Policy<NX, NU> {
         budget: &mut impl Budget,
     ) -> (SVector<f64, NU>, SolveInfo) {
         let t0 = std::time::Instant::now();
-        let plain =
-            |objective: f64| SolveInfo::without_iterations(objective, t0.elapsed().as_nanos() as u64);
+        let plain = |objective: f64| {
+            SolveInfo::without_iterations(objective, t0.elapsed().as_nanos() as u64)
+        };
         match self {
             Policy::Mpc { solver, cold } => {
                 let warm = if *cold {

@@ -5,8 +5,8 @@ mod common;
 
 use common::*;
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
-use stance_controller::solver::riccati::{Workspace, newton_step};
 use stance_common::lqr;
+use stance_controller::solver::riccati::{Workspace, newton_step};
 use stance_controller::{
     Problem, Settings, Solver, StageTerm, StageTermKind, Status, WarmStart, dense,
 };

@@ -17,8 +17,8 @@
 //!   `u_{k-n_m} .. u_{k-1}` still in the motor pathway.
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
-use stance_common::{Scenario, discretize};
 use stance_common::lqr::{self, DareError};
+use stance_common::{Scenario, discretize};
 use std::collections::VecDeque;
 
 /// Steady-state Kalman filter with delay prediction.
@@ -198,8 +198,12 @@ impl<const NX: usize, const NU: usize> DelayKalman<NX, NU> {
 /// What the estimator process runs: the filter, or the bare chain's pass-through.
 pub trait StateEstimator<const NX: usize, const NU: usize> {
     /// Updates on measurement `y_k` with the applied torque `a_k`; allocates nothing.
-    fn update(&mut self, k: u64, y: &SVector<f64, NX>, applied: &SVector<f64, NU>)
-    -> EstimateOut<NX>;
+    fn update(
+        &mut self,
+        k: u64,
+        y: &SVector<f64, NX>,
+        applied: &SVector<f64, NU>,
+    ) -> EstimateOut<NX>;
     /// Records the command answering tick `seq` (efference copy of the torque channel).
     fn record_command(&mut self, seq: u64, u: SVector<f64, NU>);
 }

@@ -52,4 +52,3 @@ impl<const NX: usize, const NU: usize> MissPolicy<NX, NU> {
         }
     }
 }
-

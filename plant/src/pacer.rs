@@ -399,7 +399,8 @@ mod tests {
         p.next_tick(0, &mut ch, &Y, || false).unwrap();
         let t0 = p.deadline_ns(0);
         // Published 300 µs after t_0 (sampled at t_0), taken at 300 µs.
-        ch.queue.push_back((t0 + 300_000, torque(0, t0, t0 + 290_000, 4.0)));
+        ch.queue
+            .push_back((t0 + 300_000, torque(0, t0, t0 + 290_000, 4.0)));
         let pl = plan(p.next_tick(1, &mut ch, &Y, || false).unwrap());
         assert_eq!(pl.command, Some(SVector::from([4.0])));
         assert!(!pl.miss);
@@ -417,7 +418,8 @@ mod tests {
         p.next_tick(0, &mut ch, &Y, || false).unwrap();
         let t1 = p.deadline_ns(1);
         // Inside the last EARLY_NS before t_1: the plant is already asleep when it arrives.
-        ch.queue.push_back((t1 - 50_000, torque(0, p.deadline_ns(0), t1 - 60_000, 2.0)));
+        ch.queue
+            .push_back((t1 - 50_000, torque(0, p.deadline_ns(0), t1 - 60_000, 2.0)));
         let pl = plan(p.next_tick(1, &mut ch, &Y, || false).unwrap());
         assert!(!pl.miss);
         assert_eq!(pl.command, Some(SVector::from([2.0])));
@@ -431,18 +433,23 @@ mod tests {
         let (mut p, mut ch) = setup(Mode::Realtime, policy(FallbackKind::Hold, 1, 0.0), 0);
         p.next_tick(0, &mut ch, &Y, || false).unwrap();
         let (t0, t1) = (p.deadline_ns(0), p.deadline_ns(1));
-        ch.queue.push_back((t1 + 100_000, torque(0, t0, t1 + 90_000, 9.0)));
+        ch.queue
+            .push_back((t1 + 100_000, torque(0, t0, t1 + 90_000, 9.0)));
         let pl = plan(p.next_tick(1, &mut ch, &Y, || false).unwrap());
         assert!(pl.miss);
         assert_eq!(pl.command, None, "hold the last torque");
         assert!(pl.latency_ns.is_nan());
         assert_eq!(pl.timing.hop, None);
         // Tick 2 awaits the answer to tick 1; the late answer to tick 0 is stale.
-        ch.queue.push_back((t1 + 200_000, torque(1, t1, t1 + 190_000, 3.0)));
+        ch.queue
+            .push_back((t1 + 200_000, torque(1, t1, t1 + 190_000, 3.0)));
         let pl = plan(p.next_tick(2, &mut ch, &Y, || false).unwrap());
         assert_eq!(pl.command, Some(SVector::from([3.0])));
         let c = p.counts();
-        assert_eq!((c.misses, c.first_miss, c.last_miss, c.stale), (1, Some(1), Some(1), 1));
+        assert_eq!(
+            (c.misses, c.first_miss, c.last_miss, c.stale),
+            (1, Some(1), Some(1), 1)
+        );
     }
 
     #[test]
@@ -455,15 +462,27 @@ mod tests {
             .collect();
         assert_eq!(
             cmds,
-            vec![None, None, Some(SVector::from([-5.0])), Some(SVector::from([-5.0]))]
+            vec![
+                None,
+                None,
+                Some(SVector::from([-5.0])),
+                Some(SVector::from([-5.0]))
+            ]
         );
         let c = p.counts();
-        assert_eq!((c.misses, c.fallback_ticks, c.first_miss, c.last_miss), (4, 2, Some(1), Some(4)));
+        assert_eq!(
+            (c.misses, c.fallback_ticks, c.first_miss, c.last_miss),
+            (4, 2, Some(1), Some(4))
+        );
         // An answer resets the count: the next miss holds again.
         let t4 = p.deadline_ns(4);
-        ch.queue.push_back((t4 + 10_000, torque(4, t4, t4 + 10_000, 1.0)));
+        ch.queue
+            .push_back((t4 + 10_000, torque(4, t4, t4 + 10_000, 1.0)));
         assert!(!plan(p.next_tick(5, &mut ch, &Y, || false).unwrap()).miss);
-        assert_eq!(plan(p.next_tick(6, &mut ch, &Y, || false).unwrap()).command, None);
+        assert_eq!(
+            plan(p.next_tick(6, &mut ch, &Y, || false).unwrap()).command,
+            None
+        );
     }
 
     #[test]
@@ -499,7 +518,10 @@ mod tests {
         p.next_tick(0, &mut ch, &Y, || false).unwrap();
         assert_eq!(p.clock().now_ns(), before, "lockstep does not sleep to t_0");
         // 3 s later, far beyond any deadline.
-        ch.queue.push_back((before + 3_000_000_000, torque(0, before, before + 3_000_000_000, 6.0)));
+        ch.queue.push_back((
+            before + 3_000_000_000,
+            torque(0, before, before + 3_000_000_000, 6.0),
+        ));
         let pl = plan(p.next_tick(1, &mut ch, &Y, || false).unwrap());
         assert_eq!((pl.miss, pl.command), (false, Some(SVector::from([6.0]))));
         assert_eq!(pl.timing.slack, None);
@@ -513,7 +535,10 @@ mod tests {
         let (mut p, mut ch) = setup(Mode::Lockstep, policy(FallbackKind::Zero, 0, 0.0), 0);
         p.next_tick(0, &mut ch, &Y, || false).unwrap();
         let start = p.clock().now_ns();
-        assert_eq!(p.next_tick(1, &mut ch, &Y, || false).unwrap(), Next::TimedOut { tick: 0 });
+        assert_eq!(
+            p.next_tick(1, &mut ch, &Y, || false).unwrap(),
+            Next::TimedOut { tick: 0 }
+        );
         let waited = p.clock().now_ns() - start;
         assert!(waited > LOCKSTEP_TIMEOUT.as_nanos() as u64);
         assert!(waited <= (LOCKSTEP_TIMEOUT + LOCKSTEP_WAIT_SLICE).as_nanos() as u64);

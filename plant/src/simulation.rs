@@ -202,7 +202,6 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
     }
 }
 
-
 /// What the plant process advances each tick: the simulated body, or the bare chain's
 /// [`NoBody`].
 pub trait Simulator<const NX: usize, const NU: usize> {

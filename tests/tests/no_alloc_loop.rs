@@ -115,7 +115,7 @@ fn steps<const NX: usize, const NU: usize>(s: &Scenario) -> usize {
         let out = est.update(k, &t.y, &t.applied);
         let (u, _) = policy.compute(&out.control);
         est.record_command(k, u);
-        if k % 4 != 0 {
+        if !k.is_multiple_of(4) {
             let t_k = pacer.deadline_ns(k);
             let mut torque_nm = [0.0; MAX_INPUTS];
             torque_nm[..NU].copy_from_slice(u.as_slice());
@@ -155,7 +155,11 @@ fn steps<const NX: usize, const NU: usize>(s: &Scenario) -> usize {
     // The spooler wrote the rows while the loop ran; the pacer counted the misses.
     assert_eq!(table.finish().unwrap(), 55);
     let c = pacer.counts();
-    assert_eq!((c.misses, c.fallback_ticks), (15, 15), "ticks 1, 5, ..., 57 missed");
+    assert_eq!(
+        (c.misses, c.fallback_ticks),
+        (15, 15),
+        "ticks 1, 5, ..., 57 missed"
+    );
     std::fs::remove_dir_all(&dir).ok();
     n
 }

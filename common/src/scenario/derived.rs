@@ -2,8 +2,8 @@
 //! delays in samples, noise levels, the discrete model and the resolved cost.
 
 use super::*;
-use crate::discretize::{Discrete, discretize};
 use crate::cost::{CostSpec, Term, TermKind};
+use crate::discretize::{Discrete, discretize};
 use crate::lqr::{self, DareError};
 use nalgebra::DMatrix;
 

@@ -138,7 +138,6 @@ impl Default for FallbackConfig {
     }
 }
 
-
 /// Scheduling of one process (all optional; refused settings are a warning, not a failure).
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq, Default)]
 #[serde(deny_unknown_fields)]

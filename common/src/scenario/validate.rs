@@ -384,9 +384,7 @@ fn cost(s: &Scenario, ck: &Checker<'_>) -> Result<(), ScenarioError> {
             ));
         }
     }
-    if let (ControllerKind::Mpc, Some(j)) =
-        (c.kind, has_input_quadratic.iter().position(|h| !h))
-    {
+    if let (ControllerKind::Mpc, Some(j)) = (c.kind, has_input_quadratic.iter().position(|h| !h)) {
         return Err(ck.fail(
             "cost",
             format!("no quadratic term on input {j}"),
@@ -405,7 +403,7 @@ fn terminal(s: &Scenario, ck: &Checker<'_>) -> Result<(), ScenarioError> {
             state_weights,
             input_weights,
         }) => check_quadratic(
-            &ck,
+            ck,
             "terminal",
             &QuadraticWeights {
                 state_weights: state_weights.clone(),

@@ -50,7 +50,13 @@ pub fn resummarise(dir: &Path, scenario: &Scenario) -> std::io::Result<Summarise
     let previous = read_stats(dir, "summary");
     let (trajectory, _) = merge(dir)?;
     let mode = previous["mode"].as_str().unwrap_or("unknown").to_string();
-    let summary = summarize(dir, scenario, &trajectory, &mode, previous["processes"].clone())?;
+    let summary = summarize(
+        dir,
+        scenario,
+        &trajectory,
+        &mode,
+        previous["processes"].clone(),
+    )?;
     Ok(Summarised {
         trajectory,
         summary,

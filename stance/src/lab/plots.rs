@@ -44,7 +44,10 @@ fn bounds(series: &[Series], pick: impl Fn(&(f64, f64)) -> f64, log: bool) -> (f
 
 /// A time series sampled at `t` as a [`Series`].
 pub fn over(t: &[f64], name: impl Into<String>, v: &[f64]) -> Series {
-    (name.into(), t.iter().copied().zip(v.iter().copied()).collect())
+    (
+        name.into(),
+        t.iter().copied().zip(v.iter().copied()).collect(),
+    )
 }
 
 /// Draws `series` into `path` (SVG, 900 × 420). `log`: both axes logarithmic (points ≤ 0

@@ -202,7 +202,10 @@ pub fn draw(dir: &Path, scenario: &Scenario, s: &Summarised) -> Result<(), Failu
         .filter(|s| s.unit == "rad")
         .flat_map(|s| {
             let u = stance_common::table::unit_suffix(s.unit);
-            [format!("true_{}_{u}", s.name), format!("est_{}_{u}", s.name)]
+            [
+                format!("true_{}_{u}", s.name),
+                format!("est_{}_{u}", s.name),
+            ]
         })
         .collect();
     let torques: Vec<String> = model
@@ -212,8 +215,20 @@ pub fn draw(dir: &Path, scenario: &Scenario, s: &Summarised) -> Result<(), Failu
         .collect();
     let cop_com = vec!["cop_m".to_string(), "com_m".to_string()];
     for (file, title, y_label, columns, alt) in [
-        ("states.svg", "joint angles: true and estimated", "rad", &angles, "states"),
-        ("torques.svg", "applied joint torques", "N·m", &torques, "torques"),
+        (
+            "states.svg",
+            "joint angles: true and estimated",
+            "rad",
+            &angles,
+            "states",
+        ),
+        (
+            "torques.svg",
+            "applied joint torques",
+            "N·m",
+            &torques,
+            "torques",
+        ),
         (
             "cop_com.svg",
             "centre of pressure and centre of mass",

@@ -54,7 +54,13 @@ impl Spawner {
         c.arg(role.as_str())
             .args(["--incarnation", &incarnation.to_string()])
             .arg(&self.scenario)
-            .args(["--instance", &self.instance, "--mode", self.mode.as_str(), "--out"])
+            .args([
+                "--instance",
+                &self.instance,
+                "--mode",
+                self.mode.as_str(),
+                "--out",
+            ])
             .arg(&self.dir)
             .args(if self.bare { &["--bare"][..] } else { &[][..] });
         // SAFETY: the closure calls only prctl(2), which is async-signal-safe.

@@ -2,12 +2,12 @@
 //! fast as possible; the same run directory as `stance run` (lockstep runs equal it bit for
 //! bit).
 
+use crate::core::Failure;
 use crate::core::records::{
     controller_header, estimator_header, plant_header, push_command, push_estimate, push_plant,
 };
 use crate::core::rundir::{self, Summarised};
 use crate::core::sizes::with_sizes;
-use crate::core::Failure;
 use nalgebra::SVector;
 use serde_json::json;
 use stance_common::Scenario;
@@ -21,7 +21,9 @@ use std::path::Path;
 /// the merged trajectory and summary. `verbose`: say so when the body falls.
 pub fn simulate(scenario: &Scenario, dir: &Path, verbose: bool) -> Result<Summarised, Failure> {
     let model = scenario.model();
-    with_sizes!(model, |NX, NU| simulate_sized::<NX, NU>(scenario, dir, verbose))
+    with_sizes!(model, |NX, NU| simulate_sized::<NX, NU>(
+        scenario, dir, verbose
+    ))
 }
 
 fn simulate_sized<const NX: usize, const NU: usize>(
@@ -49,7 +51,13 @@ fn simulate_sized<const NX: usize, const NU: usize>(
         push_plant(&mut tp, &tick, scenario.dt_s, false, f64::NAN);
         let t0 = std::time::Instant::now();
         let out = est.update(k, &tick.y, &tick.applied);
-        push_estimate(&mut te, k, &out.now, &out.control, t0.elapsed().as_nanos() as u64);
+        push_estimate(
+            &mut te,
+            k,
+            &out.now,
+            &out.control,
+            t0.elapsed().as_nanos() as u64,
+        );
         let (u, info) = policy.compute(&out.control);
         push_command(&mut tc, k, &u, &info);
         est.record_command(k, u);
@@ -68,7 +76,8 @@ fn simulate_sized<const NX: usize, const NU: usize>(
     }
     let io = Failure::io(dir);
     for (t, name) in [(&tp, "plant"), (&te, "estimator"), (&tc, "controller")] {
-        t.write_csv(&dir.join(format!("{name}.csv"))).map_err(Failure::io(dir))?;
+        t.write_csv(&dir.join(format!("{name}.csv")))
+            .map_err(Failure::io(dir))?;
     }
     let (trajectory, _) = rundir::merge(dir).map_err(Failure::io(dir))?;
     let summary = rundir::summarize(

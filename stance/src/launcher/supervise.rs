@@ -208,7 +208,10 @@ impl<'a> Supervisor<'a> {
             let p = &self.procs[i];
             (p.role, p.child.id(), p.incarnation)
         };
-        let what = format!("{role} (pid {pid}) stopped during the run: {}", describe(&s));
+        let what = format!(
+            "{role} (pid {pid}) stopped during the run: {}",
+            describe(&s)
+        );
         if role == Role::Plant {
             if !s.success() {
                 ending.failure.get_or_insert(what);

@@ -13,8 +13,8 @@ use stance_common::services::{self, Receiver, Sender};
 use stance_common::signals::stop_requested;
 use stance_common::{Mode, Scenario};
 use stance_controller::policy::{ControlLaw, Policy, ZeroTorque};
-use stance_controller::solver::budget::{Deadline, MonotonicClock, SyntheticLoad};
 use stance_controller::solver::Unlimited;
+use stance_controller::solver::budget::{Deadline, MonotonicClock, SyntheticLoad};
 use stance_controller::{SolveInfo, Status};
 
 /// Runs the controller process until SIGTERM / SIGINT.

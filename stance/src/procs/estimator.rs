@@ -45,7 +45,11 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
         "measurement hop, plant publish to estimator receive, ns",
         "ns",
     );
-    let mut h_compute = Recorder::new("compute", "estimator compute time per measurement, ns", "ns");
+    let mut h_compute = Recorder::new(
+        "compute",
+        "estimator compute time per measurement, ns",
+        "ns",
+    );
     let node = services::node("estimator", &args.instance)?;
     let tx = Sender::<Estimate>::new(&node, &args.instance)?;
     let torque = Receiver::<Torque>::new(&node, &args.instance)?;

@@ -61,7 +61,12 @@ impl ProcessFiles {
         }
         for h in histograms {
             if let Err(e) = h.save(&self.dir, &self.stem) {
-                errors.push(format!("{}: {}.{}: {e}", self.dir.display(), self.stem, h.name));
+                errors.push(format!(
+                    "{}: {}.{}: {e}",
+                    self.dir.display(),
+                    self.stem,
+                    h.name
+                ));
                 break;
             }
         }

@@ -45,7 +45,13 @@ pub fn run<const NX: usize, const NU: usize>(
 ) -> Result<(), Failure> {
     if args.bare {
         let header: fn(&Model) -> Vec<String> = bare_plant_header;
-        tick_loop::<NX, NU, _>(args, scenario, NoBody::default(), header, push_bare_plant::<NX, NU>)
+        tick_loop::<NX, NU, _>(
+            args,
+            scenario,
+            NoBody::default(),
+            header,
+            push_bare_plant::<NX, NU>,
+        )
     } else {
         let header: fn(&Model) -> Vec<String> = plant_header;
         let plant = Plant::<NX, NU>::new(scenario);
@@ -60,11 +66,28 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
     header: fn(&Model) -> Vec<String>,
     record: RecordRow<NX, NU>,
 ) -> Result<(), Failure> {
-    let (_rt, rt_report) = super::rt::apply(Role::Plant, &scenario.realtime, &scenario.realtime.plant);
-    let mut h_wake = Recorder::new("wake_lateness", "plant wake-up lateness after t_k, ns", "ns");
-    let mut h_hop = Recorder::new("torque_hop", "torque hop, controller publish to plant receive, ns", "ns");
-    let mut h_e2e = Recorder::new("end_to_end", "end to end, t_sample of tick k to its torque's arrival at the plant, ns", "ns");
-    let mut h_slack = Recorder::new("deadline_slack", "deadline slack, t_(k+1) minus the torque's arrival (on-time torques), ns", "ns");
+    let (_rt, rt_report) =
+        super::rt::apply(Role::Plant, &scenario.realtime, &scenario.realtime.plant);
+    let mut h_wake = Recorder::new(
+        "wake_lateness",
+        "plant wake-up lateness after t_k, ns",
+        "ns",
+    );
+    let mut h_hop = Recorder::new(
+        "torque_hop",
+        "torque hop, controller publish to plant receive, ns",
+        "ns",
+    );
+    let mut h_e2e = Recorder::new(
+        "end_to_end",
+        "end to end, t_sample of tick k to its torque's arrival at the plant, ns",
+        "ns",
+    );
+    let mut h_slack = Recorder::new(
+        "deadline_slack",
+        "deadline slack, t_(k+1) minus the torque's arrival (on-time torques), ns",
+        "ns",
+    );
     let node = services::node("plant", &args.instance)?;
     let tx = Sender::<Measurement>::new(&node, &args.instance)?;
     let rx = Receiver::<Torque>::new(&node, &args.instance)?;
@@ -98,10 +121,16 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
             }
         };
         let t = plan.timing;
-        t.wake_lateness.map(|v| h_wake.record(v));
-        t.hop.map(|v| h_hop.record(v));
-        t.end_to_end.map(|v| h_e2e.record(v));
-        t.slack.map(|v| h_slack.record(v));
+        for (h, v) in [
+            (&mut h_wake, t.wake_lateness),
+            (&mut h_hop, t.hop),
+            (&mut h_e2e, t.end_to_end),
+            (&mut h_slack, t.slack),
+        ] {
+            if let Some(v) = v {
+                h.record(v);
+            }
+        }
         let t_sample_ns = pacer.t_sample_ns(k);
         let tick = body.begin_tick(plan.command);
         last_y = tick.y;
@@ -117,7 +146,10 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
     }
     progress.finish();
     let c = *pacer.counts();
-    eprintln!("\rplant: {ticks} ticks, {} deadline misses                        ", c.misses);
+    eprintln!(
+        "\rplant: {ticks} ticks, {} deadline misses                        ",
+        c.misses
+    );
     if let Some(k) = fell_at_tick {
         eprintln!(
             "plant: the body fell at tick {k} (t = {:.2} s, a joint beyond 90°); the run stops there",

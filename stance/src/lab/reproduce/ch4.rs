@@ -4,8 +4,8 @@
 use super::{Claim, Lab, NOT, ORDERING, REPRODUCED, deg, fmt_e, trajectory};
 use crate::core::Failure;
 use crate::lab::analyze::sdf_points;
-use std::fmt::Write as _;
 use stance_common::Scenario;
+use std::fmt::Write as _;
 
 /// The four cost orders [m, n] of chapter 4, as in the scenario names.
 const MN: [&str; 4] = ["11", "12", "21", "22"];
@@ -17,7 +17,12 @@ pub(super) fn fig_4_4_torque_maps(lab: &mut Lab<'_>) -> Result<(), Failure> {
     let mut map_note = String::new();
     for m in mn {
         let s = Scenario::load(lab.o.scenarios.join(format!("ch4-sip-{m}-transient.toml")))?;
-        let info = crate::lab::torque_map::torque_map(&s, coarsen, &lab.o.out, &format!("torque-map-{m}"))?;
+        let info = crate::lab::torque_map::torque_map(
+            &s,
+            coarsen,
+            &lab.o.out,
+            &format!("torque-map-{m}"),
+        )?;
         for ext in ["svg", "slice.svg"] {
             let src = lab.o.out.join(format!(
                 "torque-map-{m}{}",
@@ -134,7 +139,8 @@ pub(super) fn table_4_4(lab: &mut Lab<'_>) -> Result<(), Failure> {
     };
     let lqr_most_late = mn[1..].iter().all(|m| late(m) < late("11"));
     let first_order = (1..4).all(|i| {
-        lab.runs.energy(&format!("ch4-sip-{}-transient", mn[i]), 0, 0)
+        lab.runs
+            .energy(&format!("ch4-sip-{}-transient", mn[i]), 0, 0)
             >= lab.runs.energy("ch4-sip-11-transient", 0, 0)
     });
     lab.claims.push(Claim {
@@ -181,7 +187,8 @@ pub(super) fn table_4_5_and_sway(lab: &mut Lab<'_>) -> Result<(), Failure> {
         let s: Vec<f64> = mn
             .iter()
             .map(|m| {
-                lab.runs.angle_rms(&format!("ch4-sip-{m}-steady-{eps}"), 0)
+                lab.runs
+                    .angle_rms(&format!("ch4-sip-{m}-steady-{eps}"), 0)
                     .to_degrees()
             })
             .collect();
@@ -231,22 +238,25 @@ pub(super) fn table_4_5_and_sway(lab: &mut Lab<'_>) -> Result<(), Failure> {
 /// Fig. 4.5: SHOC restores faster than LQR and leaves small deviations alone.
 pub(super) fn fig_4_5(lab: &mut Lab<'_>) -> Result<(), Failure> {
     let mn = MN;
-        let at = |m: &str, t_s: f64| -> Result<f64, Failure> {
-            let t = trajectory(&lab.run(&format!("ch4-sip-{m}-transient")), &["true_theta_rad"])?;
-            Ok(t[0]
-                .iter()
-                .find(|(t, _)| *t >= t_s - 1e-9)
-                .map_or(f64::NAN, |p| p.1.to_degrees()))
-        };
-        let mut x5 = Vec::new();
-        let mut x20 = Vec::new();
-        for m in mn {
-            x5.push(at(m, 5.0)?);
-            x20.push(at(m, 19.98)?);
-        }
-        let aggressive = x5[1..].iter().all(|v| v.abs() < x5[0].abs());
-        let lazy = x20[1..].iter().filter(|v| v.abs() > x20[0].abs()).count();
-        lab.claims.push(Claim {
+    let at = |m: &str, t_s: f64| -> Result<f64, Failure> {
+        let t = trajectory(
+            &lab.run(&format!("ch4-sip-{m}-transient")),
+            &["true_theta_rad"],
+        )?;
+        Ok(t[0]
+            .iter()
+            .find(|(t, _)| *t >= t_s - 1e-9)
+            .map_or(f64::NAN, |p| p.1.to_degrees()))
+    };
+    let mut x5 = Vec::new();
+    let mut x20 = Vec::new();
+    for m in mn {
+        x5.push(at(m, 5.0)?);
+        x20.push(at(m, 19.98)?);
+    }
+    let aggressive = x5[1..].iter().all(|v| v.abs() < x5[0].abs());
+    let lazy = x20[1..].iter().filter(|v| v.abs() > x20[0].abs()).count();
+    lab.claims.push(Claim {
             id: "Fig. 4.5",
             section: "§4.7.2",
             thesis: "all SHOC controllers reduce the large initial deviation faster than LQR, and respond less to the small deviations left after ~10 s".into(),
@@ -269,30 +279,33 @@ pub(super) fn fig_4_5(lab: &mut Lab<'_>) -> Result<(), Failure> {
 /// §4.7.2 through the map: the loop closed through the interpolated torque map.
 pub(super) fn through_the_map(lab: &mut Lab<'_>) -> Result<(), Failure> {
     let mn = MN;
-        // The thesis closed the chapter 4 loop through the interpolated map; so can we.
-        let mut cells = Vec::new();
-        let mut worst = 0.0f64;
-        for m in mn {
-            let live = trajectory(&lab.run(&format!("ch4-sip-{m}-transient")), &["true_theta_rad"])?;
-            let map = trajectory(
-                &lab.run(&format!("ch4-sip-{m}-transient-map")),
-                &["true_theta_rad", "iterations"],
-            )?;
-            let dev = live[0]
-                .iter()
-                .zip(&map[0])
-                .map(|(a, b)| (a.1 - b.1).abs().to_degrees())
-                .fold(0.0, f64::max);
-            let off = map[1].iter().filter(|(_, it)| *it > 0.0).count();
-            worst = worst.max(dev);
-            cells.push(format!(
-                "[{},{}] {dev:.4}° ({off} of {} ticks off the grid)",
-                &m[..1],
-                &m[1..],
-                map[1].len()
-            ));
-        }
-        lab.claims.push(Claim {
+    // The thesis closed the chapter 4 loop through the interpolated map; so can we.
+    let mut cells = Vec::new();
+    let mut worst = 0.0f64;
+    for m in mn {
+        let live = trajectory(
+            &lab.run(&format!("ch4-sip-{m}-transient")),
+            &["true_theta_rad"],
+        )?;
+        let map = trajectory(
+            &lab.run(&format!("ch4-sip-{m}-transient-map")),
+            &["true_theta_rad", "iterations"],
+        )?;
+        let dev = live[0]
+            .iter()
+            .zip(&map[0])
+            .map(|(a, b)| (a.1 - b.1).abs().to_degrees())
+            .fold(0.0, f64::max);
+        let off = map[1].iter().filter(|(_, it)| *it > 0.0).count();
+        worst = worst.max(dev);
+        cells.push(format!(
+            "[{},{}] {dev:.4}° ({off} of {} ticks off the grid)",
+            &m[..1],
+            &m[1..],
+            map[1].len()
+        ));
+    }
+    lab.claims.push(Claim {
             id: "§4.7.2 through the map",
             section: "§4.7.1-4.7.2",
             thesis: "the loop closed through the interpolated torque map (Fig. 4.4; the thesis's method) stands for the MPC law".into(),
@@ -312,48 +325,51 @@ pub(super) fn through_the_map(lab: &mut Lab<'_>) -> Result<(), Failure> {
 /// Figs. 4.5-4.7: restoration, maintenance and the COP's SDF.
 pub(super) fn figures_4_5_to_4_7(lab: &mut Lab<'_>) -> Result<(), Failure> {
     let mn = MN;
+    let mut series = Vec::new();
+    for m in mn {
+        let t = trajectory(
+            &lab.run(&format!("ch4-sip-{m}-transient")),
+            &["true_theta_rad"],
+        )?;
+        series.push((format!("[{},{}]", &m[..1], &m[1..]), deg(&t[0])));
+    }
+    lab.figure(
+        "fig-4-5.svg",
+        "Fig. 4.5: restoration from 3°, x1",
+        "t [s]",
+        "x1 [deg]",
+        &series,
+        false,
+    )?;
+    for eps in ["0.1", "0.3"] {
         let mut series = Vec::new();
+        let mut sdfs = Vec::new();
         for m in mn {
-            let t = trajectory(&lab.run(&format!("ch4-sip-{m}-transient")), &["true_theta_rad"])?;
+            let n = format!("ch4-sip-{m}-steady-{eps}");
+            let t = trajectory(&lab.run(&n), &["true_theta_rad"])?;
             series.push((format!("[{},{}]", &m[..1], &m[1..]), deg(&t[0])));
+            sdfs.push((
+                format!("[{},{}]", &m[..1], &m[1..]),
+                sdf_points(lab.runs.get(&n), "cop_m2"),
+            ));
         }
+        let tag = eps.replace('.', "");
         lab.figure(
-            "fig-4-5.svg",
-            "Fig. 4.5: restoration from 3°, x1",
+            &format!("fig-4-6-{tag}.svg"),
+            &format!("Fig. 4.6: maintenance, noise {eps}, x1"),
             "t [s]",
             "x1 [deg]",
             &series,
             false,
         )?;
-        for eps in ["0.1", "0.3"] {
-            let mut series = Vec::new();
-            let mut sdfs = Vec::new();
-            for m in mn {
-                let n = format!("ch4-sip-{m}-steady-{eps}");
-                let t = trajectory(&lab.run(&n), &["true_theta_rad"])?;
-                series.push((format!("[{},{}]", &m[..1], &m[1..]), deg(&t[0])));
-                sdfs.push((
-                    format!("[{},{}]", &m[..1], &m[1..]),
-                    sdf_points(lab.runs.get(&n), "cop_m2"),
-                ));
-            }
-            let tag = eps.replace('.', "");
-            lab.figure(
-            &format!("fig-4-6-{tag}.svg"),
-                &format!("Fig. 4.6: maintenance, noise {eps}, x1"),
-                "t [s]",
-                "x1 [deg]",
-                &series,
-                false,
-            )?;
-            lab.figure(
+        lab.figure(
             &format!("fig-4-7-{tag}.svg"),
-                &format!("Fig. 4.7: SDF of the COP, noise {eps}"),
-                "Δt [s]",
-                "<Δl²> [m²]",
-                &sdfs,
-                true,
-            )?;
-        }
+            &format!("Fig. 4.7: SDF of the COP, noise {eps}"),
+            "Δt [s]",
+            "<Δl²> [m²]",
+            &sdfs,
+            true,
+        )?;
+    }
     Ok(())
 }

@@ -54,7 +54,8 @@ pub(super) fn table_5_3_and_delay(lab: &mut Lab<'_>) -> Result<(), Failure> {
         );
     }
     for x in x0s {
-        if lab.runs.energy(&format!("ch5-lqr-{x}"), 0, 4) > lab.runs.energy(&format!("ch5-sdhoc-{x}"), 0, 4)
+        if lab.runs.energy(&format!("ch5-lqr-{x}"), 0, 4)
+            > lab.runs.energy(&format!("ch5-sdhoc-{x}"), 0, 4)
         {
             lqr_more += 1;
         }
@@ -85,31 +86,31 @@ pub(super) fn table_5_3_and_delay(lab: &mut Lab<'_>) -> Result<(), Failure> {
 
 /// Fig. 5.2: from [2°, 2°/s] with and without delay.
 pub(super) fn fig_5_2(lab: &mut Lab<'_>) -> Result<(), Failure> {
-        let mut series = Vec::new();
-        for (kind, d) in [
-            ("lqr", ""),
-            ("lqr", "-nodelay"),
-            ("sdhoc", ""),
-            ("sdhoc", "-nodelay"),
-        ] {
-            let t = trajectory(&lab.run(&format!("ch5-{kind}-2{d}")), &["true_theta_rad"])?;
-            series.push((
-                format!(
-                    "{}{}",
-                    kind.to_uppercase(),
-                    if d.is_empty() { " delay" } else { " no delay" }
-                ),
-                deg(&t[0]),
-            ));
-        }
-        lab.figure(
-            "fig-5-2.svg",
-            "Fig. 5.2: from [2°, 2°/s], x1",
-            "t [s]",
-            "x1 [deg]",
-            &series,
-            false,
-        )?;
+    let mut series = Vec::new();
+    for (kind, d) in [
+        ("lqr", ""),
+        ("lqr", "-nodelay"),
+        ("sdhoc", ""),
+        ("sdhoc", "-nodelay"),
+    ] {
+        let t = trajectory(&lab.run(&format!("ch5-{kind}-2{d}")), &["true_theta_rad"])?;
+        series.push((
+            format!(
+                "{}{}",
+                kind.to_uppercase(),
+                if d.is_empty() { " delay" } else { " no delay" }
+            ),
+            deg(&t[0]),
+        ));
+    }
+    lab.figure(
+        "fig-5-2.svg",
+        "Fig. 5.2: from [2°, 2°/s], x1",
+        "t [s]",
+        "x1 [deg]",
+        &series,
+        false,
+    )?;
     Ok(())
 }
 
@@ -127,7 +128,10 @@ pub(super) fn table_5_5(lab: &mut Lab<'_>) -> Result<(), Failure> {
     let mut rest = Vec::new();
     for c in ctl {
         let n = format!("ch5-{c}-restoration");
-        rest.push((settle(&n)?, f(&lab.runs.get(&n)["joints"][0]["peak_torque_nm"])));
+        rest.push((
+            settle(&n)?,
+            f(&lab.runs.get(&n)["joints"][0]["peak_torque_nm"]),
+        ));
     }
     let pid_fastest = rest[0].0 <= rest[1].0 && rest[0].0 <= rest[2].0;
     let sehoc_second = rest[2].0 <= rest[1].0;
@@ -161,7 +165,8 @@ pub(super) fn table_5_7_and_sway(lab: &mut Lab<'_>) -> Result<(), Failure> {
     let s57: Vec<f64> = ctl
         .iter()
         .map(|c| {
-            lab.runs.angle_rms(&format!("ch5-{c}-maintenance"), 0)
+            lab.runs
+                .angle_rms(&format!("ch5-{c}-maintenance"), 0)
                 .to_degrees()
         })
         .collect();
@@ -204,38 +209,38 @@ pub(super) fn table_5_7_and_sway(lab: &mut Lab<'_>) -> Result<(), Failure> {
 /// Figs. 5.5-5.8: restoration, maintenance and the SDF of x1.
 pub(super) fn figures_5_5_to_5_8(lab: &mut Lab<'_>) -> Result<(), Failure> {
     let ctl = CTL;
-        for (case, id) in [("restoration", "5-5"), ("maintenance", "5-6")] {
-            let mut series = Vec::new();
-            for c in ctl {
-                let t = trajectory(&lab.run(&format!("ch5-{c}-{case}")), &["true_theta_rad"])?;
-                series.push((c.to_uppercase(), deg(&t[0])));
-            }
-            lab.figure(
-            &format!("fig-{id}.svg"),
-                &format!("Fig. {}: {case}, x1", id.replace('-', ".")),
-                "t [s]",
-                "x1 [deg]",
-                &series,
-                false,
-            )?;
+    for (case, id) in [("restoration", "5-5"), ("maintenance", "5-6")] {
+        let mut series = Vec::new();
+        for c in ctl {
+            let t = trajectory(&lab.run(&format!("ch5-{c}-{case}")), &["true_theta_rad"])?;
+            series.push((c.to_uppercase(), deg(&t[0])));
         }
-        let sdfs: Vec<plots::Series> = ctl
-            .iter()
-            .map(|c| {
-                (
-                    c.to_uppercase(),
-                    sdf_points(lab.runs.get(&format!("ch5-{c}-maintenance")), "angle0_rad2"),
-                )
-            })
-            .collect();
         lab.figure(
-            "fig-5-8.svg",
-            "Fig. 5.8: SDF of x1, maintenance",
-            "Δt [s]",
-            "<Δx1²> [rad²]",
-            &sdfs,
-            true,
+            &format!("fig-{id}.svg"),
+            &format!("Fig. {}: {case}, x1", id.replace('-', ".")),
+            "t [s]",
+            "x1 [deg]",
+            &series,
+            false,
         )?;
+    }
+    let sdfs: Vec<plots::Series> = ctl
+        .iter()
+        .map(|c| {
+            (
+                c.to_uppercase(),
+                sdf_points(lab.runs.get(&format!("ch5-{c}-maintenance")), "angle0_rad2"),
+            )
+        })
+        .collect();
+    lab.figure(
+        "fig-5-8.svg",
+        "Fig. 5.8: SDF of x1, maintenance",
+        "Δt [s]",
+        "<Δx1²> [rad²]",
+        &sdfs,
+        true,
+    )?;
     Ok(())
 }
 
@@ -253,7 +258,8 @@ pub(super) fn fig_5_8(lab: &mut Lab<'_>) -> Result<(), Failure> {
         ours: ctl
             .iter()
             .map(|c| {
-                let fit = &lab.runs.get(&format!("ch5-{c}-maintenance"))["sdf"]["angle0_rad2"]["fit"];
+                let fit =
+                    &lab.runs.get(&format!("ch5-{c}-maintenance"))["sdf"]["angle0_rad2"]["fit"];
                 format!(
                     "{} H_s {:.2}, H_l {:.2}, Δt_c {:.2} s",
                     c.to_uppercase(),

@@ -130,7 +130,8 @@ impl Lab<'_> {
         log: bool,
     ) -> Result<(), Failure> {
         plots::xy(&self.fig.join(file), title, x_label, y_label, series, log)?;
-        self.figures.push((title.to_string(), format!("figures/{file}")));
+        self.figures
+            .push((title.to_string(), format!("figures/{file}")));
         Ok(())
     }
 }
