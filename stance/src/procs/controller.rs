@@ -37,7 +37,7 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
 ) -> Result<(), Failure> {
     let r = &scenario.realtime;
     let (_rt, rt_report) = super::rt::apply(Role::Controller, r, &r.controller);
-    let node = services::node("controller", &args.instance)?;
+    let node = services::node(Role::Controller.as_str(), &args.instance)?;
     let rx = Receiver::<Estimate>::new(&node, &args.instance)?;
     // Created last: the plant starts the clock once this publisher exists.
     let tx = Sender::<Torque>::new(&node, &args.instance)?;

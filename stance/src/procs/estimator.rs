@@ -50,7 +50,7 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
         "estimator compute time per measurement, ns",
         "ns",
     );
-    let node = services::node("estimator", &args.instance)?;
+    let node = services::node(Role::Estimator.as_str(), &args.instance)?;
     let tx = Sender::<Estimate>::new(&node, &args.instance)?;
     let torque = Receiver::<Torque>::new(&node, &args.instance)?;
     // Created last: the plant starts the clock once this subscriber exists.

@@ -88,7 +88,7 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
         "deadline slack, t_(k+1) minus the torque's arrival (on-time torques), ns",
         "ns",
     );
-    let node = services::node("plant", &args.instance)?;
+    let node = services::node(Role::Plant.as_str(), &args.instance)?;
     let tx = Sender::<Measurement>::new(&node, &args.instance)?;
     let rx = Receiver::<Torque>::new(&node, &args.instance)?;
     if !wait_for_peers(args, &tx, &rx)? {
