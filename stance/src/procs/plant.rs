@@ -14,7 +14,7 @@ use stance_common::services::{self, Receiver, Sender};
 use stance_common::signals::stop_requested;
 use stance_common::table::RowSink;
 use stance_common::{Model, Scenario};
-use stance_plant::pacer::Next;
+use stance_plant::pacer::{Next, Timing};
 use stance_plant::{MissPolicy, NoBody, Pacer, Plant, Simulator, Tick, TorqueSource};
 use std::time::{Duration, Instant};
 
@@ -68,26 +68,7 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
 ) -> Result<(), Failure> {
     let (_rt, rt_report) =
         super::rt::apply(Role::Plant, &scenario.realtime, &scenario.realtime.plant);
-    let mut h_wake = Recorder::new(
-        "wake_lateness",
-        "plant wake-up lateness after t_k, ns",
-        "ns",
-    );
-    let mut h_hop = Recorder::new(
-        "torque_hop",
-        "torque hop, controller publish to plant receive, ns",
-        "ns",
-    );
-    let mut h_e2e = Recorder::new(
-        "end_to_end",
-        "end to end, t_sample of tick k to its torque's arrival at the plant, ns",
-        "ns",
-    );
-    let mut h_slack = Recorder::new(
-        "deadline_slack",
-        "deadline slack, t_(k+1) minus the torque's arrival (on-time torques), ns",
-        "ns",
-    );
+    let mut hist = Histograms::new();
     let node = services::node(Role::Plant.as_str(), &args.instance)?;
     let tx = Sender::<Measurement>::new(&node, &args.instance)?;
     let rx = Receiver::<Torque>::new(&node, &args.instance)?;
@@ -120,17 +101,7 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
                 break;
             }
         };
-        let t = plan.timing;
-        for (h, v) in [
-            (&mut h_wake, t.wake_lateness),
-            (&mut h_hop, t.hop),
-            (&mut h_e2e, t.end_to_end),
-            (&mut h_slack, t.slack),
-        ] {
-            if let Some(v) = v {
-                h.record(v);
-            }
-        }
+        hist.record(&plan.timing);
         let t_sample_ns = pacer.t_sample_ns(k);
         let tick = body.begin_tick(plan.command);
         last_y = tick.y;
@@ -146,16 +117,7 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
     }
     progress.finish();
     let c = *pacer.counts();
-    eprintln!(
-        "\rplant: {ticks} ticks, {} deadline misses                        ",
-        c.misses
-    );
-    if let Some(k) = fell_at_tick {
-        eprintln!(
-            "plant: the body fell at tick {k} (t = {:.2} s, a joint beyond 90°); the run stops there",
-            k as f64 * scenario.dt_s
-        );
-    }
+    report_end(ticks, c.misses, fell_at_tick, scenario.dt_s);
     let stats = json!({
         "ticks": ticks,
         "deadline_misses": c.misses,
@@ -170,7 +132,71 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
         "bare": args.bare,
         "realtime": rt_report,
     });
-    files.finish(failure, table, &[&h_wake, &h_hop, &h_e2e, &h_slack], &stats)
+    files.finish(failure, table, &hist.all(), &stats)
+}
+
+/// The last lines on the terminal: ticks and misses, and where the body fell.
+fn report_end(ticks: u64, misses: u64, fell_at_tick: Option<u64>, dt_s: f64) {
+    eprintln!("\rplant: {ticks} ticks, {misses} deadline misses                        ");
+    if let Some(k) = fell_at_tick {
+        eprintln!(
+            "plant: the body fell at tick {k} (t = {:.2} s, a joint beyond 90°); the run stops there",
+            k as f64 * dt_s
+        );
+    }
+}
+
+/// The plant's histograms (`plant.<name>.hdr`), one per timing fact of a tick.
+struct Histograms {
+    wake: Recorder,
+    hop: Recorder,
+    e2e: Recorder,
+    slack: Recorder,
+}
+
+impl Histograms {
+    fn new() -> Self {
+        Histograms {
+            wake: Recorder::new(
+                "wake_lateness",
+                "plant wake-up lateness after t_k, ns",
+                "ns",
+            ),
+            hop: Recorder::new(
+                "torque_hop",
+                "torque hop, controller publish to plant receive, ns",
+                "ns",
+            ),
+            e2e: Recorder::new(
+                "end_to_end",
+                "end to end, t_sample of tick k to its torque's arrival at the plant, ns",
+                "ns",
+            ),
+            slack: Recorder::new(
+                "deadline_slack",
+                "deadline slack, t_(k+1) minus the torque's arrival (on-time torques), ns",
+                "ns",
+            ),
+        }
+    }
+
+    /// Records what applies of a tick's timing (allocation-free).
+    fn record(&mut self, t: &Timing) {
+        for (h, v) in [
+            (&mut self.wake, t.wake_lateness),
+            (&mut self.hop, t.hop),
+            (&mut self.e2e, t.end_to_end),
+            (&mut self.slack, t.slack),
+        ] {
+            if let Some(v) = v {
+                h.record(v);
+            }
+        }
+    }
+
+    fn all(&self) -> [&Recorder; 4] {
+        [&self.wake, &self.hop, &self.e2e, &self.slack]
+    }
 }
 
 /// Waits until the estimator subscribes to the measurements and the controller publishes
