@@ -175,6 +175,48 @@ pub fn cleanup_dead_nodes_of(instance: &str) -> (u64, u64) {
 /// An iceoryx2 node of the loop.
 pub type NodeHandle = Node<ipc::Service>;
 
+/// A process attached to a channel, as iceoryx2's node registry sees it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Peer {
+    /// The node's name (what the program chose; may be empty).
+    pub name: String,
+    /// Its process.
+    pub pid: u32,
+}
+
+/// The channel of `T` on `instance` as the launcher watches it: how many publishers it has,
+/// and which of the processes attached to it are dead, other than those in `ours` (the
+/// launcher's own children, which it reaps itself). iceoryx2 tells a node dead as soon as its
+/// process is gone (the node's monitor lock is released), so a SIGKILLed program shows here
+/// at the next look. The dead peers' stale resources are removed, so the next run is clean.
+pub fn watch_channel<T: ChannelPayload>(
+    node: &NodeHandle,
+    instance: &str,
+    ours: &[u32],
+) -> Result<(usize, Vec<Peer>), IpcError> {
+    use iceoryx2::prelude::PortFactory;
+    let (ps, _) = open::<T>(node, instance)?;
+    let mut dead = Vec::new();
+    let _ = ps.nodes(|state| {
+        if let NodeState::Dead(view) = &state
+            && let Some(d) = view.details()
+        {
+            let pid = d.process_id().value() as u32;
+            if !ours.contains(&pid) {
+                dead.push(Peer {
+                    name: d.name().to_string(),
+                    pid,
+                });
+            }
+        }
+        CallbackProgression::Continue
+    });
+    if !dead.is_empty() {
+        let _ = ps.try_cleanup_dead_nodes();
+    }
+    Ok((ps.dynamic_config().number_of_publishers(), dead))
+}
+
 /// The publish-subscribe service of `T` for `instance`.
 pub type PubSub<T> =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;

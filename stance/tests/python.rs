@@ -269,3 +269,115 @@ fn a_payload_of_another_layout_is_refused_with_what_differs_and_the_loop_goes_on
     assert_eq!(json(&dir.join("external_plant.json"))["ticks"], 100);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Starts `stance run SCENARIO --external ROLE` and the Python program `script`, kills the
+/// program with SIGKILL after `kill_after`, and returns the run's output and how long the
+/// launcher took to end after the kill.
+fn killed_external(
+    label: &str,
+    role: &str,
+    script: &str,
+    script_args: &[&str],
+    kill_after: Duration,
+) -> (std::process::Output, Duration, PathBuf) {
+    let dir = tmp(label);
+    let inst = format!("{label}{}", std::process::id());
+    let sc = root().join("scenarios/sip-2-2-transient.toml");
+    let run = stance_bg(&[
+        "run",
+        sc.to_str().unwrap(),
+        "--external",
+        role,
+        "--duration",
+        "20",
+        "--instance",
+        &inst,
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    if role != "plant" {
+        // The stance plant waits for the external program; give the services time to exist.
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    let mut args = vec!["--instance", inst.as_str()];
+    args.extend_from_slice(script_args);
+    let mut prog = example(script, &args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(kill_after);
+    assert!(
+        prog.try_wait().unwrap().is_none(),
+        "{script} ended before it was killed"
+    );
+    prog.kill().unwrap(); // SIGKILL
+    prog.wait().unwrap();
+    let killed = Instant::now();
+    let mut run = run;
+    loop {
+        if run.try_wait().unwrap().is_some() {
+            break;
+        }
+        if killed.elapsed() > Duration::from_secs(15) {
+            // SAFETY: kill(2) on our own child.
+            unsafe { libc::kill(run.id() as i32, libc::SIGTERM) };
+            panic!("stance run still running 15 s after the external {role} was killed");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let took = killed.elapsed();
+    (run.wait_with_output().unwrap(), took, dir)
+}
+
+#[test]
+fn a_killed_external_plant_ends_the_run_with_a_failure_and_a_run_directory() {
+    let _one_at_a_time = serial();
+    let (out, took, dir) = killed_external(
+        "killplant",
+        "plant",
+        "plant.py",
+        &["--rate-hz", "50", "--duration", "20"],
+        Duration::from_secs(3),
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        took < Duration::from_secs(2),
+        "the launcher took {took:?}: {err}"
+    );
+    assert!(err.contains("the external plant died"), "{err}");
+    let s = json(&dir.join("summary.json"));
+    assert_eq!(s["processes"]["external"]["connected"], true);
+    assert!(s["processes"]["external"]["died"]["pid"].is_u64(), "{s}");
+    assert!(
+        s["processes"]["failure"]
+            .as_str()
+            .is_some_and(|f| f.contains("external plant died")),
+        "{s}"
+    );
+    // What the estimator and controller recorded before the death is there.
+    assert!(s["samples"].as_u64().unwrap() > 100, "{}", s["samples"]);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_killed_external_controller_ends_the_run_with_a_failure() {
+    let _one_at_a_time = serial();
+    let (out, took, dir) = killed_external(
+        "killctl",
+        "controller",
+        "pd_controller.py",
+        &[],
+        Duration::from_secs(3),
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        took < Duration::from_secs(2),
+        "the launcher took {took:?}: {err}"
+    );
+    assert!(err.contains("the external controller died"), "{err}");
+    assert!(dir.join("plant.csv").exists() && dir.join("summary.json").exists());
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -70,12 +70,13 @@ pub struct ExternalWatch {
     role: Role,
     node: NodeHandle,
     seen: bool,
+    died: Option<Value>,
 }
 
 impl ExternalWatch {
     /// `processes.external` of `summary.json`: the role and whether it connected.
     pub fn to_json(&self) -> Value {
-        json!({"role": self.role.as_str(), "connected": self.seen})
+        json!({"role": self.role.as_str(), "connected": self.seen, "died": self.died})
     }
 
     /// Watches for an external `role` on `instance`, saying so.
@@ -85,10 +86,22 @@ impl ExternalWatch {
             role.publishes(),
             EXTERNAL_TIMEOUT.as_secs()
         );
+        let node = services::node("launcher", instance)?;
+        // Dead nodes on the channel now are left from an earlier run (an external program
+        // killed then): removed, so they are not taken for this run's.
+        let (_, stale) = external::watch(&node, instance, role, &[])?;
+        if !stale.is_empty() {
+            eprintln!(
+                "stance: removed the stale iceoryx2 resources of {} dead node(s) on stance/{instance}/{}",
+                stale.len(),
+                role.publishes()
+            );
+        }
         Ok(ExternalWatch {
             role,
-            node: services::node("launcher", instance)?,
+            node,
             seen: false,
+            died: None,
         })
     }
 }
@@ -98,9 +111,15 @@ pub struct Supervisor<'a> {
     spawner: &'a Spawner,
     policy: Supervision,
     procs: Vec<Proc>,
+    /// Every process started in this run (restarts included): a dead iceoryx2 node of one of
+    /// these is a death the launcher reaps itself, never the external program's.
+    pids: Vec<u32>,
     deaths: Vec<Value>,
     t_start: Instant,
 }
+
+/// How often the external program's channel is looked at.
+pub const EXTERNAL_POLL: Duration = Duration::from_millis(100);
 
 impl<'a> Supervisor<'a> {
     /// Starts estimator, controller and plant (but not the `external` role), in that order:
@@ -128,10 +147,12 @@ impl<'a> Supervisor<'a> {
                 }
             }
         }
+        let pids = procs.iter().map(|p| p.child.id()).collect();
         Ok(Supervisor {
             spawner,
             policy,
             procs,
+            pids,
             deaths: Vec::new(),
             t_start: Instant::now(),
         })
@@ -149,6 +170,7 @@ impl<'a> Supervisor<'a> {
         mut external: Option<&mut ExternalWatch>,
     ) -> Result<Ending, Failure> {
         let mut ending = Ending::default();
+        let mut next_poll = Instant::now();
         loop {
             for i in 0..self.procs.len() {
                 if self.procs[i].exit.is_some() {
@@ -161,9 +183,12 @@ impl<'a> Supervisor<'a> {
                 self.on_exit(i, s, fallback, &mut ending);
             }
             if let Some(x) = external.as_deref_mut()
-                && self.poll_external(x, &mut ending)?
+                && Instant::now() >= next_poll
             {
-                break;
+                next_poll = Instant::now() + EXTERNAL_POLL;
+                if self.poll_external(x, &mut ending)? {
+                    break;
+                }
             }
             let plant_done = self
                 .procs
@@ -181,9 +206,21 @@ impl<'a> Supervisor<'a> {
         Ok(ending)
     }
 
-    /// `true` when an external plant, once seen, has gone (the run is over).
+    /// `true` when the external program has ended the run: an external plant, once seen, has
+    /// gone (the end of its run), or the external program died (a failure).
     fn poll_external(&self, x: &mut ExternalWatch, ending: &mut Ending) -> Result<bool, Failure> {
-        let n = external::publishers(&x.node, &self.spawner.instance, x.role)?;
+        let (n, dead) = external::watch(&x.node, &self.spawner.instance, x.role, &self.pids)?;
+        if let Some(d) = dead.first() {
+            ending.failure.get_or_insert(format!(
+                "the external {} died at {:.2} s: its iceoryx2 node `{}` (pid {}) is dead (killed, or crashed without closing its ports)",
+                x.role,
+                self.elapsed_s(),
+                d.name,
+                d.pid
+            ));
+            x.died = Some(json!({"name": d.name, "pid": d.pid, "at_s": self.elapsed_s()}));
+            return Ok(true);
+        }
         if n > 0 && !x.seen {
             x.seen = true;
             eprintln!("stance: the external {} is connected", x.role);
@@ -255,6 +292,7 @@ impl<'a> Supervisor<'a> {
                         event["action"] = json!("restarted");
                         event["restarted_at_s"] = json!(self.elapsed_s());
                         event["new_pid"] = json!(new.id());
+                        self.pids.push(new.id());
                         let proc = &mut self.procs[i];
                         proc.child = new;
                         proc.exit = None;
