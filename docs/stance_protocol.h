@@ -1,10 +1,10 @@
-/* stance loop protocol, version 1: the payloads of the three iceoryx2 services.
+/* stance loop protocol, version 2: the payloads of the three iceoryx2 services.
  *
  * Services (iceoryx2 publish-subscribe, each with an event service of the same name):
  *   stance/<instance>/measurement   plant -> estimator           payload stance_measurement_t
  *   stance/<instance>/estimate      estimator -> controller      payload stance_estimate_t
  *   stance/<instance>/torque        controller -> plant, estimator  payload stance_torque_t
- * iceoryx2 type names: "stance.v1.Measurement", "stance.v1.Estimate", "stance.v1.Torque".
+ * iceoryx2 type names: "stance.v2.Measurement", "stance.v2.Estimate", "stance.v2.Torque".
  * Event id 1 follows every published sample; event id 2 is the service's dead-notifier event.
  * Units are SI unless the field name says otherwise; times are CLOCK_MONOTONIC nanoseconds.
  * See docs/protocol.md. A test checks size, alignment and every offset against the Rust types.
@@ -15,11 +15,13 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#define STANCE_PROTOCOL_VERSION 1
+#define STANCE_PROTOCOL_VERSION 2
 #define STANCE_MAX_STATES 8
 #define STANCE_MAX_INPUTS 4
 #define STANCE_SAMPLE_EVENT 1
 #define STANCE_DEAD_EVENT 2
+/* answered_seq of a tick no torque answered in time (a deadline miss), and of tick 0 */
+#define STANCE_NO_ANSWER UINT64_MAX
 
 typedef struct {
     uint64_t seq;            /* tick k */
@@ -29,6 +31,8 @@ typedef struct {
     uint32_t n_inputs;       /* valid entries of applied_torque_nm */
     double y[STANCE_MAX_STATES];                 /* measured state (delayed, noisy), SI */
     double applied_torque_nm[STANCE_MAX_INPUTS]; /* torque applied over [t_k, t_k+1) */
+    uint64_t answered_seq;   /* k-1 when the torque answering tick k-1 arrived in time,
+                                STANCE_NO_ANSWER on a deadline miss and at tick 0 (v2) */
 } stance_measurement_t;
 
 typedef struct {
@@ -56,7 +60,7 @@ typedef struct {
     double objective;        /* NaN for non-MPC controllers */
 } stance_torque_t;
 
-_Static_assert(sizeof(stance_measurement_t) == 128, "stance_measurement_t layout");
+_Static_assert(sizeof(stance_measurement_t) == 136, "stance_measurement_t layout");
 _Static_assert(sizeof(stance_estimate_t) == 168, "stance_estimate_t layout");
 _Static_assert(sizeof(stance_torque_t) == 88, "stance_torque_t layout");
 

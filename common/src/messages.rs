@@ -10,7 +10,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Protocol version carried in every type name.
-pub const PROTOCOL_VERSION: u32 = 1;
+pub const PROTOCOL_VERSION: u32 = 2;
 /// Largest state dimension a message holds.
 pub const MAX_STATES: usize = 8;
 /// Largest input dimension a message holds.
@@ -19,7 +19,7 @@ pub const MAX_INPUTS: usize = 4;
 /// Plant → estimator, once per tick `seq = k` at `t_k`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("stance.v1.Measurement")]
+#[type_name("stance.v2.Measurement")]
 pub struct Measurement {
     /// Tick index k.
     pub seq: u64,
@@ -35,12 +35,27 @@ pub struct Measurement {
     pub y: [f64; MAX_STATES],
     /// Torque the plant applies over `[t_k, t_{k+1})`, N·m.
     pub applied_torque_nm: [f64; MAX_INPUTS],
+    /// The `seq` of the torque that answered tick `k-1` in time (it is `k-1`), or
+    /// [`NO_ANSWER`] when none did: tick `k > 0` was a deadline miss (the plant held its last
+    /// torque or applied its fallback). [`NO_ANSWER`] at tick 0. Protocol v2: receivers
+    /// count misses from this without the plant's own table.
+    pub answered_seq: u64,
+}
+
+/// `answered_seq` of a tick no torque answered in time (and of tick 0).
+pub const NO_ANSWER: u64 = u64::MAX;
+
+impl Measurement {
+    /// Tick `seq` was a deadline miss: no torque answered tick `seq - 1` in time.
+    pub fn missed(&self) -> bool {
+        self.seq > 0 && self.answered_seq != self.seq - 1
+    }
 }
 
 /// Estimator → controller, answering measurement `seq`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("stance.v1.Estimate")]
+#[type_name("stance.v2.Estimate")]
 pub struct Estimate {
     /// Tick index k of the measurement this answers.
     pub seq: u64,
@@ -64,7 +79,7 @@ pub struct Estimate {
 /// Controller → plant (and estimator, as efference copy), answering tick `seq`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("stance.v1.Torque")]
+#[type_name("stance.v2.Torque")]
 pub struct Torque {
     /// Tick index k this torque answers; the plant applies it from `t_{k+1}` (plus motor delay).
     pub seq: u64,
@@ -241,7 +256,29 @@ mod tests {
             n_inputs: 1,
             y: [0.0; MAX_STATES],
             applied_torque_nm: [0.0; MAX_INPUTS],
+            answered_seq: 4,
         }
+    }
+
+    #[test]
+    fn a_measurement_says_whether_its_tick_was_missed() {
+        assert!(!meas().missed());
+        let m = Measurement {
+            answered_seq: NO_ANSWER,
+            ..meas()
+        };
+        assert!(m.missed());
+        let m = Measurement {
+            answered_seq: 2,
+            ..meas()
+        };
+        assert!(m.missed(), "an older answer is a miss");
+        let first = Measurement {
+            seq: 0,
+            answered_seq: NO_ANSWER,
+            ..meas()
+        };
+        assert!(!first.missed(), "tick 0 answers nothing");
     }
 
     #[test]
@@ -270,22 +307,22 @@ mod tests {
         unsafe {
             assert_eq!(
                 <Measurement as ZeroCopySend>::type_name(),
-                "stance.v1.Measurement"
+                "stance.v2.Measurement"
             );
             assert_eq!(
                 <Estimate as ZeroCopySend>::type_name(),
-                "stance.v1.Estimate"
+                "stance.v2.Estimate"
             );
-            assert_eq!(<Torque as ZeroCopySend>::type_name(), "stance.v1.Torque");
+            assert_eq!(<Torque as ZeroCopySend>::type_name(), "stance.v2.Torque");
         }
-        assert_eq!(PROTOCOL_VERSION, 1);
+        assert_eq!(PROTOCOL_VERSION, 2);
     }
 
     #[test]
     fn layouts_are_fixed() {
         assert_eq!(
             std::mem::size_of::<Measurement>(),
-            8 * 3 + 4 * 2 + 8 * MAX_STATES + 8 * MAX_INPUTS
+            8 * 3 + 4 * 2 + 8 * MAX_STATES + 8 * MAX_INPUTS + 8
         );
         assert_eq!(
             std::mem::size_of::<Estimate>(),

@@ -37,8 +37,9 @@ def main() -> int:
     ap.add_argument("--inertia-kg-m2", type=float, default=66.0)
     ap.add_argument("--com-height-m", type=float, default=0.87)
     ap.add_argument("--out", default=None, help="directory for external_plant.json / .csv")
-    ap.add_argument("--wrong-layout", action="store_true", help="use a deliberately wrong Measurement struct (protocol test)")
+    ap.add_argument("--wrong-layout", action="store_true", help="speak protocol v1 (a 128-byte stance.v1.Measurement): refused by a v2 loop (protocol test)")
     ap.add_argument("--peer-timeout", type=float, default=30.0)
+    ap.add_argument("--ignore-every", type=int, default=0, help="treat the answer to every N-th tick as late (a deadline miss; protocol test)")
     a = ap.parse_args()
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
@@ -50,11 +51,19 @@ def main() -> int:
         import ctypes
 
         class WrongMeasurement(ctypes.Structure):
-            _fields_ = [("seq", ctypes.c_uint64), ("y", ctypes.c_double * 2)]
+            _fields_ = [
+                ("seq", ctypes.c_uint64),
+                ("t_sample_ns", ctypes.c_uint64),
+                ("t_publish_ns", ctypes.c_uint64),
+                ("n_states", ctypes.c_uint32),
+                ("n_inputs", ctypes.c_uint32),
+                ("y", ctypes.c_double * sp.MAX_STATES),
+                ("applied_torque_nm", ctypes.c_double * sp.MAX_INPUTS),
+            ]
 
             @staticmethod
             def type_name() -> str:
-                return "stance.v2.Measurement"
+                return "stance.v1.Measurement"
 
         measurement_type = WrongMeasurement
     meas, meas_event = sp.open_channel(iox2, node, a.instance, "measurement", measurement_type)
@@ -106,21 +115,24 @@ def main() -> int:
                 t = s.payload().contents
                 if t.seq == k - 1 and t.n_inputs == 1 and math.isfinite(t.torque_nm[0]):
                     got = t.torque_nm[0]
+            if a.ignore_every and k % a.ignore_every == 0:
+                got = None
             if got is None:
                 misses += 1
             else:
                 answered += 1
                 u = got
+        answered_seq = k - 1 if k > 0 and got is not None else sp.NO_ANSWER
         sample = publisher.loan_uninit()
         msg = measurement_type()
         msg.seq = k
+        msg.t_sample_ns = deadline
+        msg.n_states, msg.n_inputs = 2, 1
+        msg.applied_torque_nm[0] = u
         if not a.wrong_layout:
-            msg.t_sample_ns = deadline
-            msg.n_states, msg.n_inputs = 2, 1
-            msg.applied_torque_nm[0] = u
+            msg.answered_seq = answered_seq
         msg.y[0], msg.y[1] = theta, omega
-        if not a.wrong_layout:
-            msg.t_publish_ns = time.monotonic_ns()
+        msg.t_publish_ns = time.monotonic_ns()
         sample = sample.write_payload(msg)
         sample.send()
         notifier.notify_with_custom_event_id(iox2.EventId.new(sp.SAMPLE_EVENT))

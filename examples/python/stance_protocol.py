@@ -1,4 +1,4 @@
-"""The stance loop protocol, version 1, as ctypes structures (see docs/protocol.md).
+"""The stance loop protocol, version 2, as ctypes structures (see docs/protocol.md).
 
 Only what docs/protocol.md says: service names, payload layouts and type names, event ids.
 """
@@ -9,6 +9,8 @@ MAX_STATES = 8
 MAX_INPUTS = 4
 SAMPLE_EVENT = 1
 DEAD_EVENT = 2
+# answered_seq of a tick no torque answered in time (a deadline miss), and of tick 0.
+NO_ANSWER = 2**64 - 1
 
 
 def value(v):
@@ -22,7 +24,7 @@ def service_name(instance: str, channel: str) -> str:
 
 
 class Measurement(ctypes.Structure):
-    """stance.v1.Measurement, 128 bytes."""
+    """stance.v2.Measurement, 136 bytes."""
 
     _fields_ = [
         ("seq", ctypes.c_uint64),
@@ -32,15 +34,17 @@ class Measurement(ctypes.Structure):
         ("n_inputs", ctypes.c_uint32),
         ("y", ctypes.c_double * MAX_STATES),
         ("applied_torque_nm", ctypes.c_double * MAX_INPUTS),
+        # k-1 when the torque answering tick k-1 arrived in time, NO_ANSWER otherwise (v2).
+        ("answered_seq", ctypes.c_uint64),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "stance.v1.Measurement"
+        return "stance.v2.Measurement"
 
 
 class Estimate(ctypes.Structure):
-    """stance.v1.Estimate, 168 bytes."""
+    """stance.v2.Estimate, 168 bytes."""
 
     _fields_ = [
         ("seq", ctypes.c_uint64),
@@ -55,11 +59,11 @@ class Estimate(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "stance.v1.Estimate"
+        return "stance.v2.Estimate"
 
 
 class Torque(ctypes.Structure):
-    """stance.v1.Torque, 88 bytes."""
+    """stance.v2.Torque, 88 bytes."""
 
     _fields_ = [
         ("seq", ctypes.c_uint64),
@@ -76,10 +80,10 @@ class Torque(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "stance.v1.Torque"
+        return "stance.v2.Torque"
 
 
-assert ctypes.sizeof(Measurement) == 128
+assert ctypes.sizeof(Measurement) == 136
 assert ctypes.sizeof(Estimate) == 168
 assert ctypes.sizeof(Torque) == 88
 

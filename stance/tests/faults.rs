@@ -354,6 +354,7 @@ fn rogue_samples_are_rejected_by_kind_and_the_loop_goes_on() {
         n_inputs: 1,
         y: [0.0; MAX_STATES],
         applied_torque_nm: [0.0; MAX_INPUTS],
+        answered_seq: stance_common::messages::NO_ANSWER,
     };
     let good_e = || Estimate {
         seq: 0,

@@ -22,6 +22,7 @@ fn the_c_header_matches_the_rust_layout() {
                 "n_inputs",
                 "y",
                 "applied_torque_nm",
+                "answered_seq",
             ],
         ),
         (
@@ -97,7 +98,8 @@ fn the_c_header_matches_the_rust_layout() {
             n_states,
             n_inputs,
             y,
-            applied_torque_nm
+            applied_torque_nm,
+            answered_seq
         ]
     );
     layout!(

@@ -92,6 +92,8 @@ fn a_python_plant_closes_the_loop_in_real_time_at_50_hz() {
             "50",
             "--duration",
             "5",
+            "--ignore-every",
+            "25",
             "--out",
             dir.to_str().unwrap(),
         ],
@@ -115,9 +117,11 @@ fn a_python_plant_closes_the_loop_in_real_time_at_50_hz() {
         p["answered"].as_u64().unwrap(),
     );
     assert_eq!(ticks, 250);
+    // Ticks 25, 50, ..., 225: answers the plant was told to ignore.
+    let ignored = 9;
     assert!(
-        answered as f64 >= 0.99 * (ticks - 1) as f64,
-        "{answered} of {} ticks answered",
+        (answered + ignored) as f64 >= 0.99 * (ticks - 1) as f64,
+        "{answered} of {} ticks answered ({ignored} ignored on purpose)",
         ticks - 1
     );
     for f in [
@@ -137,6 +141,20 @@ fn a_python_plant_closes_the_loop_in_real_time_at_50_hz() {
     let s = json(&dir.join("summary.json"));
     assert_eq!(s["processes"]["external"]["role"], "plant");
     assert_eq!(s["processes"]["external"]["connected"], true);
+    // The misses the plant counted itself (at least the 9 it was told to make, every 25th
+    // tick) are the summary's, read from the measurements (protocol v2 `answered_seq`).
+    let plant_misses = p["deadline_misses"].as_u64().unwrap();
+    assert!(plant_misses >= 9, "{p}");
+    assert_eq!(
+        s["deadline_misses"].as_f64(),
+        Some(plant_misses as f64),
+        "{s}"
+    );
+    assert_eq!(s["misses_source"], "measurements (answered_seq)");
+    assert_eq!(
+        json(&dir.join("estimator.json"))["reported_misses"].as_u64(),
+        Some(plant_misses)
+    );
     // The pendulum was held: the Python plant's own record.
     assert!(p["max_abs_theta_rad"].as_f64().unwrap() < 0.1);
     std::fs::remove_dir_all(&dir).ok();
@@ -237,8 +255,8 @@ fn a_payload_of_another_layout_is_refused_with_what_differs_and_the_loop_goes_on
     assert!(!bad.status.success());
     assert!(
         err.contains(&format!("stance/{inst}/measurement refused our payload"))
-            && err.contains("ours is stance.v2.Measurement, size 24, alignment 8")
-            && err.contains("the service has stance.v1.Measurement, size 128, alignment 8"),
+            && err.contains("ours is stance.v1.Measurement, size 128, alignment 8")
+            && err.contains("the service has stance.v2.Measurement, size 136, alignment 8"),
         "{err}"
     );
     // The Rust side is untouched: a correct plant then runs the loop to the end.

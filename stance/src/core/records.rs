@@ -52,6 +52,9 @@ pub fn estimator_header(model: &Model) -> Vec<String> {
         h.push(format!("pred_{}_{}", s.name, unit_suffix(s.unit)));
     }
     h.push("estimator_ns".into());
+    // The miss the measurement reported (protocol v2 `answered_seq`): how misses are counted
+    // when the plant is an external program and there is no plant table.
+    h.push("reported_miss".into());
     h
 }
 
@@ -121,12 +124,14 @@ pub fn push_estimate<const NX: usize>(
     now: &SVector<f64, NX>,
     control: &SVector<f64, NX>,
     ns: u64,
+    reported_miss: bool,
 ) {
     let mut r = RowBuf::<64>::new();
     r.put(k as f64);
     now.iter().for_each(|v| r.put(*v));
     control.iter().for_each(|v| r.put(*v));
     r.put(ns as f64);
+    r.put(if reported_miss { 1.0 } else { 0.0 });
     t.push(r.as_slice());
 }
 

@@ -159,10 +159,22 @@ pub fn merge(dir: &Path) -> std::io::Result<(Table, Vec<Value>)> {
     Ok((out, notes))
 }
 
+/// Where a run's deadline misses are read: the plant's own `deadline_miss` column, else the
+/// misses the measurements reported (`reported_miss`, protocol v2 `answered_seq`: an external
+/// plant); the column and its source, or `None` when neither was recorded.
+pub fn miss_column(traj: &Table) -> Option<(usize, &'static str)> {
+    traj.column("deadline_miss")
+        .map(|c| (c, "plant"))
+        .or_else(|| {
+            traj.column("reported_miss")
+                .map(|c| (c, "measurements (answered_seq)"))
+        })
+}
+
 /// Runs of consecutive missed ticks: count, total, and the longest (up to 20, longest first)
 /// as first tick, last tick, length.
 pub fn miss_gaps(traj: &Table) -> Value {
-    let (Some(c), Some(ck)) = (traj.column("deadline_miss"), traj.column("k")) else {
+    let (Some((c, _)), Some(ck)) = (miss_column(traj), traj.column("k")) else {
         return Value::Null;
     };
     let mut runs: Vec<(u64, u64)> = Vec::new();
@@ -289,9 +301,15 @@ pub fn summarize(
 ) -> std::io::Result<Value> {
     let model = scenario.model();
     let col = |name: &str| traj.column(name);
-    let misses =
-        col("deadline_miss").map_or(0.0, |c| traj.values(c).filter(|v| *v > 0.5).count() as f64);
     let samples = traj.rows();
+    // Unknown is null, never 0.
+    let (misses, misses_source) = match miss_column(traj) {
+        Some((c, source)) => (
+            Some(traj.values(c).filter(|v| *v > 0.5).count() as f64),
+            Some(source),
+        ),
+        None => (None, None),
+    };
     let mut statuses = serde_json::Map::new();
     if let Some(c) = col("status") {
         for s in Status::ALL {
@@ -344,7 +362,8 @@ pub fn summarize(
         "expected_samples": scenario.samples(),
         "deadline_misses": misses,
         "miss_gaps": miss_gaps(traj),
-        "miss_rate": if samples > 0 { misses / samples as f64 } else { 0.0 },
+        "misses_source": misses_source,
+        "miss_rate": misses.map(|m| if samples > 0 { m / samples as f64 } else { 0.0 }),
         "controller": if processes["external"]["role"] == "controller" { "external".to_string() } else { format!("{:?}", scenario.controller.kind).to_lowercase() },
         "controller_statuses": statuses,
         "sway": sway,
@@ -361,6 +380,19 @@ pub fn summarize(
     Ok(summary)
 }
 
+/// `12 (0.240 %, from the plant)`, or `unknown` when the run recorded none (a summary's
+/// `deadline_misses` is null then, never 0).
+pub fn describe_misses(s: &Value) -> String {
+    match (s["deadline_misses"].as_f64(), s["miss_rate"].as_f64()) {
+        (Some(m), Some(r)) => format!(
+            "{m} ({:.3} %, from the {})",
+            100.0 * r,
+            s["misses_source"].as_str().unwrap_or("?")
+        ),
+        _ => "unknown (no plant table and no protocol v2 measurements)".into(),
+    }
+}
+
 /// The short table printed at the end of a run.
 pub fn print_summary(s: &Value) {
     print_latency(&s["latency_ns"]);
@@ -374,11 +406,7 @@ pub fn print_summary(s: &Value) {
         "samples          {} of {}",
         s["samples"], s["expected_samples"]
     );
-    println!(
-        "deadline misses  {} ({:.3} %)",
-        s["deadline_misses"],
-        100.0 * s["miss_rate"].as_f64().unwrap_or(0.0)
-    );
+    println!("deadline misses  {}", describe_misses(s));
     if let Some(m) = s["controller_statuses"].as_object() {
         let parts: Vec<String> = m
             .iter()

@@ -157,9 +157,8 @@ pub fn draw(dir: &Path, scenario: &Scenario, s: &Summarised) -> Result<(), Failu
     );
     let _ = writeln!(
         md,
-        "Deadline misses: {} ({:.3} %).\n",
-        summary["deadline_misses"],
-        100.0 * summary["miss_rate"].as_f64().unwrap_or(0.0)
+        "Deadline misses: {}.\n",
+        rundir::describe_misses(summary)
     );
     let rows = rundir::latency_rows(&summary["latency_ns"]);
     if !rows.is_empty() {

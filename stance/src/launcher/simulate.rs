@@ -57,6 +57,7 @@ fn simulate_sized<const NX: usize, const NU: usize>(
             &out.now,
             &out.control,
             t0.elapsed().as_nanos() as u64,
+            false,
         );
         let (u, info) = policy.compute(&out.control);
         push_command(&mut tc, k, &u, &info);

@@ -60,6 +60,7 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
     let (mut rejects, mut torque_rejects) = (RejectCounts::default(), RejectCounts::default());
     let (mut last_seq, mut last_torque) = (None::<u64>, None::<u64>);
     let (mut updates, mut published, mut peer_deaths, mut late_wakeups) = (0u64, 0u64, 0u64, 0u64);
+    let mut reported_misses = 0u64;
     while !stop_requested() {
         let w = rx.wait(WAIT_SLICE)?;
         if w.peer_died {
@@ -89,8 +90,9 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             let out = est.update(m.seq, &y, &a);
             let ns = t0.elapsed().as_nanos() as u64;
             h_compute.record(ns);
-            push_estimate(&mut table, m.seq, &out.now, &out.control, ns);
+            push_estimate(&mut table, m.seq, &out.now, &out.control, ns, m.missed());
             updates += 1;
+            reported_misses += u64::from(m.missed());
             newest = Some((m, out, ns));
         }
         if newest.is_some() && w.samples == 0 {
@@ -101,7 +103,7 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             published += 1;
         }
     }
-    let stats = json!({"updates": updates, "published": published, "peer_deaths_seen": peer_deaths, "late_wakeups": late_wakeups, "rejected_measurements": rejects.to_json(), "rejected_torques": torque_rejects.to_json(), "realtime": rt_report});
+    let stats = json!({"updates": updates, "published": published, "reported_misses": reported_misses, "peer_deaths_seen": peer_deaths, "late_wakeups": late_wakeups, "rejected_measurements": rejects.to_json(), "rejected_torques": torque_rejects.to_json(), "realtime": rt_report});
     files.finish(None, table, &[&h_hop, &h_compute], &stats)
 }
 

@@ -9,7 +9,9 @@ use nalgebra::SVector;
 use serde_json::json;
 use stance_common::clock::MonotonicClock;
 use stance_common::histograms::Recorder;
-use stance_common::messages::{MAX_INPUTS, MAX_STATES, Measurement, Torque, monotonic_ns};
+use stance_common::messages::{
+    MAX_INPUTS, MAX_STATES, Measurement, NO_ANSWER, Torque, monotonic_ns,
+};
 use stance_common::services::{self, Receiver, Sender};
 use stance_common::signals::stop_requested;
 use stance_common::table::RowSink;
@@ -105,7 +107,12 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
         let t_sample_ns = pacer.t_sample_ns(k);
         let tick = body.begin_tick(plan.command);
         last_y = tick.y;
-        tx.send(measurement(k, t_sample_ns, &tick))?;
+        let answered = if k > 0 && !plan.miss {
+            k - 1
+        } else {
+            NO_ANSWER
+        };
+        tx.send(measurement(k, t_sample_ns, answered, &tick))?;
         record(&mut table, &tick, scenario.dt_s, plan.miss, plan.latency_ns);
         body.end_tick();
         ticks += 1;
@@ -225,10 +232,12 @@ fn wait_for_peers(
     Ok(true)
 }
 
-/// The measurement of `tick`, stamped with its sample time and, last, its publish time.
+/// The measurement of `tick` (answering `answered_seq`), stamped with its sample time and,
+/// last, its publish time.
 fn measurement<const NX: usize, const NU: usize>(
     k: u64,
     t_sample_ns: u64,
+    answered_seq: u64,
     tick: &Tick<NX, NU>,
 ) -> Measurement {
     let mut m = Measurement {
@@ -239,6 +248,7 @@ fn measurement<const NX: usize, const NU: usize>(
         n_inputs: NU as u32,
         y: [0.0; MAX_STATES],
         applied_torque_nm: [0.0; MAX_INPUTS],
+        answered_seq,
     };
     m.y[..NX].copy_from_slice(tick.y.as_slice());
     m.applied_torque_nm[..NU].copy_from_slice(tick.applied.as_slice());
