@@ -399,3 +399,60 @@ fn a_killed_external_controller_ends_the_run_with_a_failure() {
     assert!(dir.join("plant.csv").exists() && dir.join("summary.json").exists());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_python_estimator_passes_measurements_on_and_the_loop_holds_the_pendulum() {
+    let _one_at_a_time = serial();
+    let dir = tmp("est");
+    let inst = format!("pyest{}", std::process::id());
+    let sc = root().join("scenarios/sip-2-2-transient.toml");
+    let mut est = example(
+        "estimator.py",
+        &["--instance", &inst, "--out", dir.to_str().unwrap()],
+    )
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .spawn()
+    .unwrap();
+    let run = stance_bg(&[
+        "run",
+        sc.to_str().unwrap(),
+        "--external",
+        "estimator",
+        "--duration",
+        "5",
+        "--instance",
+        &inst,
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    let run = run.wait_with_output().unwrap();
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(est.id() as i32, libc::SIGTERM) };
+    let t = Instant::now();
+    while est.try_wait().unwrap().is_none() {
+        assert!(
+            t.elapsed() < Duration::from_secs(10),
+            "estimator.py did not stop"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(
+        run.status.success(),
+        "stance run: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let s = json(&dir.join("summary.json"));
+    assert_eq!(s["processes"]["external"]["role"], "estimator");
+    assert_eq!(s["processes"]["external"]["connected"], true);
+    assert_eq!(s["samples"], 250);
+    let misses = s["deadline_misses"].as_f64().unwrap();
+    assert!(misses <= 2.5, "{misses} misses");
+    // Restoration from 3°: the pendulum comes back through the Python estimator.
+    let theta = s["sway"]["true_theta_rad"]["max"].as_f64().unwrap();
+    assert!(theta < 0.06, "max θ {theta} rad");
+    let e = json(&dir.join("external_estimator.json"));
+    assert!(e["answered"].as_u64().unwrap() >= 249, "{e}");
+    assert_eq!(e["reported_misses"].as_f64(), Some(misses), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}
