@@ -21,6 +21,33 @@ use stance_common::lqr::{self, DareError};
 use stance_common::{Scenario, discretize};
 use std::collections::VecDeque;
 
+/// How much more accurate than the process noise a perfect channel (`measurement_std` 0) is
+/// taken to be: its standard deviation is this times the one-sample spread the process noise
+/// gives that state, `√W_ii`. The filter of a partly exact sensor is the limit of this ratio
+/// going to 0 (the channel's filtered gain goes to 1); the filter DARE needs `V ≻ 0`.
+pub const PERFECT_CHANNEL_RATIO: f64 = 1e-3;
+
+/// The measurement standard deviations with each exact channel (0) given
+/// [`PERFECT_CHANNEL_RATIO`]` · √W_ii` (`w_diag`: the process noise covariance's diagonal;
+/// `1e-12` where it is 0 too). All zeros stay zeros: the filter is then `K = I`.
+pub fn perfect_channel_floor(std: &[f64], w_diag: &[f64]) -> Vec<f64> {
+    if std.iter().all(|s| *s == 0.0) {
+        return std.to_vec();
+    }
+    std.iter()
+        .zip(w_diag)
+        .map(|(&s, &w)| {
+            if s > 0.0 {
+                s
+            } else if w > 0.0 {
+                PERFECT_CHANNEL_RATIO * w.sqrt()
+            } else {
+                1e-12
+            }
+        })
+        .collect()
+}
+
 /// Steady-state Kalman filter with delay prediction.
 pub struct DelayKalman<const NX: usize, const NU: usize> {
     a: SMatrix<f64, NX, NX>,
@@ -81,7 +108,12 @@ impl<const NX: usize, const NU: usize> DelayKalman<NX, NU> {
         let w = &d.b
             * DMatrix::from_diagonal(&DVector::from_iterator(NU, sw.iter().map(|s| s * s)))
             * d.b.transpose();
-        let v = DMatrix::from_diagonal(&DVector::from_iterator(NX, sv.iter().map(|s| s * s)));
+        let v = DMatrix::from_diagonal(&DVector::from_iterator(
+            NX,
+            perfect_channel_floor(&sv, w.diagonal().as_slice())
+                .iter()
+                .map(|s| s * s),
+        ));
         let (gain, p_pred) = match filtering {
             Filtering::None => (DMatrix::identity(NX, NX), DMatrix::zeros(NX, NX)),
             Filtering::Kalman if v.iter().all(|&e| e == 0.0) => {

@@ -27,7 +27,16 @@ use clap::Parser;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
-    match cli::execute(cli::Cli::parse()) {
+    let cli = cli::Cli::parse();
+    if !cli.command.is_loop() {
+        // A tool's output piped into `head` ends quietly when the reader is gone, as a Unix
+        // tool does (Rust ignores SIGPIPE and would panic on the failed write). The loop's
+        // commands keep ignoring it: they must write their run directory whatever happens to
+        // their terminal.
+        // SAFETY: signal(2) with the default disposition, before any thread is started.
+        unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
+    }
+    match cli::execute(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(f) => {
             eprintln!("stance: error: {}", f.message);

@@ -230,3 +230,64 @@ fn bad_arguments_and_bad_scenarios_exit_with_code_2_and_say_why() {
     assert_eq!(out.status.code(), Some(2));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn negative_initial_states_parse() {
+    let s = scenario("sip-2-2-transient.toml");
+    let v = json(&stance(&[
+        "solve",
+        s.to_str().unwrap(),
+        "--x0",
+        "-0.05,0",
+        "--json",
+    ]));
+    assert_eq!(rows(&serde_json::json!([v["x0"]]))[0], vec![-0.05, 0.0]);
+}
+
+#[test]
+fn output_into_a_closed_pipe_ends_quietly() {
+    use std::process::Stdio;
+    let s = scenario("ankle-hip-cop-transient.toml");
+    // Any write into a pipe with no reader fails (EPIPE); Rust would panic on it.
+    let mut child = Command::new(env!("CARGO_BIN_EXE_stance"))
+        .args(["model", s.to_str().unwrap(), "--json"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take()); // the reader goes away at once, like `| head -0`
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    use std::os::unix::process::ExitStatusExt;
+    assert!(
+        out.status.success() || out.status.signal() == Some(libc::SIGPIPE),
+        "{:?}: {err}",
+        out.status
+    );
+}
+
+#[test]
+fn a_dare_without_a_solution_is_a_bad_scenario_naming_its_keys() {
+    let text = std::fs::read_to_string(scenario("thesis/ch5-lqg-maintenance.toml"))
+        .unwrap()
+        .replace("mass_kg = 76.0", "mass_kg = 1e9");
+    assert!(text.contains("1e9"), "the scenario has mass_kg = 76.0");
+    let dir = std::env::temp_dir().join(format!("stance-cli-dare-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let f = dir.join("heavy.toml");
+    std::fs::write(&f, text).unwrap();
+    let out = stance(&[
+        "simulate",
+        f.to_str().unwrap(),
+        "--out",
+        dir.join("run").to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("heavy.toml") && err.contains("[controller.lqr]"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -138,3 +138,33 @@ fn with_noise_on_the_error_covariance_matches_the_dare() {
     let k = est.gain();
     assert!(k[(0, 0)] > 0.01 && k[(0, 0)] < 0.99, "K = {k}");
 }
+
+#[test]
+fn a_perfect_channel_beside_a_noisy_one_is_trusted_and_the_loop_holds() {
+    // θ measured exactly, θ̇ with noise: the filter DARE needs V ≻ 0, so the exact channel gets
+    // 1e-3 of the noisy one's deviation; its filtered gain is then within 1e-3 of 1, and the
+    // loop balances as with a plain LQR on the exact angle.
+    let s = scenario(
+        "[noise]\nprocess_torque_std_nm = [2.0]\nmeasurement_std = [0.0, 0.01]",
+        "",
+        "nonlinear",
+    );
+    let est = DelayKalman::<2, 1>::new(&s, Filtering::Kalman).unwrap();
+    let k = est.gain();
+    assert!((k[(0, 0)] - 1.0).abs() < 1e-3, "K = {k}");
+    assert!(k[(1, 1)] < 0.9, "the noisy channel is filtered: K = {k}");
+    let mut plant = Plant::<2, 1>::new(&s);
+    let mut est = DelayKalman::<2, 1>::new(&s, Filtering::Kalman).unwrap();
+    let mut policy = Policy::<2, 1>::new(&s, s.dt_s, 10).unwrap();
+    let mut cmd = None;
+    for k in 0..500u64 {
+        let t = plant.begin_tick(cmd);
+        let out = est.update(k, &t.y, &t.applied);
+        assert!(out.control.iter().all(|v| v.is_finite()));
+        let (u, _) = policy.compute(&out.control);
+        est.record_command(k, u);
+        cmd = Some(u);
+        plant.end_tick();
+    }
+    assert!(plant.state()[0].abs() < 0.01, "θ = {}", plant.state()[0]);
+}

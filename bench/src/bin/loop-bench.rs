@@ -11,59 +11,42 @@
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, ExitCode};
 
+/// The three-process loop at several rates beside the bare chain, then the budget under load.
+#[derive(clap::Parser)]
+#[command(name = "loop-bench")]
 struct Args {
+    /// The scenario (TOML).
+    #[arg(long, default_value_os_t = root().join("scenarios/ankle-hip-benchmark.toml"))]
     scenario: PathBuf,
+    /// Sampling rates, Hz, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "50,500,1000,2000")]
     rates: Vec<f64>,
+    /// Seconds per run.
+    #[arg(long, default_value_t = 10.0)]
     duration: f64,
+    /// Synthetic busy work per Newton iteration in the budget runs, µs.
+    #[arg(long, default_value_t = 400.0)]
     load_us: f64,
+    /// Where the run directories go.
+    #[arg(long, default_value_os_t = root().join("runs/loop-bench"))]
     out: PathBuf,
+    /// The stance executable (a release build).
+    #[arg(long, default_value_os_t = root().join("target/release/stance"))]
     stance: PathBuf,
 }
 
-fn parse() -> Args {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"))
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
         .parent()
-        .unwrap()
-        .to_path_buf();
-    let mut a = Args {
-        scenario: root.join("scenarios/ankle-hip-benchmark.toml"),
-        rates: vec![50.0, 500.0, 1000.0, 2000.0],
-        duration: 10.0,
-        load_us: 400.0,
-        out: root.join("runs/loop-bench"),
-        stance: root.join("target/release/stance"),
-    };
-    let mut it = std::env::args().skip(1);
-    while let Some(k) = it.next() {
-        let mut v = || it.next().unwrap_or_else(|| panic!("{k} needs a value"));
-        match k.as_str() {
-            "--scenario" => a.scenario = PathBuf::from(v()),
-            "--rates" => {
-                a.rates = v()
-                    .split(',')
-                    .map(|s| s.parse().expect("rate in Hz"))
-                    .collect()
-            }
-            "--duration" => a.duration = v().parse().expect("seconds"),
-            "--load-us" => a.load_us = v().parse().expect("µs"),
-            "--out" => a.out = PathBuf::from(v()),
-            "--stance" => a.stance = PathBuf::from(v()),
-            other => panic!("unknown argument {other}"),
-        }
-    }
-    assert!(
-        a.stance.exists(),
-        "{} not found: build it first with `cargo build --release -p stance`",
-        a.stance.display()
-    );
-    a
+        .expect("bench/ has a parent")
+        .to_path_buf()
 }
 
-fn run(a: &Args, scenario: &Path, rate: f64, extra: &[&str], out: &Path) -> Value {
+fn run(a: &Args, scenario: &Path, rate: f64, extra: &[&str], out: &Path) -> Result<Value, String> {
     let _ = std::fs::remove_dir_all(out);
-    let status = Command::new(&a.stance)
+    let output = Command::new(&a.stance)
         .arg("run")
         .arg(scenario)
         .args([
@@ -76,23 +59,47 @@ fn run(a: &Args, scenario: &Path, rate: f64, extra: &[&str], out: &Path) -> Valu
         .arg(out)
         .args(extra)
         .output()
-        .expect("run stance");
-    assert!(
-        status.status.success(),
-        "stance run failed for {}: {}",
-        out.display(),
-        String::from_utf8_lossy(&status.stderr)
-    );
-    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+        .map_err(|e| format!("{}: {e}", a.stance.display()))?;
+    if !output.status.success() {
+        return Err(format!(
+            "stance run failed for {}: {}",
+            out.display(),
+            String::from_utf8_lossy(&output.stderr)
+        ));
+    }
+    let path = out.join("summary.json");
+    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+fn miss_percent(v: &Value) -> f64 {
+    v["miss_rate"].as_f64().unwrap_or(f64::NAN) * 100.0
 }
 
 fn us(v: &Value, hist: &str, q: &str) -> f64 {
     v["latency_ns"][hist][q].as_f64().unwrap_or(f64::NAN) / 1e3
 }
 
-fn main() {
-    let a = parse();
-    std::fs::create_dir_all(&a.out).unwrap();
+fn main() -> ExitCode {
+    let a = <Args as clap::Parser>::parse();
+    match bench(&a) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("loop-bench: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn bench(a: &Args) -> Result<(), String> {
+    if !a.stance.exists() {
+        return Err(format!(
+            "{} not found: build it first with `cargo build --release -p stance`",
+            a.stance.display()
+        ));
+    }
+    let scenario = stance_common::Scenario::load(&a.scenario).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
     println!(
         "loop benchmark: {} for {} s per run, bare chain measured in the same run",
         a.scenario.display(),
@@ -115,23 +122,20 @@ fn main() {
     );
     for &rate in &a.rates {
         let bare = run(
-            &a,
+            a,
             &a.scenario,
             rate,
             &["--bare"],
             &a.out.join(format!("bare-{rate}")),
-        );
+        )?;
         let lp = run(
-            &a,
+            a,
             &a.scenario,
             rate,
             &[],
             &a.out.join(format!("loop-{rate}")),
-        );
-        let (m, mb) = (
-            lp["miss_rate"].as_f64().unwrap() * 100.0,
-            bare["miss_rate"].as_f64().unwrap() * 100.0,
-        );
+        )?;
+        let (m, mb) = (miss_percent(&lp), miss_percent(&bare));
         let e = |v: &Value, q| us(v, "plant.end_to_end", q);
         println!(
             "{:>5} Hz | {:>8.3} {:>8.3} {:>+8.3} | {:>8.1} {:>8.1} {:>8.1} | {:>8.1} {:>8.1} {:>8.1} | {:>8.2}x {:>9.1}",
@@ -152,42 +156,32 @@ fn main() {
     println!("(end to end: t_sample of tick k to its torque's arrival at the plant, µs)");
 
     // The budget under load: extra busy work in every Newton iteration at 1 kHz.
-    let text = std::fs::read_to_string(&a.scenario).unwrap();
     println!(
         "\nbudget under {} µs of synthetic work per Newton iteration, 1 kHz:",
         a.load_us
     );
     println!("{:>10} | {:>8} | statuses", "budget", "miss %");
     for budget in [false, true] {
-        let t = if text.contains("[realtime]") {
-            text.replace(
-                "[realtime]",
-                &format!(
-                    "[realtime]\nbudget = {budget}\nsynthetic_iteration_load_us = {}",
-                    a.load_us
-                ),
-            )
-        } else {
-            format!(
-                "{text}\n[realtime]\nbudget = {budget}\nsynthetic_iteration_load_us = {}\n",
-                a.load_us
-            )
-        };
+        let mut sc = scenario.clone();
+        sc.realtime.budget = budget;
+        sc.realtime.synthetic_iteration_load_us = a.load_us;
         let p = a.out.join(format!("loaded-{budget}.toml"));
-        std::fs::write(&p, t).unwrap();
-        let s = run(&a, &p, 1000.0, &[], &a.out.join(format!("loaded-{budget}")));
+        let text = toml::to_string_pretty(&sc).map_err(|e| e.to_string())?;
+        std::fs::write(&p, text).map_err(|e| format!("{}: {e}", p.display()))?;
+        let s = run(a, &p, 1000.0, &[], &a.out.join(format!("loaded-{budget}")))?;
         let st: Vec<String> = s["controller_statuses"]
             .as_object()
-            .unwrap()
-            .iter()
+            .into_iter()
+            .flatten()
             .filter(|(_, v)| v.as_u64().unwrap_or(0) > 0)
             .map(|(k, v)| format!("{k} {v}"))
             .collect();
         println!(
             "{:>10} | {:>8.3} | {}",
             if budget { "on" } else { "off" },
-            s["miss_rate"].as_f64().unwrap() * 100.0,
+            miss_percent(&s),
             st.join(", ")
         );
     }
+    Ok(())
 }

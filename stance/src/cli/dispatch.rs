@@ -4,6 +4,7 @@ use super::{Cli, Command, ProcCli};
 use crate::core::rundir::{self, Summarised};
 use crate::core::{Failure, Role};
 use crate::lab::{analyze, model, report, reproduce, solve, torque_map};
+use crate::launcher::preflight;
 use crate::launcher::run::{RunOptions, run};
 use crate::launcher::simulate::simulate;
 use crate::launcher::supervise::{OnDeath, Supervision};
@@ -62,6 +63,7 @@ pub fn execute(cli: Cli) -> Result<(), Failure> {
             out,
         } => {
             let s = overrides.resolve(&scenario)?;
+            preflight::check(&s, &scenario)?;
             let dir = rundir::create(out, &s)?;
             let summarised = simulate(&s, &dir, true)?;
             rundir::print_summary(&summarised.summary);

@@ -48,7 +48,7 @@ pub enum Command {
         /// Scenario file (TOML).
         scenario: PathBuf,
         /// Initial state, SI units (rad, rad/s), comma-separated; default: the scenario's.
-        #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
         x0: Option<Vec<f64>>,
         /// Horizon in stages, overriding the scenario's.
         #[arg(long)]
@@ -158,6 +158,20 @@ pub enum Command {
     Estimator(ProcCli),
     /// The controller process.
     Controller(ProcCli),
+}
+
+impl Command {
+    /// `run`, `simulate` and the three processes: the commands that write a run directory.
+    pub fn is_loop(&self) -> bool {
+        matches!(
+            self,
+            Command::Run { .. }
+                | Command::Simulate { .. }
+                | Command::Plant(_)
+                | Command::Estimator(_)
+                | Command::Controller(_)
+        )
+    }
 }
 
 /// Arguments of a single loop process.

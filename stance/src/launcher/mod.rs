@@ -5,6 +5,7 @@
 pub mod children;
 pub mod external;
 pub mod overrides;
+pub mod preflight;
 pub mod run;
 pub mod simulate;
 pub mod supervise;

@@ -46,6 +46,7 @@ pub struct Finished {
 /// after that, every outcome is a [`Finished`] with its run directory.
 pub fn run(opts: RunOptions) -> Result<Finished, Failure> {
     let scenario = opts.overrides.resolve(&opts.scenario)?;
+    super::preflight::check(&scenario, &opts.scenario)?;
     let instance = opts
         .instance
         .clone()

@@ -144,7 +144,11 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
 
 /// The last lines on the terminal: ticks and misses, and where the body fell.
 fn report_end(ticks: u64, misses: u64, fell_at_tick: Option<u64>, dt_s: f64) {
-    eprintln!("\rplant: {ticks} ticks, {misses} deadline misses                        ");
+    if std::io::IsTerminal::is_terminal(&std::io::stderr()) {
+        eprintln!("\rplant: {ticks} ticks, {misses} deadline misses                        ");
+    } else {
+        eprintln!("plant: {ticks} ticks, {misses} deadline misses");
+    }
     if let Some(k) = fell_at_tick {
         eprintln!(
             "plant: the body fell at tick {k} (t = {:.2} s, a joint beyond 90°); the run stops there",
