@@ -39,6 +39,7 @@ def main() -> int:
     ap.add_argument("--out", default=None, help="directory for external_plant.json / .csv")
     ap.add_argument("--wrong-layout", action="store_true", help="speak protocol v1 (a 128-byte stance.v1.Measurement): refused by a v2 loop (protocol test)")
     ap.add_argument("--peer-timeout", type=float, default=30.0)
+    ap.add_argument("--torque-sign", type=float, default=1.0, help="-1: a plant wired backwards, turning the body against the torque (protocol test)")
     ap.add_argument("--ignore-every", type=int, default=0, help="treat the answer to every N-th tick as late (a deadline miss; protocol test)")
     a = ap.parse_args()
     signal.signal(signal.SIGINT, on_signal)
@@ -97,7 +98,7 @@ def main() -> int:
     t0 = time.monotonic_ns() + 20_000_000
 
     def f(th, w, tau):
-        return w, (m * g * L * math.sin(th) + tau) / I0
+        return w, (m * g * L * math.sin(th) + a.torque_sign * tau) / I0
 
     for k in range(n):
         if stop:

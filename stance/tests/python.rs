@@ -456,3 +456,46 @@ fn a_python_estimator_passes_measurements_on_and_the_loop_holds_the_pendulum() {
     assert_eq!(e["reported_misses"].as_f64(), Some(misses), "{e}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_plant_wired_backwards_falls_and_the_launcher_says_so() {
+    let _one_at_a_time = serial();
+    let dir = tmp("backwards");
+    let inst = format!("pyback{}", std::process::id());
+    let sc = root().join("scenarios/sip-2-2-transient.toml");
+    let run = stance_bg(&[
+        "run",
+        sc.to_str().unwrap(),
+        "--external",
+        "plant",
+        "--instance",
+        &inst,
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    let out = example(
+        "plant.py",
+        &[
+            "--instance",
+            &inst,
+            "--duration",
+            "2",
+            "--torque-sign",
+            "-1",
+        ],
+    )
+    .output()
+    .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let run = run.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(err.contains("the body fell at tick"), "{err}");
+    let s = json(&dir.join("summary.json"));
+    let t = s["processes"]["fell_at_s"].as_f64().unwrap();
+    assert!(t < 1.5, "fell at {t} s");
+    std::fs::remove_dir_all(&dir).ok();
+}

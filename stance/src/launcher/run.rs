@@ -85,6 +85,15 @@ pub fn run(opts: RunOptions) -> Result<Finished, Failure> {
     if let Some(x) = &external {
         processes["external"] = x.to_json();
     }
+    if opts.external == Some(Role::Plant)
+        && let Some(k) = processes["estimator"]["stats"]["fell_at_tick"].as_u64()
+    {
+        let t = k as f64 * scenario.dt_s;
+        eprintln!(
+            "stance: the body fell at tick {k} (t = {t:.2} s): a measured joint angle beyond 90° (if it fell at once, check the plant's sign of torque: docs/protocol.md)"
+        );
+        processes["fell_at_s"] = serde_json::json!(t);
+    }
     drop(external);
     let summarised = summarise(&dir, &scenario, opts.mode, processes)?;
     let Ending {

@@ -15,6 +15,7 @@ use stance_common::messages::{
 use stance_common::services::{self, Receiver, Sender};
 use stance_common::signals::stop_requested;
 use stance_estimator::{DelayKalman, EstimateOut, Filtering, PassThrough, StateEstimator};
+use std::f64::consts::FRAC_PI_2;
 use std::time::Instant;
 
 /// Runs the estimator process until SIGTERM / SIGINT.
@@ -61,6 +62,9 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
     let (mut last_seq, mut last_torque) = (None::<u64>, None::<u64>);
     let (mut updates, mut published, mut peer_deaths, mut late_wakeups) = (0u64, 0u64, 0u64, 0u64);
     let mut reported_misses = 0u64;
+    // The first tick whose measurement shows a joint beyond 90° (the body fell): what an
+    // external plant's run reports, from the measurements.
+    let mut fell_at_tick = None::<u64>;
     while !stop_requested() {
         let w = rx.wait(WAIT_SLICE)?;
         if w.peer_died {
@@ -93,6 +97,9 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             push_estimate(&mut table, m.seq, &out.now, &out.control, ns, m.missed());
             updates += 1;
             reported_misses += u64::from(m.missed());
+            if fell_at_tick.is_none() && y.iter().take(NU).any(|q| q.abs() > FRAC_PI_2) {
+                fell_at_tick = Some(m.seq);
+            }
             newest = Some((m, out, ns));
         }
         if newest.is_some() && w.samples == 0 {
@@ -103,7 +110,7 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             published += 1;
         }
     }
-    let stats = json!({"updates": updates, "published": published, "reported_misses": reported_misses, "peer_deaths_seen": peer_deaths, "late_wakeups": late_wakeups, "rejected_measurements": rejects.to_json(), "rejected_torques": torque_rejects.to_json(), "realtime": rt_report});
+    let stats = json!({"updates": updates, "published": published, "reported_misses": reported_misses, "fell_at_tick": fell_at_tick, "peer_deaths_seen": peer_deaths, "late_wakeups": late_wakeups, "rejected_measurements": rejects.to_json(), "rejected_torques": torque_rejects.to_json(), "realtime": rt_report});
     files.finish(None, table, &[&h_hop, &h_compute], &stats)
 }
 
