@@ -8,7 +8,6 @@ use support::*;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 fn root() -> PathBuf {
@@ -18,38 +17,8 @@ fn root() -> PathBuf {
         .to_path_buf()
 }
 
-/// The venv's python with iceoryx2==0.10.0: `$STANCE_PYTHON`, or `target/py-venv` (created
-/// here on first use when `.ci/run` has not made it).
 fn python() -> &'static Path {
-    static PY: OnceLock<PathBuf> = OnceLock::new();
-    PY.get_or_init(|| {
-        if let Ok(p) = std::env::var("STANCE_PYTHON") {
-            return PathBuf::from(p);
-        }
-        let venv = root().join("target/py-venv");
-        let py = venv.join("bin/python");
-        let ok = |py: &Path| {
-            Command::new(py)
-                .args(["-c", "import iceoryx2"])
-                .output()
-                .is_ok_and(|o| o.status.success())
-        };
-        if !ok(&py) {
-            let s = Command::new("python3")
-                .arg("-m")
-                .arg("venv")
-                .arg(&venv)
-                .status()
-                .expect("python3");
-            assert!(s.success(), "python3 -m venv failed");
-            let s = Command::new(&py)
-                .args(["-m", "pip", "install", "-q", "iceoryx2==0.10.0"])
-                .status()
-                .expect("pip");
-            assert!(s.success(), "pip install iceoryx2==0.10.0 failed");
-        }
-        py
-    })
+    python_with(&[])
 }
 
 fn example(script: &str, args: &[&str]) -> Command {

@@ -113,3 +113,55 @@ pub fn run_bg(
     args.extend_from_slice(extra);
     stance_bg(&args)
 }
+
+/// The repository's root.
+pub fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+/// The venv's python with `iceoryx2==0.10.0` and the `extra` packages (PyPI names, each
+/// importable as the module of the same name): `$STANCE_PYTHON`, or `target/py-venv`, created
+/// and completed here on first use when `.ci/run` has not done it.
+pub fn python_with(extra: &[&str]) -> &'static Path {
+    static PY: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    static INSTALL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let py = PY.get_or_init(|| {
+        if let Ok(p) = std::env::var("STANCE_PYTHON") {
+            return PathBuf::from(p);
+        }
+        let venv = repo_root().join("target/py-venv");
+        let py = venv.join("bin/python");
+        if !py.exists() {
+            let s = Command::new("python3")
+                .arg("-m")
+                .arg("venv")
+                .arg(&venv)
+                .status()
+                .expect("python3");
+            assert!(s.success(), "python3 -m venv failed");
+        }
+        py
+    });
+    let _one = INSTALL.lock().unwrap_or_else(|e| e.into_inner());
+    let imports = |module: &str| {
+        Command::new(py)
+            .args(["-c", &format!("import {module}")])
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
+    for (module, package) in
+        std::iter::once(("iceoryx2", "iceoryx2==0.10.0")).chain(extra.iter().map(|p| (*p, *p)))
+    {
+        if !imports(module) {
+            let s = Command::new(py)
+                .args(["-m", "pip", "install", "-q", package])
+                .status()
+                .expect("pip");
+            assert!(s.success(), "pip install {package} failed");
+        }
+    }
+    py
+}
