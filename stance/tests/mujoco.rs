@@ -107,10 +107,8 @@ fn the_loop_balances_a_mujoco_body_on_its_foot_for_10_s() {
     assert_eq!(p["min_contacts"], 4, "{p}");
     assert!(p["max_abs_foot_pitch_rad"].as_f64().unwrap() < 0.01, "{p}");
     // The COP from MuJoCo's contact forces stays on the foot.
-    let (cop, foot) = (
-        matrix(&serde_json::json!([p["cop_range_m"]]))[0].clone(),
-        matrix(&serde_json::json!([p["foot_m"]]))[0].clone(),
-    );
+    let cop: Vec<f64> = serde_json::from_value(p["cop_range_m"].clone()).unwrap();
+    let foot: Vec<f64> = serde_json::from_value(p["foot_m"].clone()).unwrap();
     assert!(
         cop[0] > foot[0] && cop[1] < foot[1],
         "COP {cop:?}, foot {foot:?}"
