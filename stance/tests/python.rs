@@ -468,3 +468,70 @@ fn a_plant_wired_backwards_falls_and_the_launcher_says_so() {
     assert!(t < 1.5, "fell at {t} s");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `stance check-peer --role plant` on a loop whose plant is `plant.py` with `plant_args`.
+fn check_plant(label: &str, plant_args: &[&str]) -> std::process::Output {
+    let dir = tmp(label);
+    let inst = format!("{label}{}", std::process::id());
+    let sc = root().join("scenarios/sip-2-2-transient.toml");
+    let run = stance_bg(&[
+        "run",
+        sc.to_str().unwrap(),
+        "--external",
+        "plant",
+        "--instance",
+        &inst,
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    std::thread::sleep(Duration::from_millis(500));
+    // Listening before the plant starts: it sees the first ticks too.
+    let check = stance_bg(&[
+        "check-peer",
+        sc.to_str().unwrap(),
+        "--role",
+        "plant",
+        "--instance",
+        &inst,
+        "--seconds",
+        "3",
+    ]);
+    std::thread::sleep(Duration::from_millis(300));
+    let mut args = vec!["--instance", inst.as_str(), "--duration", "3"];
+    args.extend_from_slice(plant_args);
+    let plant = example("plant.py", &args).output().unwrap();
+    assert!(
+        plant.status.success(),
+        "{}",
+        String::from_utf8_lossy(&plant.stderr)
+    );
+    let out = check.wait_with_output().unwrap();
+    let _ = run.wait_with_output();
+    std::fs::remove_dir_all(&dir).ok();
+    out
+}
+
+#[test]
+fn check_peer_passes_a_correct_plant_and_names_a_backwards_one() {
+    let _one_at_a_time = serial();
+    let good = check_plant("chkgood", &[]);
+    let text = String::from_utf8_lossy(&good.stdout);
+    assert!(
+        good.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&good.stderr)
+    );
+    assert!(text.contains("ok: rate, sequence"), "{text}");
+    let bad = check_plant("chkbad", &["--torque-sign", "-1"]);
+    let text = String::from_utf8_lossy(&bad.stdout);
+    assert_eq!(bad.status.code(), Some(1), "{text}");
+    assert!(text.contains("wired backwards"), "{text}");
+    // A plant at the wrong rate is named too.
+    let slow = check_plant("chkslow", &["--rate-hz", "40"]);
+    let text = String::from_utf8_lossy(&slow.stdout);
+    assert_eq!(slow.status.code(), Some(1), "{text}");
+    assert!(
+        text.contains("ticks every 25.000 ms") && text.contains("dt_s is 20.000 ms"),
+        "{text}"
+    );
+}

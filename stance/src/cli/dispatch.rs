@@ -3,7 +3,7 @@
 use super::{Cli, Command, ProcCli};
 use crate::core::rundir::{self, Summarised};
 use crate::core::{Failure, Role};
-use crate::lab::{analyze, model, report, reproduce, solve, torque_map};
+use crate::lab::{analyze, check_peer, model, report, reproduce, solve, torque_map};
 use crate::launcher::preflight;
 use crate::launcher::run::{RunOptions, run};
 use crate::launcher::simulate::simulate;
@@ -111,6 +111,12 @@ pub fn execute(cli: Cli) -> Result<(), Failure> {
             println!("report: {}", run_dir.join("report.md").display());
             Ok(())
         }
+        Command::CheckPeer {
+            scenario,
+            role,
+            instance,
+            seconds,
+        } => check_peer::run(role, &instance, &scenario, seconds),
         Command::Cleanup => cleanup(),
         Command::Plant(p) => process(Role::Plant, p),
         Command::Estimator(p) => process(Role::Estimator, p),

@@ -150,6 +150,21 @@ pub enum Command {
         /// Run directory written by `stance run` or `stance simulate`.
         run_dir: PathBuf,
     },
+    /// Watch a running program's samples on its role's channel and say what is wrong with
+    /// them (rate, sequence, time stamps, lengths, values, a plant's sign of torque).
+    CheckPeer {
+        /// The scenario the loop runs (TOML).
+        scenario: PathBuf,
+        /// The role of the program to check.
+        #[arg(long, value_enum)]
+        role: Role,
+        /// The loop's instance name.
+        #[arg(long)]
+        instance: String,
+        /// How long to watch, s.
+        #[arg(long, default_value_t = 3.0)]
+        seconds: f64,
+    },
     /// Remove the stale iceoryx2 resources of every dead node on this machine.
     Cleanup,
     /// The plant process (owns the clock).

@@ -4,6 +4,7 @@
 //! picture is drawn by `plots`.
 
 pub mod analyze;
+pub mod check_peer;
 pub mod model;
 pub mod plots;
 pub mod report;
