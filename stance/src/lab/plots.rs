@@ -21,11 +21,20 @@ pub const COLORS: [RGBColor; 8] = [
 /// One curve: label and points.
 pub type Series = (String, Vec<(f64, f64)>);
 
+/// The largest magnitude drawn: nothing stance measures comes near it, and beyond it an axis
+/// range (and plotters' tick computation) would overflow. Points beyond it, NaN and infinite
+/// ones are left out of every picture (a run's files keep them).
+pub const PLOTTABLE: f64 = 1e100;
+
+fn plottable(v: f64, log: bool) -> bool {
+    v.is_finite() && v.abs() <= PLOTTABLE && (!log || v > 0.0)
+}
+
 fn bounds(series: &[Series], pick: impl Fn(&(f64, f64)) -> f64, log: bool) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for (_, s) in series {
         for v in s.iter().map(&pick) {
-            if v.is_finite() && (!log || v > 0.0) {
+            if plottable(v, log) {
                 lo = lo.min(v);
                 hi = hi.max(v);
             }
@@ -96,9 +105,10 @@ pub fn xy_with_markers(
                 .map_err(|e| err(format!("{e:?}")))?;
             for (i, (name, s)) in series.iter().enumerate() {
                 let c = COLORS[i % COLORS.len()];
-                let pts = s.iter().copied().filter(|(a, v)| {
-                    a.is_finite() && v.is_finite() && (!log || (*a > 0.0 && *v > 0.0))
-                });
+                let pts = s
+                    .iter()
+                    .copied()
+                    .filter(|(a, v)| plottable(*a, log) && plottable(*v, log));
                 chart
                     .draw_series(LineSeries::new(pts, c.stroke_width(1)))
                     .map_err(|e| err(format!("{e:?}")))?
@@ -107,9 +117,10 @@ pub fn xy_with_markers(
             }
             for (i, (name, s)) in markers.iter().enumerate() {
                 let c = COLORS[(series.len() + i) % COLORS.len()];
-                let pts = s.iter().copied().filter(|(a, v)| {
-                    a.is_finite() && v.is_finite() && (!log || (*a > 0.0 && *v > 0.0))
-                });
+                let pts = s
+                    .iter()
+                    .copied()
+                    .filter(|(a, v)| plottable(*a, log) && plottable(*v, log));
                 chart
                     .draw_series(pts.map(|p| Circle::new(p, 3, c.filled())))
                     .map_err(|e| err(format!("{e:?}")))?
@@ -158,7 +169,7 @@ pub fn heatmap(
     let z: &[f64] = &z;
     let (lo, hi) = z
         .iter()
-        .filter(|v| v.is_finite())
+        .filter(|v| plottable(**v, false))
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
             (a.min(*v), b.max(*v))
         });
