@@ -140,12 +140,15 @@ impl Reject {
 pub struct RejectCounts(pub [u64; 4]);
 
 impl RejectCounts {
-    /// The counts by kind, as a JSON object (`{"non_finite": 0, ...}`).
-    pub fn to_json(&self) -> serde_json::Value {
+    /// The counts by kind, with the samples of a foreign publisher (dropped by the receiver
+    /// before any check, `services::Receiver`), as a JSON object
+    /// (`{"non_finite": 0, ..., "foreign_publisher": 0}`).
+    pub fn to_json(&self, foreign_publisher: u64) -> serde_json::Value {
         let mut m = serde_json::Map::new();
         for (i, k) in Reject::ALL.iter().enumerate() {
             m.insert(k.as_str().into(), self.0[i].into());
         }
+        m.insert("foreign_publisher".into(), foreign_publisher.into());
         serde_json::Value::Object(m)
     }
 

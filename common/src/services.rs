@@ -310,7 +310,16 @@ impl<T: ChannelPayload> Sender<T> {
     }
 }
 
-/// A subscriber with its listener.
+/// A subscriber with its listener, bound to one publisher.
+///
+/// iceoryx2 lets more than one publisher onto a service (two here, so a restarted process
+/// can take over before the dead one's port is cleaned up). A receiver takes samples from one
+/// of them only: the first publisher whose sample it takes (the peer it was started with:
+/// every loop process creates its ports before the plant starts the clock). Samples of any
+/// other publisher are dropped and counted ([`Receiver::foreign`]) while the bound one is on
+/// the service; when it has gone (its process ended or died and was cleaned up) the receiver
+/// binds to the next publisher it hears from. So a second program on the instance can never
+/// wedge or poison a channel, whatever it sends.
 pub struct Receiver<T: ChannelPayload> {
     /// The subscriber.
     pub subscriber: Subscriber<ipc::Service, T, ()>,
@@ -318,6 +327,8 @@ pub struct Receiver<T: ChannelPayload> {
     pub listener: Listener<ipc::Service>,
     /// Keeps the services open.
     pub services: (PubSub<T>, Event),
+    bound: std::cell::Cell<Option<iceoryx2::identifiers::UniquePublisherId>>,
+    foreign: std::cell::Cell<u64>,
 }
 
 /// What a wait saw.
@@ -347,6 +358,8 @@ impl<T: ChannelPayload> Receiver<T> {
             subscriber,
             listener,
             services,
+            bound: std::cell::Cell::new(None),
+            foreign: std::cell::Cell::new(0),
         })
     }
     /// Blocks (no busy wait) until an event or `timeout`.
@@ -370,13 +383,47 @@ impl<T: ChannelPayload> Receiver<T> {
             Err(e) => Err(err(format!("wait on {}", T::CHANNEL.as_str()), e)),
         }
     }
-    /// Takes the next buffered sample, if any.
+    /// Takes the next buffered sample of the bound publisher, if any (others are dropped and
+    /// counted; see [`Receiver`]).
     pub fn take(&self) -> Result<Option<T>, IpcError> {
-        Ok(self
-            .subscriber
-            .receive()
-            .map_err(|e| err(format!("receive on {}", T::CHANNEL.as_str()), e))?
-            .map(|s| *s.payload()))
+        loop {
+            let Some(s) = self
+                .subscriber
+                .receive()
+                .map_err(|e| err(format!("receive on {}", T::CHANNEL.as_str()), e))?
+            else {
+                return Ok(None);
+            };
+            let from = s.header().publisher_id();
+            match self.bound.get() {
+                Some(b) if b == from => return Ok(Some(*s.payload())),
+                Some(b) if self.has_publisher(b) => {
+                    self.foreign.set(self.foreign.get() + 1);
+                }
+                _ => {
+                    self.bound.set(Some(from));
+                    return Ok(Some(*s.payload()));
+                }
+            }
+        }
+    }
+
+    /// Samples dropped because another publisher than the bound one sent them.
+    pub fn foreign(&self) -> u64 {
+        self.foreign.get()
+    }
+
+    fn has_publisher(&self, id: iceoryx2::identifiers::UniquePublisherId) -> bool {
+        let mut found = false;
+        self.services.0.dynamic_config().list_publishers(|d| {
+            if d.publisher_id == id {
+                found = true;
+                CallbackProgression::Stop
+            } else {
+                CallbackProgression::Continue
+            }
+        });
+        found
     }
     /// Number of publishers connected.
     pub fn publishers(&self) -> usize {

@@ -337,7 +337,7 @@ fn an_instance_in_use_is_refused_and_a_loop_killed_whole_is_cleaned_up_by_the_ne
 }
 
 #[test]
-fn rogue_samples_are_rejected_by_kind_and_the_loop_goes_on() {
+fn samples_of_a_second_publisher_are_dropped_as_foreign_and_the_loop_goes_on() {
     let dir = tmp("rogue");
     let inst = format!("rogue{}", std::process::id());
     let s = scenario("sip-2-2-transient.toml");
@@ -416,22 +416,31 @@ fn rogue_samples_are_rejected_by_kind_and_the_loop_goes_on() {
     let ej: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("estimator.json")).unwrap())
             .unwrap();
+    // The receivers are bound to the plant's and the estimator's publishers: every sample of
+    // the second one is dropped as foreign before any check (the checks by kind are tested on
+    // the messages themselves, and on the wire by the external-program tests).
     let r = &ej["rejected_measurements"];
-    assert_eq!(r["non_finite"], 6, "{r}");
-    assert_eq!(r["bad_length"], 3, "{r}");
-    assert_eq!(r["future_timestamp"], 3, "{r}");
-    assert_eq!(r["out_of_order"], 3, "{r}");
+    assert_eq!(r["foreign_publisher"], 15, "{r}");
+    for k in [
+        "non_finite",
+        "bad_length",
+        "future_timestamp",
+        "out_of_order",
+    ] {
+        assert_eq!(r[k], 0, "{k}: {r}");
+    }
     let cj: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("controller.json")).unwrap())
             .unwrap();
     let r = &cj["rejected"];
+    assert_eq!(r["foreign_publisher"], 9, "{r}");
     assert_eq!(
         (
             r["non_finite"].as_u64(),
             r["bad_length"].as_u64(),
             r["out_of_order"].as_u64()
         ),
-        (Some(3), Some(3), Some(3)),
+        (Some(0), Some(0), Some(0)),
         "{r}"
     );
     // Nothing bad reached the solver or the body; the loop kept its clock.
