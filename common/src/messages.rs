@@ -114,15 +114,24 @@ pub enum Reject {
     OutOfOrder,
     /// A `t_publish_ns` later than the receiver's clock (beyond a 1 s tolerance).
     FutureTimestamp,
+    /// A `t_sample_ns` after the sample's own `t_publish_ns` (a sample is published after the
+    /// tick it belongs to), or more than [`MAX_SAMPLE_AGE_NS`] before it.
+    BadSampleTime,
 }
+
+/// The longest a sample may travel from its tick (`t_sample_ns`) to its publication
+/// (`t_publish_ns`): 10 s, the lockstep plant's patience for one answer (in real time any
+/// answer this old missed its deadline long ago).
+pub const MAX_SAMPLE_AGE_NS: u64 = 10_000_000_000;
 
 impl Reject {
     /// Every kind, in a fixed order.
-    pub const ALL: [Reject; 4] = [
+    pub const ALL: [Reject; 5] = [
         Reject::NonFinite,
         Reject::BadLength,
         Reject::OutOfOrder,
         Reject::FutureTimestamp,
+        Reject::BadSampleTime,
     ];
     /// `snake_case` name.
     pub fn as_str(self) -> &'static str {
@@ -131,13 +140,14 @@ impl Reject {
             Reject::BadLength => "bad_length",
             Reject::OutOfOrder => "out_of_order",
             Reject::FutureTimestamp => "future_timestamp",
+            Reject::BadSampleTime => "bad_sample_time",
         }
     }
 }
 
 /// Counts of refused samples, by kind.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct RejectCounts(pub [u64; 4]);
+pub struct RejectCounts(pub [u64; 5]);
 
 impl RejectCounts {
     /// The counts by kind, with the samples of a foreign publisher (dropped by the receiver
@@ -170,6 +180,15 @@ pub fn monotonic_ns() -> u64 {
 }
 
 const FUTURE_TOLERANCE_NS: u64 = 1_000_000_000;
+
+/// `t_sample_ns` no later than `t_publish_ns` and at most [`MAX_SAMPLE_AGE_NS`] before it
+/// (checked arithmetic: any `u64` is safe here).
+fn check_sample_time(t_sample_ns: u64, t_publish_ns: u64) -> Result<(), Reject> {
+    match t_publish_ns.checked_sub(t_sample_ns) {
+        Some(age) if age <= MAX_SAMPLE_AGE_NS => Ok(()),
+        _ => Err(Reject::BadSampleTime),
+    }
+}
 
 fn check_common(
     seq: u64,
@@ -209,7 +228,8 @@ impl Measurement {
             return Err(Reject::BadLength);
         }
         check_common(self.seq, last, self.t_publish_ns, now_ns, &self.y[..nx])?;
-        check_common(self.seq, None, 0, now_ns, &self.applied_torque_nm[..nu])
+        check_common(self.seq, None, 0, now_ns, &self.applied_torque_nm[..nu])?;
+        check_sample_time(self.t_sample_ns, self.t_publish_ns)
     }
 }
 
@@ -226,7 +246,8 @@ impl Estimate {
             now_ns,
             &self.x_control[..nx],
         )?;
-        check_common(self.seq, None, 0, now_ns, &self.x_now[..nx])
+        check_common(self.seq, None, 0, now_ns, &self.x_now[..nx])?;
+        check_sample_time(self.t_sample_ns, self.t_publish_ns)
     }
 }
 
@@ -242,7 +263,8 @@ impl Torque {
             self.t_publish_ns,
             now_ns,
             &self.torque_nm[..nu],
-        )
+        )?;
+        check_sample_time(self.t_sample_ns, self.t_publish_ns)
     }
 }
 
@@ -302,6 +324,30 @@ mod tests {
         let mut m = meas();
         m.t_publish_ns = now + 10_000_000_000;
         assert_eq!(m.check(2, 1, None, now), Err(Reject::FutureTimestamp));
+    }
+
+    #[test]
+    fn a_sample_time_after_publication_or_a_second_before_it_is_refused() {
+        let now = monotonic_ns();
+        let at = |t_sample_ns: u64, t_publish_ns: u64| Measurement {
+            t_sample_ns,
+            t_publish_ns,
+            ..meas()
+        };
+        assert_eq!(at(now - 5_000, now).check(2, 1, None, now), Ok(()));
+        assert_eq!(at(now, now).check(2, 1, None, now), Ok(()));
+        for (s, p) in [
+            (now + 1, now),                     // sampled after it was published
+            (u64::MAX, now),                    // no overflow anywhere
+            (0, now),                           // a second and more before
+            (now - MAX_SAMPLE_AGE_NS - 1, now), // just over the limit
+        ] {
+            assert_eq!(
+                at(s, p).check(2, 1, None, now),
+                Err(Reject::BadSampleTime),
+                "t_sample {s}, t_publish {p}"
+            );
+        }
     }
 
     #[test]

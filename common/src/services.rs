@@ -196,6 +196,18 @@ pub fn watch_channel<T: ChannelPayload>(
 ) -> Result<(usize, Vec<Peer>), IpcError> {
     use iceoryx2::prelude::PortFactory;
     let (ps, _) = open::<T>(node, instance)?;
+    let dead = dead_peers(&ps, ours);
+    if !dead.is_empty() {
+        let _ = ps.try_cleanup_dead_nodes();
+    }
+    Ok((ps.dynamic_config().number_of_publishers(), dead))
+}
+
+/// The dead nodes attached to a channel, other than those in `ours`, by iceoryx2's node
+/// registry (the state of each node's process): what a dead-notifier event claims, checked,
+/// since any process can send that event.
+pub fn dead_peers<T: ChannelPayload>(ps: &PubSub<T>, ours: &[u32]) -> Vec<Peer> {
+    use iceoryx2::prelude::PortFactory;
     let mut dead = Vec::new();
     let _ = ps.nodes(|state| {
         if let NodeState::Dead(view) = &state
@@ -211,10 +223,7 @@ pub fn watch_channel<T: ChannelPayload>(
         }
         CallbackProgression::Continue
     });
-    if !dead.is_empty() {
-        let _ = ps.try_cleanup_dead_nodes();
-    }
-    Ok((ps.dynamic_config().number_of_publishers(), dead))
+    dead
 }
 
 /// The publish-subscribe service of `T` for `instance`.

@@ -82,7 +82,10 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
         }
         let x = SVector::<f64, NX>::from_fn(|i, _| e.x_control[i]);
         let (u, info) = if budgeted {
-            deadline.deadline_ns = (e.t_sample_ns + dt_ns).saturating_sub(margin_ns);
+            deadline.deadline_ns = e
+                .t_sample_ns
+                .saturating_add(dt_ns)
+                .saturating_sub(margin_ns);
             law.compute_with_budget(&x, &mut SyntheticLoad::new(&mut deadline, spin_ns))
         } else {
             law.compute_with_budget(&x, &mut SyntheticLoad::new(&mut Unlimited, spin_ns))

@@ -61,14 +61,20 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
     let (mut rejects, mut torque_rejects) = (RejectCounts::default(), RejectCounts::default());
     let (mut last_seq, mut last_torque) = (None::<u64>, None::<u64>);
     let (mut updates, mut published, mut peer_deaths, mut late_wakeups) = (0u64, 0u64, 0u64, 0u64);
-    let mut reported_misses = 0u64;
+    let (mut reported_misses, mut unconfirmed_dead_events) = (0u64, 0u64);
     // The first tick whose measurement shows a joint beyond 90° (the body fell): what an
     // external plant's run reports, from the measurements.
     let mut fell_at_tick = None::<u64>;
     while !stop_requested() {
         let w = rx.wait(WAIT_SLICE)?;
+        // A dead-notifier event is a claim (any process can send it): a death counts when
+        // iceoryx2's node registry shows a dead node on the measurement channel.
         if w.peer_died {
-            peer_deaths += 1;
+            if services::dead_peers(&rx.services.0, &[]).is_empty() {
+                unconfirmed_dead_events += 1;
+            } else {
+                peer_deaths += 1;
+            }
         }
         while let Some(t) = torque.take()? {
             match t.check(NU, last_torque, monotonic_ns()) {
@@ -110,7 +116,7 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             published += 1;
         }
     }
-    let stats = json!({"updates": updates, "published": published, "reported_misses": reported_misses, "fell_at_tick": fell_at_tick, "peer_deaths_seen": peer_deaths, "late_wakeups": late_wakeups, "rejected_measurements": rejects.to_json(rx.foreign()), "rejected_torques": torque_rejects.to_json(torque.foreign()), "realtime": rt_report});
+    let stats = json!({"updates": updates, "published": published, "reported_misses": reported_misses, "fell_at_tick": fell_at_tick, "peer_deaths_seen": peer_deaths, "unconfirmed_dead_events": unconfirmed_dead_events, "late_wakeups": late_wakeups, "rejected_measurements": rejects.to_json(rx.foreign()), "rejected_torques": torque_rejects.to_json(torque.foreign()), "realtime": rt_report});
     files.finish(None, table, &[&h_hop, &h_compute], &stats)
 }
 
