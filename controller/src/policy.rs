@@ -13,8 +13,16 @@ use stance_common::Scenario;
 use stance_common::lqr;
 use stance_common::scenario::ControllerKind;
 
-/// A control law for `NX` states and `NU` inputs.
-pub enum Policy<const NX: usize, const NU: usize> {
+/// A control law for `NX` states and `NU` inputs, its output saturated to the scenario's
+/// joint torque limits (`[plant] torque_limit_nm`; the plant saturates too, and counts).
+pub struct Policy<const NX: usize, const NU: usize> {
+    law: Law<NX, NU>,
+    limit: SVector<f64, NU>,
+    saturated: u64,
+}
+
+/// The laws a [`Policy`] runs.
+enum Law<const NX: usize, const NU: usize> {
     /// Model predictive control.
     Mpc {
         /// The solver, owning the plan.
@@ -52,12 +60,47 @@ pub enum Policy<const NX: usize, const NU: usize> {
 impl<const NX: usize, const NU: usize> Policy<NX, NU> {
     /// The scenario's control law, built for sampling interval `dt_s` and horizon `horizon`.
     pub fn new(scenario: &Scenario, dt_s: f64, horizon: usize) -> Result<Self, SetupError> {
+        Ok(Policy {
+            law: Law::new(scenario, dt_s, horizon)?,
+            limit: SVector::from_column_slice(&scenario.torque_limits()),
+            saturated: 0,
+        })
+    }
+
+    /// The torque for the estimate `x` (no deadline).
+    pub fn compute(&mut self, x: &SVector<f64, NX>) -> (SVector<f64, NU>, SolveInfo) {
+        self.compute_with_budget(x, &mut Unlimited)
+    }
+
+    /// The torque for the estimate `x`, the solver asking `budget` between iterations,
+    /// saturated to the torque limits. Allocates nothing.
+    pub fn compute_with_budget(
+        &mut self,
+        x: &SVector<f64, NX>,
+        budget: &mut impl Budget,
+    ) -> (SVector<f64, NU>, SolveInfo) {
+        let (u, info) = self.law.compute_with_budget(x, budget);
+        let clamped = u.zip_map(&self.limit, |v, l| v.clamp(-l, l));
+        if clamped != u {
+            self.saturated += 1;
+        }
+        (clamped, info)
+    }
+
+    /// Commands saturated to the torque limits so far.
+    pub fn saturated(&self) -> u64 {
+        self.saturated
+    }
+}
+
+impl<const NX: usize, const NU: usize> Law<NX, NU> {
+    fn new(scenario: &Scenario, dt_s: f64, horizon: usize) -> Result<Self, SetupError> {
         let c = &scenario.controller;
         Ok(match c.kind {
             ControllerKind::Mpc => {
                 let problem = from_scenario::problem::<NX, NU>(scenario, dt_s, horizon)?;
                 let solver = Solver::new(problem, from_scenario::settings(scenario))?;
-                Policy::Mpc {
+                Law::Mpc {
                     solver: Box::new(solver),
                     cold: true,
                 }
@@ -70,7 +113,7 @@ impl<const NX: usize, const NU: usize> Policy<NX, NU> {
                 let (x1, x2) = crate::map::thesis_grid_deg(c.map_coarsen);
                 let map = crate::map::TorqueMap::build(scenario, dt_s, horizon, &x1, &x2)?;
                 let problem = from_scenario::problem::<NX, NU>(scenario, dt_s, horizon)?;
-                Policy::Map {
+                Law::Map {
                     map: Box::new(map),
                     solver: Box::new(Solver::new(problem, from_scenario::settings(scenario))?),
                 }
@@ -78,13 +121,13 @@ impl<const NX: usize, const NU: usize> Policy<NX, NU> {
             ControllerKind::Lqr | ControllerKind::Lqg => {
                 let w = c.lqr.as_ref().expect("validated: lqr weights present");
                 let k = lqr::gain_from_weights(&scenario.discrete_model(dt_s), w)?;
-                Policy::Linear {
+                Law::Linear {
                     k: SMatrix::from_fn(|i, j| k[(i, j)]),
                 }
             }
             ControllerKind::Pid => {
                 let p = c.pid.as_ref().expect("validated: pid gains present");
-                Policy::Pid {
+                Law::Pid {
                     kp: SVector::from_column_slice(&p.kp_nm_per_rad),
                     ki: SVector::from_column_slice(&p.ki_nm_per_rad_s),
                     kd: SVector::from_column_slice(&p.kd_nm_s_per_rad),
@@ -95,14 +138,7 @@ impl<const NX: usize, const NU: usize> Policy<NX, NU> {
         })
     }
 
-    /// The torque for the estimate `x` (no deadline).
-    pub fn compute(&mut self, x: &SVector<f64, NX>) -> (SVector<f64, NU>, SolveInfo) {
-        self.compute_with_budget(x, &mut Unlimited)
-    }
-
-    /// The torque for the estimate `x`, the solver asking `budget` between iterations.
-    /// Allocates nothing.
-    pub fn compute_with_budget(
+    fn compute_with_budget(
         &mut self,
         x: &SVector<f64, NX>,
         budget: &mut impl Budget,
@@ -112,7 +148,7 @@ impl<const NX: usize, const NU: usize> Policy<NX, NU> {
             SolveInfo::without_iterations(objective, t0.elapsed().as_nanos() as u64)
         };
         match self {
-            Policy::Mpc { solver, cold } => {
+            Law::Mpc { solver, cold } => {
                 let warm = if *cold {
                     WarmStart::Cold
                 } else {
@@ -125,7 +161,7 @@ impl<const NX: usize, const NU: usize> Policy<NX, NU> {
                 *cold = false;
                 (solver.inputs()[0], info)
             }
-            Policy::Map { map, solver } => match map.interpolate(x[0], x[1]) {
+            Law::Map { map, solver } => match map.interpolate(x[0], x[1]) {
                 Some(u0) => (SVector::from_element(u0), plain(f64::NAN)),
                 None => {
                     let info = solver.solve_with_budget(x, WarmStart::Cold, budget);
@@ -135,8 +171,8 @@ impl<const NX: usize, const NU: usize> Policy<NX, NU> {
                     (solver.inputs()[0], info)
                 }
             },
-            Policy::Linear { k } => (-(*k * x), plain(f64::NAN)),
-            Policy::Pid {
+            Law::Linear { k } => (-(*k * x), plain(f64::NAN)),
+            Law::Pid {
                 kp,
                 ki,
                 kd,
@@ -163,6 +199,10 @@ pub trait ControlLaw<const NX: usize, const NU: usize> {
         x: &SVector<f64, NX>,
         budget: &mut impl Budget,
     ) -> (SVector<f64, NU>, SolveInfo);
+    /// Commands saturated to the torque limits so far.
+    fn saturated(&self) -> u64 {
+        0
+    }
 }
 
 impl<const NX: usize, const NU: usize> ControlLaw<NX, NU> for Policy<NX, NU> {
@@ -172,6 +212,9 @@ impl<const NX: usize, const NU: usize> ControlLaw<NX, NU> for Policy<NX, NU> {
         budget: &mut impl Budget,
     ) -> (SVector<f64, NU>, SolveInfo) {
         Policy::compute_with_budget(self, x, budget)
+    }
+    fn saturated(&self) -> u64 {
+        Policy::saturated(self)
     }
 }
 

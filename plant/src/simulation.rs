@@ -54,6 +54,10 @@ pub struct Plant<const NX: usize, const NU: usize> {
     motor: VecDeque<SVector<f64, NU>>,
     motor_delay: usize,
     held: SVector<f64, NU>,
+    /// `[plant] torque_limit_nm`: every command is saturated to it.
+    limit: SVector<f64, NU>,
+    /// Commands that were saturated.
+    saturated: u64,
     process_std: SVector<f64, NU>,
     measurement_std: SVector<f64, NX>,
     /// `[noise.step]`: from tick `.0` on, these standard deviations.
@@ -98,6 +102,8 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
             motor,
             motor_delay: n_m,
             held: SVector::zeros(),
+            limit: SVector::from_column_slice(&scenario.torque_limits()),
+            saturated: 0,
             process_std: SVector::from_column_slice(&scenario.process_torque_std()),
             measurement_std: SVector::from_column_slice(&scenario.measurement_std()),
             step: scenario.noise.step.as_ref().map(|st| {
@@ -112,6 +118,11 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
             current: None,
             model,
         }
+    }
+
+    /// Commands saturated to `[plant] torque_limit_nm` so far.
+    pub fn saturated(&self) -> u64 {
+        self.saturated
     }
 
     /// The true state now.
@@ -134,7 +145,12 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
     /// and returns what the tick shows. Allocates nothing.
     pub fn begin_tick(&mut self, command: Option<SVector<f64, NU>>) -> Tick<NX, NU> {
         if let Some(u) = command {
-            self.held = u;
+            // The muscles cannot give more: saturate, and count it.
+            let clamped = u.zip_map(&self.limit, |v, l| v.clamp(-l, l));
+            if clamped != u {
+                self.saturated += 1;
+            }
+            self.held = clamped;
         }
         let applied = if self.motor_delay > 0 {
             self.motor.push_back(self.held);
@@ -211,6 +227,8 @@ pub trait Simulator<const NX: usize, const NU: usize> {
     fn end_tick(&mut self);
     /// Whether the run must stop here (the body fell).
     fn fallen(&self) -> bool;
+    /// Commands saturated to the torque limits so far.
+    fn saturated(&self) -> u64;
 }
 
 impl<const NX: usize, const NU: usize> Simulator<NX, NU> for Plant<NX, NU> {
@@ -222,6 +240,9 @@ impl<const NX: usize, const NU: usize> Simulator<NX, NU> for Plant<NX, NU> {
     }
     fn fallen(&self) -> bool {
         Plant::fallen(self)
+    }
+    fn saturated(&self) -> u64 {
+        Plant::saturated(self)
     }
 }
 
@@ -249,6 +270,9 @@ impl<const NX: usize, const NU: usize> Simulator<NX, NU> for NoBody {
     }
     fn fallen(&self) -> bool {
         false
+    }
+    fn saturated(&self) -> u64 {
+        0
     }
 }
 
@@ -306,6 +330,22 @@ state = [0.01, 0.0]
         // The command given at tick k answers tick k-1 (value k); applied 2 samples later.
         assert_eq!(&applied[..4], &[0.0, 0.0, 0.0, 1.0]);
         assert_eq!(applied[9], 7.0);
+    }
+
+    #[test]
+    fn commands_beyond_the_torque_limit_are_saturated_and_counted() {
+        let s = scenario("[plant]\ntorque_limit_nm = [40.0]");
+        let mut p = Plant::<2, 1>::new(&s);
+        let mut applied = vec![];
+        for u in [10.0, 55.0, -70.0, -40.0] {
+            applied.push(p.begin_tick(Some(SVector::from([u]))).applied[0]);
+            p.end_tick();
+        }
+        assert_eq!(applied, vec![10.0, 40.0, -40.0, -40.0]);
+        assert_eq!(p.saturated(), 2, "-40 is at the limit, not beyond it");
+        // The default: 250 N·m per joint.
+        let d = Plant::<2, 1>::new(&scenario(""));
+        assert_eq!(d.limit[0], stance_common::scenario::DEFAULT_TORQUE_LIMIT_NM);
     }
 
     #[test]

@@ -34,7 +34,18 @@ gravity_m_s2 = {G}
 """
 
 
+NO_TORQUE_LIMIT = """
+# The thesis's experiments limit no joint torque (some restorations need more than a person
+# has: chapter 6's ankle strategy peaks near 2 kN*m), so stance's default limit (250 N*m per
+# joint) is lifted here to reproduce them as the thesis ran them.
+[plant]
+torque_limit_nm = [{}]
+"""
+
+
 def write(name, text):
+    n_inputs = 1 if 'model = "sip"' in text else 2
+    text = text.rstrip("\n") + "\n" + NO_TORQUE_LIMIT.format(", ".join(["inf"] * n_inputs))
     with open(os.path.join(HERE, name + ".toml"), "w") as f:
         f.write(text.lstrip())
 

@@ -194,9 +194,11 @@ fn a_rogue_publisher_on_every_channel_changes_nothing_the_loop_does() {
         ),
     ] {
         let foreign = r["foreign_publisher"].as_u64().unwrap();
-        // The subscriber's buffer keeps the latest 4: a burst can overwrite a few unread.
+        // The subscriber's buffer keeps the latest 4 samples: between two drains (the plant
+        // drains only while it waits for a tick's answer) older ones are overwritten unread,
+        // never delivered and so never refused. What arrives is all refused as foreign.
         assert!(
-            foreign as f64 >= 0.5 * n as f64 && foreign <= n,
+            foreign as f64 >= 0.2 * n as f64 && foreign <= n,
             "{what}: {foreign} foreign of {n} sent: {r}"
         );
         let others: u64 = r

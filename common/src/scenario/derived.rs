@@ -87,6 +87,15 @@ impl Scenario {
         }
     }
 
+    /// The joint torque limits, N·m, one per input (`[plant] torque_limit_nm`, default
+    /// [`super::DEFAULT_TORQUE_LIMIT_NM`] each).
+    pub fn torque_limits(&self) -> Vec<f64> {
+        self.plant
+            .torque_limit_nm
+            .clone()
+            .unwrap_or_else(|| vec![super::DEFAULT_TORQUE_LIMIT_NM; self.model().nu()])
+    }
+
     /// RK4 sub-steps per sample.
     pub fn substeps(&self) -> usize {
         self.plant

@@ -224,7 +224,18 @@ pub struct PlantConfig {
     /// RK4 sub-steps per sample (default: enough for a step of at most 1 ms).
     #[serde(default)]
     pub substeps: Option<usize>,
+    /// The largest joint torque, N·m, one per input (`inf` for none): every command is
+    /// saturated to it by the controller and by the plant, which count it. Default
+    /// [`DEFAULT_TORQUE_LIMIT_NM`] per joint.
+    #[serde(default)]
+    pub torque_limit_nm: Option<Vec<f64>>,
 }
+
+/// The default joint torque limit, N·m: a round figure of the order of the maximal voluntary
+/// isometric torques young adults reach at the ankle (plantarflexion, both legs) and the hip
+/// (extension), 100-300 N·m; not a subject's. Set `[plant] torque_limit_nm` for one, or
+/// `[inf, ...]` to leave the body unlimited (the thesis's experiments).
+pub const DEFAULT_TORQUE_LIMIT_NM: f64 = 250.0;
 
 /// Per-joint PID on the estimate: `u_i = -(kp_i q_i + ki_i ∫q_i dt + kd_i q̇_i)`.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]

@@ -252,8 +252,27 @@ fn pid(s: &Scenario, ck: &Checker<'_>) -> Result<(), ScenarioError> {
     Ok(())
 }
 
-/// `[plant]`: RK4 sub-steps.
+/// `[plant]`: RK4 sub-steps, torque limits.
 fn plant(s: &Scenario, ck: &Checker<'_>) -> Result<(), ScenarioError> {
+    if let Some(l) = &s.plant.torque_limit_nm {
+        let nu = s.model().nu();
+        if l.len() != nu {
+            return Err(ck.fail(
+                "plant.torque_limit_nm",
+                l,
+                &format!("{nu} limits, one per input (inf for none)"),
+            ));
+        }
+        for (i, v) in l.iter().enumerate() {
+            if !(*v > 0.0) {
+                return Err(ck.fail(
+                    format!("plant.torque_limit_nm[{i}]"),
+                    v,
+                    "a torque limit > 0 N·m (inf for none)",
+                ));
+            }
+        }
+    }
     if let Some(n) = s.plant.substeps
         && (n == 0 || n > 10_000)
     {

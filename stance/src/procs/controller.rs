@@ -101,7 +101,7 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
     for (i, s) in Status::ALL.iter().enumerate() {
         st.insert(s.as_str().into(), json!(statuses[i]));
     }
-    let stats = json!({"solves": solves, "skipped_stale_estimates": skipped, "late_wakeups": late_wakeups, "statuses": st, "rejected": rejects.to_json(rx.foreign()), "budgeted": budgeted, "margin_ms": r.margin_ms, "synthetic_iteration_load_us": r.synthetic_iteration_load_us, "realtime": rt_report});
+    let stats = json!({"solves": solves, "saturated_commands": law.saturated(), "skipped_stale_estimates": skipped, "late_wakeups": late_wakeups, "statuses": st, "rejected": rejects.to_json(rx.foreign()), "budgeted": budgeted, "margin_ms": r.margin_ms, "synthetic_iteration_load_us": r.synthetic_iteration_load_us, "realtime": rt_report});
     files.finish(None, table, &[&h_hop, &h_solve, &h_iter], &stats)
 }
 

@@ -134,6 +134,7 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
         "fell_at_tick": fell_at_tick,
         "fallback": format!("{:?}", scenario.fallback.kind).to_lowercase(),
         "fallback_ticks": c.fallback_ticks,
+        "saturated_commands": body.saturated(),
         "rejected": c.rejected.to_json(rx.foreign()),
         "mode": args.mode.as_str(),
         "bare": args.bare,
