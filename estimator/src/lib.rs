@@ -62,7 +62,24 @@ pub struct DelayKalman<const NX: usize, const NU: usize> {
     applied: VecDeque<SVector<f64, NU>>,
     /// Commands by answered tick, the last `n_m` (front oldest).
     commands: VecDeque<(u64, SVector<f64, NU>)>,
+    /// `(P + V)⁻¹`, the inverse innovation covariance, when the filter has one.
+    innovation_info: Option<SMatrix<f64, NX, NX>>,
+    /// Measurements refused by the innovation gate, in all and in a row.
+    gated: u64,
+    gated_in_a_row: u32,
+    /// Times the filter started again from a measurement (gate or non-finite state).
+    reinitialised: u64,
 }
+
+/// The innovation gate: a measurement whose innovation `r = y - x̂_{j|j-1}` has
+/// `r' (P + V)⁻¹ r` above this is refused (the filter predicts over it). The chi-square
+/// quantile of probability 1 - 1e-6 for 1 to 8 degrees of freedom (the state dimension): a
+/// consistent filter refuses one sample in a million.
+pub const INNOVATION_GATE: [f64; 8] = [23.93, 27.63, 30.66, 33.38, 35.89, 38.26, 40.52, 42.70];
+
+/// After this many refusals in a row the filter starts again from the measurement: the
+/// body is where the sensors say, not where the model predicted (a push, a model error).
+pub const REINIT_AFTER: u32 = 5;
 
 /// What one update gives.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -140,6 +157,12 @@ impl<const NX: usize, const NU: usize> DelayKalman<NX, NU> {
             x_filt: None,
             applied: VecDeque::with_capacity(n_s + 3),
             commands: VecDeque::with_capacity(n_m + 1),
+            innovation_info: SMatrix::<f64, NX, NX>::from_fn(|i, j| p_pred[(i, j)] + v[(i, j)])
+                .try_inverse()
+                .filter(|_| filtering == Filtering::Kalman && v.iter().any(|&e| e != 0.0)),
+            gated: 0,
+            gated_in_a_row: 0,
+            reinitialised: 0,
         })
     }
 
@@ -174,6 +197,38 @@ impl<const NX: usize, const NU: usize> DelayKalman<NX, NU> {
             .map_or_else(SVector::zeros, |(_, u)| *u)
     }
 
+    /// The filtered state from the prediction `pred` and the measurement `y`, through the
+    /// innovation gate.
+    fn gate(&mut self, y: &SVector<f64, NX>, pred: SVector<f64, NX>) -> SVector<f64, NX> {
+        let r = y - pred;
+        let refused = self.innovation_info.is_some_and(|info| {
+            let d2 = (r.transpose() * info * r)[0];
+            !(d2 <= INNOVATION_GATE[NX.min(8) - 1])
+        });
+        if !refused {
+            self.gated_in_a_row = 0;
+            return pred + self.gain * r;
+        }
+        self.gated += 1;
+        self.gated_in_a_row += 1;
+        if self.gated_in_a_row >= REINIT_AFTER {
+            self.gated_in_a_row = 0;
+            self.reinitialised += 1;
+            return *y;
+        }
+        pred
+    }
+
+    /// Measurements refused by the innovation gate so far.
+    pub fn gated(&self) -> u64 {
+        self.gated
+    }
+
+    /// Times the filter started again from a measurement so far.
+    pub fn reinitialised(&self) -> u64 {
+        self.reinitialised
+    }
+
     /// Updates on measurement `y_k` with the applied torque `a_k`; allocates nothing.
     pub fn update(
         &mut self,
@@ -196,8 +251,15 @@ impl<const NX: usize, const NU: usize> DelayKalman<NX, NU> {
                     SVector::zeros()
                 };
                 let pred = self.a * prev + self.b * a_prev;
-                pred + self.gain * (y - pred)
+                self.gate(y, pred)
             }
+        };
+        // Never stays non-finite: start again from the measurement.
+        let x_filt = if x_filt.iter().all(|v| v.is_finite()) {
+            x_filt
+        } else {
+            self.reinitialised += 1;
+            *y
         };
         self.x_filt = Some(x_filt);
         // Propagate through a_j .. a_{k-1}.
@@ -238,6 +300,14 @@ pub trait StateEstimator<const NX: usize, const NU: usize> {
     ) -> EstimateOut<NX>;
     /// Records the command answering tick `seq` (efference copy of the torque channel).
     fn record_command(&mut self, seq: u64, u: SVector<f64, NU>);
+    /// Measurements refused by the innovation gate so far.
+    fn gated(&self) -> u64 {
+        0
+    }
+    /// Times the estimate started again from a measurement so far.
+    fn reinitialised(&self) -> u64 {
+        0
+    }
 }
 
 impl<const NX: usize, const NU: usize> StateEstimator<NX, NU> for DelayKalman<NX, NU> {
@@ -251,6 +321,12 @@ impl<const NX: usize, const NU: usize> StateEstimator<NX, NU> for DelayKalman<NX
     }
     fn record_command(&mut self, seq: u64, u: SVector<f64, NU>) {
         DelayKalman::record_command(self, seq, u)
+    }
+    fn gated(&self) -> u64 {
+        DelayKalman::gated(self)
+    }
+    fn reinitialised(&self) -> u64 {
+        DelayKalman::reinitialised(self)
     }
 }
 

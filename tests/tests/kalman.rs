@@ -168,3 +168,44 @@ fn a_perfect_channel_beside_a_noisy_one_is_trusted_and_the_loop_holds() {
     }
     assert!(plant.state()[0].abs() < 0.01, "θ = {}", plant.state()[0]);
 }
+
+#[test]
+fn an_absurd_measurement_is_gated_and_the_filter_never_stays_non_finite() {
+    let s = scenario(
+        "[noise]\nprocess_torque_std_nm = [2.0]\nmeasurement_std = [0.001, 0.01]",
+        "",
+        "nonlinear",
+    );
+    let mut plant = Plant::<2, 1>::new(&s);
+    let mut est = DelayKalman::<2, 1>::new(&s, Filtering::Kalman).unwrap();
+    let mut policy = Policy::<2, 1>::new(&s, s.dt_s, 10).unwrap();
+    let mut cmd = None;
+    for k in 0..400u64 {
+        let t = plant.begin_tick(cmd);
+        // Tick 100: one absurd but finite sample (what a glitching sensor or program sends);
+        // ticks 200-209: a run of them, longer than the gate's patience.
+        let y = match k {
+            100 => SVector::from([-f64::MAX, 0.0]),
+            200..210 => SVector::from([1e20, 0.0]),
+            _ => t.y,
+        };
+        let out = est.update(k, &y, &t.applied);
+        if !(200..210).contains(&k) {
+            assert!(
+                out.control.iter().all(|v| v.is_finite()),
+                "tick {k}: {out:?}"
+            );
+        }
+        let (u, _) = policy.compute(&out.control);
+        est.record_command(k, u);
+        cmd = Some(u);
+        plant.end_tick();
+    }
+    // The single sample was gated (the filter predicted over it). Of the run of ten, five
+    // were gated, then the filter started again from one (after REINIT_AFTER refusals the
+    // measurement wins); the sane ones after it restarted it once more. The torque limits held
+    // the commands of those few ticks, and the body is balanced at the end.
+    assert!(est.gated() >= 6, "gated {}", est.gated());
+    assert!(est.reinitialised() >= 1);
+    assert!(plant.state()[0].abs() < 0.05, "θ = {}", plant.state()[0]);
+}

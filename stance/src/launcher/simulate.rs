@@ -86,7 +86,7 @@ fn simulate_sized<const NX: usize, const NU: usize>(
         scenario,
         &trajectory,
         "simulate",
-        json!({"simulate": {"exit": 0}, "fell_at_s": fell_at_s}),
+        json!({"simulate": {"exit": 0, "gated_measurements": est.gated(), "reinitialisations": est.reinitialised(), "saturated_commands": {"controller": policy.saturated(), "plant": plant.saturated()}}, "fell_at_s": fell_at_s}),
     )
     .map_err(io)?;
     Ok(Summarised {

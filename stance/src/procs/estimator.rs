@@ -116,7 +116,7 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             published += 1;
         }
     }
-    let stats = json!({"updates": updates, "published": published, "reported_misses": reported_misses, "fell_at_tick": fell_at_tick, "peer_deaths_seen": peer_deaths, "unconfirmed_dead_events": unconfirmed_dead_events, "late_wakeups": late_wakeups, "rejected_measurements": rejects.to_json(rx.foreign()), "rejected_torques": torque_rejects.to_json(torque.foreign()), "realtime": rt_report});
+    let stats = json!({"updates": updates, "gated_measurements": est.gated(), "reinitialisations": est.reinitialised(), "published": published, "reported_misses": reported_misses, "fell_at_tick": fell_at_tick, "peer_deaths_seen": peer_deaths, "unconfirmed_dead_events": unconfirmed_dead_events, "late_wakeups": late_wakeups, "rejected_measurements": rejects.to_json(rx.foreign()), "rejected_torques": torque_rejects.to_json(torque.foreign()), "realtime": rt_report});
     files.finish(None, table, &[&h_hop, &h_compute], &stats)
 }
 
