@@ -203,7 +203,7 @@ impl<const NX: usize, const NU: usize> DelayKalman<NX, NU> {
         let r = y - pred;
         let refused = self.innovation_info.is_some_and(|info| {
             let d2 = (r.transpose() * info * r)[0];
-            !(d2 <= INNOVATION_GATE[NX.min(8) - 1])
+            d2.is_nan() || d2 > INNOVATION_GATE[NX.min(8) - 1]
         });
         if !refused {
             self.gated_in_a_row = 0;

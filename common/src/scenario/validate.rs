@@ -264,7 +264,7 @@ fn plant(s: &Scenario, ck: &Checker<'_>) -> Result<(), ScenarioError> {
             ));
         }
         for (i, v) in l.iter().enumerate() {
-            if !(*v > 0.0) {
+            if v.is_nan() || *v <= 0.0 {
                 return Err(ck.fail(
                     format!("plant.torque_limit_nm[{i}]"),
                     v,
