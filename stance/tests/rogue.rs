@@ -102,7 +102,7 @@ fn rogue(inst: &str, stop: Arc<AtomicBool>, sent: Arc<Sent>) {
             })
             .unwrap();
         sent.torque.fetch_add(1, Ordering::Relaxed);
-        if i % 50 == 0 {
+        if i.is_multiple_of(50) {
             // A spoofed dead-notifier event on every channel.
             for n in [&meas.notifier, &est.notifier, &torque.notifier] {
                 let _ = n.notify_with_custom_event_id(EventId::new(2));
