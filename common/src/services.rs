@@ -392,6 +392,43 @@ impl<T: ChannelPayload> Receiver<T> {
             Err(e) => Err(err(format!("wait on {}", T::CHANNEL.as_str()), e)),
         }
     }
+    /// As [`Receiver::wait`], but never longer than `timeout` beyond a timer's usual slack:
+    /// `ppoll(2)` on the listener's socket with a nanosecond timeout (an hrtimer), then the
+    /// events taken without blocking. The listener's own timed wait can return milliseconds
+    /// late on a kernel with a coarse tick (HZ = 250: 5-6.5 ms measured), which would cost
+    /// the plant its clock whenever torques stop coming.
+    pub fn wait_precise(&self, timeout: std::time::Duration) -> Result<Woken, IpcError> {
+        // SAFETY: the descriptor stays valid for the listener's lifetime; it is only polled.
+        let fd = unsafe { self.listener.file_descriptor().native_handle() };
+        let mut pfd = libc::pollfd {
+            fd,
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        let ts = libc::timespec {
+            tv_sec: timeout.as_secs() as libc::time_t,
+            tv_nsec: timeout.subsec_nanos() as libc::c_long,
+        };
+        // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
+        let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+        let mut w = Woken::default();
+        if r <= 0 {
+            // Timed out, or a signal (SIGTERM from the launcher): the caller checks its stop
+            // flag next.
+            return Ok(w);
+        }
+        self.listener
+            .try_wait(|a| {
+                if a.id == DEAD_EVENT {
+                    w.peer_died = true;
+                } else {
+                    w.samples += a.count;
+                }
+            })
+            .map_err(|e| err(format!("wait on {}", T::CHANNEL.as_str()), e))?;
+        Ok(w)
+    }
+
     /// Takes the next buffered sample of the bound publisher, if any (others are dropped and
     /// counted; see [`Receiver`]).
     pub fn take(&self) -> Result<Option<T>, IpcError> {
