@@ -145,6 +145,49 @@ impl Reject {
     }
 }
 
+/// The newest accepted `seq` of one channel, with the resynchronisation rule: after
+/// [`RESYNC_AFTER`] samples in a row refused as out of order, the next valid sample is
+/// accepted whatever its `seq` (and counted as a resync). One sample with a `seq` far ahead
+/// (a program's bug, a restarted peer counting from 0) then costs at most that many samples,
+/// never the rest of the run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SeqTracker {
+    last: Option<u64>,
+    out_of_order_in_a_row: u32,
+    resyncs: u64,
+}
+
+/// Out-of-order refusals in a row after which a channel resynchronises.
+pub const RESYNC_AFTER: u32 = 3;
+
+impl SeqTracker {
+    /// The newest accepted `seq` to check the next sample against (`None`: any is newer).
+    pub fn last(&self) -> Option<u64> {
+        self.last
+    }
+    /// A sample with `seq` was accepted.
+    pub fn accepted(&mut self, seq: u64) {
+        self.last = Some(seq);
+        self.out_of_order_in_a_row = 0;
+    }
+    /// A sample was refused with `r`.
+    pub fn refused(&mut self, r: Reject) {
+        if r != Reject::OutOfOrder {
+            return;
+        }
+        self.out_of_order_in_a_row += 1;
+        if self.out_of_order_in_a_row >= RESYNC_AFTER {
+            self.last = None;
+            self.out_of_order_in_a_row = 0;
+            self.resyncs += 1;
+        }
+    }
+    /// Resynchronisations so far.
+    pub fn resyncs(&self) -> u64 {
+        self.resyncs
+    }
+}
+
 /// Counts of refused samples, by kind.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct RejectCounts(pub [u64; 5]);
@@ -283,6 +326,28 @@ mod tests {
             applied_torque_nm: [0.0; MAX_INPUTS],
             answered_seq: 4,
         }
+    }
+
+    #[test]
+    fn one_sample_far_ahead_costs_a_few_samples_not_the_channel() {
+        let now = monotonic_ns();
+        let mut t = SeqTracker::default();
+        let mut accepted = vec![];
+        // Real samples 0..10, one rogue-ish seq far ahead after 3.
+        let seqs = [0, 1, 2, 3, u64::MAX / 2, 4, 5, 6, 7, 8, 9];
+        for s in seqs {
+            let m = Measurement { seq: s, ..meas() };
+            match m.check(2, 1, t.last(), now) {
+                Ok(()) => {
+                    t.accepted(s);
+                    accepted.push(s);
+                }
+                Err(r) => t.refused(r),
+            }
+        }
+        // 4, 5, 6 refused (out of order against the far one), then a resync: 7 onwards.
+        assert_eq!(accepted, vec![0, 1, 2, 3, u64::MAX / 2, 7, 8, 9]);
+        assert_eq!(t.resyncs(), 1);
     }
 
     #[test]

@@ -21,7 +21,7 @@ use crate::miss_policy::MissPolicy;
 use nalgebra::SVector;
 use stance_common::Mode;
 use stance_common::clock::Sleep;
-use stance_common::messages::{RejectCounts, Torque};
+use stance_common::messages::{RejectCounts, SeqTracker, Torque};
 use std::time::Duration;
 
 /// How long before `t_k` the realtime plant stops waiting on torque events and sleeps to `t_k`.
@@ -108,7 +108,7 @@ pub struct Pacer<const NX: usize, const NU: usize, C: Sleep> {
     t0_ns: u64,
     dt_ns: u64,
     miss_policy: MissPolicy<NX, NU>,
-    last_seq: Option<u64>,
+    seq: SeqTracker,
     consecutive_misses: u32,
     counts: PaceCounts,
 }
@@ -123,7 +123,7 @@ impl<const NX: usize, const NU: usize, C: Sleep> Pacer<NX, NU, C> {
             t0_ns,
             dt_ns,
             miss_policy,
-            last_seq: None,
+            seq: SeqTracker::default(),
             consecutive_misses: 0,
             counts: PaceCounts::default(),
         }
@@ -261,10 +261,13 @@ impl<const NX: usize, const NU: usize, C: Sleep> Pacer<NX, NU, C> {
         let mut found = None;
         while let Some(t) = source.take()? {
             let now = self.clock.now_ns();
-            match t.check(NU, self.last_seq, now) {
-                Err(r) => self.counts.rejected.count(r),
+            match t.check(NU, self.seq.last(), now) {
+                Err(r) => {
+                    self.counts.rejected.count(r);
+                    self.seq.refused(r);
+                }
                 Ok(()) => {
-                    self.last_seq = Some(t.seq);
+                    self.seq.accepted(t.seq);
                     if t.seq == want {
                         found = Some((t, now));
                     } else {

@@ -8,7 +8,9 @@ use crate::core::{Failure, Role};
 use nalgebra::SVector;
 use serde_json::json;
 use stance_common::histograms::Recorder;
-use stance_common::messages::{Estimate, MAX_INPUTS, RejectCounts, Torque, monotonic_ns};
+use stance_common::messages::{
+    Estimate, MAX_INPUTS, RejectCounts, SeqTracker, Torque, monotonic_ns,
+};
 use stance_common::services::{self, Receiver, Sender};
 use stance_common::signals::stop_requested;
 use stance_common::{Mode, Scenario};
@@ -51,7 +53,7 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
     let mut h_solve = Recorder::new("solve", "controller compute time per torque, ns", "ns");
     let mut h_iter = Recorder::new("iterations", "Newton iterations per solve", "iterations");
     let mut rejects = RejectCounts::default();
-    let mut last_seq = None::<u64>;
+    let mut seq = SeqTracker::default();
     let (mut solves, mut skipped, mut late_wakeups) = (0u64, 0u64, 0u64);
     let mut statuses = [0u64; Status::ALL.len()];
     let dt_ns = (scenario.dt_s * 1e9).round() as u64;
@@ -64,10 +66,13 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
         let mut newest = None;
         while let Some(e) = rx.take()? {
             let received = monotonic_ns();
-            match e.check(NX, last_seq, received) {
-                Err(r) => rejects.count(r),
+            match e.check(NX, seq.last(), received) {
+                Err(r) => {
+                    rejects.count(r);
+                    seq.refused(r);
+                }
                 Ok(()) => {
-                    last_seq = Some(e.seq);
+                    seq.accepted(e.seq);
                     h_hop.record(received.saturating_sub(e.t_publish_ns));
                     if newest.is_some() {
                         skipped += 1;
@@ -101,7 +106,7 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
     for (i, s) in Status::ALL.iter().enumerate() {
         st.insert(s.as_str().into(), json!(statuses[i]));
     }
-    let stats = json!({"solves": solves, "saturated_commands": law.saturated(), "skipped_stale_estimates": skipped, "late_wakeups": late_wakeups, "statuses": st, "rejected": rejects.to_json(rx.foreign()), "budgeted": budgeted, "margin_ms": r.margin_ms, "synthetic_iteration_load_us": r.synthetic_iteration_load_us, "realtime": rt_report});
+    let stats = json!({"solves": solves, "seq_resyncs": seq.resyncs(), "saturated_commands": law.saturated(), "skipped_stale_estimates": skipped, "late_wakeups": late_wakeups, "statuses": st, "rejected": rejects.to_json(rx.foreign()), "budgeted": budgeted, "margin_ms": r.margin_ms, "synthetic_iteration_load_us": r.synthetic_iteration_load_us, "realtime": rt_report});
     files.finish(None, table, &[&h_hop, &h_solve, &h_iter], &stats)
 }
 

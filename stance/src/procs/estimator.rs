@@ -10,7 +10,7 @@ use serde_json::json;
 use stance_common::Scenario;
 use stance_common::histograms::Recorder;
 use stance_common::messages::{
-    Estimate, MAX_STATES, Measurement, RejectCounts, Torque, monotonic_ns,
+    Estimate, MAX_STATES, Measurement, RejectCounts, SeqTracker, Torque, monotonic_ns,
 };
 use stance_common::services::{self, Receiver, Sender};
 use stance_common::signals::stop_requested;
@@ -59,7 +59,7 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
     let files = ProcessFiles::new(Role::Estimator, args);
     let mut table = files.live_table(estimator_header(&scenario.model()), scenario.samples())?;
     let (mut rejects, mut torque_rejects) = (RejectCounts::default(), RejectCounts::default());
-    let (mut last_seq, mut last_torque) = (None::<u64>, None::<u64>);
+    let (mut seq, mut torque_seq) = (SeqTracker::default(), SeqTracker::default());
     let (mut updates, mut published, mut peer_deaths, mut late_wakeups) = (0u64, 0u64, 0u64, 0u64);
     let (mut reported_misses, mut unconfirmed_dead_events) = (0u64, 0u64);
     // The first tick whose measurement shows a joint beyond 90° (the body fell): what an
@@ -77,10 +77,13 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             }
         }
         while let Some(t) = torque.take()? {
-            match t.check(NU, last_torque, monotonic_ns()) {
-                Err(r) => torque_rejects.count(r),
+            match t.check(NU, torque_seq.last(), monotonic_ns()) {
+                Err(r) => {
+                    torque_rejects.count(r);
+                    torque_seq.refused(r);
+                }
                 Ok(()) => {
-                    last_torque = Some(t.seq);
+                    torque_seq.accepted(t.seq);
                     est.record_command(t.seq, SVector::from_fn(|i, _| t.torque_nm[i]));
                 }
             }
@@ -88,11 +91,12 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
         let mut newest = None;
         while let Some(m) = rx.take()? {
             let received = monotonic_ns();
-            if let Err(r) = m.check(NX, NU, last_seq, received) {
+            if let Err(r) = m.check(NX, NU, seq.last(), received) {
                 rejects.count(r);
+                seq.refused(r);
                 continue;
             }
-            last_seq = Some(m.seq);
+            seq.accepted(m.seq);
             h_hop.record(received.saturating_sub(m.t_publish_ns));
             let t0 = Instant::now();
             let y = SVector::<f64, NX>::from_fn(|i, _| m.y[i]);
@@ -116,7 +120,7 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             published += 1;
         }
     }
-    let stats = json!({"updates": updates, "gated_measurements": est.gated(), "reinitialisations": est.reinitialised(), "published": published, "reported_misses": reported_misses, "fell_at_tick": fell_at_tick, "peer_deaths_seen": peer_deaths, "unconfirmed_dead_events": unconfirmed_dead_events, "late_wakeups": late_wakeups, "rejected_measurements": rejects.to_json(rx.foreign()), "rejected_torques": torque_rejects.to_json(torque.foreign()), "realtime": rt_report});
+    let stats = json!({"updates": updates, "seq_resyncs": seq.resyncs() + torque_seq.resyncs(), "gated_measurements": est.gated(), "reinitialisations": est.reinitialised(), "published": published, "reported_misses": reported_misses, "fell_at_tick": fell_at_tick, "peer_deaths_seen": peer_deaths, "unconfirmed_dead_events": unconfirmed_dead_events, "late_wakeups": late_wakeups, "rejected_measurements": rejects.to_json(rx.foreign()), "rejected_torques": torque_rejects.to_json(torque.foreign()), "realtime": rt_report});
     files.finish(None, table, &[&h_hop, &h_compute], &stats)
 }
 
