@@ -72,10 +72,12 @@ pub struct DelayKalman<const NX: usize, const NU: usize> {
 }
 
 /// The innovation gate: a measurement whose innovation `r = y - x̂_{j|j-1}` has
-/// `r' (P + V)⁻¹ r` above this is refused (the filter predicts over it). The chi-square
-/// quantile of probability 1 - 1e-6 for 1 to 8 degrees of freedom (the state dimension): a
-/// consistent filter refuses one sample in a million.
-pub const INNOVATION_GATE: [f64; 8] = [23.93, 27.63, 30.66, 33.38, 35.89, 38.26, 40.52, 42.70];
+/// `r' (P + V)⁻¹ r` above this (100 σ) is refused as a gross error (the filter predicts over
+/// it). Far beyond the chi-square quantiles (1 - 1e-6: 24-43 for 1 to 8 states) on purpose:
+/// the filter's noise model is fixed, and a legitimate change of the noise (the 10× step of
+/// the chapter 6 coordination experiment) gives innovations of tens of σ, which a gate at the
+/// 1e-6 quantile refused (21 samples, 4 restarts, a COP SDF 300× larger in that run).
+pub const INNOVATION_GATE: f64 = 1e4;
 
 /// After this many refusals in a row the filter starts again from the measurement: the
 /// body is where the sensors say, not where the model predicted (a push, a model error).
@@ -203,7 +205,7 @@ impl<const NX: usize, const NU: usize> DelayKalman<NX, NU> {
         let r = y - pred;
         let refused = self.innovation_info.is_some_and(|info| {
             let d2 = (r.transpose() * info * r)[0];
-            d2.is_nan() || d2 > INNOVATION_GATE[NX.min(8) - 1]
+            d2.is_nan() || d2 > INNOVATION_GATE
         });
         if !refused {
             self.gated_in_a_row = 0;

@@ -76,18 +76,7 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
                 peer_deaths += 1;
             }
         }
-        while let Some(t) = torque.take()? {
-            match t.check(NU, torque_seq.last(), monotonic_ns()) {
-                Err(r) => {
-                    torque_rejects.count(r);
-                    torque_seq.refused(r);
-                }
-                Ok(()) => {
-                    torque_seq.accepted(t.seq);
-                    est.record_command(t.seq, SVector::from_fn(|i, _| t.torque_nm[i]));
-                }
-            }
-        }
+        record_commands(&torque, &mut est, &mut torque_seq, &mut torque_rejects)?;
         let mut newest = None;
         while let Some(m) = rx.take()? {
             let received = monotonic_ns();
@@ -122,6 +111,29 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
     }
     let stats = json!({"updates": updates, "seq_resyncs": seq.resyncs() + torque_seq.resyncs(), "gated_measurements": est.gated(), "reinitialisations": est.reinitialised(), "published": published, "reported_misses": reported_misses, "fell_at_tick": fell_at_tick, "peer_deaths_seen": peer_deaths, "unconfirmed_dead_events": unconfirmed_dead_events, "late_wakeups": late_wakeups, "rejected_measurements": rejects.to_json(rx.foreign()), "rejected_torques": torque_rejects.to_json(torque.foreign()), "realtime": rt_report});
     files.finish(None, table, &[&h_hop, &h_compute], &stats)
+}
+
+/// Takes every buffered torque into the estimator's record of the commands in the motor
+/// pathway (the efference copy), refusing bad ones.
+fn record_commands<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
+    torque: &Receiver<Torque>,
+    est: &mut E,
+    seq: &mut SeqTracker,
+    rejects: &mut RejectCounts,
+) -> Result<(), Failure> {
+    while let Some(t) = torque.take()? {
+        match t.check(NU, seq.last(), monotonic_ns()) {
+            Err(r) => {
+                rejects.count(r);
+                seq.refused(r);
+            }
+            Ok(()) => {
+                seq.accepted(t.seq);
+                est.record_command(t.seq, SVector::from_fn(|i, _| t.torque_nm[i]));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The estimate answering measurement `m`, stamped last with its publish time.
