@@ -1,6 +1,7 @@
 //! A buggy second program on the loop's instance: a rogue publisher on all three channels at
 //! 1 kHz, sending every kind of bad sample (NaN, inf, bad lengths, `seq` far ahead, plain
-//! copies with `seq = newest + 1`, `t_sample_ns` 0 and 2⁶⁴−1, absurd but finite values) and
+//! copies with `seq = newest + 1`, duplicates, `t_sample_ns` 0 and 2⁶⁴−1, a `t_publish_ns` an
+//! hour ahead, absurd but finite values: 1e20, −f64::MAX) and
 //! spoofed dead-notifier events, for 4.5 s of an 8 s, 100 Hz real-time run. The loop is
 //! compared with the same run without the rogue.
 #![allow(missing_docs)]
@@ -48,6 +49,7 @@ fn rogue(inst: &str, stop: Arc<AtomicBool>, sent: Arc<Sent>) {
             _ => last,
         };
         let (t_sample, t_publish) = match kind {
+            1 => (now, now + 3_600_000_000_000), // published an hour from now
             6 => (0, now),
             7 => (u64::MAX, now),
             _ => (now, now),
