@@ -195,7 +195,7 @@ impl<const NX: usize, const NU: usize> DelayKalman<NX, NU> {
         self.commands
             .iter()
             .rev()
-            .find(|(s, _)| *s as i64 <= seq)
+            .find(|(s, _)| (*s as i64) <= seq)
             .map_or_else(SVector::zeros, |(_, u)| *u)
     }
 
@@ -280,7 +280,10 @@ impl<const NX: usize, const NU: usize> DelayKalman<NX, NU> {
         // Through a_k, then u_{k-n_m} .. u_{k-1}.
         let mut xc = self.a * now + self.b * applied;
         for i in 0..self.n_m {
-            let seq = k as i64 - self.n_m as i64 + i as i64;
+            // `k` is a received sequence number: saturating, so no value of it can overflow.
+            let seq = (k as i64)
+                .saturating_sub(self.n_m as i64)
+                .saturating_add(i as i64);
             xc = self.a * xc + self.b * self.command_for(seq);
         }
         EstimateOut {

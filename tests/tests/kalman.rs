@@ -209,3 +209,18 @@ fn an_absurd_measurement_is_gated_and_the_filter_never_stays_non_finite() {
     assert!(est.reinitialised() >= 1);
     assert!(plant.state()[0].abs() < 0.05, "θ = {}", plant.state()[0]);
 }
+
+#[test]
+fn any_received_sequence_number_is_safe_with_overflow_checks_on() {
+    // The tests build with overflow checks (the dev profile): a sequence number anywhere in
+    // u64 must not panic the estimator's arithmetic, with a motor delay to index by.
+    let s = scenario("", "[delay]\nsensory_ms = 20.0\nmotor_ms = 30.0", "linear");
+    let mut est = DelayKalman::<2, 1>::new(&s, Filtering::Kalman).unwrap();
+    let y = SVector::from([0.01, 0.0]);
+    let a = SVector::from([0.0]);
+    for k in [0, 1, 1 << 63, (1 << 63) + 1, u64::MAX - 1, u64::MAX] {
+        est.record_command(k, SVector::from([1.0]));
+        let out = est.update(k, &y, &a);
+        assert!(out.control.iter().all(|v| v.is_finite()), "seq {k}");
+    }
+}
