@@ -371,33 +371,13 @@ impl<T: ChannelPayload> Receiver<T> {
             foreign: std::cell::Cell::new(0),
         })
     }
-    /// Blocks (no busy wait) until an event or `timeout`.
+    /// Blocks (no busy wait) until an event or `timeout`, and never longer than `timeout`
+    /// beyond a timer's usual slack: `ppoll(2)` on the listener's socket with a nanosecond
+    /// timeout (an hrtimer), then the events taken without blocking. (The listener's own timed
+    /// wait returned 5-7 ms late on this kernel, HZ = 250, which cost the plant its clock
+    /// whenever torques stopped coming.) A signal (SIGTERM from the launcher) ends the wait
+    /// early with no events: the caller checks its stop flag next.
     pub fn wait(&self, timeout: std::time::Duration) -> Result<Woken, IpcError> {
-        let mut w = Woken::default();
-        let r = self.listener.timed_wait(
-            |a| {
-                if a.id == DEAD_EVENT {
-                    w.peer_died = true;
-                } else {
-                    w.samples += a.count;
-                }
-            },
-            timeout,
-        );
-        match r {
-            Ok(_) => Ok(w),
-            // A signal (SIGTERM from the launcher) ends the wait early: the caller checks its
-            // stop flag next.
-            Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => Ok(w),
-            Err(e) => Err(err(format!("wait on {}", T::CHANNEL.as_str()), e)),
-        }
-    }
-    /// As [`Receiver::wait`], but never longer than `timeout` beyond a timer's usual slack:
-    /// `ppoll(2)` on the listener's socket with a nanosecond timeout (an hrtimer), then the
-    /// events taken without blocking. The listener's own timed wait can return milliseconds
-    /// late on a kernel with a coarse tick (HZ = 250: 5-6.5 ms measured), which would cost
-    /// the plant its clock whenever torques stop coming.
-    pub fn wait_precise(&self, timeout: std::time::Duration) -> Result<Woken, IpcError> {
         // SAFETY: the descriptor stays valid for the listener's lifetime; it is only polled.
         let fd = unsafe { self.listener.file_descriptor().native_handle() };
         let mut pfd = libc::pollfd {
@@ -413,8 +393,6 @@ impl<T: ChannelPayload> Receiver<T> {
         let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
         let mut w = Woken::default();
         if r <= 0 {
-            // Timed out, or a signal (SIGTERM from the launcher): the caller checks its stop
-            // flag next.
             return Ok(w);
         }
         self.listener

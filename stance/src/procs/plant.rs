@@ -29,10 +29,7 @@ struct TorqueChannel<'a>(&'a Receiver<Torque>);
 impl TorqueSource for TorqueChannel<'_> {
     type Error = Failure;
     fn wait(&mut self, timeout: Duration) -> Result<(), Failure> {
-        self.0
-            .wait_precise(timeout)
-            .map(|_| ())
-            .map_err(Failure::from)
+        self.0.wait(timeout).map(|_| ()).map_err(Failure::from)
     }
     fn take(&mut self) -> Result<Option<Torque>, Failure> {
         self.0.take().map_err(Failure::from)
