@@ -204,26 +204,44 @@ pub fn watch_channel<T: ChannelPayload>(
 }
 
 /// The dead nodes attached to a channel, other than those in `ours`, by iceoryx2's node
-/// registry (the state of each node's process): what a dead-notifier event claims, checked,
-/// since any process can send that event.
+/// registry (the state of each node's process).
 pub fn dead_peers<T: ChannelPayload>(ps: &PubSub<T>, ours: &[u32]) -> Vec<Peer> {
-    use iceoryx2::prelude::PortFactory;
     let mut dead = Vec::new();
+    visit_dead(ps, |pid, name| {
+        if !ours.contains(&pid) {
+            dead.push(Peer {
+                name: name.to_string(),
+                pid,
+            });
+        }
+        true
+    });
+    dead
+}
+
+/// Whether a dead node is attached to the channel: what a dead-notifier event claims,
+/// checked (any process can send that event). Allocation-free, for the loop threads.
+pub fn has_dead_peer<T: ChannelPayload>(ps: &PubSub<T>) -> bool {
+    let mut any = false;
+    visit_dead(ps, |_, _| {
+        any = true;
+        false
+    });
+    any
+}
+
+/// Calls `f(pid, name)` for each dead node attached to `ps` while it returns `true`.
+fn visit_dead<T: ChannelPayload>(ps: &PubSub<T>, mut f: impl FnMut(u32, &str) -> bool) {
+    use iceoryx2::prelude::PortFactory;
     let _ = ps.nodes(|state| {
         if let NodeState::Dead(view) = &state
             && let Some(d) = view.details()
+            && !f(d.process_id().value() as u32, d.name().as_str())
         {
-            let pid = d.process_id().value() as u32;
-            if !ours.contains(&pid) {
-                dead.push(Peer {
-                    name: d.name().to_string(),
-                    pid,
-                });
-            }
+            return CallbackProgression::Stop;
         }
         CallbackProgression::Continue
     });
-    dead
 }
 
 /// The publish-subscribe service of `T` for `instance`.

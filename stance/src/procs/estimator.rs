@@ -70,7 +70,7 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
         // A dead-notifier event is a claim (any process can send it): a death counts when
         // iceoryx2's node registry shows a dead node on the measurement channel.
         if w.peer_died {
-            if services::dead_peers(&rx.services.0, &[]).is_empty() {
+            if !services::has_dead_peer(&rx.services.0) {
                 unconfirmed_dead_events += 1;
             } else {
                 peer_deaths += 1;
