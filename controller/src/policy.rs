@@ -10,6 +10,7 @@ use crate::solver::budget::Budget;
 use crate::solver::{SolveInfo, Solver, Status, Unlimited, WarmStart};
 use nalgebra::{SMatrix, SVector};
 use stance_common::Scenario;
+use stance_common::limits::TorqueLimit;
 use stance_common::lqr;
 use stance_common::scenario::ControllerKind;
 
@@ -17,8 +18,7 @@ use stance_common::scenario::ControllerKind;
 /// joint torque limits (`[plant] torque_limit_nm`; the plant saturates too, and counts).
 pub struct Policy<const NX: usize, const NU: usize> {
     law: Law<NX, NU>,
-    limit: SVector<f64, NU>,
-    saturated: u64,
+    limit: TorqueLimit<NU>,
 }
 
 /// The laws a [`Policy`] runs.
@@ -62,8 +62,7 @@ impl<const NX: usize, const NU: usize> Policy<NX, NU> {
     pub fn new(scenario: &Scenario, dt_s: f64, horizon: usize) -> Result<Self, SetupError> {
         Ok(Policy {
             law: Law::new(scenario, dt_s, horizon)?,
-            limit: SVector::from_column_slice(&scenario.torque_limits()),
-            saturated: 0,
+            limit: TorqueLimit::for_scenario(scenario),
         })
     }
 
@@ -80,16 +79,12 @@ impl<const NX: usize, const NU: usize> Policy<NX, NU> {
         budget: &mut impl Budget,
     ) -> (SVector<f64, NU>, SolveInfo) {
         let (u, info) = self.law.compute_with_budget(x, budget);
-        let clamped = u.zip_map(&self.limit, |v, l| v.clamp(-l, l));
-        if clamped != u {
-            self.saturated += 1;
-        }
-        (clamped, info)
+        (self.limit.apply(u), info)
     }
 
     /// Commands saturated to the torque limits so far.
     pub fn saturated(&self) -> u64 {
-        self.saturated
+        self.limit.saturated()
     }
 }
 

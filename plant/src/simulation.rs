@@ -16,6 +16,7 @@ use nalgebra::{SMatrix, SVector};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
+use stance_common::limits::TorqueLimit;
 use stance_common::scenario::Dynamics;
 use stance_common::{Body, Model, Scenario, discretize};
 use std::collections::VecDeque;
@@ -54,10 +55,9 @@ pub struct Plant<const NX: usize, const NU: usize> {
     motor: VecDeque<SVector<f64, NU>>,
     motor_delay: usize,
     held: SVector<f64, NU>,
-    /// `[plant] torque_limit_nm`: every command is saturated to it.
-    limit: SVector<f64, NU>,
-    /// Commands that were saturated.
-    saturated: u64,
+    /// `[plant] torque_limit_nm`: every command is saturated to it (the muscles cannot give
+    /// more), and counted.
+    limit: TorqueLimit<NU>,
     process_std: SVector<f64, NU>,
     measurement_std: SVector<f64, NX>,
     /// `[noise.step]`: from tick `.0` on, these standard deviations.
@@ -102,8 +102,7 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
             motor,
             motor_delay: n_m,
             held: SVector::zeros(),
-            limit: SVector::from_column_slice(&scenario.torque_limits()),
-            saturated: 0,
+            limit: TorqueLimit::for_scenario(scenario),
             process_std: SVector::from_column_slice(&scenario.process_torque_std()),
             measurement_std: SVector::from_column_slice(&scenario.measurement_std()),
             step: scenario.noise.step.as_ref().map(|st| {
@@ -122,7 +121,7 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
 
     /// Commands saturated to `[plant] torque_limit_nm` so far.
     pub fn saturated(&self) -> u64 {
-        self.saturated
+        self.limit.saturated()
     }
 
     /// The true state now.
@@ -145,12 +144,7 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
     /// and returns what the tick shows. Allocates nothing.
     pub fn begin_tick(&mut self, command: Option<SVector<f64, NU>>) -> Tick<NX, NU> {
         if let Some(u) = command {
-            // The muscles cannot give more: saturate, and count it.
-            let clamped = u.zip_map(&self.limit, |v, l| v.clamp(-l, l));
-            if clamped != u {
-                self.saturated += 1;
-            }
-            self.held = clamped;
+            self.held = self.limit.apply(u);
         }
         let applied = if self.motor_delay > 0 {
             self.motor.push_back(self.held);
@@ -345,7 +339,10 @@ state = [0.01, 0.0]
         assert_eq!(p.saturated(), 2, "-40 is at the limit, not beyond it");
         // The default: 250 N·m per joint.
         let d = Plant::<2, 1>::new(&scenario(""));
-        assert_eq!(d.limit[0], stance_common::scenario::DEFAULT_TORQUE_LIMIT_NM);
+        assert_eq!(
+            d.limit.limit()[0],
+            stance_common::scenario::DEFAULT_TORQUE_LIMIT_NM
+        );
     }
 
     #[test]
