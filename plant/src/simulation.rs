@@ -132,12 +132,7 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
     /// The body has fallen: a joint angle beyond ±90° or a non-finite state. A run stops
     /// there (the models are of quiet standing, not of a fall).
     pub fn fallen(&self) -> bool {
-        !self.x.iter().all(|v| v.is_finite())
-            || self
-                .x
-                .iter()
-                .take(NU)
-                .any(|q| q.abs() > std::f64::consts::FRAC_PI_2)
+        stance_common::body::fallen(self.x.as_slice(), NU)
     }
 
     /// Starts tick `k`: takes the command answering tick `k-1` (`None`: missed, hold the last),

@@ -38,6 +38,17 @@ pub trait Body<const NX: usize, const NU: usize> {
     fn com_m(&self, x: &SVector<f64, NX>) -> f64;
 }
 
+/// The body has fallen: a non-finite state, or one of the `nu` joint angles (the first `nu`
+/// states of both models) beyond ±90°. The models are of quiet standing, not of a fall: the
+/// plant stops a run there, and the estimator reports it from an external plant's
+/// measurements.
+pub fn fallen(x: &[f64], nu: usize) -> bool {
+    !x.iter().all(|v| v.is_finite())
+        || x.iter()
+            .take(nu)
+            .any(|q| q.abs() > std::f64::consts::FRAC_PI_2)
+}
+
 /// One of the shipped body models, chosen by the scenario.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Model {

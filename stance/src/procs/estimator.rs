@@ -15,7 +15,6 @@ use stance_common::messages::{
 use stance_common::services::{self, Receiver, Sender};
 use stance_common::signals::stop_requested;
 use stance_estimator::{DelayKalman, EstimateOut, Filtering, PassThrough, StateEstimator};
-use std::f64::consts::FRAC_PI_2;
 use std::time::Instant;
 
 /// Runs the estimator process until SIGTERM / SIGINT.
@@ -96,7 +95,7 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             push_estimate(&mut table, m.seq, &out.now, &out.control, ns, m.missed());
             updates += 1;
             reported_misses += u64::from(m.missed());
-            if fell_at_tick.is_none() && y.iter().take(NU).any(|q| q.abs() > FRAC_PI_2) {
+            if fell_at_tick.is_none() && stance_common::body::fallen(y.as_slice(), NU) {
                 fell_at_tick = Some(m.seq);
             }
             newest = Some((m, out, ns));
