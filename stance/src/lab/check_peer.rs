@@ -7,6 +7,7 @@
 //! It only listens (one more subscriber on the channel): start it while the loop runs.
 
 use crate::core::{Failure, Role};
+use nalgebra::{Matrix3, Vector3};
 use stance_common::messages::{Estimate, Measurement, Torque, monotonic_ns};
 use stance_common::services::{self, ChannelPayload, Receiver};
 use stance_common::signals::stop_requested;
@@ -240,28 +241,21 @@ fn torque_sign(s: &Scenario, obs: &[Obs]) -> Option<String> {
             rows.push((q, u, (w1 - w0) / s.dt_s));
         }
     }
-    let n = rows.len() as f64;
-    if n < 10.0 {
+    // Too few ticks, or no torque variation to judge by: no verdict.
+    if rows.len() < 10 || rows.iter().all(|r| (r.1 - rows[0].1).abs() < 1e-9) {
         return None;
     }
-    // Least squares acc ≈ a q + b u + c.
-    let mean = |f: &dyn Fn(&(f64, f64, f64)) -> f64| rows.iter().map(f).sum::<f64>() / n;
-    let (mq, mu, ma) = (mean(&|r| r.0), mean(&|r| r.1), mean(&|r| r.2));
-    let cov = |f: &dyn Fn(&(f64, f64, f64)) -> f64, g: &dyn Fn(&(f64, f64, f64)) -> f64| {
-        rows.iter().map(|r| f(r) * g(r)).sum::<f64>() / n
-    };
-    let (dq, du, da) = (
-        |r: &(f64, f64, f64)| r.0 - mq,
-        |r: &(f64, f64, f64)| r.1 - mu,
-        |r: &(f64, f64, f64)| r.2 - ma,
-    );
-    let (sqq, suu, squ) = (cov(&dq, &dq), cov(&du, &du), cov(&dq, &du));
-    let (sqa, sua) = (cov(&dq, &da), cov(&du, &da));
-    let det = sqq * suu - squ * squ;
-    if suu <= 0.0 || det.abs() < 1e-12 * sqq.max(1e-300) * suu {
-        return None; // no torque variation to judge by
+    // Least squares acc ≈ a q + b u + c, by the normal equations (3 × 3).
+    let (mut xtx, mut xty) = (Matrix3::<f64>::zeros(), Vector3::<f64>::zeros());
+    for &(q, u, acc) in &rows {
+        let x = Vector3::new(q, u, 1.0);
+        xtx += x * x.transpose();
+        xty += x * acc;
     }
-    let b = (sqq * sua - squ * sqa) / det;
+    let b = xtx.cholesky()?.solve(&xty)[1];
+    if !b.is_finite() {
+        return None;
+    }
     let (_, bc) = s.model().continuous();
     let expected = bc[(s.model().nu(), 0)];
     (b * expected < 0.0).then(|| {
