@@ -6,24 +6,13 @@ mod support;
 
 use support::*;
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
-
-fn python() -> &'static Path {
-    python_with(&[])
-}
-
 fn example(script: &str, args: &[&str]) -> Command {
-    let mut c = Command::new(python());
-    c.current_dir(root().join("examples/python"))
+    let mut c = Command::new(python_with(&[]));
+    c.current_dir(repo_root().join("examples/python"))
         .arg(script)
         .args(args);
     c
@@ -41,17 +30,8 @@ fn a_python_plant_closes_the_loop_in_real_time_at_50_hz() {
     let _one_at_a_time = serial();
     let dir = tmp("plant");
     let inst = format!("pyplant{}", std::process::id());
-    let sc = root().join("scenarios/sip-2-2-transient.toml");
-    let run = stance_bg(&[
-        "run",
-        sc.to_str().unwrap(),
-        "--external",
-        "plant",
-        "--instance",
-        &inst,
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
+    let sc = scenario("sip-2-2-transient.toml");
+    let run = external_run(&sc, "plant", &inst, &dir, &[]);
     let out = example(
         "plant.py",
         &[
@@ -134,7 +114,7 @@ fn a_python_pd_controller_keeps_the_pendulum_upright() {
     let _one_at_a_time = serial();
     let dir = tmp("ctl");
     let inst = format!("pyctl{}", std::process::id());
-    let sc = root().join("scenarios/sip-2-2-transient.toml");
+    let sc = scenario("sip-2-2-transient.toml");
     let mut ctl = example(
         "pd_controller.py",
         &["--instance", &inst, "--out", dir.to_str().unwrap()],
@@ -143,18 +123,7 @@ fn a_python_pd_controller_keeps_the_pendulum_upright() {
     .stderr(Stdio::piped())
     .spawn()
     .unwrap();
-    let run = stance_bg(&[
-        "run",
-        sc.to_str().unwrap(),
-        "--external",
-        "controller",
-        "--duration",
-        "5",
-        "--instance",
-        &inst,
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
+    let run = external_run(&sc, "controller", &inst, &dir, &["--duration", "5"]);
     let run = run.wait_with_output().unwrap();
     // SAFETY: kill(2) on our own child.
     unsafe { libc::kill(ctl.id() as i32, libc::SIGTERM) };
@@ -201,17 +170,8 @@ fn a_payload_of_another_layout_is_refused_with_what_differs_and_the_loop_goes_on
     let _one_at_a_time = serial();
     let dir = tmp("wrong");
     let inst = format!("pywrong{}", std::process::id());
-    let sc = root().join("scenarios/sip-2-2-transient.toml");
-    let run = stance_bg(&[
-        "run",
-        sc.to_str().unwrap(),
-        "--external",
-        "plant",
-        "--instance",
-        &inst,
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
+    let sc = scenario("sip-2-2-transient.toml");
+    let run = external_run(&sc, "plant", &inst, &dir, &[]);
     // Give the estimator and controller time to create the services.
     std::thread::sleep(Duration::from_millis(1500));
     let bad = example(
@@ -269,19 +229,8 @@ fn killed_external(
 ) -> (std::process::Output, Duration, PathBuf) {
     let dir = tmp(label);
     let inst = format!("{label}{}", std::process::id());
-    let sc = root().join("scenarios/sip-2-2-transient.toml");
-    let run = stance_bg(&[
-        "run",
-        sc.to_str().unwrap(),
-        "--external",
-        role,
-        "--duration",
-        "20",
-        "--instance",
-        &inst,
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
+    let sc = scenario("sip-2-2-transient.toml");
+    let run = external_run(&sc, role, &inst, &dir, &["--duration", "20"]);
     if role != "plant" {
         // The stance plant waits for the external program; give the services time to exist.
         std::thread::sleep(Duration::from_millis(500));
@@ -374,7 +323,7 @@ fn a_python_estimator_passes_measurements_on_and_the_loop_holds_the_pendulum() {
     let _one_at_a_time = serial();
     let dir = tmp("est");
     let inst = format!("pyest{}", std::process::id());
-    let sc = root().join("scenarios/sip-2-2-transient.toml");
+    let sc = scenario("sip-2-2-transient.toml");
     let mut est = example(
         "estimator.py",
         &["--instance", &inst, "--out", dir.to_str().unwrap()],
@@ -383,18 +332,7 @@ fn a_python_estimator_passes_measurements_on_and_the_loop_holds_the_pendulum() {
     .stderr(Stdio::piped())
     .spawn()
     .unwrap();
-    let run = stance_bg(&[
-        "run",
-        sc.to_str().unwrap(),
-        "--external",
-        "estimator",
-        "--duration",
-        "5",
-        "--instance",
-        &inst,
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
+    let run = external_run(&sc, "estimator", &inst, &dir, &["--duration", "5"]);
     let run = run.wait_with_output().unwrap();
     // SAFETY: kill(2) on our own child.
     unsafe { libc::kill(est.id() as i32, libc::SIGTERM) };
@@ -431,17 +369,8 @@ fn a_plant_wired_backwards_falls_and_the_launcher_says_so() {
     let _one_at_a_time = serial();
     let dir = tmp("backwards");
     let inst = format!("pyback{}", std::process::id());
-    let sc = root().join("scenarios/sip-2-2-transient.toml");
-    let run = stance_bg(&[
-        "run",
-        sc.to_str().unwrap(),
-        "--external",
-        "plant",
-        "--instance",
-        &inst,
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
+    let sc = scenario("sip-2-2-transient.toml");
+    let run = external_run(&sc, "plant", &inst, &dir, &[]);
     let out = example(
         "plant.py",
         &[
@@ -473,17 +402,8 @@ fn a_plant_wired_backwards_falls_and_the_launcher_says_so() {
 fn check_plant(label: &str, plant_args: &[&str]) -> std::process::Output {
     let dir = tmp(label);
     let inst = format!("{label}{}", std::process::id());
-    let sc = root().join("scenarios/sip-2-2-transient.toml");
-    let run = stance_bg(&[
-        "run",
-        sc.to_str().unwrap(),
-        "--external",
-        "plant",
-        "--instance",
-        &inst,
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
+    let sc = scenario("sip-2-2-transient.toml");
+    let run = external_run(&sc, "plant", &inst, &dir, &[]);
     std::thread::sleep(Duration::from_millis(500));
     // Listening before the plant starts: it sees the first ticks too.
     let check = stance_bg(&[

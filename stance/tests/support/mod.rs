@@ -72,6 +72,29 @@ pub fn stance_bg(args: &[&str]) -> Child {
         .unwrap()
 }
 
+/// `stance run SCENARIO --external ROLE --instance INSTANCE --out DIR [extra...]` in the
+/// background.
+pub fn external_run(
+    scenario: &Path,
+    role: &str,
+    instance: &str,
+    dir: &Path,
+    extra: &[&str],
+) -> Child {
+    let mut args = vec![
+        "run",
+        scenario.to_str().unwrap(),
+        "--external",
+        role,
+        "--instance",
+        instance,
+        "--out",
+        dir.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    stance_bg(&args)
+}
+
 /// Asserts a finished command succeeded, showing its output otherwise.
 pub fn ok(out: &Output) {
     assert!(
