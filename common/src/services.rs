@@ -189,18 +189,13 @@ pub struct Peer {
 /// launcher's own children, which it reaps itself). iceoryx2 tells a node dead as soon as its
 /// process is gone (the node's monitor lock is released), so a SIGKILLed program shows here
 /// at the next look. The dead peers' stale resources are removed, so the next run is clean.
-pub fn watch_channel<T: ChannelPayload>(
-    node: &NodeHandle,
-    instance: &str,
-    ours: &[u32],
-) -> Result<(usize, Vec<Peer>), IpcError> {
+pub fn watch_channel<T: ChannelPayload>(ps: &PubSub<T>, ours: &[u32]) -> (usize, Vec<Peer>) {
     use iceoryx2::prelude::PortFactory;
-    let (ps, _) = open::<T>(node, instance)?;
-    let dead = dead_peers(&ps, ours);
+    let dead = dead_peers(ps, ours);
     if !dead.is_empty() {
         let _ = ps.try_cleanup_dead_nodes();
     }
-    Ok((ps.dynamic_config().number_of_publishers(), dead))
+    (ps.dynamic_config().number_of_publishers(), dead)
 }
 
 /// The dead nodes attached to a channel, other than those in `ours`, by iceoryx2's node

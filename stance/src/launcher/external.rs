@@ -3,25 +3,41 @@
 //! has died (iceoryx2's node registry: a dead node attached to that service).
 
 use crate::core::{Failure, Role};
-use stance_common::services::{self, NodeHandle, Peer};
+use stance_common::messages::{Estimate, Measurement, Torque};
+use stance_common::services::{self, NodeHandle, Peer, PubSub};
 use std::time::Duration;
 
 /// How long `stance run --external` waits for the external program.
 pub const EXTERNAL_TIMEOUT: Duration = Duration::from_secs(60);
 
-/// The channel an external `role` publishes on: its publishers (the launcher creates no port,
-/// so the count is not disturbed) and its dead peers other than the launcher's own children
-/// (`ours`), whose resources are removed.
-pub fn watch(
-    node: &NodeHandle,
-    instance: &str,
-    role: Role,
-    ours: &[u32],
-) -> Result<(usize, Vec<Peer>), Failure> {
-    use stance_common::messages::{Estimate, Measurement, Torque};
-    Ok(match role {
-        Role::Plant => services::watch_channel::<Measurement>(node, instance, ours)?,
-        Role::Estimator => services::watch_channel::<Estimate>(node, instance, ours)?,
-        Role::Controller => services::watch_channel::<Torque>(node, instance, ours)?,
-    })
+/// The channel an external role publishes on, opened once for the run.
+pub enum Channel {
+    /// An external plant's measurements.
+    Plant(PubSub<Measurement>),
+    /// An external estimator's estimates.
+    Estimator(PubSub<Estimate>),
+    /// An external controller's torques.
+    Controller(PubSub<Torque>),
+}
+
+impl Channel {
+    /// Opens the channel `role` publishes on (no port is created, so the counts are not
+    /// disturbed).
+    pub fn open(node: &NodeHandle, instance: &str, role: Role) -> Result<Self, Failure> {
+        Ok(match role {
+            Role::Plant => Channel::Plant(services::open(node, instance)?.0),
+            Role::Estimator => Channel::Estimator(services::open(node, instance)?.0),
+            Role::Controller => Channel::Controller(services::open(node, instance)?.0),
+        })
+    }
+
+    /// Its publishers and its dead peers other than the launcher's own children (`ours`),
+    /// whose resources are removed.
+    pub fn watch(&self, ours: &[u32]) -> (usize, Vec<Peer>) {
+        match self {
+            Channel::Plant(ps) => services::watch_channel(ps, ours),
+            Channel::Estimator(ps) => services::watch_channel(ps, ours),
+            Channel::Controller(ps) => services::watch_channel(ps, ours),
+        }
+    }
 }

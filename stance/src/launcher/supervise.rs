@@ -68,7 +68,9 @@ struct Proc {
 /// The watched external program (`--external ROLE`).
 pub struct ExternalWatch {
     role: Role,
-    node: NodeHandle,
+    /// Keeps the channel's node alive.
+    _node: NodeHandle,
+    channel: external::Channel,
     seen: bool,
     died: Option<Value>,
 }
@@ -89,7 +91,8 @@ impl ExternalWatch {
         let node = services::node("launcher", instance)?;
         // Dead nodes on the channel now are left from an earlier run (an external program
         // killed then): removed, so they are not taken for this run's.
-        let (_, stale) = external::watch(&node, instance, role, &[])?;
+        let channel = external::Channel::open(&node, instance, role)?;
+        let (_, stale) = channel.watch(&[]);
         if !stale.is_empty() {
             eprintln!(
                 "stance: removed the stale iceoryx2 resources of {} dead node(s) on stance/{instance}/{}",
@@ -99,7 +102,8 @@ impl ExternalWatch {
         }
         Ok(ExternalWatch {
             role,
-            node,
+            _node: node,
+            channel,
             seen: false,
             died: None,
         })
@@ -209,7 +213,7 @@ impl<'a> Supervisor<'a> {
     /// `true` when the external program has ended the run: an external plant, once seen, has
     /// gone (the end of its run), or the external program died (a failure).
     fn poll_external(&self, x: &mut ExternalWatch, ending: &mut Ending) -> Result<bool, Failure> {
-        let (n, dead) = external::watch(&x.node, &self.spawner.instance, x.role, &self.pids)?;
+        let (n, dead) = x.channel.watch(&self.pids);
         if let Some(d) = dead.first() {
             ending.failure.get_or_insert(format!(
                 "the external {} died at {:.2} s: its iceoryx2 node `{}` (pid {}) is dead (killed, or crashed without closing its ports)",
