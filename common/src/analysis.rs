@@ -94,22 +94,31 @@ pub fn sdf(x: &[f64], dt_s: f64, max_lag_s: f64) -> Vec<(f64, f64)> {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct SdfFit {
     /// Short-term diffusion coefficient `D_s` (units of x² per s): half the slope of the
-    /// linear fit of `<Δx²>` against `Δt` below the critical point (for one coordinate,
+    /// linear fit of `<Δx²>` against `Δt` over the short region (for one coordinate,
     /// `<Δx²> = 2 D Δt`).
     pub d_short: f64,
-    /// Long-term diffusion coefficient `D_l`, the same above the critical point.
+    /// Long-term diffusion coefficient `D_l`, the same over the long region.
     pub d_long: f64,
     /// Short-term scaling exponent `H_s`: half the slope of `log <Δx²>` against `log Δt`
-    /// below the critical point (0.5 for a random walk; > 0.5 persistent).
+    /// over the short region (0.5 for a random walk; > 0.5 persistent).
     pub h_short: f64,
     /// Long-term scaling exponent `H_l` (< 0.5: anti-persistent).
     pub h_long: f64,
-    /// Critical time interval `Δt_c`, s: where the two log-log lines meet, i.e. the
-    /// breakpoint of the best two-line fit in log-log coordinates.
+    /// Critical time interval `Δt_c`, s: where the two lines meet (see the fit used).
     pub critical_dt_s: f64,
-    /// `<Δx²>` at the critical point.
+    /// `<Δx²>` at the critical point (`x_c²`).
     pub critical_msd: f64,
 }
+
+/// The regions of the fixed-region fit (Collins & De Luca 1993, as the shared recordings'
+/// reference measures): short `0 < Δt ≤ 1 s`, long `1 s ≤ Δt ≤ 10 s`.
+pub const SHORT_REGION_S: (f64, f64) = (0.0, 1.0);
+/// See [`SHORT_REGION_S`].
+pub const LONG_REGION_S: (f64, f64) = (1.0, 10.0);
+/// Where the breakpoint search of [`fit_sdf_breakpoint`] may put the critical point by
+/// default, s: a search over every lag to 10 s puts it at long lags where the SDF is flat
+/// and noisy (3.6-8.2 s on the COP of 13 of 17 steady thesis runs).
+pub const BREAKPOINT_WINDOW_S: (f64, f64) = (0.2, 3.0);
 
 /// Least squares `y = a + b x`: returns `(a, b, sum of squared residuals)`.
 fn line(x: &[f64], y: &[f64]) -> (f64, f64, f64) {
@@ -123,16 +132,70 @@ fn line(x: &[f64], y: &[f64]) -> (f64, f64, f64) {
     (a, b, r)
 }
 
-/// Fits the two regions of an SDF (points with `Δt > 0` and `<Δx²> > 0`). The breakpoint
-/// is chosen among the sample lags, each region keeping at least `min_points` points, to
-/// minimise the total squared residual of the two log-log lines; the diffusion coefficients
-/// are then the linear fits on each side of it. `None` with fewer than `2 min_points` points.
-pub fn fit_sdf(sdf: &[(f64, f64)], min_points: usize) -> Option<SdfFit> {
-    let pts: Vec<(f64, f64)> = sdf
-        .iter()
+/// The points of an SDF the fits use: `Δt > 0`, `<Δx²> > 0` and finite.
+fn usable(sdf: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    sdf.iter()
         .copied()
         .filter(|(t, m)| *t > 0.0 && *m > 0.0 && m.is_finite())
-        .collect();
+        .collect()
+}
+
+/// The fixed-region fit: over `short` (`lo < Δt ≤ hi`) and `long` (`lo ≤ Δt ≤ hi`), the
+/// lin-lin slopes give `D_s`, `D_l`, the log-log slopes `H_s`, `H_l`; the critical point is
+/// where the two lin-lin lines cross (NaN when they do not cross at a positive lag), and
+/// `x_c²` the short line's value there. `None` when a region has fewer than 3 points.
+pub fn fit_sdf_regions(sdf: &[(f64, f64)], short: (f64, f64), long: (f64, f64)) -> Option<SdfFit> {
+    let pts = usable(sdf);
+    let pick = |lo: f64, hi: f64, open_lo: bool| -> Vec<(f64, f64)> {
+        pts.iter()
+            .copied()
+            .filter(|(t, _)| {
+                (if open_lo { *t > lo + 1e-12 } else { *t >= lo - 1e-12 }) && *t <= hi + 1e-12
+            })
+            .collect()
+    };
+    let (s, l) = (pick(short.0, short.1, true), pick(long.0, long.1, false));
+    if s.len() < 3 || l.len() < 3 {
+        return None;
+    }
+    let cols = |p: &[(f64, f64)]| -> (Vec<f64>, Vec<f64>) { p.iter().copied().unzip() };
+    let ((st, sm), (lt, lm)) = (cols(&s), cols(&l));
+    let (a1, s1, _) = line(&st, &sm);
+    let (a2, s2, _) = line(&lt, &lm);
+    let ln = |v: &[f64]| -> Vec<f64> { v.iter().map(|x| x.ln()).collect() };
+    let (_, b1, _) = line(&ln(&st), &ln(&sm));
+    let (_, b2, _) = line(&ln(&lt), &ln(&lm));
+    let cross = if (s1 - s2).abs() > 0.0 {
+        (a2 - a1) / (s1 - s2)
+    } else {
+        f64::NAN
+    };
+    let critical_dt_s = if cross.is_finite() && cross > 0.0 {
+        cross
+    } else {
+        f64::NAN
+    };
+    Some(SdfFit {
+        d_short: s1 / 2.0,
+        d_long: s2 / 2.0,
+        h_short: b1 / 2.0,
+        h_long: b2 / 2.0,
+        critical_dt_s,
+        critical_msd: a1 + s1 * critical_dt_s,
+    })
+}
+
+/// The breakpoint fit: the critical point is chosen among the sample lags inside `window_s`
+/// (each side keeping at least `min_points` points) to minimise the total squared residual
+/// of two log-log lines; `Δt_c` is where those lines meet if inside the window, else the
+/// breakpoint lag. The diffusion coefficients are the linear fits on each side of it. `None`
+/// with fewer than `2 min_points` points or no lag in the window.
+pub fn fit_sdf_breakpoint(
+    sdf: &[(f64, f64)],
+    window_s: (f64, f64),
+    min_points: usize,
+) -> Option<SdfFit> {
+    let pts = usable(sdf);
     let min_points = min_points.max(2);
     if pts.len() < 2 * min_points {
         return None;
@@ -141,6 +204,10 @@ pub fn fit_sdf(sdf: &[(f64, f64)], min_points: usize) -> Option<SdfFit> {
     let ly: Vec<f64> = pts.iter().map(|p| p.1.ln()).collect();
     let mut best: Option<(f64, usize)> = None;
     for c in min_points..=pts.len() - min_points {
+        let t = pts[c].0;
+        if t < window_s.0 - 1e-12 || t > window_s.1 + 1e-12 {
+            continue;
+        }
         let (_, _, r1) = line(&lx[..c], &ly[..c]);
         let (_, _, r2) = line(&lx[c..], &ly[c..]);
         if best.is_none_or(|(r, _)| r1 + r2 < r) {
@@ -154,13 +221,13 @@ pub fn fit_sdf(sdf: &[(f64, f64)], min_points: usize) -> Option<SdfFit> {
     let m: Vec<f64> = pts.iter().map(|p| p.1).collect();
     let (_, s1, _) = line(&t[..c], &m[..c]);
     let (_, s2, _) = line(&t[c..], &m[c..]);
-    // Where the two log-log lines meet, if inside the data; else the breakpoint lag.
+    // Where the two log-log lines meet, if inside the window; else the breakpoint lag.
     let meet = if (b1 - b2).abs() > 1e-12 {
         ((a2 - a1) / (b1 - b2)).exp()
     } else {
         f64::NAN
     };
-    let critical_dt_s = if meet.is_finite() && meet >= t[0] && meet <= t[t.len() - 1] {
+    let critical_dt_s = if meet.is_finite() && meet >= window_s.0 && meet <= window_s.1 {
         meet
     } else {
         t[c]
@@ -173,6 +240,95 @@ pub fn fit_sdf(sdf: &[(f64, f64)], min_points: usize) -> Option<SdfFit> {
         critical_dt_s,
         critical_msd: (a1 + b1 * critical_dt_s.ln()).exp(),
     })
+}
+
+/// Mean velocity `mean |Δx| / Δt` of `x` sampled at `dt_s`, computed at `rate_hz` when that
+/// is an integer fraction (≥ 2) of the sampling rate: the signal is averaged over blocks of
+/// that many samples (a boxcar low-pass) and decimated first, since the mean velocity of
+/// noisy sway grows with the rate it is sampled at. Otherwise at the signal's own rate.
+/// Returns `(velocity, the rate it was computed at in Hz)`.
+pub fn mean_velocity(x: &[f64], dt_s: f64, rate_hz: Option<f64>) -> (f64, f64) {
+    let own = 1.0 / dt_s;
+    let factor = rate_hz
+        .map(|r| own / r)
+        .filter(|f| *f >= 2.0 - 1e-9 && (f - f.round()).abs() < 1e-6)
+        .map_or(1, |f| f.round() as usize);
+    let blocks: Vec<f64> = if factor > 1 {
+        x.chunks_exact(factor)
+            .map(|c| c.iter().sum::<f64>() / factor as f64)
+            .collect()
+    } else {
+        x.to_vec()
+    };
+    let step = dt_s * factor as f64;
+    let d: Vec<f64> = blocks
+        .windows(2)
+        .map(|w| (w[1] - w[0]).abs())
+        .filter(|v| v.is_finite())
+        .collect();
+    let v = if d.is_empty() {
+        f64::NAN
+    } else {
+        d.iter().sum::<f64>() / d.len() as f64 / step
+    };
+    (v, 1.0 / step)
+}
+
+/// The spontaneous-sway measures of one COP (or COM) coordinate, in mm as the posturography
+/// literature reports them: RMS about the mean, mean velocity, and the SDF's fixed-region fit
+/// (the default, [`SHORT_REGION_S`] / [`LONG_REGION_S`]) beside the breakpoint fit in
+/// [`BREAKPOINT_WINDOW_S`].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct SwayMeasures {
+    /// Samples used.
+    pub samples: usize,
+    /// Sampling rate of the signal, Hz.
+    pub rate_hz: f64,
+    /// RMS about the mean, mm.
+    pub rms_mm: f64,
+    /// Mean velocity, mm/s, at `velocity_rate_hz`.
+    pub mean_velocity_mm_s: f64,
+    /// The rate the mean velocity was computed at, Hz.
+    pub velocity_rate_hz: f64,
+    /// Fixed-region `D_s`, mm²/s.
+    pub d_short_mm2_s: f64,
+    /// Fixed-region `D_l`, mm²/s.
+    pub d_long_mm2_s: f64,
+    /// Fixed-region `H_s`.
+    pub h_short: f64,
+    /// Fixed-region `H_l`.
+    pub h_long: f64,
+    /// Fixed-region `Δt_c` (the lin-lin lines' crossing), s.
+    pub critical_dt_s: f64,
+    /// `x_c²` at the fixed-region critical point, mm².
+    pub critical_msd_mm2: f64,
+    /// The breakpoint fit (in mm², mm²/s) in [`BREAKPOINT_WINDOW_S`], if it has points.
+    pub breakpoint: Option<SdfFit>,
+}
+
+/// [`SwayMeasures`] of `x_m` (metres) sampled at `dt_s`, the mean velocity at
+/// `velocity_rate_hz` (see [`mean_velocity`]). The SDF runs to 10 s of lag.
+pub fn sway_measures(x_m: &[f64], dt_s: f64, velocity_rate_hz: Option<f64>) -> SwayMeasures {
+    let mm: Vec<f64> = x_m.iter().map(|v| v * 1000.0).collect();
+    let s = sway(&mm);
+    let (v, vr) = mean_velocity(&mm, dt_s, velocity_rate_hz);
+    let pts = sdf(&mm, dt_s, LONG_REGION_S.1);
+    let f = fit_sdf_regions(&pts, SHORT_REGION_S, LONG_REGION_S);
+    let nan = f64::NAN;
+    SwayMeasures {
+        samples: mm.len(),
+        rate_hz: 1.0 / dt_s,
+        rms_mm: s.sd,
+        mean_velocity_mm_s: v,
+        velocity_rate_hz: vr,
+        d_short_mm2_s: f.map_or(nan, |f| f.d_short),
+        d_long_mm2_s: f.map_or(nan, |f| f.d_long),
+        h_short: f.map_or(nan, |f| f.h_short),
+        h_long: f.map_or(nan, |f| f.h_long),
+        critical_dt_s: f.map_or(nan, |f| f.critical_dt_s),
+        critical_msd_mm2: f.map_or(nan, |f| f.critical_msd),
+        breakpoint: fit_sdf_breakpoint(&pts, BREAKPOINT_WINDOW_S, 3),
+    }
 }
 
 /// Share of the motion at joint `a` against joint `b`: `rms(a) / (rms(a) + rms(b))` of the
@@ -224,7 +380,7 @@ mod tests {
             x[k] = x[k - 1] + (2.0 * d * dt).sqrt() * n;
         }
         let pts = sdf(&x, dt, 10.0);
-        let f = fit_sdf(&pts, 5).unwrap();
+        let f = fit_sdf_breakpoint(&pts, (0.0, f64::INFINITY), 5).unwrap();
         eprintln!("{f:?}");
         for (name, v) in [("D_s", f.d_short), ("D_l", f.d_long)] {
             assert!((v - d).abs() <= 0.06 * d, "{name} = {v}, D = {d}");
@@ -250,7 +406,7 @@ mod tests {
             x[k] = a * x[k - 1] + sd * n;
         }
         let pts: Vec<(f64, f64)> = sdf(&x, dt, 10.0).into_iter().step_by(5).collect();
-        let f = fit_sdf(&pts, 5).unwrap();
+        let f = fit_sdf_breakpoint(&pts, (0.0, f64::INFINITY), 5).unwrap();
         eprintln!("{f:?}");
         assert!((0.35..0.55).contains(&f.h_short), "H_s = {}", f.h_short);
         assert!(f.h_long < 0.2, "H_l = {}", f.h_long);

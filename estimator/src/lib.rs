@@ -123,7 +123,7 @@ impl<const NX: usize, const NU: usize> DelayKalman<NX, NU> {
         let (ac, bc) = model.continuous();
         let d = discretize(&ac, &bc, scenario.dt_s);
         let (n_s, n_m) = scenario.delay_samples();
-        let (sw, sv) = (scenario.process_torque_std(), scenario.measurement_std());
+        let (sw, sv) = (scenario.estimator_torque_std(), scenario.measurement_std());
         let w = &d.b
             * DMatrix::from_diagonal(&DVector::from_iterator(NU, sw.iter().map(|s| s * s)))
             * d.b.transpose();

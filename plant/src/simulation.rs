@@ -6,11 +6,18 @@
 //!    miss: the last command is held), pushes it through the motor delay of `n_m` samples, and
 //!    returns the measurement `y_k = x_{k-n_s} + v_k` and the torque `a_k` applied over
 //!    `[t_k, t_{k+1})`: `a_k = u_{k-1-n_m}` (one sample of computation, then the motor delay).
-//! 2. [`Plant::end_tick`] integrates the body over `[t_k, t_{k+1}]` under `a_k + w_k`, with
-//!    `w_k` the disturbance torque of the sample (zero-order hold).
+//! 2. [`Plant::end_tick`] integrates the body over `[t_k, t_{k+1}]` under `a_k + w_k + e_k`,
+//!    with `w_k` the joint disturbance torque of the sample and `e_k` the external one
+//!    (zero-order hold).
+//!
+//! With `[actuation]`, `a_k` is the produced torque: the command leaving the motor delay, plus
+//! motor noise, through the activation low-pass (see
+//! [`stance_common::scenario::ActuationConfig`]). The COP contains `a_k + w_k` (torques
+//! produced at the joints, which the ground pushes back) but not `e_k` (external couples).
 //!
 //! Random numbers: one ChaCha8 stream from the scenario's seed; per tick, the `nx` measurement
-//! normals, then the `nu` disturbance normals.
+//! normals, then the `nu` joint disturbance normals, then (only when the scenario has them)
+//! `nu` external disturbance normals and `nu` motor noise normals.
 
 use nalgebra::{SMatrix, SVector};
 use rand::SeedableRng;
@@ -32,9 +39,11 @@ pub struct Tick<const NX: usize, const NU: usize> {
     pub y: SVector<f64, NX>,
     /// Commanded torque applied over the sample, `a_k`.
     pub applied: SVector<f64, NU>,
-    /// Disturbance torque of the sample, `w_k`.
+    /// Joint disturbance torque of the sample, `w_k`.
     pub disturbance: SVector<f64, NU>,
-    /// COP under the total joint torque `a_k + w_k`, m.
+    /// External disturbance (couples on the segments) of the sample, `e_k`, N·m.
+    pub external: SVector<f64, NU>,
+    /// COP under the joint torque `a_k + w_k` and the external `e_k`, m.
     pub cop_m: f64,
     /// COM of the segments above the ankle, m.
     pub com_m: f64,
@@ -62,6 +71,16 @@ pub struct Plant<const NX: usize, const NU: usize> {
     measurement_std: SVector<f64, NX>,
     /// `[noise.step]`: from tick `.0` on, these standard deviations.
     step: Option<(u64, SVector<f64, NU>, SVector<f64, NX>)>,
+    /// External disturbance: stationary standard deviation, AR(1) coefficient, state.
+    external_std: SVector<f64, NU>,
+    external_phi: f64,
+    external: SVector<f64, NU>,
+    /// Motor noise: standard deviation and signal-dependent fraction.
+    motor_std: SVector<f64, NU>,
+    motor_fraction: f64,
+    /// Activation: `φ = exp(-δ/τ_a)` (0: none) and the produced torque.
+    activation_phi: f64,
+    produced: SVector<f64, NU>,
     rng: ChaCha8Rng,
     k: u64,
     current: Option<Tick<NX, NU>>,
@@ -112,6 +131,13 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
                     SVector::from_column_slice(&st.measurement_std),
                 )
             }),
+            external_std: SVector::from_column_slice(&scenario.external_torque_std()),
+            external_phi: decay(scenario.noise.external_tau_ms, scenario.dt_s),
+            external: SVector::zeros(),
+            motor_std: SVector::from_column_slice(&scenario.motor_noise_std()),
+            motor_fraction: scenario.actuation.motor_noise_fraction,
+            activation_phi: decay(scenario.actuation.activation_ms, scenario.dt_s),
+            produced: SVector::zeros(),
             rng: ChaCha8Rng::seed_from_u64(scenario.seed),
             k: 0,
             current: None,
@@ -141,7 +167,7 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
         if let Some(u) = command {
             self.held = self.limit.apply(u);
         }
-        let applied = if self.motor_delay > 0 {
+        let command = if self.motor_delay > 0 {
             self.motor.push_back(self.held);
             self.motor.pop_front().unwrap_or(self.held)
         } else {
@@ -164,18 +190,59 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
             let n: f64 = StandardNormal.sample(&mut self.rng);
             w[i] = self.process_std[i] * n;
         }
-        let total = applied + w;
+        let e = self.external_disturbance();
+        let applied = self.actuate(command);
         let tick = Tick {
             k: self.k,
             x: self.x,
             y,
             applied,
             disturbance: w,
-            cop_m: Body::<NX, NU>::cop_m(&self.model, &self.x, &total),
+            external: e,
+            cop_m: Body::<NX, NU>::cop_under(&self.model, &self.x, &(applied + w), &e),
             com_m: Body::<NX, NU>::com_m(&self.model, &self.x),
         };
         self.current = Some(tick);
         tick
+    }
+
+    /// The external disturbance of this tick: AR(1) at its stationary law from the first tick
+    /// on. Draws only when the scenario has one.
+    fn external_disturbance(&mut self) -> SVector<f64, NU> {
+        if self.external_std.iter().all(|s| *s == 0.0) {
+            return self.external;
+        }
+        let phi = self.external_phi;
+        let innovation = if self.k == 0 {
+            1.0
+        } else {
+            (1.0 - phi * phi).sqrt()
+        };
+        for i in 0..NU {
+            let n: f64 = StandardNormal.sample(&mut self.rng);
+            let keep = if self.k == 0 { 0.0 } else { phi };
+            self.external[i] = keep * self.external[i] + innovation * self.external_std[i] * n;
+        }
+        self.external
+    }
+
+    /// The torque produced for `command`: motor noise (drawn only when the scenario has
+    /// some), then activation.
+    fn actuate(&mut self, command: SVector<f64, NU>) -> SVector<f64, NU> {
+        let mut c = command;
+        if self.motor_std.iter().any(|s| *s > 0.0) || self.motor_fraction > 0.0 {
+            for i in 0..NU {
+                let n: f64 = StandardNormal.sample(&mut self.rng);
+                c[i] += (self.motor_std[i] + self.motor_fraction * command[i].abs()) * n;
+            }
+        }
+        if self.activation_phi > 0.0 {
+            let phi = self.activation_phi;
+            self.produced = self.produced * phi + c * (1.0 - phi);
+        } else {
+            self.produced = c;
+        }
+        self.produced
     }
 
     /// Ends the tick: integrates over the sample and advances `k`.
@@ -184,7 +251,7 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
     /// If no tick was begun.
     pub fn end_tick(&mut self) {
         let tick = self.current.take().expect("end_tick without begin_tick");
-        let tau = tick.applied + tick.disturbance;
+        let tau = tick.applied + tick.disturbance + tick.external;
         self.x = match self.dynamics {
             Dynamics::Linear => self.ad * self.x + self.bd * tau,
             Dynamics::Nonlinear => {
@@ -204,6 +271,15 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
         self.history.pop_front();
         self.history.push_back(self.x);
         self.k += 1;
+    }
+}
+
+/// `exp(-δ/τ)` for a time constant in ms (0 for none).
+fn decay(tau_ms: f64, dt_s: f64) -> f64 {
+    if tau_ms > 0.0 {
+        (-dt_s / (tau_ms / 1000.0)).exp()
+    } else {
+        0.0
     }
 }
 
@@ -250,6 +326,7 @@ impl<const NX: usize, const NU: usize> Simulator<NX, NU> for NoBody {
             y: SVector::zeros(),
             applied: SVector::zeros(),
             disturbance: SVector::zeros(),
+            external: SVector::zeros(),
             cop_m: 0.0,
             com_m: 0.0,
         }

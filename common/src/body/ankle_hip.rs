@@ -160,8 +160,10 @@ impl Body<4, 2> for AnkleHip {
         (a, b)
     }
 
-    fn cop_m(&self, x: &SVector<f64, 4>, u: &SVector<f64, 2>) -> f64 {
-        let (fx, fv) = self.ground_forces_n(x, u);
+    fn cop_under(&self, x: &SVector<f64, 4>, u: &SVector<f64, 2>, e: &SVector<f64, 2>) -> f64 {
+        // External couples accelerate the body (so enter the ground forces); only the joint
+        // torque u acts on the foot.
+        let (fx, fv) = self.ground_forces_n(x, &(u + e));
         let (m0, ha, xf) = self.foot.as_ref().map_or((0.0, 0.0, 0.0), |f| {
             (f.mass_kg, f.ankle_height_m, f.com_forward_m)
         });
@@ -323,6 +325,28 @@ mod tests {
             assert!((c - fc).amax() < 1e-8, "c {c} vs {fc}");
             assert!((e - fe).amax() < 1e-10, "e {e} vs {fe}");
         }
+    }
+
+    /// Closed form: upright at rest, external couples `e` held by joint torques `u = -e`
+    /// leave the body at rest (f_x = 0, f_v = (m0 + m1 + m2) g), so the COP is
+    /// `(e_ankle + m0 g x_f) / f_v`: the held external couple shows, the couple itself does
+    /// not act on the foot.
+    #[test]
+    fn an_external_couple_held_by_the_joints_shows_in_the_cop_as_its_holding_torque() {
+        let m = chapter7();
+        let e = Vector2::new(2.5, -1.0);
+        let x = Vector4::zeros();
+        assert!(m.accelerations(&x, &(-e + e)).amax() < 1e-15);
+        let f = m.foot.as_ref().unwrap();
+        let fv = (f.mass_kg + m.m1 + m.m2) * m.g;
+        let want = (e[0] + f.mass_kg * m.g * f.com_forward_m) / fv;
+        assert!((m.cop_under(&x, &(-e), &e) - want).abs() < 1e-15);
+        // Away from rest the external couple enters only through the ground forces.
+        let x = Vector4::new(0.02, -0.01, 0.05, -0.02);
+        let u = Vector2::new(-10.0, 3.0);
+        let (fx, fv) = m.ground_forces_n(&x, &(u + e));
+        let want = (-u[0] - f.ankle_height_m * fx + f.mass_kg * m.g * f.com_forward_m) / fv;
+        assert!((m.cop_under(&x, &u, &e) - want).abs() < 1e-15);
     }
 
     #[test]

@@ -30,8 +30,16 @@ pub trait Body<const NX: usize, const NU: usize> {
     fn vector_field(&self, x: &SVector<f64, NX>, u: &SVector<f64, NU>) -> SVector<f64, NX>;
     /// The analytic linearisation `(∂f/∂x, ∂f/∂u)` about upright, at rest, zero torque.
     fn linearization(&self) -> (SMatrix<f64, NX, NX>, SMatrix<f64, NX, NU>);
-    /// Horizontal COP position in m (nonlinear, exact for the model).
-    fn cop_m(&self, x: &SVector<f64, NX>, u: &SVector<f64, NU>) -> f64;
+    /// Horizontal COP position in m (nonlinear, exact for the model) when every joint torque
+    /// `u` is produced at the joints (so acts through the ground).
+    fn cop_m(&self, x: &SVector<f64, NX>, u: &SVector<f64, NU>) -> f64 {
+        self.cop_under(x, u, &SVector::zeros())
+    }
+    /// Horizontal COP position in m under joint torques `u` (produced at the joints: the
+    /// ground pushes back on the foot) and external generalised torques `e` (pure couples on
+    /// the segments from outside: they accelerate the body, so enter the ground forces, but
+    /// no torque of theirs acts on the foot).
+    fn cop_under(&self, x: &SVector<f64, NX>, u: &SVector<f64, NU>, e: &SVector<f64, NU>) -> f64;
     /// The analytic linearisation of the COP deviation about upright: `δcop ≈ c·x + e·u`.
     fn cop_linear(&self) -> (SVector<f64, NX>, SVector<f64, NU>);
     /// Horizontal position of the centre of mass of the segments above the ankle, in m.
@@ -217,15 +225,17 @@ impl<const NX: usize, const NU: usize> Body<NX, NU> for Model {
             SMatrix::from_fn(|i, j| b[(i, j)]),
         )
     }
-    fn cop_m(&self, x: &SVector<f64, NX>, u: &SVector<f64, NU>) -> f64 {
+    fn cop_under(&self, x: &SVector<f64, NX>, u: &SVector<f64, NU>, e: &SVector<f64, NU>) -> f64 {
         match self {
-            Model::Sip(m) => m.cop_m(
+            Model::Sip(m) => m.cop_under(
                 &SVector::<f64, 2>::from_fn(|i, _| x[i]),
                 &SVector::<f64, 1>::from_fn(|i, _| u[i]),
+                &SVector::<f64, 1>::from_fn(|i, _| e[i]),
             ),
-            Model::AnkleHip(m) => m.cop_m(
+            Model::AnkleHip(m) => m.cop_under(
                 &SVector::<f64, 4>::from_fn(|i, _| x[i]),
                 &SVector::<f64, 2>::from_fn(|i, _| u[i]),
+                &SVector::<f64, 2>::from_fn(|i, _| e[i]),
             ),
         }
     }

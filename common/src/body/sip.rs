@@ -70,8 +70,9 @@ impl Body<2, 1> for Sip {
         let b = SMatrix::<f64, 2, 1>::new(0.0, 1.0 / self.inertia_kg_m2);
         (a, b)
     }
-    fn cop_m(&self, x: &SVector<f64, 2>, u: &SVector<f64, 1>) -> f64 {
-        -u[0] / self.vertical_force_n(x, u)
+    fn cop_under(&self, x: &SVector<f64, 2>, u: &SVector<f64, 1>, e: &SVector<f64, 1>) -> f64 {
+        // The body accelerates under u + e; only the ankle torque u acts on the foot.
+        -u[0] / self.vertical_force_n(x, &(u + e))
     }
     fn cop_linear(&self) -> (SVector<f64, 2>, SVector<f64, 1>) {
         // f_v = m g + O(|x|², |x||u|) about upright, so δcop = -δu / (m g).
@@ -113,6 +114,26 @@ mod tests {
         let (fc, fe) = fd_cop(&m, &Vector2::zeros(), &Vector1::zeros(), 1e-6, 1e-3);
         assert!((c - fc).amax() < 1e-9);
         assert!((e - fe).amax() < 1e-12);
+    }
+
+    /// Closed form: upright at rest, an external couple `e` held by the ankle torque `u = -e`
+    /// leaves the body at rest (θ̈ = 0, f_v = m g), so the COP is `e / (m g)`; the same
+    /// disturbance as a joint torque (summed into `u`) leaves the COP at 0. Away from rest,
+    /// the hand-derived `-u / (m (g - L(θ̈ sin θ + θ̇² cos θ)))` with θ̈ under `u + e`.
+    #[test]
+    fn an_external_couple_moves_the_body_but_is_not_in_the_cop() {
+        let m = Sip::peterka();
+        let mg = m.mass_kg * m.gravity_m_s2;
+        let e = Vector1::new(3.0);
+        let x0 = Vector2::zeros();
+        assert!((m.cop_under(&x0, &(-e), &e) - 3.0 / mg).abs() < 1e-15);
+        assert_eq!(m.cop_m(&x0, &(-e + e)), 0.0);
+        let (th, w, u, ext) = (0.03_f64, -0.1_f64, -15.0_f64, 4.0_f64);
+        let acc = (mg * m.com_height_m * th.sin() + u + ext) / m.inertia_kg_m2;
+        let fv = m.mass_kg
+            * (m.gravity_m_s2 - m.com_height_m * (acc * th.sin() + w * w * th.cos()));
+        let got = m.cop_under(&Vector2::new(th, w), &Vector1::new(u), &Vector1::new(ext));
+        assert!((got - (-u / fv)).abs() < 1e-15, "{got} vs {}", -u / fv);
     }
 
     #[test]

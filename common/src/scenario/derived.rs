@@ -77,6 +77,50 @@ impl Scenario {
         }
     }
 
+    /// External disturbance standard deviation per input, N·m (zeros when not given).
+    pub fn external_torque_std(&self) -> Vec<f64> {
+        let n = &self.noise.external_torque_std_nm;
+        if n.is_empty() {
+            vec![0.0; self.model().nu()]
+        } else {
+            n.clone()
+        }
+    }
+
+    /// Motor noise standard deviation per input, N·m (zeros when not given).
+    pub fn motor_noise_std(&self) -> Vec<f64> {
+        let n = &self.actuation.motor_noise_std_nm;
+        if n.is_empty() {
+            vec![0.0; self.model().nu()]
+        } else {
+            n.clone()
+        }
+    }
+
+    /// The torque noise the estimator designs its Kalman gain for, per input, N·m: the three
+    /// sources (joint disturbance, external disturbance, motor noise) as one white torque
+    /// whose variance is the sum of theirs. (The coloured external disturbance is treated as
+    /// white of its full variance: a conservative choice, the filter then trusts the
+    /// measurements a little more.) Equal to `process_torque_std` when only that is given.
+    pub fn estimator_torque_std(&self) -> Vec<f64> {
+        let (p, e, m) = (
+            self.process_torque_std(),
+            self.external_torque_std(),
+            self.motor_noise_std(),
+        );
+        p.iter()
+            .zip(&e)
+            .zip(&m)
+            .map(|((p, e), m)| {
+                if *e == 0.0 && *m == 0.0 {
+                    *p
+                } else {
+                    (p * p + e * e + m * m).sqrt()
+                }
+            })
+            .collect()
+    }
+
     /// Measurement noise standard deviation per state, SI (zeros when not given).
     pub fn measurement_std(&self) -> Vec<f64> {
         let n = &self.noise.measurement_std;

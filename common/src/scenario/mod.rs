@@ -84,6 +84,9 @@ pub struct Scenario {
     /// Sensory and motor delays.
     #[serde(default)]
     pub delay: DelayConfig,
+    /// Between the command and the joint torque: muscle activation and motor noise.
+    #[serde(default)]
+    pub actuation: ActuationConfig,
     /// How the plant integrates the body.
     #[serde(default)]
     pub plant: PlantConfig,
@@ -471,6 +474,45 @@ pub struct NoiseConfig {
     /// A change of noise level during the run (thesis Table 6.4: 0.01 for 10 s, then 0.1).
     #[serde(default)]
     pub step: Option<NoiseStep>,
+    /// Standard deviation of an external disturbance per joint coordinate, N·m: pure couples
+    /// on the segments from outside the body (no net force), so they move the body but are
+    /// not in the centre of pressure, unlike `process_torque_std_nm` (a torque produced at the
+    /// joint, which the ground pushes back). Empty: none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub external_torque_std_nm: Vec<f64>,
+    /// Time constant of the external disturbance, ms: white noise through a first-order
+    /// low-pass, discretised exactly (`e_{k+1} = φ e_k + sqrt(1-φ²) σ n_k`, `φ = exp(-δ/τ)`),
+    /// so `external_torque_std_nm` is its stationary standard deviation at any δ. 0: white.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub external_tau_ms: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+/// `[actuation]`: what lies between the neural command and the torque a joint produces
+/// (none by default: the thesis's torque is the command).
+///
+/// Per sample, the command `u_k` leaving the motor delay gets motor noise,
+/// `c_k = u_k + (σ_m + κ |u_k|) n_k`, and the produced torque follows it through first-order
+/// activation dynamics `τ_a ȧ = c - a`, discretised per sample as
+/// `a_k = φ a_{k-1} + (1-φ) c_k`, `φ = exp(-δ/τ_a)`. The plant applies `a_k` and reports it as
+/// the applied torque. The estimator and the controller do not model the activation: it is
+/// a lag they do not know (the estimator's Kalman gain counts the motor noise as process
+/// noise).
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, Default)]
+#[serde(deny_unknown_fields)]
+pub struct ActuationConfig {
+    /// Activation time constant `τ_a`, ms (0: the torque is the command).
+    #[serde(default)]
+    pub activation_ms: f64,
+    /// Motor noise standard deviation `σ_m` per joint, N·m (empty: none).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub motor_noise_std_nm: Vec<f64>,
+    /// Signal-dependent motor noise `κ`: the standard deviation grows by `κ |u_k|`.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub motor_noise_fraction: f64,
 }
 
 /// `[noise.step]`: from `at_s` on, the noise has these standard deviations. The estimator's

@@ -83,6 +83,7 @@ pub(super) fn validate(s: &Scenario, file: &str) -> Result<(), ScenarioError> {
     initial(s, &ck)?;
     noise(s, &ck)?;
     delay(s, &ck)?;
+    actuation(s, &ck)?;
     Ok(())
 }
 
@@ -494,6 +495,18 @@ fn noise(s: &Scenario, ck: &Checker<'_>) -> Result<(), ScenarioError> {
     for (i, v) in n.measurement_std.iter().enumerate() {
         ck.nonneg(&format!("noise.measurement_std[{i}]"), *v)?;
     }
+    if !n.external_torque_std_nm.is_empty() {
+        ck.len(
+            "noise.external_torque_std_nm",
+            &n.external_torque_std_nm,
+            nu,
+            "input",
+        )?;
+    }
+    for (i, v) in n.external_torque_std_nm.iter().enumerate() {
+        ck.nonneg(&format!("noise.external_torque_std_nm[{i}]"), *v)?;
+    }
+    ck.nonneg("noise.external_tau_ms", n.external_tau_ms)?;
     if let Some(st) = &n.step {
         ck.nonneg("noise.step.at_s", st.at_s)?;
         ck.len(
@@ -515,6 +528,32 @@ fn noise(s: &Scenario, ck: &Checker<'_>) -> Result<(), ScenarioError> {
             ck.nonneg(&format!("noise.step.measurement_std[{i}]"), *v)?;
         }
     }
+    Ok(())
+}
+
+/// `[actuation]`: a time constant ≥ 0 (at most 10 s), one motor noise level per input ≥ 0.
+fn actuation(s: &Scenario, ck: &Checker<'_>) -> Result<(), ScenarioError> {
+    let a = &s.actuation;
+    ck.nonneg("actuation.activation_ms", a.activation_ms)?;
+    if a.activation_ms > 10_000.0 {
+        return Err(ck.fail(
+            "actuation.activation_ms",
+            a.activation_ms,
+            "a time constant of at most 10000 ms (muscle activation: tens of ms)",
+        ));
+    }
+    if !a.motor_noise_std_nm.is_empty() {
+        ck.len(
+            "actuation.motor_noise_std_nm",
+            &a.motor_noise_std_nm,
+            s.model().nu(),
+            "input",
+        )?;
+    }
+    for (i, v) in a.motor_noise_std_nm.iter().enumerate() {
+        ck.nonneg(&format!("actuation.motor_noise_std_nm[{i}]"), *v)?;
+    }
+    ck.nonneg("actuation.motor_noise_fraction", a.motor_noise_fraction)?;
     Ok(())
 }
 

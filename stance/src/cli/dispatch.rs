@@ -3,7 +3,7 @@
 use super::{Cli, Command, ProcCli};
 use crate::core::rundir::{self, Summarised};
 use crate::core::{Failure, Role};
-use crate::lab::{analyze, check_peer, model, report, reproduce, solve, torque_map};
+use crate::lab::{analyze, check_peer, model, recording, report, reproduce, solve, torque_map};
 use crate::launcher::preflight;
 use crate::launcher::run::{RunOptions, run};
 use crate::launcher::simulate::simulate;
@@ -69,6 +69,16 @@ pub fn execute(cli: Cli) -> Result<(), Failure> {
             rundir::print_summary(&summarised.summary);
             report::draw(&dir, &s, &summarised)?;
             println!("run directory: {}", dir.display());
+            Ok(())
+        }
+        Command::Analyze { run_dir, json } if run_dir.is_file() => {
+            let rec = recording::load(&run_dir)?;
+            let m = analyze::recording_measures(&rec);
+            if json {
+                println!("{}", serde_json::to_string_pretty(&m).expect("plain data"));
+            } else {
+                analyze::print_measures(&run_dir.display().to_string(), &m);
+            }
             Ok(())
         }
         Command::Analyze { run_dir, json } => analyze::analyze(&run_dir).map(|v| {

@@ -99,8 +99,10 @@ pub enum Command {
     },
     /// The thesis's measures of a run: torque energy windows, sway, SDF with the Collins-De
     /// Luca fit, motion shares (writes analysis.json and sdf.svg into the run directory).
+    /// Given a recording (CSV / CSV.gz with `t_s` and e.g. `cop_ap_mm`, or the Santos &
+    /// Duarte data set's text), prints its sway measures and writes nothing.
     Analyze {
-        /// A run directory (from `stance run` or `stance simulate`).
+        /// A run directory (from `stance run` or `stance simulate`), or a recording file.
         run_dir: PathBuf,
         /// Print the whole analysis as JSON.
         #[arg(long)]

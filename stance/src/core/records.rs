@@ -22,6 +22,9 @@ pub fn plant_header(model: &Model) -> Vec<String> {
     for u in model.inputs() {
         h.push(format!("disturbance_{}_nm", u.name));
     }
+    for u in model.inputs() {
+        h.push(format!("external_{}_nm", u.name));
+    }
     h.extend(["cop_m", "com_m", "deadline_miss", "torque_latency_ns"].map(String::from));
     h
 }
@@ -110,6 +113,7 @@ pub fn push_plant<const NX: usize, const NU: usize>(
     tick.y.iter().for_each(|v| r.put(*v));
     tick.applied.iter().for_each(|v| r.put(*v));
     tick.disturbance.iter().for_each(|v| r.put(*v));
+    tick.external.iter().for_each(|v| r.put(*v));
     r.put(tick.cop_m);
     r.put(tick.com_m);
     r.put(if miss { 1.0 } else { 0.0 });

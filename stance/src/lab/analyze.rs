@@ -12,6 +12,9 @@ use std::path::Path;
 
 /// Lags of the SDF, s (thesis §4.7.2: Δt from 0 to 10 s).
 pub const SDF_MAX_LAG_S: f64 = 10.0;
+/// The rate mean velocities are compared at, Hz: the shared recordings' 100 Hz (a faster
+/// signal is block-averaged down to it; a slower one is measured at its own rate).
+pub const VELOCITY_RATE_HZ: f64 = 100.0;
 /// Energy windows of Table 4.4, s.
 pub const WINDOWS_S: [(f64, f64); 4] = [(0.0, 5.0), (5.0, 10.0), (10.0, 15.0), (15.0, 20.0)];
 
@@ -26,14 +29,17 @@ fn col(t: &Table, name: &str) -> Result<Vec<f64>, Failure> {
     Ok(t.values(c).collect())
 }
 
-/// SDF points and fit of `x`, JSON.
+/// SDF points and fits of `x`, JSON: `fit` is the fixed-region Collins-De Luca fit (short
+/// ≤ 1 s, long 1-10 s), `breakpoint_fit` the two log-log lines with the breakpoint searched
+/// in 0.2-3 s.
 pub fn sdf_json(x: &[f64], dt_s: f64) -> Value {
     let pts = analysis::sdf(x, dt_s, SDF_MAX_LAG_S);
-    let fit = analysis::fit_sdf(&pts, 3);
+    let fit = analysis::fit_sdf_regions(&pts, analysis::SHORT_REGION_S, analysis::LONG_REGION_S);
+    let breakpoint = analysis::fit_sdf_breakpoint(&pts, analysis::BREAKPOINT_WINDOW_S, 3);
     // Points every 0.1 s (or every sample when coarser) keep the JSON small.
     let stride = ((0.1 / dt_s).round() as usize).max(1);
     let sampled: Vec<[f64; 2]> = pts.iter().step_by(stride).map(|(t, m)| [*t, *m]).collect();
-    json!({"fit": fit, "points": sampled})
+    json!({"fit": fit, "breakpoint_fit": breakpoint, "points": sampled})
 }
 
 /// Analyses the run directory `dir` (its `trajectory.csv` and `scenario.toml`).
@@ -113,6 +119,8 @@ pub fn analyze(dir: &Path) -> Result<Value, Failure> {
         "cop_first_half_m": sway_json(&analysis::sway(&half(&cop, true))),
         "cop_second_half_m": sway_json(&analysis::sway(&half(&cop, false))),
         "com_m": sway_json(&analysis::sway(&com)),
+        "cop_measures": analysis::sway_measures(&cop, dt, Some(VELOCITY_RATE_HZ)),
+        "com_measures": analysis::sway_measures(&com, dt, Some(VELOCITY_RATE_HZ)),
         "motion_share": share,
         "sdf": {
             "cop_m2": sdf_json(&cop, dt),
@@ -156,6 +164,66 @@ pub fn sdf_points(v: &Value, key: &str) -> Vec<(f64, f64)> {
         .unwrap_or_default()
 }
 
+/// The sway measures of a recording's COP.
+pub fn recording_measures(rec: &super::recording::Recording) -> analysis::SwayMeasures {
+    analysis::sway_measures(&rec.cop_m, rec.dt_s, Some(VELOCITY_RATE_HZ))
+}
+
+/// Prints sway measures in one block, mm.
+pub fn print_measures(what: &str, m: &analysis::SwayMeasures) {
+    println!(
+        "{what}: {} samples at {:.0} Hz ({:.1} s)",
+        m.samples,
+        m.rate_hz,
+        m.samples as f64 / m.rate_hz
+    );
+    println!(
+        "  RMS {:.2} mm   mean velocity {:.2} mm/s (at {:.0} Hz)",
+        m.rms_mm, m.mean_velocity_mm_s, m.velocity_rate_hz
+    );
+    println!(
+        "  SDF, fixed regions (short ≤ 1 s, long 1-10 s): D_s {:.2} mm²/s  D_l {:.2} mm²/s  H_s {:.3}  H_l {:.3}  Δt_c {:.2} s  x_c² {:.2} mm²",
+        m.d_short_mm2_s, m.d_long_mm2_s, m.h_short, m.h_long, m.critical_dt_s, m.critical_msd_mm2
+    );
+    if let Some(b) = &m.breakpoint {
+        println!(
+            "  SDF, breakpoint searched in {:.1}-{:.1} s: D_s {:.2} mm²/s  D_l {:.2} mm²/s  H_s {:.3}  H_l {:.3}  Δt_c {:.2} s  x_c² {:.2} mm²",
+            analysis::BREAKPOINT_WINDOW_S.0,
+            analysis::BREAKPOINT_WINDOW_S.1,
+            b.d_short,
+            b.d_long,
+            b.h_short,
+            b.h_long,
+            b.critical_dt_s,
+            b.critical_msd
+        );
+    }
+}
+
+/// The fields of [`analysis::SwayMeasures`] `print` shows (read back from JSON, where NaN
+/// is null).
+#[derive(serde::Deserialize)]
+struct MeasuresView {
+    #[serde(deserialize_with = "nan_if_null")]
+    rms_mm: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    mean_velocity_mm_s: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    velocity_rate_hz: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    d_short_mm2_s: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    h_short: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    h_long: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    critical_dt_s: f64,
+}
+
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(<Option<f64> as serde::Deserialize>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
 /// Prints the analysis in a few lines.
 pub fn print(v: &Value) {
     println!("── {} ──", v["scenario"].as_str().unwrap_or("?"));
@@ -197,6 +265,12 @@ pub fn print(v: &Value) {
             f["h_short"].as_f64().unwrap_or(f64::NAN),
             f["h_long"].as_f64().unwrap_or(f64::NAN),
             f["critical_dt_s"].as_f64().unwrap_or(f64::NAN)
+        );
+    }
+    if let Ok(m) = serde_json::from_value::<MeasuresView>(v["cop_measures"].clone()) {
+        println!(
+            "COP sway: RMS {:.2} mm, mean velocity {:.2} mm/s (at {:.0} Hz), D_s {:.2} mm²/s, H_s {:.3}, H_l {:.3}, Δt_c {:.2} s (fixed regions)",
+            m.rms_mm, m.mean_velocity_mm_s, m.velocity_rate_hz, m.d_short_mm2_s, m.h_short, m.h_long, m.critical_dt_s
         );
     }
     if let Some(s) = v["motion_share"]["ankle_share"].as_f64() {

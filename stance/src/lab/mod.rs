@@ -7,6 +7,7 @@ pub mod analyze;
 pub mod check_peer;
 pub mod model;
 pub mod plots;
+pub mod recording;
 pub mod report;
 pub mod reproduce;
 pub mod solve;
