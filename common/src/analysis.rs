@@ -75,6 +75,32 @@ pub fn sdf(x: &[f64], dt_s: f64, max_lag_s: f64) -> Vec<(f64, f64)> {
         return vec![(0.0, 0.0)];
     }
     let max_j = ((max_lag_s / dt_s).round() as usize).min(n - 1);
+    if x.iter().all(|v| v.is_finite()) {
+        // Every sample finite: four partial sums the compiler can keep in vector registers
+        // (the SDF is the cost of a fit's every evaluation).
+        return (0..=max_j)
+            .map(|j| {
+                let (a, b) = (&x[j..], &x[..n - j]);
+                let mut acc = [0.0f64; 4];
+                let mut ca = a.chunks_exact(4);
+                let mut cb = b.chunks_exact(4);
+                for (p, q) in (&mut ca).zip(&mut cb) {
+                    for l in 0..4 {
+                        let d = p[l] - q[l];
+                        acc[l] += d * d;
+                    }
+                }
+                let tail: f64 = ca
+                    .remainder()
+                    .iter()
+                    .zip(cb.remainder())
+                    .map(|(p, q)| (p - q) * (p - q))
+                    .sum();
+                let s = (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail;
+                (j as f64 * dt_s, s / (n - j) as f64)
+            })
+            .collect();
+    }
     (0..=max_j)
         .map(|j| {
             let (mut s, mut c) = (0.0, 0usize);
@@ -416,6 +442,73 @@ mod tests {
             f.critical_dt_s
         );
         assert!(f.d_long < 0.2 * f.d_short, "{f:?}");
+    }
+
+    /// Closed form: an SDF that is `2 D1 Δt` to 1 s and `2 D1 + 2 D2 (Δt - 1)` after it. The
+    /// fixed-region fit recovers D_s = D1, D_l = D2, the lines cross at Δt_c = 1 s with
+    /// `x_c² = 2 D1`, and H_s = 0.5 (a line through the origin) to rounding.
+    #[test]
+    fn the_fixed_region_fit_recovers_a_piecewise_linear_sdf() {
+        let (d1, d2) = (6.5f64, 0.4f64);
+        let pts: Vec<(f64, f64)> = (0..=1000)
+            .map(|j| {
+                let t = j as f64 * 0.01;
+                let m = if t <= 1.0 {
+                    2.0 * d1 * t
+                } else {
+                    2.0 * d1 + 2.0 * d2 * (t - 1.0)
+                };
+                (t, m)
+            })
+            .collect();
+        let f = fit_sdf_regions(&pts, SHORT_REGION_S, LONG_REGION_S).unwrap();
+        assert!((f.d_short - d1).abs() < 1e-12 * d1, "{f:?}");
+        assert!((f.d_long - d2).abs() < 1e-12 * d1, "{f:?}");
+        assert!((f.h_short - 0.5).abs() < 1e-12, "{f:?}");
+        assert!((f.critical_dt_s - 1.0).abs() < 1e-9, "{f:?}");
+        assert!((f.critical_msd - 2.0 * d1).abs() < 1e-9, "{f:?}");
+        // The long region's log-log slope of a + b t over [1, 10]: by hand, ln of the ends.
+        assert!(f.h_long > 0.0 && f.h_long < 0.5, "{f:?}");
+        // Too few points in a region: no fit.
+        assert!(fit_sdf_regions(&pts[..50], SHORT_REGION_S, LONG_REGION_S).is_none());
+    }
+
+    /// The breakpoint search stays in its window: the same piecewise SDF with a window that
+    /// excludes 1 s puts the critical point at the window's edge region, not at 1 s.
+    #[test]
+    fn the_breakpoint_search_keeps_to_its_window() {
+        let pts: Vec<(f64, f64)> = (1..=1000)
+            .map(|j| {
+                let t = j as f64 * 0.01;
+                (t, if t <= 1.0 { t } else { 1.0 + 0.01 * (t - 1.0) })
+            })
+            .collect();
+        let free = fit_sdf_breakpoint(&pts, (0.0, f64::INFINITY), 3).unwrap();
+        assert!((free.critical_dt_s - 1.0).abs() < 0.1, "{free:?}");
+        let kept = fit_sdf_breakpoint(&pts, (2.0, 3.0), 3).unwrap();
+        assert!((2.0..=3.0).contains(&kept.critical_dt_s), "{kept:?}");
+    }
+
+    /// A ramp has the same mean velocity at every rate; white noise's grows with the rate
+    /// (block averaging by 10 divides its step variance: from sqrt(2)σ/δ per step, mean
+    /// |Δ| = 2σ/sqrt(π), to 2(σ/sqrt(10))/sqrt(π) per 10δ, i.e. 1/sqrt(10)/10 of it).
+    #[test]
+    fn mean_velocity_is_computed_at_the_rate_asked() {
+        let ramp: Vec<f64> = (0..10_000).map(|k| 0.003 * k as f64 * 0.001).collect();
+        let (v1, r1) = mean_velocity(&ramp, 0.001, None);
+        let (v2, r2) = mean_velocity(&ramp, 0.001, Some(100.0));
+        assert_eq!((r1, r2), (1000.0, 100.0));
+        assert!((v1 - 0.003).abs() < 1e-12 && (v2 - 0.003).abs() < 1e-12, "{v1} {v2}");
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let w: Vec<f64> = (0..1_000_000)
+            .map(|_| StandardNormal.sample(&mut rng))
+            .collect();
+        let (fast, _) = mean_velocity(&w, 0.001, None);
+        let (slow, _) = mean_velocity(&w, 0.001, Some(100.0));
+        let want = 1.0 / 10f64.sqrt() / 10.0;
+        assert!((slow / fast - want).abs() < 0.01 * want, "{} vs {want}", slow / fast);
+        // Not an integer fraction of the rate: measured at the signal's own rate.
+        assert_eq!(mean_velocity(&ramp, 0.001, Some(300.0)).1, 1000.0);
     }
 
     #[test]

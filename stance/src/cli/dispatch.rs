@@ -3,7 +3,7 @@
 use super::{Cli, Command, ProcCli};
 use crate::core::rundir::{self, Summarised};
 use crate::core::{Failure, Role};
-use crate::lab::{analyze, check_peer, model, recording, report, reproduce, solve, torque_map};
+use crate::lab::{analyze, check_peer, fit, model, recording, report, reproduce, solve, torque_map};
 use crate::launcher::preflight;
 use crate::launcher::run::{RunOptions, run};
 use crate::launcher::simulate::simulate;
@@ -69,6 +69,34 @@ pub fn execute(cli: Cli) -> Result<(), Failure> {
             rundir::print_summary(&summarised.summary);
             report::draw(&dir, &s, &summarised)?;
             println!("run directory: {}", dir.display());
+            Ok(())
+        }
+        Command::Fit {
+            recording,
+            template,
+            out,
+            mass_kg,
+            height_m,
+            seeds,
+            max_evaluations,
+            json,
+        } => {
+            let out = out.unwrap_or_else(|| fit::default_out(&recording));
+            let r = fit::fit(&fit::FitRequest {
+                recording: &recording,
+                template: &template,
+                out: &out,
+                body: (mass_kg, height_m),
+                seeds,
+                max_evaluations,
+                progress: !json && std::io::IsTerminal::is_terminal(&std::io::stderr()),
+            })?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&r).expect("plain data"));
+            } else {
+                fit::print(&r);
+                println!("fit directory: {}", out.display());
+            }
             Ok(())
         }
         Command::Analyze { run_dir, json } if run_dir.is_file() => {

@@ -108,6 +108,35 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Fit a scenario's free parameters (external disturbance and its time constant, the
+    /// feedback's stiffness, motor noise, activation) to a recording's steady sway; writes
+    /// fitted.toml, fit.json and sdf-overlay.svg.
+    Fit {
+        /// A recording (CSV / CSV.gz with `t_s` and e.g. `cop_ap_mm`, or the Santos & Duarte
+        /// data set's text).
+        recording: PathBuf,
+        /// The template scenario.
+        #[arg(long, default_value = "scenarios/quiet-standing.toml")]
+        template: PathBuf,
+        /// Output directory (default runs/fit-<recording>-<unix time>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// The subject's mass, kg (the template's otherwise; inertias scale with M L²).
+        #[arg(long)]
+        mass_kg: Option<f64>,
+        /// The subject's height, m.
+        #[arg(long)]
+        height_m: Option<f64>,
+        /// Seeds per evaluation (common random numbers, run in parallel).
+        #[arg(long, default_value_t = 2)]
+        seeds: usize,
+        /// Most objective evaluations (about; Nelder-Mead iterations are capped at half).
+        #[arg(long, default_value_t = 300)]
+        max_evaluations: usize,
+        /// Print the result as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// The first torque u0(x1, x2) of the open-loop problem over the thesis's grid (Fig. 4.4):
     /// CSV and SVG.
     TorqueMap {

@@ -5,6 +5,7 @@
 
 pub mod analyze;
 pub mod check_peer;
+pub mod fit;
 pub mod model;
 pub mod plots;
 pub mod recording;

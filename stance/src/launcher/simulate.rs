@@ -26,13 +26,36 @@ pub fn simulate(scenario: &Scenario, dir: &Path, verbose: bool) -> Result<Summar
     ))
 }
 
-fn simulate_sized<const NX: usize, const NU: usize>(
+/// The three step codes of one tick, in the order the loop runs them.
+pub struct Step<'a, const NX: usize, const NU: usize> {
+    /// What the plant showed.
+    pub tick: &'a stance_plant::Tick<NX, NU>,
+    /// What the estimator made of it.
+    pub estimate: &'a stance_estimator::EstimateOut<NX>,
+    /// The estimator's update time, ns.
+    pub estimate_ns: u64,
+    /// The controller's answer.
+    pub torque: &'a SVector<f64, NU>,
+    /// How the controller got it.
+    pub info: &'a stance_controller::SolveInfo,
+}
+
+/// The end of a stepped run.
+pub struct Stepped<const NX: usize, const NU: usize> {
+    /// When the body fell, s (the run stopped there).
+    pub fell_at_s: Option<f64>,
+    /// The plant, the estimator and the policy as they ended (for their counters).
+    pub parts: (Plant<NX, NU>, DelayKalman<NX, NU>, Policy<NX, NU>),
+}
+
+/// Runs the scenario's plant, estimator and controller step code for `ticks` ticks in one
+/// process (the order of `stance run` in lockstep), handing each tick to `each`; stops early
+/// if the body falls. `stance simulate` and `stance fit` both run on it.
+pub fn step<const NX: usize, const NU: usize>(
     scenario: &Scenario,
-    dir: &Path,
-    verbose: bool,
-) -> Result<Summarised, Failure> {
-    let model = scenario.model();
-    let n = scenario.samples();
+    ticks: usize,
+    mut each: impl FnMut(Step<'_, NX, NU>),
+) -> Result<Stepped<NX, NU>, Failure> {
     let mut plant = Plant::<NX, NU>::new(scenario);
     let mut est = DelayKalman::<NX, NU>::new(
         scenario,
@@ -41,40 +64,62 @@ fn simulate_sized<const NX: usize, const NU: usize>(
     .map_err(|e| Failure::runtime(format!("estimator: {e}")))?;
     let mut policy = Policy::<NX, NU>::new(scenario, scenario.dt_s, scenario.controller.horizon)
         .map_err(|e| Failure::runtime(format!("controller: {e}")))?;
-    let mut tp = Table::with_capacity(plant_header(&model), n);
-    let mut te = Table::with_capacity(estimator_header(&model), n);
-    let mut tc = Table::with_capacity(controller_header(&model), n);
     let mut command: Option<SVector<f64, NU>> = None;
     let mut fell_at_s = None;
-    for k in 0..n as u64 {
+    for k in 0..ticks as u64 {
         let tick = plant.begin_tick(command);
-        push_plant(&mut tp, &tick, scenario.dt_s, false, f64::NAN);
         let t0 = std::time::Instant::now();
         let out = est.update(k, &tick.y, &tick.applied);
-        push_estimate(
-            &mut te,
-            k,
-            &out.now,
-            &out.control,
-            t0.elapsed().as_nanos() as u64,
-            false,
-        );
+        let estimate_ns = t0.elapsed().as_nanos() as u64;
         let (u, info) = policy.compute(&out.control);
-        push_command(&mut tc, k, &u, &info);
+        each(Step {
+            tick: &tick,
+            estimate: &out,
+            estimate_ns,
+            torque: &u,
+            info: &info,
+        });
         est.record_command(k, u);
         command = Some(u);
         plant.end_tick();
         if plant.fallen() {
-            let t = (k + 1) as f64 * scenario.dt_s;
-            if verbose {
-                eprintln!(
-                    "stance: the body fell at t = {t:.2} s (a joint beyond 90°); the run stops there"
-                );
-            }
-            fell_at_s = Some(t);
+            fell_at_s = Some((k + 1) as f64 * scenario.dt_s);
             break;
         }
     }
+    Ok(Stepped {
+        fell_at_s,
+        parts: (plant, est, policy),
+    })
+}
+
+fn simulate_sized<const NX: usize, const NU: usize>(
+    scenario: &Scenario,
+    dir: &Path,
+    verbose: bool,
+) -> Result<Summarised, Failure> {
+    let model = scenario.model();
+    let n = scenario.samples();
+    let mut tp = Table::with_capacity(plant_header(&model), n);
+    let mut te = Table::with_capacity(estimator_header(&model), n);
+    let mut tc = Table::with_capacity(controller_header(&model), n);
+    let done = step::<NX, NU>(scenario, n, |s| {
+        push_plant(&mut tp, s.tick, scenario.dt_s, false, f64::NAN);
+        push_estimate(
+            &mut te,
+            s.tick.k,
+            &s.estimate.now,
+            &s.estimate.control,
+            s.estimate_ns,
+            false,
+        );
+        push_command(&mut tc, s.tick.k, s.torque, s.info);
+    })?;
+    let fell_at_s = done.fell_at_s;
+    if let (Some(t), true) = (fell_at_s, verbose) {
+        eprintln!("stance: the body fell at t = {t:.2} s (a joint beyond 90°); the run stops there");
+    }
+    let (plant, est, policy) = done.parts;
     let io = Failure::io(dir);
     for (t, name) in [(&tp, "plant"), (&te, "estimator"), (&tc, "controller")] {
         t.write_csv(&dir.join(format!("{name}.csv")))

@@ -1,0 +1,653 @@
+//! `stance fit RECORDING`: the free parameters of a template scenario fitted so that the
+//! model's steady sway matches a recording's.
+//!
+//! The parameters (each searched in log space within its bounds):
+//! * `external_torque_std_nm`: the external disturbance on the ankle coordinate (the hip's
+//!   keeps the template's ratio to it): sets the amplitude (RMS, D_s);
+//! * `external_tau_ms`: its time constant: the disturbance's colour, so the long-term SDF
+//!   (H_l, the plateau);
+//! * `input_weight_scale`: a factor on the controller's input weights against its state
+//!   weights, i.e. how stiff the feedback is: the closed loop's bandwidth, so the critical
+//!   time and the ratio of velocity to RMS. The overall scale of the cost is not identifiable
+//!   (a policy does not change when the whole cost is multiplied), nor, from one COP
+//!   coordinate, the split between the state weights: those keep the template's values;
+//! * `rate_weight_scale`: a factor on the state weights of the joint rates against those of
+//!   the angles: the feedback's damping, so whether the SDF overshoots (a lightly damped
+//!   sway shows a peak of `<Δx²>` at half its period);
+//! * `motor_noise_std_nm`: motor noise on both joints: the high-frequency part of the COP
+//!   (mean velocity, H_s);
+//! * `activation_ms`: the muscle activation time constant: how smooth the COP is at short
+//!   lags (H_s).
+//!
+//! Sensory noise stays at the template's: from the COP alone it is confounded with motor
+//! noise (both add fast COP motion through the feedback).
+//!
+//! The objective compares the measures of `analysis::sway_measures` and the SDF curve, each
+//! error divided by its tolerance (RMS, mean velocity, D_s: ln 1.25; H_s: 0.08; H_l: 0.1;
+//! Δt_c: ln 1.5; the SDF: the RMS of the log ratio over 30 log-spaced lags from 0.05 to 10 s,
+//! over ln 1.25), so a value ≤ 1 per term is within tolerance. Every evaluation simulates the
+//! same seeds (common random numbers: the objective is a deterministic function of the
+//! parameters), the seeds in parallel, with `stance simulate`'s step code. Derivative-free:
+//! argmin's Nelder-Mead.
+
+use super::analyze::VELOCITY_RATE_HZ;
+use super::plots;
+use super::recording::{self, Recording};
+use crate::core::Failure;
+use crate::core::sizes::with_sizes;
+use crate::launcher::simulate;
+use argmin::core::{CostFunction, Executor, State};
+use argmin::solver::neldermead::NelderMead;
+use serde::Serialize;
+use serde_json::json;
+use stance_common::analysis::{self, SwayMeasures};
+use stance_common::scenario::{BodyConfig, ControllerKind, CostTermConfig};
+use stance_common::Scenario;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// One free parameter.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct Param {
+    /// Name (the scenario key it sets).
+    pub name: &'static str,
+    /// Unit.
+    pub unit: &'static str,
+    /// Lower bound.
+    pub lo: f64,
+    /// Upper bound.
+    pub hi: f64,
+    /// Start when the template has none (zero).
+    pub start: f64,
+}
+
+/// The free parameters, in the order of the search vector.
+pub const PARAMS: [Param; 6] = [
+    Param {
+        name: "external_torque_std_nm",
+        unit: "N*m",
+        lo: 0.01,
+        hi: 50.0,
+        start: 1.0,
+    },
+    Param {
+        name: "external_tau_ms",
+        unit: "ms",
+        lo: 20.0,
+        hi: 30_000.0,
+        start: 1000.0,
+    },
+    Param {
+        name: "input_weight_scale",
+        unit: "1",
+        lo: 1e-3,
+        hi: 1e3,
+        start: 1.0,
+    },
+    Param {
+        name: "rate_weight_scale",
+        unit: "1",
+        lo: 1e-3,
+        hi: 1e3,
+        start: 1.0,
+    },
+    Param {
+        name: "motor_noise_std_nm",
+        unit: "N*m",
+        lo: 1e-3,
+        hi: 20.0,
+        start: 0.05,
+    },
+    Param {
+        name: "activation_ms",
+        unit: "ms",
+        lo: 5.0,
+        hi: 150.0,
+        start: 60.0,
+    },
+];
+
+/// Lags the SDF curves are compared at: 30 log-spaced from 0.05 to 10 s.
+fn curve_lags() -> Vec<f64> {
+    (0..30)
+        .map(|i| 0.05 * (200.0f64).powf(i as f64 / 29.0))
+        .collect()
+}
+
+/// `<Δx²>` of `x` (mm) at each lag (rounded to samples).
+fn sdf_at(x_mm: &[f64], dt_s: f64, lags: &[f64]) -> Vec<f64> {
+    lags.iter()
+        .map(|l| {
+            let j = ((l / dt_s).round() as usize).max(1);
+            let n = x_mm.len().saturating_sub(j);
+            (0..n).map(|i| (x_mm[i + j] - x_mm[i]).powi(2)).sum::<f64>() / n.max(1) as f64
+        })
+        .collect()
+}
+
+/// What the fit compares: the measures and the SDF curve of one COP (or their mean over
+/// seeds).
+#[derive(Clone, Debug, Serialize)]
+pub struct Target {
+    /// The sway measures.
+    pub measures: SwayMeasures,
+    /// `<Δx²>` at [`curve_lags`], mm².
+    pub curve_mm2: Vec<f64>,
+}
+
+impl Target {
+    fn of(cop_m: &[f64], dt_s: f64) -> Target {
+        let mm: Vec<f64> = cop_m.iter().map(|v| v * 1000.0).collect();
+        Target {
+            measures: analysis::sway_measures(cop_m, dt_s, Some(VELOCITY_RATE_HZ)),
+            curve_mm2: sdf_at(&mm, dt_s, &curve_lags()),
+        }
+    }
+}
+
+/// The SDF curve's weight in the objective against the measures' (1 each): the curve keeps
+/// the shape between the measures' lags, the measures are the targets.
+const CURVE_WEIGHT: f64 = 0.5;
+
+/// Each term of the objective, divided by its tolerance.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct Errors {
+    /// ln(model / recording) of the RMS, over ln 1.25.
+    pub rms: f64,
+    /// The same for the mean velocity.
+    pub mean_velocity: f64,
+    /// The same for D_s.
+    pub d_short: f64,
+    /// H_s difference over 0.08.
+    pub h_short: f64,
+    /// H_l difference over 0.1.
+    pub h_long: f64,
+    /// ln of the Δt_c ratio over ln 1.5.
+    pub critical_dt: f64,
+    /// RMS of the SDF curves' log ratio, over ln 1.25.
+    pub curve: f64,
+}
+
+impl Errors {
+    fn between(model: &Target, rec: &Target) -> Errors {
+        let (m, r) = (&model.measures, &rec.measures);
+        let lr = |a: f64, b: f64, tol: f64| (a / b).ln() / tol.ln();
+        let curve = (model
+            .curve_mm2
+            .iter()
+            .zip(&rec.curve_mm2)
+            .map(|(a, b)| (a / b).ln().powi(2))
+            .sum::<f64>()
+            / rec.curve_mm2.len() as f64)
+            .sqrt()
+            / 1.25f64.ln();
+        Errors {
+            rms: lr(m.rms_mm, r.rms_mm, 1.25),
+            mean_velocity: lr(m.mean_velocity_mm_s, r.mean_velocity_mm_s, 1.25),
+            d_short: lr(m.d_short_mm2_s.max(1e-9), r.d_short_mm2_s.max(1e-9), 1.25),
+            h_short: (m.h_short - r.h_short) / 0.08,
+            h_long: (m.h_long - r.h_long) / 0.1,
+            critical_dt: lr(
+                m.critical_dt_s.max(1e-3),
+                r.critical_dt_s.max(1e-3),
+                1.5,
+            ),
+            curve,
+        }
+    }
+    /// The objective: the sum of the squared terms (NaN counts as far off).
+    fn objective(&self) -> f64 {
+        let v = [
+            self.rms,
+            self.mean_velocity,
+            self.d_short,
+            self.h_short,
+            self.h_long,
+            self.critical_dt,
+            self.curve * CURVE_WEIGHT,
+        ];
+        v.iter()
+            .map(|e| if e.is_finite() { e * e } else { 1e4 })
+            .sum()
+    }
+}
+
+/// The template with parameter values `p` (in [`PARAMS`] order, natural units).
+pub fn apply(template: &Scenario, p: &[f64]) -> Scenario {
+    let mut s = template.clone();
+    let nu = s.model().nu();
+    let ext = template.external_torque_std();
+    let ratio: Vec<f64> = if ext[0] > 0.0 {
+        ext.iter().map(|e| e / ext[0]).collect()
+    } else {
+        (0..nu).map(|i| if i == 0 { 1.0 } else { 0.0 }).collect()
+    };
+    s.noise.external_torque_std_nm = ratio.iter().map(|r| r * p[0]).collect();
+    s.noise.external_tau_ms = p[1];
+    if let Some(w) = s.controller.lqr.as_mut() {
+        for r in &mut w.input_weights {
+            *r *= p[2];
+        }
+        for q in w.state_weights.iter_mut().skip(nu) {
+            *q *= p[3];
+        }
+    }
+    if s.controller.kind == ControllerKind::Mpc {
+        for t in &mut s.cost {
+            match t {
+                CostTermConfig::Input { weight, .. } => *weight *= p[2],
+                CostTermConfig::State { index, weight, .. } if *index >= nu => *weight *= p[3],
+                _ => {}
+            }
+        }
+    }
+    s.actuation.motor_noise_std_nm = vec![p[4]; nu];
+    s.actuation.activation_ms = p[5];
+    s
+}
+
+/// The start of the search: the template's values, or each parameter's start where the
+/// template has none.
+fn start(template: &Scenario) -> Vec<f64> {
+    let given = [
+        template.external_torque_std()[0],
+        template.noise.external_tau_ms,
+        1.0,
+        1.0,
+        template.motor_noise_std()[0],
+        template.actuation.activation_ms,
+    ];
+    given
+        .iter()
+        .zip(PARAMS)
+        .map(|(g, p)| if *g > 0.0 { g.clamp(p.lo, p.hi) } else { p.start })
+        .collect()
+}
+
+/// The COP of one simulated run of `s` (`None`: the body fell).
+pub fn simulate_cop(s: &Scenario) -> Result<Option<Vec<f64>>, Failure> {
+    let model = s.model();
+    with_sizes!(model, |NX, NU| {
+        let n = s.samples();
+        let mut cop = Vec::with_capacity(n);
+        let done = simulate::step::<NX, NU>(s, n, |st| cop.push(st.tick.cop_m))?;
+        Ok(done.fell_at_s.is_none().then_some(cop))
+    })
+}
+
+/// The model's target (mean of the measures and curves over the seeds), or `None` if the
+/// body fell in any of them. The seeds run in parallel.
+pub fn model_target(s: &Scenario, seeds: &[u64]) -> Result<Option<(Target, Vec<Target>)>, Failure> {
+    let runs: Vec<Result<Option<Vec<f64>>, Failure>> = std::thread::scope(|sc| {
+        let handles: Vec<_> = seeds
+            .iter()
+            .map(|seed| {
+                let mut one = s.clone();
+                one.seed = *seed;
+                sc.spawn(move || simulate_cop(&one))
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("a simulation thread panicked"))
+            .collect()
+    });
+    let mut each = Vec::new();
+    for r in runs {
+        match r? {
+            Some(cop) => each.push(Target::of(&cop, s.dt_s)),
+            None => return Ok(None),
+        }
+    }
+    Ok(Some((mean_target(&each), each)))
+}
+
+fn mean_target(each: &[Target]) -> Target {
+    let n = each.len() as f64;
+    let avg = |f: &dyn Fn(&SwayMeasures) -> f64| each.iter().map(|t| f(&t.measures)).sum::<f64>() / n;
+    let m0 = each[0].measures;
+    Target {
+        measures: SwayMeasures {
+            rms_mm: avg(&|m| m.rms_mm),
+            mean_velocity_mm_s: avg(&|m| m.mean_velocity_mm_s),
+            d_short_mm2_s: avg(&|m| m.d_short_mm2_s),
+            d_long_mm2_s: avg(&|m| m.d_long_mm2_s),
+            h_short: avg(&|m| m.h_short),
+            h_long: avg(&|m| m.h_long),
+            critical_dt_s: avg(&|m| m.critical_dt_s),
+            critical_msd_mm2: avg(&|m| m.critical_msd_mm2),
+            breakpoint: None,
+            ..m0
+        },
+        curve_mm2: (0..each[0].curve_mm2.len())
+            .map(|i| each.iter().map(|t| t.curve_mm2[i]).sum::<f64>() / n)
+            .collect(),
+    }
+}
+
+/// The optimisation problem: log-space parameters → objective.
+struct Problem<'a> {
+    template: &'a Scenario,
+    seeds: &'a [u64],
+    target: &'a Target,
+    evaluations: &'a AtomicUsize,
+    bar: &'a indicatif::ProgressBar,
+}
+
+/// Log-space search coordinates, clamped into the bounds, to natural values; and how far
+/// outside the bounds they were.
+fn natural(z: &[f64]) -> (Vec<f64>, f64) {
+    let mut outside = 0.0;
+    let v = z
+        .iter()
+        .zip(PARAMS)
+        .map(|(z, p)| {
+            let (lo, hi) = (p.lo.ln(), p.hi.ln());
+            outside += (lo - z).max(0.0) + (z - hi).max(0.0);
+            z.clamp(lo, hi).exp()
+        })
+        .collect();
+    (v, outside)
+}
+
+impl CostFunction for &Problem<'_> {
+    type Param = Vec<f64>;
+    type Output = f64;
+    fn cost(&self, z: &Vec<f64>) -> Result<f64, argmin::core::Error> {
+        self.evaluations.fetch_add(1, Ordering::Relaxed);
+        self.bar.inc(1);
+        let (p, outside) = natural(z);
+        let s = apply(self.template, &p);
+        let j = match model_target(&s, self.seeds).map_err(|f| argmin::core::Error::msg(f.message))? {
+            Some((t, _)) => Errors::between(&t, self.target).objective(),
+            None => 1e6,
+        };
+        Ok(j + 1e3 * outside)
+    }
+}
+
+/// What `stance fit` was asked.
+pub struct FitRequest<'a> {
+    /// The recording.
+    pub recording: &'a Path,
+    /// The template scenario.
+    pub template: &'a Path,
+    /// Where to write.
+    pub out: &'a Path,
+    /// The body's mass and height, overriding the template's (inertias scale with M L²).
+    pub body: (Option<f64>, Option<f64>),
+    /// How many seeds (common random numbers) each evaluation simulates.
+    pub seeds: usize,
+    /// Most objective evaluations.
+    pub max_evaluations: usize,
+    /// Show a progress bar.
+    pub progress: bool,
+}
+
+/// The result of a fit.
+#[derive(Clone, Debug, Serialize)]
+pub struct FitResult {
+    /// Fitted values, in [`PARAMS`] order.
+    pub values: Vec<f64>,
+    /// The recording's measures.
+    pub recording: Target,
+    /// The fitted model's (mean over the seeds).
+    pub model: Target,
+    /// Per seed.
+    pub model_per_seed: Vec<Target>,
+    /// Each term over its tolerance.
+    pub errors: Errors,
+    /// The objective.
+    pub objective: f64,
+    /// Objective evaluations.
+    pub evaluations: usize,
+    /// Wall time, s.
+    pub elapsed_s: f64,
+    /// The seeds.
+    pub seeds: Vec<u64>,
+    /// The fitted scenario.
+    #[serde(skip)]
+    pub scenario: Scenario,
+}
+
+/// The template with the recording's duration, the body override, and the recording
+/// resampled to the template's rate.
+fn prepare(req: &FitRequest<'_>) -> Result<(Scenario, Recording), Failure> {
+    let mut rec = recording::load(req.recording)?;
+    let mut template = Scenario::load(req.template)?;
+    let factor = template.dt_s / rec.dt_s;
+    if (factor - factor.round()).abs() > 1e-6 || factor.round() < 1.0 {
+        return Err(Failure::usage(format!(
+            "{}: sampled every {} s; the template {} runs at dt_s = {} s: a recording at an integer multiple of the template's rate is expected",
+            req.recording.display(),
+            rec.dt_s,
+            req.template.display(),
+            template.dt_s
+        )));
+    }
+    let f = factor.round() as usize;
+    if f > 1 {
+        rec.cop_m = rec
+            .cop_m
+            .chunks_exact(f)
+            .map(|c| c.iter().sum::<f64>() / f as f64)
+            .collect();
+        rec.dt_s = template.dt_s;
+    }
+    template.duration_s = rec.duration_s();
+    set_body(&mut template, req.body)?;
+    template.validate(&req.template.display().to_string())?;
+    Ok((template, rec))
+}
+
+/// Mass and height overrides; the segment inertias scale with `M L²`.
+fn set_body(s: &mut Scenario, (mass, height): (Option<f64>, Option<f64>)) -> Result<(), Failure> {
+    if mass.is_none() && height.is_none() {
+        return Ok(());
+    }
+    match &mut s.body {
+        BodyConfig::AnkleHip {
+            mass_kg,
+            height_m,
+            leg_inertia_kg_m2,
+            trunk_inertia_kg_m2,
+            ..
+        } => {
+            let (m, h) = (mass.unwrap_or(*mass_kg), height.unwrap_or(*height_m));
+            let scale = (m / *mass_kg) * (h / *height_m).powi(2);
+            *leg_inertia_kg_m2 *= scale;
+            *trunk_inertia_kg_m2 *= scale;
+            *mass_kg = m;
+            *height_m = h;
+            Ok(())
+        }
+        BodyConfig::Sip { .. } => Err(Failure::usage(
+            "--mass-kg / --height-m: the template's body is a SIP (given by mass, inertia and COM height); set those in the template",
+        )),
+    }
+}
+
+/// Fits, writes `fitted.toml`, `fit.json` and `sdf-overlay.svg` into `req.out`.
+pub fn fit(req: &FitRequest<'_>) -> Result<FitResult, Failure> {
+    let (template, rec) = prepare(req)?;
+    if !matches!(
+        template.controller.kind,
+        ControllerKind::Lqr | ControllerKind::Lqg | ControllerKind::Mpc
+    ) {
+        return Err(Failure::usage(format!(
+            "{}: [controller] kind = {:?}: stance fit scales the controller's input weights, so an lqr, lqg or mpc template is expected",
+            req.template.display(),
+            template.controller.kind
+        )));
+    }
+    let target = Target::of(&rec.cop_m, rec.dt_s);
+    let seeds: Vec<u64> = (0..req.seeds.max(1) as u64).map(|i| template.seed + i).collect();
+    let t0 = std::time::Instant::now();
+    let evaluations = AtomicUsize::new(0);
+    let bar = if req.progress {
+        indicatif::ProgressBar::new(req.max_evaluations as u64).with_message(format!(
+            "fitting {}",
+            req.recording.display()
+        ))
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let problem = Problem {
+        template: &template,
+        seeds: &seeds,
+        target: &target,
+        evaluations: &evaluations,
+        bar: &bar,
+    };
+    // Nelder-Mead, restarted from its best point with a smaller simplex while that still
+    // pays and evaluations remain (a restart escapes a collapsed simplex).
+    let mut best: Vec<f64> = start(&template).iter().map(|v| v.ln()).collect();
+    let mut best_cost = f64::INFINITY;
+    let mut step = 0.7;
+    for _round in 0..4 {
+        let remaining = req.max_evaluations.saturating_sub(evaluations.load(Ordering::Relaxed));
+        if remaining < 4 * PARAMS.len() {
+            break;
+        }
+        let mut simplex = vec![best.clone()];
+        for i in 0..best.len() {
+            let mut v = best.clone();
+            v[i] += step;
+            simplex.push(v);
+        }
+        let solver = NelderMead::new(simplex)
+            .with_sd_tolerance(1e-4)
+            .map_err(|e| Failure::runtime(format!("Nelder-Mead: {e}")))?;
+        // Each iteration costs one to (n + 2) evaluations, two on average.
+        let res = Executor::new(&problem, solver)
+            .configure(|st| st.max_iters((remaining / 2) as u64))
+            .run()
+            .map_err(|e| Failure::runtime(format!("stance fit: {e}")))?;
+        let cost = res.state().get_best_cost();
+        let Some(p) = res.state().get_best_param().cloned() else {
+            break;
+        };
+        let gain = best_cost - cost;
+        if cost < best_cost {
+            best = p;
+            best_cost = cost;
+        }
+        if gain.is_finite() && gain < 1e-3 * best_cost.max(1e-9) {
+            break;
+        }
+        step *= 0.5;
+    }
+    bar.finish_and_clear();
+    let (values, _) = natural(&best);
+    let mut scenario = apply(&template, &values);
+    scenario.name = format!(
+        "fitted-{}",
+        req.recording
+            .file_name()
+            .map(|n| n.to_string_lossy().split('.').next().unwrap_or("recording").to_string())
+            .unwrap_or_else(|| "recording".into())
+    );
+    let (model, per_seed) = model_target(&scenario, &seeds)?.ok_or_else(|| {
+        Failure::runtime("stance fit: the body falls at the fitted parameters")
+    })?;
+    let errors = Errors::between(&model, &target);
+    let result = FitResult {
+        values,
+        objective: errors.objective(),
+        errors,
+        recording: target,
+        model,
+        model_per_seed: per_seed,
+        evaluations: evaluations.load(Ordering::Relaxed),
+        elapsed_s: t0.elapsed().as_secs_f64(),
+        seeds,
+        scenario,
+    };
+    write(req, &rec, &result)?;
+    Ok(result)
+}
+
+fn write(req: &FitRequest<'_>, rec: &Recording, r: &FitResult) -> Result<(), Failure> {
+    let out = req.out;
+    std::fs::create_dir_all(out).map_err(Failure::io(out))?;
+    let header = format!(
+        "# Fitted by `stance fit {}` to the recording's steady sway (template {}).\n\
+         # Free parameters: {}. Objective {:.4} after {} evaluations ({:.1} s); fit.json has both\n\
+         # sets of measures. Recording data: cite its source (the shared trials: Santos & Duarte\n\
+         # 2016, PeerJ 4:e2648, CC BY 4.0).\n",
+        req.recording.display(),
+        req.template.display(),
+        PARAMS.iter().map(|p| p.name).collect::<Vec<_>>().join(", "),
+        r.objective,
+        r.evaluations,
+        r.elapsed_s
+    );
+    let text = toml::to_string(&r.scenario)
+        .map_err(|e| Failure::runtime(format!("fitted.toml: {e}")))?;
+    let path = out.join("fitted.toml");
+    std::fs::write(&path, header + &text).map_err(Failure::io(&path))?;
+    let params: Vec<_> = PARAMS
+        .iter()
+        .zip(&r.values)
+        .map(|(p, v)| json!({"name": p.name, "unit": p.unit, "value": v, "bounds": [p.lo, p.hi]}))
+        .collect();
+    let v = json!({
+        "recording": rec.path,
+        "column": rec.column,
+        "template": req.template,
+        "parameters": params,
+        "result": r,
+        "curve_lags_s": curve_lags(),
+    });
+    let path = out.join("fit.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&v).expect("plain data"))
+        .map_err(Failure::io(&path))?;
+    let lags = curve_lags();
+    let pts = |c: &[f64]| lags.iter().copied().zip(c.iter().copied()).collect::<Vec<_>>();
+    plots::xy(
+        &out.join("sdf-overlay.svg"),
+        &format!("SDF of the AP COP: {} and its fitted model", rec.path.display()),
+        "Δt [s]",
+        "<Δx²> [mm²]",
+        &[
+            ("recording".to_string(), pts(&r.recording.curve_mm2)),
+            ("fitted model (mean over seeds)".to_string(), pts(&r.model.curve_mm2)),
+        ],
+        true,
+    )
+}
+
+/// The default output directory of a fit.
+pub fn default_out(recording: &Path) -> PathBuf {
+    let stem = recording
+        .file_name()
+        .map(|n| n.to_string_lossy().split('.').next().unwrap_or("recording").to_string())
+        .unwrap_or_else(|| "recording".into());
+    let t = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    PathBuf::from("runs").join(format!("fit-{stem}-{t}"))
+}
+
+/// Prints a fit: the parameters, then recording against model, measure by measure.
+pub fn print(r: &FitResult) {
+    for (p, v) in PARAMS.iter().zip(&r.values) {
+        println!("  {:<24} {v:>10.4} {}", p.name, p.unit);
+    }
+    let (a, b) = (&r.recording.measures, &r.model.measures);
+    println!("  {:<24} {:>10} {:>10}", "measure", "recording", "model");
+    for (name, x, y) in [
+        ("RMS [mm]", a.rms_mm, b.rms_mm),
+        ("mean velocity [mm/s]", a.mean_velocity_mm_s, b.mean_velocity_mm_s),
+        ("D_s [mm²/s]", a.d_short_mm2_s, b.d_short_mm2_s),
+        ("H_s", a.h_short, b.h_short),
+        ("H_l", a.h_long, b.h_long),
+        ("Δt_c [s]", a.critical_dt_s, b.critical_dt_s),
+    ] {
+        println!("  {name:<24} {x:>10.3} {y:>10.3}");
+    }
+    println!(
+        "  objective {:.4} after {} evaluations in {:.1} s (seeds {:?})",
+        r.objective, r.evaluations, r.elapsed_s, r.seeds
+    );
+}
