@@ -3,7 +3,7 @@
 use super::{Cli, Command, ProcCli};
 use crate::core::rundir::{self, Summarised};
 use crate::core::{Failure, Role};
-use crate::lab::{analyze, check_peer, fit, model, recording, report, reproduce, solve, torque_map};
+use crate::lab::{analyze, check_peer, fit, human, model, recording, report, reproduce, solve, torque_map};
 use crate::launcher::preflight;
 use crate::launcher::run::{RunOptions, run};
 use crate::launcher::simulate::simulate;
@@ -97,6 +97,18 @@ pub fn execute(cli: Cli) -> Result<(), Failure> {
                 fit::print(&r);
                 println!("fit directory: {}", out.display());
             }
+            Ok(())
+        }
+        Command::Human {
+            data,
+            template,
+            out,
+            work,
+            max_evaluations,
+        } => {
+            let work = work.unwrap_or_else(human::default_work);
+            human::human(&data, &template, &out, &work, max_evaluations)?;
+            println!("{}", out.join("HUMAN.md").display());
             Ok(())
         }
         Command::Analyze { run_dir, json } if run_dir.is_file() => {

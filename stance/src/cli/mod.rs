@@ -6,6 +6,7 @@ mod dispatch;
 pub use dispatch::execute;
 
 use crate::core::Role;
+use crate::lab::fit;
 use crate::launcher::Overrides;
 use crate::launcher::supervise::OnDeath;
 use clap::{Parser, Subcommand};
@@ -131,11 +132,31 @@ pub enum Command {
         #[arg(long, default_value_t = 2)]
         seeds: usize,
         /// Most objective evaluations (about; Nelder-Mead iterations are capped at half).
-        #[arg(long, default_value_t = 300)]
+        #[arg(long, default_value_t = fit::DEFAULT_EVALUATIONS)]
         max_evaluations: usize,
         /// Print the result as JSON.
         #[arg(long)]
         json: bool,
+    },
+    /// The model's sway against the shared recordings of quiet standing: measures the 12
+    /// trials, runs the quiet-standing scenario, fits each trial; writes HUMAN.md, human.json
+    /// and figures/human-*.svg into --out.
+    Human {
+        /// The recordings: a directory with trials.csv and TRIAL.csv.gz files.
+        #[arg(long, default_value = "data/human-sway")]
+        data: PathBuf,
+        /// The template scenario (also the scenario checked against the recordings' range).
+        #[arg(long, default_value = "scenarios/quiet-standing.toml")]
+        template: PathBuf,
+        /// Where HUMAN.md, human.json and figures/ go.
+        #[arg(long, default_value = "docs")]
+        out: PathBuf,
+        /// Where the fits' own directories go (default runs/human-<unix time>).
+        #[arg(long)]
+        work: Option<PathBuf>,
+        /// Most objective evaluations per fit.
+        #[arg(long, default_value_t = fit::DEFAULT_EVALUATIONS)]
+        max_evaluations: usize,
     },
     /// The first torque u0(x1, x2) of the open-loop problem over the thesis's grid (Fig. 4.4):
     /// CSV and SVG.

@@ -46,6 +46,9 @@ use stance_common::Scenario;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+/// Objective evaluations of a fit by default: about 10 s on this 2-core machine.
+pub const DEFAULT_EVALUATIONS: usize = 600;
+
 /// One free parameter.
 #[derive(Clone, Copy, Debug, Serialize)]
 pub struct Param {
@@ -62,7 +65,7 @@ pub struct Param {
 }
 
 /// The free parameters, in the order of the search vector.
-pub const PARAMS: [Param; 6] = [
+pub const PARAMS: [Param; 7] = [
     Param {
         name: "external_torque_std_nm",
         unit: "N*m",
@@ -103,12 +106,19 @@ pub const PARAMS: [Param; 6] = [
         unit: "ms",
         lo: 5.0,
         hi: 150.0,
-        start: 60.0,
+        start: 40.0,
+    },
+    Param {
+        name: "sensory_noise_scale",
+        unit: "1",
+        lo: 1e-2,
+        hi: 1e3,
+        start: 1.0,
     },
 ];
 
 /// Lags the SDF curves are compared at: 30 log-spaced from 0.05 to 10 s.
-fn curve_lags() -> Vec<f64> {
+pub fn curve_lags() -> Vec<f64> {
     (0..30)
         .map(|i| 0.05 * (200.0f64).powf(i as f64 / 29.0))
         .collect()
@@ -147,7 +157,7 @@ impl Target {
 
 /// The SDF curve's weight in the objective against the measures' (1 each): the curve keeps
 /// the shape between the measures' lags, the measures are the targets.
-const CURVE_WEIGHT: f64 = 0.5;
+const CURVE_WEIGHT: f64 = 0.25;
 
 /// Each term of the objective, divided by its tolerance.
 #[derive(Clone, Copy, Debug, Serialize)]
@@ -243,6 +253,9 @@ pub fn apply(template: &Scenario, p: &[f64]) -> Scenario {
     }
     s.actuation.motor_noise_std_nm = vec![p[4]; nu];
     s.actuation.activation_ms = p[5];
+    for m in &mut s.noise.measurement_std {
+        *m *= p[6];
+    }
     s
 }
 
@@ -256,6 +269,7 @@ fn start(template: &Scenario) -> Vec<f64> {
         1.0,
         template.motor_noise_std()[0],
         template.actuation.activation_ms,
+        1.0,
     ];
     given
         .iter()
@@ -358,9 +372,11 @@ impl CostFunction for &Problem<'_> {
         self.bar.inc(1);
         let (p, outside) = natural(z);
         let s = apply(self.template, &p);
-        let j = match model_target(&s, self.seeds).map_err(|f| argmin::core::Error::msg(f.message))? {
-            Some((t, _)) => Errors::between(&t, self.target).objective(),
-            None => 1e6,
+        // A fall, or a setting the estimator or controller cannot be built for (a DARE that
+        // does not converge), is far off.
+        let j = match model_target(&s, self.seeds) {
+            Ok(Some((t, _))) => Errors::between(&t, self.target).objective(),
+            Ok(None) | Err(_) => 1e6,
         };
         Ok(j + 1e3 * outside)
     }
@@ -650,4 +666,33 @@ pub fn print(r: &FitResult) {
         "  objective {:.4} after {} evaluations in {:.1} s (seeds {:?})",
         r.objective, r.evaluations, r.elapsed_s, r.seeds
     );
+}
+
+/// The target of a recording (its measures and SDF curve).
+pub fn target_of(rec: &Recording) -> Target {
+    Target::of(&rec.cop_m, rec.dt_s)
+}
+
+/// Which parameters are relative factors on the template (1 at the fit) rather than values.
+const RELATIVE: [bool; 7] = [false, false, true, true, false, false, true];
+
+/// The rise of the objective when parameter `k` alone is multiplied, and divided, by 1.5 at
+/// the fit (the mean of the two; a fall or a failure counts as it is), per parameter.
+pub fn sensitivity(f: &FitResult, target: &Target) -> Result<Vec<f64>, Failure> {
+    let at = |k: usize, factor: f64| -> Result<f64, Failure> {
+        let p: Vec<f64> = (0..PARAMS.len())
+            .map(|i| {
+                let base = if RELATIVE[i] { 1.0 } else { f.values[i] };
+                if i == k { base * factor } else { base }
+            })
+            .collect();
+        let s = apply(&f.scenario, &p);
+        Ok(match model_target(&s, &f.seeds) {
+            Ok(Some((t, _))) => Errors::between(&t, target).objective(),
+            _ => 1e6,
+        })
+    };
+    (0..PARAMS.len())
+        .map(|k| Ok(((at(k, 1.5)? - f.objective) + (at(k, 1.0 / 1.5)? - f.objective)) / 2.0))
+        .collect()
 }

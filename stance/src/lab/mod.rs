@@ -6,6 +6,7 @@
 pub mod analyze;
 pub mod check_peer;
 pub mod fit;
+pub mod human;
 pub mod model;
 pub mod plots;
 pub mod recording;
