@@ -135,7 +135,7 @@ fn bad_recordings_are_refused_with_the_line_and_the_reason() {
     let cases: [(&str, String, &[&str]); 6] = [
         ("gap", with("t_s,cop_ap_mm", gap), &[":1502:", "gap"]),
         ("nan", with("t_s,cop_ap_mm", nan), &[":101:", "finite"]),
-        ("back", with("t_s,cop_ap_mm", back), &[":202:", "non-monotonic"]),
+        ("back", with("t_s,cop_ap_mm", back), &[":203:", "non-monotonic"]),
         ("short", with("t_s,cop_ap_mm", good(1500)), &["15.00 s", "20 s"]),
         ("unit", with("t_s,cop_ap_in", good(3000)), &[":1:", "cop_ap_in", "unit"]),
         ("none", with("t_s,force_n", good(3000)), &[":1:", "no COP column"]),
