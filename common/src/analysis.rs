@@ -176,7 +176,11 @@ pub fn fit_sdf_regions(sdf: &[(f64, f64)], short: (f64, f64), long: (f64, f64)) 
         pts.iter()
             .copied()
             .filter(|(t, _)| {
-                (if open_lo { *t > lo + 1e-12 } else { *t >= lo - 1e-12 }) && *t <= hi + 1e-12
+                (if open_lo {
+                    *t > lo + 1e-12
+                } else {
+                    *t >= lo - 1e-12
+                }) && *t <= hi + 1e-12
             })
             .collect()
     };
@@ -498,7 +502,10 @@ mod tests {
         let (v1, r1) = mean_velocity(&ramp, 0.001, None);
         let (v2, r2) = mean_velocity(&ramp, 0.001, Some(100.0));
         assert_eq!((r1, r2), (1000.0, 100.0));
-        assert!((v1 - 0.003).abs() < 1e-12 && (v2 - 0.003).abs() < 1e-12, "{v1} {v2}");
+        assert!(
+            (v1 - 0.003).abs() < 1e-12 && (v2 - 0.003).abs() < 1e-12,
+            "{v1} {v2}"
+        );
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
         let w: Vec<f64> = (0..1_000_000)
             .map(|_| StandardNormal.sample(&mut rng))
@@ -506,7 +513,11 @@ mod tests {
         let (fast, _) = mean_velocity(&w, 0.001, None);
         let (slow, _) = mean_velocity(&w, 0.001, Some(100.0));
         let want = 1.0 / 10f64.sqrt() / 10.0;
-        assert!((slow / fast - want).abs() < 0.01 * want, "{} vs {want}", slow / fast);
+        assert!(
+            (slow / fast - want).abs() < 0.01 * want,
+            "{} vs {want}",
+            slow / fast
+        );
         // Not an integer fraction of the rate: measured at the signal's own rate.
         assert_eq!(mean_velocity(&ramp, 0.001, Some(300.0)).1, 1000.0);
     }

@@ -14,8 +14,8 @@ fn data() -> PathBuf {
 }
 
 const TRIALS: [&str; 12] = [
-    "BDS00028", "BDS00029", "BDS00030", "BDS00088", "BDS00089", "BDS00090", "BDS00139",
-    "BDS00140", "BDS00141", "BDS00172", "BDS00173", "BDS00174",
+    "BDS00028", "BDS00029", "BDS00030", "BDS00088", "BDS00089", "BDS00090", "BDS00139", "BDS00140",
+    "BDS00141", "BDS00172", "BDS00173", "BDS00174",
 ];
 const KEYS: [&str; 6] = [
     "rms_mm",
@@ -82,7 +82,8 @@ fn the_data_sets_text_format_reads_like_the_csv() {
     let dir = tmp("human-txt");
     let csv = data().join("BDS00089.csv.gz");
     let text = gunzip(&csv);
-    let mut out = String::from("Time[s]\tFx[N]\tFy[N]\tFz[N]\tMx[Nm]\tMy[Nm]\tMz[Nm]\tCOPx[cm]\tCOPy[cm]\n");
+    let mut out =
+        String::from("Time[s]\tFx[N]\tFy[N]\tFz[N]\tMx[Nm]\tMy[Nm]\tMz[Nm]\tCOPx[cm]\tCOPy[cm]\n");
     for l in text.lines().skip(1) {
         let c: Vec<&str> = l.split(',').collect();
         let ap: f64 = c[1].parse().unwrap();
@@ -99,7 +100,10 @@ fn the_data_sets_text_format_reads_like_the_csv() {
     let (a, b) = (analyze(&csv), analyze(&f));
     for key in KEYS {
         let (x, y) = (a[key].as_f64().unwrap(), b[key].as_f64().unwrap());
-        assert!((x - y).abs() <= 1e-9 * x.abs().max(1.0), "{key}: {x} vs {y}");
+        assert!(
+            (x - y).abs() <= 1e-9 * x.abs().max(1.0),
+            "{key}: {x} vs {y}"
+        );
     }
 }
 
@@ -135,10 +139,26 @@ fn bad_recordings_are_refused_with_the_line_and_the_reason() {
     let cases: [(&str, String, &[&str]); 6] = [
         ("gap", with("t_s,cop_ap_mm", gap), &[":1502:", "gap"]),
         ("nan", with("t_s,cop_ap_mm", nan), &[":101:", "finite"]),
-        ("back", with("t_s,cop_ap_mm", back), &[":203:", "non-monotonic"]),
-        ("short", with("t_s,cop_ap_mm", good(1500)), &["15.00 s", "20 s"]),
-        ("unit", with("t_s,cop_ap_in", good(3000)), &[":1:", "cop_ap_in", "unit"]),
-        ("none", with("t_s,force_n", good(3000)), &[":1:", "no COP column"]),
+        (
+            "back",
+            with("t_s,cop_ap_mm", back),
+            &[":203:", "non-monotonic"],
+        ),
+        (
+            "short",
+            with("t_s,cop_ap_mm", good(1500)),
+            &["15.00 s", "20 s"],
+        ),
+        (
+            "unit",
+            with("t_s,cop_ap_in", good(3000)),
+            &[":1:", "cop_ap_in", "unit"],
+        ),
+        (
+            "none",
+            with("t_s,force_n", good(3000)),
+            &[":1:", "no COP column"],
+        ),
     ];
     for (name, text, words) in cases {
         let f = dir.join(format!("{name}.csv"));
@@ -146,7 +166,12 @@ fn bad_recordings_are_refused_with_the_line_and_the_reason() {
         let out_dir = dir.join(format!("fit-{name}"));
         for args in [
             vec!["analyze", f.to_str().unwrap()],
-            vec!["fit", f.to_str().unwrap(), "--out", out_dir.to_str().unwrap()],
+            vec![
+                "fit",
+                f.to_str().unwrap(),
+                "--out",
+                out_dir.to_str().unwrap(),
+            ],
         ] {
             let out = stance(&args);
             let err = String::from_utf8_lossy(&out.stderr);
@@ -156,7 +181,11 @@ fn bad_recordings_are_refused_with_the_line_and_the_reason() {
                 assert!(err.contains(w), "{name}: `{w}` not in {err}");
             }
         }
-        assert!(!out_dir.exists(), "{name}: stance fit wrote {}", out_dir.display());
+        assert!(
+            !out_dir.exists(),
+            "{name}: stance fit wrote {}",
+            out_dir.display()
+        );
     }
 }
 
@@ -184,10 +213,9 @@ fn stance_human_reproduces_the_document_and_a_fit_reruns_to_its_result() {
         String::from_utf8_lossy(&out.stderr)
     );
     let fresh = std::fs::read_to_string(dir.join("doc/HUMAN.md")).unwrap();
-    let committed = std::fs::read_to_string(
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/HUMAN.md"),
-    )
-    .unwrap();
+    let committed =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/HUMAN.md"))
+            .unwrap();
     // The template path is printed as given: compare past it.
     let strip = |s: &str| {
         s.lines()
@@ -227,7 +255,10 @@ fn stance_human_reproduces_the_document_and_a_fit_reruns_to_its_result() {
     let want = &fit["result"]["model_per_seed"][0]["measures"];
     for key in KEYS {
         let (x, y) = (got[key].as_f64().unwrap(), want[key].as_f64().unwrap());
-        assert!((x - y).abs() <= 1e-12 * y.abs().max(1.0), "{key}: {x} vs {y}");
+        assert!(
+            (x - y).abs() <= 1e-12 * y.abs().max(1.0),
+            "{key}: {x} vs {y}"
+        );
     }
 }
 

@@ -130,8 +130,8 @@ mod tests {
         assert_eq!(m.cop_m(&x0, &(-e + e)), 0.0);
         let (th, w, u, ext) = (0.03_f64, -0.1_f64, -15.0_f64, 4.0_f64);
         let acc = (mg * m.com_height_m * th.sin() + u + ext) / m.inertia_kg_m2;
-        let fv = m.mass_kg
-            * (m.gravity_m_s2 - m.com_height_m * (acc * th.sin() + w * w * th.cos()));
+        let fv =
+            m.mass_kg * (m.gravity_m_s2 - m.com_height_m * (acc * th.sin() + w * w * th.cos()));
         let got = m.cop_under(&Vector2::new(th, w), &Vector1::new(u), &Vector1::new(ext));
         assert!((got - (-u / fv)).abs() < 1e-15, "{got} vs {}", -u / fv);
     }

@@ -3,7 +3,9 @@
 use super::{Cli, Command, ProcCli};
 use crate::core::rundir::{self, Summarised};
 use crate::core::{Failure, Role};
-use crate::lab::{analyze, check_peer, fit, human, model, recording, report, reproduce, solve, torque_map};
+use crate::lab::{
+    analyze, check_peer, fit, human, model, recording, report, reproduce, solve, torque_map,
+};
 use crate::launcher::preflight;
 use crate::launcher::run::{RunOptions, run};
 use crate::launcher::simulate::simulate;

@@ -270,7 +270,13 @@ pub fn print(v: &Value) {
     if let Ok(m) = serde_json::from_value::<MeasuresView>(v["cop_measures"].clone()) {
         println!(
             "COP sway: RMS {:.2} mm, mean velocity {:.2} mm/s (at {:.0} Hz), D_s {:.2} mm²/s, H_s {:.3}, H_l {:.3}, Δt_c {:.2} s (fixed regions)",
-            m.rms_mm, m.mean_velocity_mm_s, m.velocity_rate_hz, m.d_short_mm2_s, m.h_short, m.h_long, m.critical_dt_s
+            m.rms_mm,
+            m.mean_velocity_mm_s,
+            m.velocity_rate_hz,
+            m.d_short_mm2_s,
+            m.h_short,
+            m.h_long,
+            m.critical_dt_s
         );
     }
     if let Some(s) = v["motion_share"]["ankle_share"].as_f64() {

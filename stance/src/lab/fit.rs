@@ -40,9 +40,9 @@ use argmin::core::{CostFunction, Executor, State};
 use argmin::solver::neldermead::NelderMead;
 use serde::Serialize;
 use serde_json::json;
+use stance_common::Scenario;
 use stance_common::analysis::{self, SwayMeasures};
 use stance_common::scenario::{BodyConfig, ControllerKind, CostTermConfig};
-use stance_common::Scenario;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -197,11 +197,7 @@ impl Errors {
             d_short: lr(m.d_short_mm2_s.max(1e-9), r.d_short_mm2_s.max(1e-9), 1.25),
             h_short: (m.h_short - r.h_short) / 0.08,
             h_long: (m.h_long - r.h_long) / 0.1,
-            critical_dt: lr(
-                m.critical_dt_s.max(1e-3),
-                r.critical_dt_s.max(1e-3),
-                1.5,
-            ),
+            critical_dt: lr(m.critical_dt_s.max(1e-3), r.critical_dt_s.max(1e-3), 1.5),
             curve,
         }
     }
@@ -274,7 +270,13 @@ fn start(template: &Scenario) -> Vec<f64> {
     given
         .iter()
         .zip(PARAMS)
-        .map(|(g, p)| if *g > 0.0 { g.clamp(p.lo, p.hi) } else { p.start })
+        .map(|(g, p)| {
+            if *g > 0.0 {
+                g.clamp(p.lo, p.hi)
+            } else {
+                p.start
+            }
+        })
         .collect()
 }
 
@@ -318,7 +320,8 @@ pub fn model_target(s: &Scenario, seeds: &[u64]) -> Result<Option<(Target, Vec<T
 
 fn mean_target(each: &[Target]) -> Target {
     let n = each.len() as f64;
-    let avg = |f: &dyn Fn(&SwayMeasures) -> f64| each.iter().map(|t| f(&t.measures)).sum::<f64>() / n;
+    let avg =
+        |f: &dyn Fn(&SwayMeasures) -> f64| each.iter().map(|t| f(&t.measures)).sum::<f64>() / n;
     let m0 = each[0].measures;
     Target {
         measures: SwayMeasures {
@@ -497,14 +500,14 @@ pub fn fit(req: &FitRequest<'_>) -> Result<FitResult, Failure> {
         )));
     }
     let target = Target::of(&rec.cop_m, rec.dt_s);
-    let seeds: Vec<u64> = (0..req.seeds.max(1) as u64).map(|i| template.seed + i).collect();
+    let seeds: Vec<u64> = (0..req.seeds.max(1) as u64)
+        .map(|i| template.seed + i)
+        .collect();
     let t0 = std::time::Instant::now();
     let evaluations = AtomicUsize::new(0);
     let bar = if req.progress {
-        indicatif::ProgressBar::new(req.max_evaluations as u64).with_message(format!(
-            "fitting {}",
-            req.recording.display()
-        ))
+        indicatif::ProgressBar::new(req.max_evaluations as u64)
+            .with_message(format!("fitting {}", req.recording.display()))
     } else {
         indicatif::ProgressBar::hidden()
     };
@@ -521,7 +524,9 @@ pub fn fit(req: &FitRequest<'_>) -> Result<FitResult, Failure> {
     let mut best_cost = f64::INFINITY;
     let mut step = 0.7;
     for _round in 0..4 {
-        let remaining = req.max_evaluations.saturating_sub(evaluations.load(Ordering::Relaxed));
+        let remaining = req
+            .max_evaluations
+            .saturating_sub(evaluations.load(Ordering::Relaxed));
         if remaining < 4 * PARAMS.len() {
             break;
         }
@@ -560,12 +565,16 @@ pub fn fit(req: &FitRequest<'_>) -> Result<FitResult, Failure> {
         "fitted-{}",
         req.recording
             .file_name()
-            .map(|n| n.to_string_lossy().split('.').next().unwrap_or("recording").to_string())
+            .map(|n| n
+                .to_string_lossy()
+                .split('.')
+                .next()
+                .unwrap_or("recording")
+                .to_string())
             .unwrap_or_else(|| "recording".into())
     );
-    let (model, per_seed) = model_target(&scenario, &seeds)?.ok_or_else(|| {
-        Failure::runtime("stance fit: the body falls at the fitted parameters")
-    })?;
+    let (model, per_seed) = model_target(&scenario, &seeds)?
+        .ok_or_else(|| Failure::runtime("stance fit: the body falls at the fitted parameters"))?;
     let errors = Errors::between(&model, &target);
     let result = FitResult {
         values,
@@ -598,8 +607,8 @@ fn write(req: &FitRequest<'_>, rec: &Recording, r: &FitResult) -> Result<(), Fai
         r.evaluations,
         r.elapsed_s
     );
-    let text = toml::to_string(&r.scenario)
-        .map_err(|e| Failure::runtime(format!("fitted.toml: {e}")))?;
+    let text =
+        toml::to_string(&r.scenario).map_err(|e| Failure::runtime(format!("fitted.toml: {e}")))?;
     let path = out.join("fitted.toml");
     std::fs::write(&path, header + &text).map_err(Failure::io(&path))?;
     let params: Vec<_> = PARAMS
@@ -619,15 +628,26 @@ fn write(req: &FitRequest<'_>, rec: &Recording, r: &FitResult) -> Result<(), Fai
     std::fs::write(&path, serde_json::to_string_pretty(&v).expect("plain data"))
         .map_err(Failure::io(&path))?;
     let lags = curve_lags();
-    let pts = |c: &[f64]| lags.iter().copied().zip(c.iter().copied()).collect::<Vec<_>>();
+    let pts = |c: &[f64]| {
+        lags.iter()
+            .copied()
+            .zip(c.iter().copied())
+            .collect::<Vec<_>>()
+    };
     plots::xy(
         &out.join("sdf-overlay.svg"),
-        &format!("SDF of the AP COP: {} and its fitted model", rec.path.display()),
+        &format!(
+            "SDF of the AP COP: {} and its fitted model",
+            rec.path.display()
+        ),
         "Δt [s]",
         "<Δx²> [mm²]",
         &[
             ("recording".to_string(), pts(&r.recording.curve_mm2)),
-            ("fitted model (mean over seeds)".to_string(), pts(&r.model.curve_mm2)),
+            (
+                "fitted model (mean over seeds)".to_string(),
+                pts(&r.model.curve_mm2),
+            ),
         ],
         true,
     )
@@ -637,7 +657,13 @@ fn write(req: &FitRequest<'_>, rec: &Recording, r: &FitResult) -> Result<(), Fai
 pub fn default_out(recording: &Path) -> PathBuf {
     let stem = recording
         .file_name()
-        .map(|n| n.to_string_lossy().split('.').next().unwrap_or("recording").to_string())
+        .map(|n| {
+            n.to_string_lossy()
+                .split('.')
+                .next()
+                .unwrap_or("recording")
+                .to_string()
+        })
         .unwrap_or_else(|| "recording".into());
     let t = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -654,7 +680,11 @@ pub fn print(r: &FitResult) {
     println!("  {:<24} {:>10} {:>10}", "measure", "recording", "model");
     for (name, x, y) in [
         ("RMS [mm]", a.rms_mm, b.rms_mm),
-        ("mean velocity [mm/s]", a.mean_velocity_mm_s, b.mean_velocity_mm_s),
+        (
+            "mean velocity [mm/s]",
+            a.mean_velocity_mm_s,
+            b.mean_velocity_mm_s,
+        ),
         ("D_s [mm²/s]", a.d_short_mm2_s, b.d_short_mm2_s),
         ("H_s", a.h_short, b.h_short),
         ("H_l", a.h_long, b.h_long),

@@ -76,7 +76,12 @@ pub fn trials(data: &Path) -> Result<Vec<Trial>, Failure> {
             .position(|h| *h == n)
             .ok_or_else(|| Failure::usage(format!("{}: no column `{n}`", path.display())))
     };
-    let (ct, cs, ch, cm) = (col("trial")?, col("subject")?, col("height_cm")?, col("mass_kg")?);
+    let (ct, cs, ch, cm) = (
+        col("trial")?,
+        col("subject")?,
+        col("height_cm")?,
+        col("mass_kg")?,
+    );
     lines
         .enumerate()
         .filter(|(_, l)| !l.trim().is_empty())
@@ -84,7 +89,12 @@ pub fn trials(data: &Path) -> Result<Vec<Trial>, Failure> {
             let c: Vec<&str> = l.split(',').collect();
             let num = |k: usize| -> Result<f64, Failure> {
                 c.get(k).and_then(|v| v.parse().ok()).ok_or_else(|| {
-                    Failure::usage(format!("{}:{}: `{}` is not a number", path.display(), i + 2, header[k]))
+                    Failure::usage(format!(
+                        "{}:{}: `{}` is not a number",
+                        path.display(),
+                        i + 2,
+                        header[k]
+                    ))
                 })
             };
             Ok(Trial {
@@ -138,7 +148,12 @@ pub fn human(
         .collect();
     let mut fits = Vec::new();
     for (n, t) in trials.iter().enumerate() {
-        eprintln!("stance human: fitting {} ({}/{})", t.trial, n + 1, trials.len());
+        eprintln!(
+            "stance human: fitting {} ({}/{})",
+            t.trial,
+            n + 1,
+            trials.len()
+        );
         fits.push(fit::fit(&FitRequest {
             recording: &data.join(format!("{}.csv.gz", t.trial)),
             template,
@@ -157,9 +172,18 @@ pub fn human(
     let figures = out.join("figures");
     std::fs::create_dir_all(&figures).map_err(Failure::io(&figures))?;
     for ((t, f), c) in trials.iter().zip(&fits).zip(&curves) {
-        overlay(&figures.join(format!("human-sdf-{}.svg", t.trial)), &t.trial, c, &f.model)?;
+        overlay(
+            &figures.join(format!("human-sdf-{}.svg", t.trial)),
+            &t.trial,
+            c,
+            &f.model,
+        )?;
     }
-    overlay_quiet(&figures.join("human-sdf-quiet-standing.svg"), &curves, &qs_target)?;
+    overlay_quiet(
+        &figures.join("human-sdf-quiet-standing.svg"),
+        &curves,
+        &qs_target,
+    )?;
     let h = Human {
         trials,
         recordings,
@@ -196,14 +220,22 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 fn overlay(path: &Path, name: &str, rec: &Target, model: &Target) -> Result<(), Failure> {
     let lags = fit::curve_lags();
-    let pts = |c: &[f64]| lags.iter().copied().zip(c.iter().copied()).collect::<Vec<_>>();
+    let pts = |c: &[f64]| {
+        lags.iter()
+            .copied()
+            .zip(c.iter().copied())
+            .collect::<Vec<_>>()
+    };
     plots::xy(
         path,
         &format!("{name}: SDF of the AP COP, recording and fitted model"),
         "Δt [s]",
         "<Δx²> [mm²]",
         &[
-            (format!("{name} (Santos & Duarte 2016)"), pts(&rec.curve_mm2)),
+            (
+                format!("{name} (Santos & Duarte 2016)"),
+                pts(&rec.curve_mm2),
+            ),
             ("fitted model".to_string(), pts(&model.curve_mm2)),
         ],
         true,
@@ -213,15 +245,36 @@ fn overlay(path: &Path, name: &str, rec: &Target, model: &Target) -> Result<(), 
 fn overlay_quiet(path: &Path, recs: &[Target], qs: &Target) -> Result<(), Failure> {
     let lags = fit::curve_lags();
     let lo: Vec<(f64, f64)> = (0..lags.len())
-        .map(|i| (lags[i], recs.iter().map(|r| r.curve_mm2[i]).fold(f64::INFINITY, f64::min)))
+        .map(|i| {
+            (
+                lags[i],
+                recs.iter()
+                    .map(|r| r.curve_mm2[i])
+                    .fold(f64::INFINITY, f64::min),
+            )
+        })
         .collect();
     let hi: Vec<(f64, f64)> = (0..lags.len())
-        .map(|i| (lags[i], recs.iter().map(|r| r.curve_mm2[i]).fold(0.0, f64::max)))
+        .map(|i| {
+            (
+                lags[i],
+                recs.iter().map(|r| r.curve_mm2[i]).fold(0.0, f64::max),
+            )
+        })
         .collect();
     let med: Vec<(f64, f64)> = (0..lags.len())
-        .map(|i| (lags[i], median(recs.iter().map(|r| r.curve_mm2[i]).collect())))
+        .map(|i| {
+            (
+                lags[i],
+                median(recs.iter().map(|r| r.curve_mm2[i]).collect()),
+            )
+        })
         .collect();
-    let q: Vec<(f64, f64)> = lags.iter().copied().zip(qs.curve_mm2.iter().copied()).collect();
+    let q: Vec<(f64, f64)> = lags
+        .iter()
+        .copied()
+        .zip(qs.curve_mm2.iter().copied())
+        .collect();
     plots::xy(
         path,
         "SDF of the AP COP: quiet-standing against the 12 recordings",
@@ -247,7 +300,10 @@ fn fmt(i: usize, v: f64) -> String {
 fn document(h: &Human, template: &Path) -> String {
     let mut d = String::new();
     let w = &mut d;
-    let _ = writeln!(w, "# Human-like sway: the model against recordings of quiet standing\n");
+    let _ = writeln!(
+        w,
+        "# Human-like sway: the model against recordings of quiet standing\n"
+    );
     let _ = writeln!(
         w,
         "Written by `stance human` (do not edit; a test checks that a fresh run reproduces it). \
@@ -265,7 +321,15 @@ fn document(h: &Human, template: &Path) -> String {
     let head = |w: &mut String, first: &str| {
         let _ = write!(w, "| {first} |");
         for (n, u) in MEASURES {
-            let _ = write!(w, " {n}{} |", if u.is_empty() { String::new() } else { format!(" [{u}]") });
+            let _ = write!(
+                w,
+                " {n}{} |",
+                if u.is_empty() {
+                    String::new()
+                } else {
+                    format!(" [{u}]")
+                }
+            );
         }
         let _ = writeln!(w);
         let _ = writeln!(w, "|---|{}", "---|".repeat(6));
@@ -292,7 +356,11 @@ fn document(h: &Human, template: &Path) -> String {
             .collect();
         let _ = writeln!(w, "| **{name}** | {} |", row.join(" | "));
     }
-    let _ = writeln!(w, "\n## `{}` (60 s, `stance simulate`)\n", template.display());
+    let _ = writeln!(
+        w,
+        "\n## `{}` (60 s, `stance simulate`)\n",
+        template.display()
+    );
     head(w, "run");
     let q = six(&h.quiet_standing);
     let _ = writeln!(
@@ -330,7 +398,11 @@ fn fits_section(w: &mut String, h: &Human) {
          target (RMS, mean velocity, D_s ±25 %; H_s ±0.08; Δt_c within a factor 1.5; H_l has \
          no target).\n"
     );
-    let _ = writeln!(w, "| trial | {} | all five |", MEASURES.map(|m| m.0).join(" | "));
+    let _ = writeln!(
+        w,
+        "| trial | {} | all five |",
+        MEASURES.map(|m| m.0).join(" | ")
+    );
     let _ = writeln!(w, "|---|{}---|", "---|".repeat(6));
     let mut count = [0usize; 6];
     let mut all = 0;
@@ -364,14 +436,15 @@ fn fits_section(w: &mut String, h: &Human) {
         );
     }
     let n = h.fits.len();
+    let c = |i: usize| format!("{} of {n}", count[i]);
     let _ = writeln!(
         w,
         "| **within target** | {} | {} | {} | {} | – | {} | **{all} of {n}** |\n",
-        format!("{} of {n}", count[0]),
-        format!("{} of {n}", count[1]),
-        format!("{} of {n}", count[2]),
-        format!("{} of {n}", count[3]),
-        format!("{} of {n}", count[5]),
+        c(0),
+        c(1),
+        c(2),
+        c(3),
+        c(5)
     );
 }
 
@@ -380,7 +453,9 @@ fn params_section(w: &mut String, h: &Human) {
     let _ = writeln!(
         w,
         "| trial (subject) | {} | objective |",
-        PARAMS.map(|p| format!("{} [{}]", p.name, p.unit)).join(" | ")
+        PARAMS
+            .map(|p| format!("{} [{}]", p.name, p.unit))
+            .join(" | ")
     );
     let _ = writeln!(w, "|---|{}---|", "---|".repeat(PARAMS.len()));
     for (t, f) in h.trials.iter().zip(&h.fits) {
@@ -389,7 +464,11 @@ fn params_section(w: &mut String, h: &Human) {
             "| {} ({}) | {} | {:.3} |",
             t.trial,
             t.subject,
-            f.values.iter().map(|v| format!("{v:.4}")).collect::<Vec<_>>().join(" | "),
+            f.values
+                .iter()
+                .map(|v| format!("{v:.4}"))
+                .collect::<Vec<_>>()
+                .join(" | "),
             f.objective
         );
     }
@@ -408,7 +487,10 @@ fn params_section(w: &mut String, h: &Human) {
          alone is multiplied or divided by 1.5 at the fit (median over the fits; below 0.1: \
          the COP hardly constrains it).\n"
     );
-    let _ = writeln!(w, "| parameter | within | between | sensitivity | identified |");
+    let _ = writeln!(
+        w,
+        "| parameter | within | between | sensitivity | identified |"
+    );
     let _ = writeln!(w, "|---|---|---|---|---|");
     for (k, p) in PARAMS.iter().enumerate() {
         let mut within = Vec::new();
@@ -435,7 +517,11 @@ fn params_section(w: &mut String, h: &Human) {
         } else {
             "weakly: it varies as much within a subject as between"
         };
-        let _ = writeln!(w, "| {} | {wsd:.2} | {bsd:.2} | {sens:.3} | {verdict} |", p.name);
+        let _ = writeln!(
+            w,
+            "| {} | {wsd:.2} | {bsd:.2} | {sens:.3} | {verdict} |",
+            p.name
+        );
     }
     let _ = writeln!(w);
 }

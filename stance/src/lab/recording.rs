@@ -72,14 +72,20 @@ pub fn load(path: &Path) -> Result<Recording, Failure> {
     } else {
         String::from_utf8(bytes).map_err(|_| refuse(path, None, "not UTF-8 text"))?
     };
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
     let (_, header) = lines
         .next()
         .ok_or_else(|| refuse(path, None, "empty file"))?;
     let dataset = header.contains("Time[s]");
     let split = |l: &str| -> Vec<String> {
         if dataset {
-            l.split(['\t', ' ']).filter(|c| !c.is_empty()).map(|c| c.trim().to_string()).collect()
+            l.split(['\t', ' '])
+                .filter(|c| !c.is_empty())
+                .map(|c| c.trim().to_string())
+                .collect()
         } else {
             l.split(',').map(|c| c.trim().to_string()).collect()
         }
@@ -99,7 +105,11 @@ pub fn load(path: &Path) -> Result<Recording, Failure> {
         }
         let num = |c: usize| -> Result<f64, Failure> {
             let v: f64 = cells[c].parse().map_err(|_| {
-                refuse(path, Some(line), format!("`{}` = {:?} is not a number", names[c], cells[c]))
+                refuse(
+                    path,
+                    Some(line),
+                    format!("`{}` = {:?} is not a number", names[c], cells[c]),
+                )
             })?;
             if !v.is_finite() {
                 return Err(refuse(
@@ -139,12 +149,20 @@ fn columns(path: &Path, names: &[String], dataset: bool) -> Result<(usize, usize
     if dataset {
         let t = find("Time[s]").expect("the header has it");
         let x = find("COPx[cm]").ok_or_else(|| {
-            refuse(path, Some(1), "the data set's header has no `COPx[cm]` column")
+            refuse(
+                path,
+                Some(1),
+                "the data set's header has no `COPx[cm]` column",
+            )
         })?;
         return Ok((t, x, 1e-2));
     }
     let t = find("t_s").ok_or_else(|| {
-        refuse(path, Some(1), format!("no time column `t_s` in the header {names:?}"))
+        refuse(
+            path,
+            Some(1),
+            format!("no time column `t_s` in the header {names:?}"),
+        )
     })?;
     for (n, f) in COP_COLUMNS {
         if let Some(c) = find(n) {
@@ -169,7 +187,11 @@ fn columns(path: &Path, names: &[String], dataset: bool) -> Result<(usize, usize
 /// Checks that time increases by one steady step; returns the step.
 fn check_time(path: &Path, t: &[(f64, usize)]) -> Result<f64, Failure> {
     if t.len() < 2 {
-        return Err(refuse(path, None, format!("{} samples: a time series is expected", t.len())));
+        return Err(refuse(
+            path,
+            None,
+            format!("{} samples: a time series is expected", t.len()),
+        ));
     }
     for w in t.windows(2) {
         if w[1].0 <= w[0].0 {

@@ -117,7 +117,9 @@ fn simulate_sized<const NX: usize, const NU: usize>(
     })?;
     let fell_at_s = done.fell_at_s;
     if let (Some(t), true) = (fell_at_s, verbose) {
-        eprintln!("stance: the body fell at t = {t:.2} s (a joint beyond 90°); the run stops there");
+        eprintln!(
+            "stance: the body fell at t = {t:.2} s (a joint beyond 90°); the run stops there"
+        );
     }
     let (plant, est, policy) = done.parts;
     let io = Failure::io(dir);
