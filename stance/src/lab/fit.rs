@@ -627,6 +627,16 @@ fn write(req: &FitRequest<'_>, rec: &Recording, r: &FitResult) -> Result<(), Fai
     let path = out.join("fit.json");
     std::fs::write(&path, serde_json::to_string_pretty(&v).expect("plain data"))
         .map_err(Failure::io(&path))?;
+    overlay(
+        &out.join("sdf-overlay.svg"),
+        &rec.path.display().to_string(),
+        &r.recording,
+        &r.model,
+    )
+}
+
+/// Draws the SDF curves of a recording (named `name`) and of its fitted model on log axes.
+pub fn overlay(path: &Path, name: &str, rec: &Target, model: &Target) -> Result<(), Failure> {
     let lags = curve_lags();
     let pts = |c: &[f64]| {
         lags.iter()
@@ -635,18 +645,15 @@ fn write(req: &FitRequest<'_>, rec: &Recording, r: &FitResult) -> Result<(), Fai
             .collect::<Vec<_>>()
     };
     plots::xy(
-        &out.join("sdf-overlay.svg"),
-        &format!(
-            "SDF of the AP COP: {} and its fitted model",
-            rec.path.display()
-        ),
+        path,
+        &format!("SDF of the AP COP: {name} and its fitted model"),
         "Δt [s]",
         "<Δx²> [mm²]",
         &[
-            ("recording".to_string(), pts(&r.recording.curve_mm2)),
+            (format!("{name} (recording)"), pts(&rec.curve_mm2)),
             (
                 "fitted model (mean over seeds)".to_string(),
-                pts(&r.model.curve_mm2),
+                pts(&model.curve_mm2),
             ),
         ],
         true,

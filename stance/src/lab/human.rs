@@ -172,7 +172,7 @@ pub fn human(
     let figures = out.join("figures");
     std::fs::create_dir_all(&figures).map_err(Failure::io(&figures))?;
     for ((t, f), c) in trials.iter().zip(&fits).zip(&curves) {
-        overlay(
+        fit::overlay(
             &figures.join(format!("human-sdf-{}.svg", t.trial)),
             &t.trial,
             c,
@@ -216,30 +216,6 @@ fn median(mut v: Vec<f64>) -> f64 {
     } else {
         (v[n / 2 - 1] + v[n / 2]) / 2.0
     }
-}
-
-fn overlay(path: &Path, name: &str, rec: &Target, model: &Target) -> Result<(), Failure> {
-    let lags = fit::curve_lags();
-    let pts = |c: &[f64]| {
-        lags.iter()
-            .copied()
-            .zip(c.iter().copied())
-            .collect::<Vec<_>>()
-    };
-    plots::xy(
-        path,
-        &format!("{name}: SDF of the AP COP, recording and fitted model"),
-        "Δt [s]",
-        "<Δx²> [mm²]",
-        &[
-            (
-                format!("{name} (Santos & Duarte 2016)"),
-                pts(&rec.curve_mm2),
-            ),
-            ("fitted model".to_string(), pts(&model.curve_mm2)),
-        ],
-        true,
-    )
 }
 
 fn overlay_quiet(path: &Path, recs: &[Target], qs: &Target) -> Result<(), Failure> {
