@@ -80,6 +80,9 @@ pub struct Plant<const NX: usize, const NU: usize> {
     motor_fraction: f64,
     /// Activation: `φ = exp(-δ/τ_a)` (0: none) and the produced torque.
     activation_phi: f64,
+    activation_order: u32,
+    /// The first stage's output when there are two.
+    stage: SVector<f64, NU>,
     produced: SVector<f64, NU>,
     rng: ChaCha8Rng,
     k: u64,
@@ -137,6 +140,8 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
             motor_std: SVector::from_column_slice(&scenario.motor_noise_std()),
             motor_fraction: scenario.actuation.motor_noise_fraction,
             activation_phi: decay(scenario.actuation.activation_ms, scenario.dt_s),
+            activation_order: scenario.actuation.activation_order,
+            stage: SVector::zeros(),
             produced: SVector::zeros(),
             rng: ChaCha8Rng::seed_from_u64(scenario.seed),
             k: 0,
@@ -238,7 +243,13 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
         }
         if self.activation_phi > 0.0 {
             let phi = self.activation_phi;
-            self.produced = self.produced * phi + c * (1.0 - phi);
+            let input = if self.activation_order == 2 {
+                self.stage = self.stage * phi + c * (1.0 - phi);
+                self.stage
+            } else {
+                c
+            };
+            self.produced = self.produced * phi + input * (1.0 - phi);
         } else {
             self.produced = c;
         }
@@ -396,6 +407,68 @@ state = [0.01, 0.0]
         // The command given at tick k answers tick k-1 (value k); applied 2 samples later.
         assert_eq!(&applied[..4], &[0.0, 0.0, 0.0, 1.0]);
         assert_eq!(applied[9], 7.0);
+    }
+
+    /// Closed forms of the activation's response to a step command `c` from rest, per sample
+    /// with `φ = exp(-δ/τ_a)`: first order `a_k = c (1 - φ^{k+1})`; two stages
+    /// `a_k = c (1 - φ^{k+1} - (k+1)(1-φ) φ^{k+1})`.
+    #[test]
+    fn activation_follows_the_command_as_its_closed_form_says() {
+        for order in [1u32, 2] {
+            let s = scenario(&format!(
+                "[actuation]\nactivation_ms = 40.0\nactivation_order = {order}"
+            ));
+            let phi = (-0.01f64 / 0.040).exp();
+            let mut p = Plant::<2, 1>::new(&s);
+            let c = 12.0;
+            for k in 0..30i32 {
+                let a = p.begin_tick(Some(SVector::from([c]))).applied[0];
+                let pk = phi.powi(k + 1);
+                let want = if order == 1 {
+                    c * (1.0 - pk)
+                } else {
+                    c * (1.0 - pk - f64::from(k + 1) * (1.0 - phi) * pk)
+                };
+                assert!(
+                    (a - want).abs() < 1e-12,
+                    "order {order}, k {k}: {a} vs {want}"
+                );
+                p.end_tick();
+            }
+        }
+    }
+
+    /// The external disturbance is in the dynamics, not in the applied torque nor the COP's
+    /// ground torque, and it has the stationary standard deviation it is given (AR(1) with
+    /// τ = 200 ms at δ = 10 ms, 2·10⁵ samples: the sample std within 3 %).
+    #[test]
+    fn the_external_disturbance_has_its_stated_law_and_stays_out_of_the_applied_torque() {
+        let s = scenario(
+            "[noise]\nexternal_torque_std_nm = [2.0]\nexternal_tau_ms = 200.0\n[plant]\ndynamics = \"linear\"",
+        );
+        let mut p = Plant::<2, 1>::new(&s);
+        let (mut sum2, mut lag1, mut prev, n) = (0.0, 0.0, 0.0, 200_000);
+        for k in 0..n {
+            let t = p.begin_tick(Some(SVector::from([0.0])));
+            assert_eq!(t.applied[0], 0.0);
+            let e = t.external[0];
+            sum2 += e * e;
+            if k > 0 {
+                lag1 += e * prev;
+            }
+            prev = e;
+            // Hold the body upright so it does not fall: reset the state each tick.
+            p.end_tick();
+            p.x = SVector::zeros();
+        }
+        let sd = (sum2 / n as f64).sqrt();
+        assert!((sd - 2.0).abs() < 0.06, "sd {sd}");
+        let rho = lag1 / sum2;
+        let want = (-0.01f64 / 0.2).exp();
+        assert!(
+            (rho - want).abs() < 0.01,
+            "lag-1 correlation {rho} vs {want}"
+        );
     }
 
     #[test]

@@ -491,22 +491,47 @@ fn is_zero(v: &f64) -> bool {
     *v == 0.0
 }
 
+fn one_stage() -> u32 {
+    1
+}
+
+fn is_one_stage(v: &u32) -> bool {
+    *v == 1
+}
+
+impl Default for ActuationConfig {
+    fn default() -> Self {
+        ActuationConfig {
+            activation_ms: 0.0,
+            activation_order: 1,
+            motor_noise_std_nm: Vec::new(),
+            motor_noise_fraction: 0.0,
+        }
+    }
+}
+
 /// `[actuation]`: what lies between the neural command and the torque a joint produces
 /// (none by default: the thesis's torque is the command).
 ///
 /// Per sample, the command `u_k` leaving the motor delay gets motor noise,
 /// `c_k = u_k + (σ_m + κ |u_k|) n_k`, and the produced torque follows it through first-order
 /// activation dynamics `τ_a ȧ = c - a`, discretised per sample as
-/// `a_k = φ a_{k-1} + (1-φ) c_k`, `φ = exp(-δ/τ_a)`. The plant applies `a_k` and reports it as
+/// `a_k = φ a_{k-1} + (1-φ) c_k`, `φ = exp(-δ/τ_a)` (with `activation_order = 2`, two such
+/// stages in cascade). The plant applies `a_k` and reports it as
 /// the applied torque. The estimator and the controller do not model the activation: it is
 /// a lag they do not know (the estimator's Kalman gain counts the motor noise as process
 /// noise).
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, Default)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ActuationConfig {
     /// Activation time constant `τ_a`, ms (0: the torque is the command).
     #[serde(default)]
     pub activation_ms: f64,
+    /// Stages of the activation low-pass: 1 (first order), or 2 (two first-order stages of
+    /// `τ_a` in cascade, critically damped: the twitch of a muscle, whose force peaks `τ_a`
+    /// after an impulse of excitation).
+    #[serde(default = "one_stage", skip_serializing_if = "is_one_stage")]
+    pub activation_order: u32,
     /// Motor noise standard deviation `σ_m` per joint, N·m (empty: none).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub motor_noise_std_nm: Vec<f64>,

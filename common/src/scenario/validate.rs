@@ -542,6 +542,13 @@ fn actuation(s: &Scenario, ck: &Checker<'_>) -> Result<(), ScenarioError> {
             "a time constant of at most 10000 ms (muscle activation: tens of ms)",
         ));
     }
+    if !(1..=2).contains(&a.activation_order) {
+        return Err(ck.fail(
+            "actuation.activation_order",
+            a.activation_order,
+            "1 (first-order activation) or 2 (two stages in cascade)",
+        ));
+    }
     if !a.motor_noise_std_nm.is_empty() {
         ck.len(
             "actuation.motor_noise_std_nm",
