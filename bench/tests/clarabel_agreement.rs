@@ -136,8 +136,28 @@ fn stance_solve_agrees_with_clarabel_on_every_shipped_scenario() {
             path.display(),
             String::from_utf8_lossy(&out.stderr)
         );
-        let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+        let mut v: Value = serde_json::from_slice(&out.stdout).unwrap();
         let name = path.file_name().unwrap().to_string_lossy().to_string();
+        // A scenario that starts upright at rest (quiet standing) has the trivial problem
+        // u = 0: solve it from a small lean instead (2° ankle, -1° hip or 2° for a SIP).
+        let x0: Vec<f64> = serde_json::from_value(v["x0"].clone()).unwrap();
+        if x0.iter().all(|x| *x == 0.0) {
+            let lean = if x0.len() == 2 {
+                "0.035,0"
+            } else {
+                "0.035,-0.017,0,0"
+            };
+            let out = Command::new(stance_bin())
+                .args(["solve", path.to_str().unwrap(), "--json", "--x0", lean])
+                .output()
+                .unwrap();
+            assert!(
+                out.status.success(),
+                "{name}: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            v = serde_json::from_slice(&out.stdout).unwrap();
+        }
         assert_eq!(v["status"], "converged", "{name}: {}", v["status"]);
         match v["model"].as_str().unwrap() {
             "sip" => agree::<2, 1>(&name, &v),

@@ -52,7 +52,11 @@ pub struct StageTerm<const NX: usize, const NU: usize> {
 
 impl<const NX: usize, const NU: usize> StageTerm<NX, NU> {
     #[inline]
-    fn value_of(&self, x: &SVector<f64, NX>, u: Option<&SVector<f64, NU>>) -> Option<f64> {
+    pub(crate) fn value_of(
+        &self,
+        x: &SVector<f64, NX>,
+        u: Option<&SVector<f64, NU>>,
+    ) -> Option<f64> {
         match &self.kind {
             StageTermKind::State(i) => Some(x[*i]),
             StageTermKind::Input(i) => u.map(|u| u[*i]),

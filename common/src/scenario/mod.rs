@@ -325,6 +325,17 @@ pub enum ControllerKind {
     Map,
 }
 
+/// `[controller] line_search`.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum LineSearchKind {
+    /// Armijo backtracking from the Newton step.
+    #[default]
+    Armijo,
+    /// The exact minimiser along the Newton direction.
+    Exact,
+}
+
 /// Controller and solver settings.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -340,6 +351,11 @@ pub struct ControllerConfig {
     /// Stop when half the squared Newton decrement is at most this times |J| (relative).
     #[serde(default = "default_tolerance")]
     pub tolerance: f64,
+    /// The Newton iterations' line search: `"armijo"` (backtracking from the Newton step, the
+    /// thesis's Alg. 4.2; default) or `"exact"` (the exact minimiser of the cost along the
+    /// Newton direction, a polynomial in the step; steps longer than 1 allowed).
+    #[serde(default)]
+    pub line_search: LineSearchKind,
     /// Quadratic weights for the LQR / LQG baselines.
     #[serde(default)]
     pub lqr: Option<QuadraticWeights>,

@@ -17,7 +17,7 @@ mod settings;
 mod status;
 
 pub use budget::{Budget, Unlimited};
-pub use settings::{Settings, SettingsError};
+pub use settings::{LineSearch, Settings, SettingsError};
 pub use status::{SolveInfo, Status};
 
 use crate::problem::Problem;
@@ -99,6 +99,11 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
     pub fn set_plan(&mut self, x0: &SVector<f64, NX>, u: &[SVector<f64, NU>]) {
         self.u.copy_from_slice(u);
         self.problem.rollout(x0, &self.u, &mut self.x);
+    }
+
+    /// The last Newton direction `(dx, du)` ([`Solver::newton_step`] computes it).
+    pub fn direction(&self) -> (&[SVector<f64, NX>], &[SVector<f64, NU>]) {
+        (&self.dx, &self.du)
     }
 
     /// Computes the Newton step at the current plan; returns `λ²` (the squared Newton
@@ -198,17 +203,35 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
                 break Status::Converged;
             }
             iterations += 1;
-            let accepted = line_search::armijo(
-                &self.problem,
-                &self.settings,
-                x0,
-                objective,
-                -lambda2,
-                &self.u,
-                &self.du,
-                &mut self.u_trial,
-                &mut self.x_trial,
-            );
+            let exact = match self.settings.line_search {
+                LineSearch::Exact => line_search::exact(
+                    &self.problem,
+                    &self.settings,
+                    x0,
+                    objective,
+                    -lambda2,
+                    &self.x,
+                    &self.u,
+                    &self.dx,
+                    &self.du,
+                    &mut self.u_trial,
+                    &mut self.x_trial,
+                ),
+                LineSearch::Armijo => None,
+            };
+            let accepted = exact.or_else(|| {
+                line_search::armijo(
+                    &self.problem,
+                    &self.settings,
+                    x0,
+                    objective,
+                    -lambda2,
+                    &self.u,
+                    &self.du,
+                    &mut self.u_trial,
+                    &mut self.x_trial,
+                )
+            });
             budget.iteration_done(iterations - 1);
             match accepted {
                 Some(j) => {

@@ -15,6 +15,21 @@ pub struct Settings {
     pub backtrack: f64,
     /// Cap on backtracking steps per iteration.
     pub max_backtracks: usize,
+    /// How the step along the Newton direction is chosen.
+    pub line_search: LineSearch,
+    /// Longest step the exact line search may take (> 0; 1 is the Newton step).
+    pub max_step: f64,
+}
+
+/// The line search of each Newton iteration.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum LineSearch {
+    /// Backtracking from the Newton step (thesis Alg. 4.2).
+    #[default]
+    Armijo,
+    /// The exact minimiser of the cost along the Newton direction (a polynomial in the step
+    /// with linear dynamics), steps longer than 1 allowed; Armijo where it is doubtful.
+    Exact,
 }
 
 impl Default for Settings {
@@ -26,6 +41,8 @@ impl Default for Settings {
             armijo: 1e-4,
             backtrack: 0.5,
             max_backtracks: 40,
+            line_search: LineSearch::Armijo,
+            max_step: 8.0,
         }
     }
 }
@@ -70,6 +87,9 @@ impl Settings {
         }
         if !(self.backtrack > 0.0 && self.backtrack < 1.0) {
             return bad("backtrack", self.backtrack.to_string(), "in (0, 1)");
+        }
+        if !(self.max_step >= 1.0 && self.max_step.is_finite()) {
+            return bad("max_step", self.max_step.to_string(), "finite and ≥ 1");
         }
         Ok(())
     }

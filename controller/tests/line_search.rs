@@ -1,0 +1,134 @@
+//! The exact (polynomial) line search against independent references: the rolled-out cost
+//! along the direction, a brute-force 1-D minimisation, and Armijo's plans.
+
+mod common;
+
+use common::{normal, random_plan, random_problem, rng};
+use nalgebra::SVector;
+use stance_controller::problem::Problem;
+use stance_controller::solver::line_search::{cost_polynomial, eval, minimise_on};
+use stance_controller::solver::{LineSearch, Settings, Solver, Status, WarmStart};
+
+/// A problem, a plan, and the Newton direction there.
+#[allow(clippy::type_complexity)]
+fn at_a_plan(
+    seed: u64,
+) -> (
+    Problem<4, 2>,
+    SVector<f64, 4>,
+    Vec<SVector<f64, 4>>,
+    Vec<SVector<f64, 2>>,
+    Vec<SVector<f64, 4>>,
+    Vec<SVector<f64, 2>>,
+) {
+    let mut r = rng(seed);
+    let pb: Problem<4, 2> = random_problem(&mut r, 30, &[2, 4, 6]);
+    let (_, u) = random_plan::<4, 2>(&mut r, 30, false);
+    let x0 = SVector::<f64, 4>::from_fn(|_, _| normal(&mut r));
+    let mut solver = Solver::new(pb.clone(), Settings::default()).unwrap();
+    solver.set_plan(&x0, &u);
+    solver.newton_step();
+    let (dx, du) = solver.direction();
+    let (x, u) = (solver.states().to_vec(), solver.inputs().to_vec());
+    (pb, x0, x, u, dx.to_vec(), du.to_vec())
+}
+
+fn cost_at(
+    pb: &Problem<4, 2>,
+    x0: &SVector<f64, 4>,
+    u: &[SVector<f64, 2>],
+    du: &[SVector<f64, 2>],
+    a: f64,
+) -> f64 {
+    let ut: Vec<SVector<f64, 2>> = u.iter().zip(du).map(|(u, d)| u + d * a).collect();
+    let mut xt = vec![SVector::<f64, 4>::zeros(); pb.horizon + 1];
+    pb.rollout(x0, &ut, &mut xt);
+    pb.objective(&xt, &ut)
+}
+
+/// The polynomial's value is the rolled-out cost at every step tried (relative 1e-11), and
+/// its slope at 0 is the Newton direction's directional derivative.
+#[test]
+fn the_cost_along_the_newton_direction_is_the_polynomial() {
+    for seed in 0..20 {
+        let (pb, x0, x, u, dx, du) = at_a_plan(seed);
+        let c = cost_polynomial(&pb, &x, &u, &dx, &du);
+        for a in [0.0, 0.3, 1.0, 2.5, 7.0] {
+            let (p, _) = eval(&c, a);
+            let j = cost_at(&pb, &x0, &u, &du, a);
+            assert!(
+                (p - j).abs() <= 1e-11 * j.abs().max(1.0),
+                "seed {seed} α {a}: {p} vs {j}"
+            );
+        }
+        assert!(c[1] < 0.0, "seed {seed}: not a descent direction");
+    }
+}
+
+/// The exact step's cost equals a golden-section minimisation of the rolled-out cost on
+/// [0, 8] (to an interval of 1e-12) within 1e-10 relative.
+#[test]
+fn the_exact_step_is_the_brute_force_minimiser_along_the_line() {
+    for seed in 0..20 {
+        let (pb, x0, x, u, dx, du) = at_a_plan(100 + seed);
+        let c = cost_polynomial(&pb, &x, &u, &dx, &du);
+        let a_exact = minimise_on(&c, 8.0);
+        let g = (5f64.sqrt() - 1.0) / 2.0;
+        let (mut lo, mut hi) = (0.0, 8.0);
+        while hi - lo > 1e-12 {
+            let (m1, m2) = (hi - g * (hi - lo), lo + g * (hi - lo));
+            if cost_at(&pb, &x0, &u, &du, m1) < cost_at(&pb, &x0, &u, &du, m2) {
+                hi = m2;
+            } else {
+                lo = m1;
+            }
+        }
+        let (je, jb) = (
+            cost_at(&pb, &x0, &u, &du, a_exact),
+            cost_at(&pb, &x0, &u, &du, 0.5 * (lo + hi)),
+        );
+        assert!(
+            je <= jb + 1e-10 * jb.abs().max(1.0),
+            "seed {seed}: exact {je} (α {a_exact}) vs brute force {jb} (α {})",
+            0.5 * (lo + hi)
+        );
+    }
+}
+
+/// Whole solves from 100 random states: the exact line search converges wherever Armijo
+/// does, to a plan no worse (relative 1e-9, the solver's tolerance scale), in fewer Newton
+/// iterations in total.
+#[test]
+fn exact_line_search_is_never_worse_than_armijo_and_needs_fewer_iterations() {
+    let mut r = rng(7);
+    let pb: Problem<4, 2> = random_problem(&mut r, 40, &[4, 6]);
+    // Far from the optimum a sixth power needs many Armijo iterations: room for them.
+    let armijo = Settings {
+        max_iterations: 500,
+        ..Settings::default()
+    };
+    let exact = Settings {
+        line_search: LineSearch::Exact,
+        ..armijo.clone()
+    };
+    let mut a = Solver::new(pb.clone(), armijo).unwrap();
+    let mut e = Solver::new(pb, exact).unwrap();
+    let (mut ia, mut ie) = (0, 0);
+    for i in 0..100 {
+        let x0 = SVector::<f64, 4>::from_fn(|_, _| 2.0 * normal(&mut r));
+        let sa = a.solve(&x0, WarmStart::Zero);
+        let se = e.solve(&x0, WarmStart::Zero);
+        assert_eq!(sa.status, Status::Converged, "{i}: Armijo {sa:?}");
+        assert_eq!(se.status, Status::Converged, "{i}: exact {se:?}");
+        assert!(
+            se.objective <= sa.objective * (1.0 + 1e-9) + 1e-12,
+            "{i}: exact {} > Armijo {}",
+            se.objective,
+            sa.objective
+        );
+        ia += sa.iterations;
+        ie += se.iterations;
+    }
+    eprintln!("Newton iterations over 100 solves: Armijo {ia}, exact {ie}");
+    assert!(ie < ia, "exact {ie} ≥ Armijo {ia}");
+}
