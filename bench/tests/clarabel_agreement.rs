@@ -136,27 +136,13 @@ fn stance_solve_agrees_with_clarabel_on_every_shipped_scenario() {
             path.display(),
             String::from_utf8_lossy(&out.stderr)
         );
-        let mut v: Value = serde_json::from_slice(&out.stdout).unwrap();
+        let v: Value = serde_json::from_slice(&out.stdout).unwrap();
         let name = path.file_name().unwrap().to_string_lossy().to_string();
-        // A scenario that starts upright at rest (quiet standing) has the trivial problem
-        // u = 0: solve it from a small lean instead (2° ankle, -1° hip or 2° for a SIP).
-        let x0: Vec<f64> = serde_json::from_value(v["x0"].clone()).unwrap();
-        if x0.iter().all(|x| *x == 0.0) {
-            let lean = if x0.len() == 2 {
-                "0.035,0"
-            } else {
-                "0.035,-0.017,0,0"
-            };
-            let out = Command::new(stance_bin())
-                .args(["solve", path.to_str().unwrap(), "--json", "--x0", lean])
-                .output()
-                .unwrap();
-            assert!(
-                out.status.success(),
-                "{name}: {}",
-                String::from_utf8_lossy(&out.stderr)
-            );
-            v = serde_json::from_slice(&out.stdout).unwrap();
+        // A scenario closed by an LQ law (quiet-standing: LQG on `[controller.lqr]`) has no
+        // MPC stage cost: its printed problem is empty, with nothing to compare.
+        if v["cost"]["terms"].as_array().is_some_and(|t| t.is_empty()) {
+            eprintln!("{name}: no MPC cost terms (an LQ controller), skipped");
+            continue;
         }
         assert_eq!(v["status"], "converged", "{name}: {}", v["status"]);
         match v["model"].as_str().unwrap() {

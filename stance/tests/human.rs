@@ -200,6 +200,8 @@ fn stance_human_reproduces_the_document_and_a_fit_reruns_to_its_result() {
         "human",
         "--data",
         data().to_str().unwrap(),
+        "--thesis",
+        scenario("thesis").to_str().unwrap(),
         "--template",
         scenario("quiet-standing.toml").to_str().unwrap(),
         "--out",

@@ -103,13 +103,14 @@ pub fn execute(cli: Cli) -> Result<(), Failure> {
         }
         Command::Human {
             data,
+            thesis,
             template,
             out,
             work,
             max_evaluations,
         } => {
             let work = work.unwrap_or_else(human::default_work);
-            human::human(&data, &template, &out, &work, max_evaluations)?;
+            human::human(&data, &thesis, &template, &out, &work, max_evaluations)?;
             println!("{}", out.join("HUMAN.md").display());
             Ok(())
         }

@@ -145,6 +145,9 @@ pub enum Command {
         /// The recordings: a directory with trials.csv and TRIAL.csv.gz files.
         #[arg(long, default_value = "data/human-sway")]
         data: PathBuf,
+        /// The thesis's scenarios (their steady runs are measured beside the recordings).
+        #[arg(long, default_value = "scenarios/thesis")]
+        thesis: PathBuf,
         /// The template scenario (also the scenario checked against the recordings' range).
         #[arg(long, default_value = "scenarios/quiet-standing.toml")]
         template: PathBuf,

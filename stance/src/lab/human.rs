@@ -116,12 +116,46 @@ struct Human {
     quiet_standing_inside: Vec<bool>,
     fits: Vec<FitResult>,
     sensitivity: Vec<Vec<f64>>,
+    thesis: Vec<(String, f64, Option<SwayMeasures>)>,
+}
+
+/// The thesis's steady-state scenarios (the ones whose sway is steady: chapter 4's steady
+/// runs, chapter 5's maintenance, chapter 7's steady COP), run for 60 s: `(name, rate in Hz,
+/// measures or None if the body fell)`.
+fn thesis_runs(dir: &Path) -> Result<Vec<(String, f64, Option<SwayMeasures>)>, Failure> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .map_err(Failure::io(dir))?
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().to_string())
+        .filter(|n| {
+            n.ends_with(".toml")
+                && (n.contains("-steady-") || n.contains("-maintenance"))
+                && !n.contains("-map")
+        })
+        .collect();
+    names.sort();
+    names
+        .iter()
+        .map(|n| {
+            let mut s = Scenario::load(dir.join(n))?;
+            s.duration_s = 60.0;
+            let m = fit::simulate_cop(&s)?.map(|cop| {
+                stance_common::analysis::sway_measures(
+                    &cop,
+                    s.dt_s,
+                    Some(super::analyze::VELOCITY_RATE_HZ),
+                )
+            });
+            Ok((n.trim_end_matches(".toml").to_string(), 1.0 / s.dt_s, m))
+        })
+        .collect()
 }
 
 /// Runs it all and writes `out/HUMAN.md`, `out/human.json` and `out/figures/human-*.svg`;
 /// the fits' own directories go under `work`.
 pub fn human(
     data: &Path,
+    thesis: &Path,
     template: &Path,
     out: &Path,
     work: &Path,
@@ -184,7 +218,9 @@ pub fn human(
         &curves,
         &qs_target,
     )?;
+    let thesis = thesis_runs(thesis)?;
     let h = Human {
+        thesis,
         trials,
         recordings,
         quiet_standing: qs_target.measures,
@@ -357,6 +393,7 @@ fn document(h: &Human, template: &Path) -> String {
         w,
         "\n![SDF of quiet-standing and the recordings](figures/human-sdf-quiet-standing.svg)\n"
     );
+    thesis_section(w, h);
     fits_section(w, h);
     params_section(w, h);
     let _ = writeln!(w, "## SDF overlays\n");
@@ -364,6 +401,45 @@ fn document(h: &Human, template: &Path) -> String {
         let _ = writeln!(w, "![{0}](figures/human-sdf-{0}.svg)", t.trial);
     }
     d
+}
+
+fn thesis_section(w: &mut String, h: &Human) {
+    let _ = writeln!(
+        w,
+        "## The thesis's steady scenarios (60 s each, `stance simulate`'s step code)\n\n\
+         For comparison: the dissertation's disturbance is a white torque at the joints, \
+         redrawn every sample, so it is in the COP itself. Mean velocity is at the run's own \
+         rate where that is below 100 Hz.\n"
+    );
+    let _ = write!(w, "| scenario | rate [Hz] |");
+    for (n, u) in MEASURES {
+        let _ = write!(
+            w,
+            " {n}{} |",
+            if u.is_empty() {
+                String::new()
+            } else {
+                format!(" [{u}]")
+            }
+        );
+    }
+    let _ = writeln!(w, "\n|---|---|{}", "---|".repeat(6));
+    for (name, rate, m) in &h.thesis {
+        match m {
+            Some(m) => {
+                let v = six(m);
+                let _ = writeln!(
+                    w,
+                    "| {name} | {rate:.0} | {} |",
+                    (0..6).map(|i| fmt(i, v[i])).collect::<Vec<_>>().join(" | ")
+                );
+            }
+            None => {
+                let _ = writeln!(w, "| {name} | {rate:.0} | the body fell |||||| ");
+            }
+        }
+    }
+    let _ = writeln!(w);
 }
 
 fn fits_section(w: &mut String, h: &Human) {
