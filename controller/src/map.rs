@@ -35,6 +35,8 @@ pub struct TorqueMap {
     pub u0_nm: Vec<f64>,
     /// Grid points whose solve did not converge (their `u0` is the solver's last iterate).
     pub not_converged: usize,
+    /// Newton iterations of each grid point's cold solve, in the order of `u0_nm`.
+    pub iterations: Vec<u32>,
 }
 
 impl TorqueMap {
@@ -51,12 +53,15 @@ impl TorqueMap {
         let mut solver = Solver::new(problem, from_scenario::settings(scenario))?;
         let mut u0_nm = Vec::with_capacity(x1_deg.len() * x2_deg_s.len());
         let mut not_converged = 0;
+        let mut iterations = Vec::with_capacity(u0_nm.capacity());
         for b in x2_deg_s {
             for a in x1_deg {
                 let x0 = SVector::<f64, 2>::new(a.to_radians(), b.to_radians());
-                if solver.solve(&x0, WarmStart::Cold).status != Status::Converged {
+                let info = solver.solve(&x0, WarmStart::Cold);
+                if info.status != Status::Converged {
                     not_converged += 1;
                 }
+                iterations.push(info.iterations as u32);
                 u0_nm.push(solver.inputs()[0][0]);
             }
         }
@@ -65,6 +70,7 @@ impl TorqueMap {
             x2_rad_s: x2_deg_s.iter().map(|v| v.to_radians()).collect(),
             u0_nm,
             not_converged,
+            iterations,
         })
     }
 
@@ -118,6 +124,7 @@ mod tests {
             x2_rad_s,
             u0_nm,
             not_converged: 0,
+            iterations: Vec::new(),
         };
         for (a, b) in [
             (-1.0, -1.0),

@@ -140,9 +140,11 @@ pub fn execute(cli: Cli) -> Result<(), Failure> {
             let stem = format!("torque-map-{}", s.name);
             let i = torque_map::torque_map(&s, coarsen, &out, &stem)?;
             println!(
-                "torque map: {} solves ({} not converged) in {:.1} s → {}/{stem}.csv, .svg",
+                "torque map: {} solves ({} not converged; Newton iterations median {}, max {}) in {:.1} s → {}/{stem}.csv, .svg",
                 i.solves,
                 i.not_converged,
+                i.iterations_median_max.0,
+                i.iterations_median_max.1,
                 i.seconds,
                 out.display()
             );

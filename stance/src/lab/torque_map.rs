@@ -15,6 +15,8 @@ pub struct MapInfo {
     pub not_converged: usize,
     /// Wall time, s.
     pub seconds: f64,
+    /// Newton iterations per cold solve: median and maximum.
+    pub iterations_median_max: (u32, u32),
 }
 
 /// Solves the map of a SIP scenario on the grid and writes `<stem>.csv` and `<stem>.svg` into
@@ -88,9 +90,15 @@ pub fn torque_map(
         &[("u0".into(), slice)],
         false,
     )?;
+    let mut it = map.iterations.clone();
+    it.sort_unstable();
     Ok(MapInfo {
         solves: z.len(),
         not_converged,
         seconds,
+        iterations_median_max: (
+            it.get(it.len() / 2).copied().unwrap_or(0),
+            it.last().copied().unwrap_or(0),
+        ),
     })
 }
