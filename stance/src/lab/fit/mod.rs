@@ -19,8 +19,11 @@
 //! * `activation_ms`: the muscle activation time constant: how smooth the COP is at short
 //!   lags (H_s).
 //!
-//! Sensory noise stays at the template's: from the COP alone it is confounded with motor
-//! noise (both add fast COP motion through the feedback).
+//! * `sensory_noise_scale`: a factor on the template's sensory noise. From the COP alone it
+//!   is confounded with motor noise (both add fast COP motion through the feedback), and the
+//!   fits find the objective flat in both (docs/HUMAN.md).
+//!
+//! Parameters and how they set a scenario: [`params`]; the objective: [`objective`].
 //!
 //! The objective compares the measures of `analysis::sway_measures` and the SDF curve, each
 //! error divided by its tolerance (RMS, mean velocity, D_s: ln 1.25; H_s: 0.08; H_l: 0.1;
@@ -30,317 +33,27 @@
 //! parameters), the seeds in parallel, with `stance simulate`'s step code. Derivative-free:
 //! argmin's Nelder-Mead.
 
-use super::analyze::VELOCITY_RATE_HZ;
+mod objective;
+mod params;
+
+pub use objective::{Errors, Target, curve_lags, model_target, simulate_cop, target_of};
+pub use params::{PARAMS, apply};
+
 use super::plots;
 use super::recording::{self, Recording};
 use crate::core::Failure;
-use crate::core::sizes::with_sizes;
-use crate::launcher::simulate;
 use argmin::core::{CostFunction, Executor, State};
 use argmin::solver::neldermead::NelderMead;
+use params::start;
 use serde::Serialize;
 use serde_json::json;
 use stance_common::Scenario;
-use stance_common::analysis::{self, SwayMeasures};
-use stance_common::scenario::{BodyConfig, ControllerKind, CostTermConfig};
+use stance_common::scenario::{BodyConfig, ControllerKind};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Objective evaluations of a fit by default: about 10 s on this 2-core machine.
 pub const DEFAULT_EVALUATIONS: usize = 600;
-
-/// One free parameter.
-#[derive(Clone, Copy, Debug, Serialize)]
-pub struct Param {
-    /// Name (the scenario key it sets).
-    pub name: &'static str,
-    /// Unit.
-    pub unit: &'static str,
-    /// Lower bound.
-    pub lo: f64,
-    /// Upper bound.
-    pub hi: f64,
-    /// Start when the template has none (zero).
-    pub start: f64,
-}
-
-/// The free parameters, in the order of the search vector.
-pub const PARAMS: [Param; 7] = [
-    Param {
-        name: "external_torque_std_nm",
-        unit: "N*m",
-        lo: 0.01,
-        hi: 50.0,
-        start: 1.0,
-    },
-    Param {
-        name: "external_tau_ms",
-        unit: "ms",
-        lo: 20.0,
-        hi: 30_000.0,
-        start: 1000.0,
-    },
-    Param {
-        name: "input_weight_scale",
-        unit: "1",
-        lo: 1e-3,
-        hi: 1e3,
-        start: 1.0,
-    },
-    Param {
-        name: "rate_weight_scale",
-        unit: "1",
-        lo: 1e-3,
-        hi: 1e3,
-        start: 1.0,
-    },
-    Param {
-        name: "motor_noise_std_nm",
-        unit: "N*m",
-        lo: 1e-3,
-        hi: 20.0,
-        start: 0.05,
-    },
-    Param {
-        name: "activation_ms",
-        unit: "ms",
-        lo: 5.0,
-        hi: 150.0,
-        start: 40.0,
-    },
-    Param {
-        name: "sensory_noise_scale",
-        unit: "1",
-        lo: 1e-2,
-        hi: 1e3,
-        start: 1.0,
-    },
-];
-
-/// Lags the SDF curves are compared at: 30 log-spaced from 0.05 to 10 s.
-pub fn curve_lags() -> Vec<f64> {
-    (0..30)
-        .map(|i| 0.05 * (200.0f64).powf(i as f64 / 29.0))
-        .collect()
-}
-
-/// `<Δx²>` of `x` (mm) at each lag (rounded to samples).
-fn sdf_at(x_mm: &[f64], dt_s: f64, lags: &[f64]) -> Vec<f64> {
-    lags.iter()
-        .map(|l| {
-            let j = ((l / dt_s).round() as usize).max(1);
-            let n = x_mm.len().saturating_sub(j);
-            (0..n).map(|i| (x_mm[i + j] - x_mm[i]).powi(2)).sum::<f64>() / n.max(1) as f64
-        })
-        .collect()
-}
-
-/// What the fit compares: the measures and the SDF curve of one COP (or their mean over
-/// seeds).
-#[derive(Clone, Debug, Serialize)]
-pub struct Target {
-    /// The sway measures.
-    pub measures: SwayMeasures,
-    /// `<Δx²>` at [`curve_lags`], mm².
-    pub curve_mm2: Vec<f64>,
-}
-
-impl Target {
-    fn of(cop_m: &[f64], dt_s: f64) -> Target {
-        let mm: Vec<f64> = cop_m.iter().map(|v| v * 1000.0).collect();
-        Target {
-            measures: analysis::sway_measures(cop_m, dt_s, Some(VELOCITY_RATE_HZ)),
-            curve_mm2: sdf_at(&mm, dt_s, &curve_lags()),
-        }
-    }
-}
-
-/// The SDF curve's weight in the objective against the measures' (1 each): the curve keeps
-/// the shape between the measures' lags, the measures are the targets.
-const CURVE_WEIGHT: f64 = 0.25;
-
-/// Each term of the objective, divided by its tolerance.
-#[derive(Clone, Copy, Debug, Serialize)]
-pub struct Errors {
-    /// ln(model / recording) of the RMS, over ln 1.25.
-    pub rms: f64,
-    /// The same for the mean velocity.
-    pub mean_velocity: f64,
-    /// The same for D_s.
-    pub d_short: f64,
-    /// H_s difference over 0.08.
-    pub h_short: f64,
-    /// H_l difference over 0.1.
-    pub h_long: f64,
-    /// ln of the Δt_c ratio over ln 1.5.
-    pub critical_dt: f64,
-    /// RMS of the SDF curves' log ratio, over ln 1.25.
-    pub curve: f64,
-}
-
-impl Errors {
-    fn between(model: &Target, rec: &Target) -> Errors {
-        let (m, r) = (&model.measures, &rec.measures);
-        let lr = |a: f64, b: f64, tol: f64| (a / b).ln() / tol.ln();
-        let curve = (model
-            .curve_mm2
-            .iter()
-            .zip(&rec.curve_mm2)
-            .map(|(a, b)| (a / b).ln().powi(2))
-            .sum::<f64>()
-            / rec.curve_mm2.len() as f64)
-            .sqrt()
-            / 1.25f64.ln();
-        Errors {
-            rms: lr(m.rms_mm, r.rms_mm, 1.25),
-            mean_velocity: lr(m.mean_velocity_mm_s, r.mean_velocity_mm_s, 1.25),
-            d_short: lr(m.d_short_mm2_s.max(1e-9), r.d_short_mm2_s.max(1e-9), 1.25),
-            h_short: (m.h_short - r.h_short) / 0.08,
-            h_long: (m.h_long - r.h_long) / 0.1,
-            critical_dt: lr(m.critical_dt_s.max(1e-3), r.critical_dt_s.max(1e-3), 1.5),
-            curve,
-        }
-    }
-    /// The objective: the sum of the squared terms (NaN counts as far off).
-    fn objective(&self) -> f64 {
-        let v = [
-            self.rms,
-            self.mean_velocity,
-            self.d_short,
-            self.h_short,
-            self.h_long,
-            self.critical_dt,
-            self.curve * CURVE_WEIGHT,
-        ];
-        v.iter()
-            .map(|e| if e.is_finite() { e * e } else { 1e4 })
-            .sum()
-    }
-}
-
-/// The template with parameter values `p` (in [`PARAMS`] order, natural units).
-pub fn apply(template: &Scenario, p: &[f64]) -> Scenario {
-    let mut s = template.clone();
-    let nu = s.model().nu();
-    let ext = template.external_torque_std();
-    let ratio: Vec<f64> = if ext[0] > 0.0 {
-        ext.iter().map(|e| e / ext[0]).collect()
-    } else {
-        (0..nu).map(|i| if i == 0 { 1.0 } else { 0.0 }).collect()
-    };
-    s.noise.external_torque_std_nm = ratio.iter().map(|r| r * p[0]).collect();
-    s.noise.external_tau_ms = p[1];
-    if let Some(w) = s.controller.lqr.as_mut() {
-        for r in &mut w.input_weights {
-            *r *= p[2];
-        }
-        for q in w.state_weights.iter_mut().skip(nu) {
-            *q *= p[3];
-        }
-    }
-    if s.controller.kind == ControllerKind::Mpc {
-        for t in &mut s.cost {
-            match t {
-                CostTermConfig::Input { weight, .. } => *weight *= p[2],
-                CostTermConfig::State { index, weight, .. } if *index >= nu => *weight *= p[3],
-                _ => {}
-            }
-        }
-    }
-    s.actuation.motor_noise_std_nm = vec![p[4]; nu];
-    s.actuation.activation_ms = p[5];
-    for m in &mut s.noise.measurement_std {
-        *m *= p[6];
-    }
-    s
-}
-
-/// The start of the search: the template's values, or each parameter's start where the
-/// template has none.
-fn start(template: &Scenario) -> Vec<f64> {
-    let given = [
-        template.external_torque_std()[0],
-        template.noise.external_tau_ms,
-        1.0,
-        1.0,
-        template.motor_noise_std()[0],
-        template.actuation.activation_ms,
-        1.0,
-    ];
-    given
-        .iter()
-        .zip(PARAMS)
-        .map(|(g, p)| {
-            if *g > 0.0 {
-                g.clamp(p.lo, p.hi)
-            } else {
-                p.start
-            }
-        })
-        .collect()
-}
-
-/// The COP of one simulated run of `s` (`None`: the body fell).
-pub fn simulate_cop(s: &Scenario) -> Result<Option<Vec<f64>>, Failure> {
-    let model = s.model();
-    with_sizes!(model, |NX, NU| {
-        let n = s.samples();
-        let mut cop = Vec::with_capacity(n);
-        let done = simulate::step::<NX, NU>(s, n, |st| cop.push(st.tick.cop_m))?;
-        Ok(done.fell_at_s.is_none().then_some(cop))
-    })
-}
-
-/// The model's target (mean of the measures and curves over the seeds), or `None` if the
-/// body fell in any of them. The seeds run in parallel.
-pub fn model_target(s: &Scenario, seeds: &[u64]) -> Result<Option<(Target, Vec<Target>)>, Failure> {
-    let runs: Vec<Result<Option<Vec<f64>>, Failure>> = std::thread::scope(|sc| {
-        let handles: Vec<_> = seeds
-            .iter()
-            .map(|seed| {
-                let mut one = s.clone();
-                one.seed = *seed;
-                sc.spawn(move || simulate_cop(&one))
-            })
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().expect("a simulation thread panicked"))
-            .collect()
-    });
-    let mut each = Vec::new();
-    for r in runs {
-        match r? {
-            Some(cop) => each.push(Target::of(&cop, s.dt_s)),
-            None => return Ok(None),
-        }
-    }
-    Ok(Some((mean_target(&each), each)))
-}
-
-fn mean_target(each: &[Target]) -> Target {
-    let n = each.len() as f64;
-    let avg =
-        |f: &dyn Fn(&SwayMeasures) -> f64| each.iter().map(|t| f(&t.measures)).sum::<f64>() / n;
-    let m0 = each[0].measures;
-    Target {
-        measures: SwayMeasures {
-            rms_mm: avg(&|m| m.rms_mm),
-            mean_velocity_mm_s: avg(&|m| m.mean_velocity_mm_s),
-            d_short_mm2_s: avg(&|m| m.d_short_mm2_s),
-            d_long_mm2_s: avg(&|m| m.d_long_mm2_s),
-            h_short: avg(&|m| m.h_short),
-            h_long: avg(&|m| m.h_long),
-            critical_dt_s: avg(&|m| m.critical_dt_s),
-            critical_msd_mm2: avg(&|m| m.critical_msd_mm2),
-            breakpoint: None,
-            ..m0
-        },
-        curve_mm2: (0..each[0].curve_mm2.len())
-            .map(|i| each.iter().map(|t| t.curve_mm2[i]).sum::<f64>() / n)
-            .collect(),
-    }
-}
 
 /// The optimisation problem: log-space parameters → objective.
 struct Problem<'a> {
@@ -705,21 +418,13 @@ pub fn print(r: &FitResult) {
     );
 }
 
-/// The target of a recording (its measures and SDF curve).
-pub fn target_of(rec: &Recording) -> Target {
-    Target::of(&rec.cop_m, rec.dt_s)
-}
-
-/// Which parameters are relative factors on the template (1 at the fit) rather than values.
-const RELATIVE: [bool; 7] = [false, false, true, true, false, false, true];
-
 /// The rise of the objective when parameter `k` alone is multiplied, and divided, by 1.5 at
 /// the fit (the mean of the two; a fall or a failure counts as it is), per parameter.
 pub fn sensitivity(f: &FitResult, target: &Target) -> Result<Vec<f64>, Failure> {
     let at = |k: usize, factor: f64| -> Result<f64, Failure> {
         let p: Vec<f64> = (0..PARAMS.len())
             .map(|i| {
-                let base = if RELATIVE[i] { 1.0 } else { f.values[i] };
+                let base = if PARAMS[i].relative { 1.0 } else { f.values[i] };
                 if i == k { base * factor } else { base }
             })
             .collect();

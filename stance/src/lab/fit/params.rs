@@ -1,0 +1,144 @@
+//! The free parameters of `stance fit`: bounds, starts, and how a value vector sets a
+//! template scenario.
+
+use serde::Serialize;
+use stance_common::Scenario;
+use stance_common::scenario::{ControllerKind, CostTermConfig};
+
+/// One free parameter.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct Param {
+    /// Name (the scenario key it sets).
+    pub name: &'static str,
+    /// Unit.
+    pub unit: &'static str,
+    /// Lower bound.
+    pub lo: f64,
+    /// Upper bound.
+    pub hi: f64,
+    /// Start when the template has none (zero).
+    pub start: f64,
+    /// A factor on the template's values (1 at the template) rather than a value.
+    pub relative: bool,
+}
+
+/// The free parameters, in the order of the search vector.
+pub const PARAMS: [Param; 7] = [
+    Param {
+        name: "external_torque_std_nm",
+        unit: "N*m",
+        lo: 0.01,
+        hi: 50.0,
+        start: 1.0,
+        relative: false,
+    },
+    Param {
+        name: "external_tau_ms",
+        unit: "ms",
+        lo: 20.0,
+        hi: 30_000.0,
+        start: 1000.0,
+        relative: false,
+    },
+    Param {
+        name: "input_weight_scale",
+        unit: "1",
+        lo: 1e-3,
+        hi: 1e3,
+        start: 1.0,
+        relative: true,
+    },
+    Param {
+        name: "rate_weight_scale",
+        unit: "1",
+        lo: 1e-3,
+        hi: 1e3,
+        start: 1.0,
+        relative: true,
+    },
+    Param {
+        name: "motor_noise_std_nm",
+        unit: "N*m",
+        lo: 1e-3,
+        hi: 20.0,
+        start: 0.05,
+        relative: false,
+    },
+    Param {
+        name: "activation_ms",
+        unit: "ms",
+        lo: 5.0,
+        hi: 150.0,
+        start: 40.0,
+        relative: false,
+    },
+    Param {
+        name: "sensory_noise_scale",
+        unit: "1",
+        lo: 1e-2,
+        hi: 1e3,
+        start: 1.0,
+        relative: true,
+    },
+];
+
+/// The template with parameter values `p` (in [`PARAMS`] order, natural units).
+pub fn apply(template: &Scenario, p: &[f64]) -> Scenario {
+    let mut s = template.clone();
+    let nu = s.model().nu();
+    let ext = template.external_torque_std();
+    let ratio: Vec<f64> = if ext[0] > 0.0 {
+        ext.iter().map(|e| e / ext[0]).collect()
+    } else {
+        (0..nu).map(|i| if i == 0 { 1.0 } else { 0.0 }).collect()
+    };
+    s.noise.external_torque_std_nm = ratio.iter().map(|r| r * p[0]).collect();
+    s.noise.external_tau_ms = p[1];
+    if let Some(w) = s.controller.lqr.as_mut() {
+        for r in &mut w.input_weights {
+            *r *= p[2];
+        }
+        for q in w.state_weights.iter_mut().skip(nu) {
+            *q *= p[3];
+        }
+    }
+    if s.controller.kind == ControllerKind::Mpc {
+        for t in &mut s.cost {
+            match t {
+                CostTermConfig::Input { weight, .. } => *weight *= p[2],
+                CostTermConfig::State { index, weight, .. } if *index >= nu => *weight *= p[3],
+                _ => {}
+            }
+        }
+    }
+    s.actuation.motor_noise_std_nm = vec![p[4]; nu];
+    s.actuation.activation_ms = p[5];
+    for m in &mut s.noise.measurement_std {
+        *m *= p[6];
+    }
+    s
+}
+
+/// The start of the search: the template's values, or each parameter's start where the
+/// template has none.
+pub(super) fn start(template: &Scenario) -> Vec<f64> {
+    // The value parameters as the template has them (the relative ones start at 1).
+    let given = [
+        template.external_torque_std()[0],
+        template.noise.external_tau_ms,
+        1.0,
+        1.0,
+        template.motor_noise_std()[0],
+        template.actuation.activation_ms,
+        1.0,
+    ];
+    given
+        .iter()
+        .zip(PARAMS)
+        .map(|(g, p)| match (p.relative, *g > 0.0) {
+            (true, _) => 1.0,
+            (false, true) => g.clamp(p.lo, p.hi),
+            (false, false) => p.start,
+        })
+        .collect()
+}
