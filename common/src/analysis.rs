@@ -136,6 +136,21 @@ pub struct SdfFit {
     pub critical_msd: f64,
 }
 
+impl SdfFit {
+    /// From the lin-lin slopes `(short, long)` of `<Δx²>` against `Δt` (twice the diffusion
+    /// coefficients) and the log-log slopes (twice the exponents), and the critical point.
+    fn of_slopes(lin: (f64, f64), log: (f64, f64), critical_dt_s: f64, critical_msd: f64) -> Self {
+        SdfFit {
+            d_short: lin.0 / 2.0,
+            d_long: lin.1 / 2.0,
+            h_short: log.0 / 2.0,
+            h_long: log.1 / 2.0,
+            critical_dt_s,
+            critical_msd,
+        }
+    }
+}
+
 /// The regions of the fixed-region fit (Collins & De Luca 1993, as the shared recordings'
 /// reference measures): short `0 < Δt ≤ 1 s`, long `1 s ≤ Δt ≤ 10 s`.
 pub const SHORT_REGION_S: (f64, f64) = (0.0, 1.0);
@@ -205,14 +220,12 @@ pub fn fit_sdf_regions(sdf: &[(f64, f64)], short: (f64, f64), long: (f64, f64)) 
     } else {
         f64::NAN
     };
-    Some(SdfFit {
-        d_short: s1 / 2.0,
-        d_long: s2 / 2.0,
-        h_short: b1 / 2.0,
-        h_long: b2 / 2.0,
+    Some(SdfFit::of_slopes(
+        (s1, s2),
+        (b1, b2),
         critical_dt_s,
-        critical_msd: a1 + s1 * critical_dt_s,
-    })
+        a1 + s1 * critical_dt_s,
+    ))
 }
 
 /// The breakpoint fit: the critical point is chosen among the sample lags inside `window_s`
@@ -262,14 +275,12 @@ pub fn fit_sdf_breakpoint(
     } else {
         t[c]
     };
-    Some(SdfFit {
-        d_short: s1 / 2.0,
-        d_long: s2 / 2.0,
-        h_short: b1 / 2.0,
-        h_long: b2 / 2.0,
+    Some(SdfFit::of_slopes(
+        (s1, s2),
+        (b1, b2),
         critical_dt_s,
-        critical_msd: (a1 + b1 * critical_dt_s.ln()).exp(),
-    })
+        (a1 + b1 * critical_dt_s.ln()).exp(),
+    ))
 }
 
 /// Mean velocity `mean |Δx| / Δt` of `x` sampled at `dt_s`, computed at `rate_hz` when that

@@ -69,39 +69,25 @@ impl Scenario {
 
     /// Disturbance torque standard deviation per input, N·m (zeros when not given).
     pub fn process_torque_std(&self) -> Vec<f64> {
-        let n = &self.noise.process_torque_std_nm;
-        if n.is_empty() {
-            vec![0.0; self.model().nu()]
-        } else {
-            n.clone()
-        }
+        given_or_zeros(&self.noise.process_torque_std_nm, self.model().nu())
     }
 
     /// External disturbance standard deviation per input, N·m (zeros when not given).
     pub fn external_torque_std(&self) -> Vec<f64> {
-        let n = &self.noise.external_torque_std_nm;
-        if n.is_empty() {
-            vec![0.0; self.model().nu()]
-        } else {
-            n.clone()
-        }
+        given_or_zeros(&self.noise.external_torque_std_nm, self.model().nu())
     }
 
     /// Motor noise standard deviation per input, N·m (zeros when not given).
     pub fn motor_noise_std(&self) -> Vec<f64> {
-        let n = &self.actuation.motor_noise_std_nm;
-        if n.is_empty() {
-            vec![0.0; self.model().nu()]
-        } else {
-            n.clone()
-        }
+        given_or_zeros(&self.actuation.motor_noise_std_nm, self.model().nu())
     }
 
     /// The torque noise the estimator designs its Kalman gain for, per input, N·m: the three
     /// sources (joint disturbance, external disturbance, motor noise) as one white torque
     /// whose variance is the sum of theirs. (The coloured external disturbance is treated as
     /// white of its full variance: a conservative choice, the filter then trusts the
-    /// measurements a little more.) Equal to `process_torque_std` when only that is given.
+    /// measurements a little more.) Equal to `process_torque_std` when only that is given
+    /// (the correctly rounded square root of `p²` is `p`).
     pub fn estimator_torque_std(&self) -> Vec<f64> {
         let (p, e, m) = (
             self.process_torque_std(),
@@ -111,24 +97,13 @@ impl Scenario {
         p.iter()
             .zip(&e)
             .zip(&m)
-            .map(|((p, e), m)| {
-                if *e == 0.0 && *m == 0.0 {
-                    *p
-                } else {
-                    (p * p + e * e + m * m).sqrt()
-                }
-            })
+            .map(|((p, e), m)| (p * p + e * e + m * m).sqrt())
             .collect()
     }
 
     /// Measurement noise standard deviation per state, SI (zeros when not given).
     pub fn measurement_std(&self) -> Vec<f64> {
-        let n = &self.noise.measurement_std;
-        if n.is_empty() {
-            vec![0.0; self.model().nx()]
-        } else {
-            n.clone()
-        }
+        given_or_zeros(&self.noise.measurement_std, self.model().nx())
     }
 
     /// The joint torque limits, N·m, one per input (`[plant] torque_limit_nm`, default
@@ -240,5 +215,14 @@ impl Scenario {
     /// The weights of the `lqr` fallback: `[fallback.lqr]`, else `[controller.lqr]`.
     pub fn fallback_weights(&self) -> Option<&QuadraticWeights> {
         self.fallback.lqr.as_ref().or(self.controller.lqr.as_ref())
+    }
+}
+
+/// A per-input (or per-state) list as given, or `n` zeros when the scenario leaves it out.
+fn given_or_zeros(v: &[f64], n: usize) -> Vec<f64> {
+    if v.is_empty() {
+        vec![0.0; n]
+    } else {
+        v.to_vec()
     }
 }

@@ -57,6 +57,17 @@ impl Checker<'_> {
             Err(self.fail(key, p, "an even power from 2 to 16"))
         }
     }
+    /// An optional list of noise levels: empty, or `n` numbers (one per `what`), each ≥ 0.
+    fn levels(&self, key: &str, v: &[f64], n: usize, what: &str) -> Result<(), ScenarioError> {
+        if v.is_empty() {
+            return Ok(());
+        }
+        self.len(key, v, n, what)?;
+        for (i, x) in v.iter().enumerate() {
+            self.nonneg(&format!("{key}[{i}]"), *x)?;
+        }
+        Ok(())
+    }
     fn len(&self, key: &str, v: &[f64], n: usize, what: &str) -> Result<(), ScenarioError> {
         if v.len() != n {
             return Err(self.fail(key, v, &format!("{n} numbers, one per {what}")));
@@ -478,34 +489,19 @@ fn noise(s: &Scenario, ck: &Checker<'_>) -> Result<(), ScenarioError> {
     let model = s.model();
     let (nx, nu) = (model.nx(), model.nu());
     let n = &s.noise;
-    if !n.process_torque_std_nm.is_empty() {
-        ck.len(
-            "noise.process_torque_std_nm",
-            &n.process_torque_std_nm,
-            nu,
-            "input",
-        )?;
-    }
-    for (i, v) in n.process_torque_std_nm.iter().enumerate() {
-        ck.nonneg(&format!("noise.process_torque_std_nm[{i}]"), *v)?;
-    }
-    if !n.measurement_std.is_empty() {
-        ck.len("noise.measurement_std", &n.measurement_std, nx, "state")?;
-    }
-    for (i, v) in n.measurement_std.iter().enumerate() {
-        ck.nonneg(&format!("noise.measurement_std[{i}]"), *v)?;
-    }
-    if !n.external_torque_std_nm.is_empty() {
-        ck.len(
-            "noise.external_torque_std_nm",
-            &n.external_torque_std_nm,
-            nu,
-            "input",
-        )?;
-    }
-    for (i, v) in n.external_torque_std_nm.iter().enumerate() {
-        ck.nonneg(&format!("noise.external_torque_std_nm[{i}]"), *v)?;
-    }
+    ck.levels(
+        "noise.process_torque_std_nm",
+        &n.process_torque_std_nm,
+        nu,
+        "input",
+    )?;
+    ck.levels("noise.measurement_std", &n.measurement_std, nx, "state")?;
+    ck.levels(
+        "noise.external_torque_std_nm",
+        &n.external_torque_std_nm,
+        nu,
+        "input",
+    )?;
     ck.nonneg("noise.external_tau_ms", n.external_tau_ms)?;
     if let Some(st) = &n.step {
         ck.nonneg("noise.step.at_s", st.at_s)?;
@@ -549,17 +545,12 @@ fn actuation(s: &Scenario, ck: &Checker<'_>) -> Result<(), ScenarioError> {
             "1 (first-order activation) or 2 (two stages in cascade)",
         ));
     }
-    if !a.motor_noise_std_nm.is_empty() {
-        ck.len(
-            "actuation.motor_noise_std_nm",
-            &a.motor_noise_std_nm,
-            s.model().nu(),
-            "input",
-        )?;
-    }
-    for (i, v) in a.motor_noise_std_nm.iter().enumerate() {
-        ck.nonneg(&format!("actuation.motor_noise_std_nm[{i}]"), *v)?;
-    }
+    ck.levels(
+        "actuation.motor_noise_std_nm",
+        &a.motor_noise_std_nm,
+        s.model().nu(),
+        "input",
+    )?;
     ck.nonneg("actuation.motor_noise_fraction", a.motor_noise_fraction)?;
     Ok(())
 }

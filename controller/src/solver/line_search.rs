@@ -13,6 +13,23 @@ use super::Settings;
 use crate::problem::Problem;
 use nalgebra::SVector;
 
+/// The trial plan `u + step·du`, rolled out into the trial buffers; returns its true cost.
+fn trial<const NX: usize, const NU: usize>(
+    pb: &Problem<NX, NU>,
+    x0: &SVector<f64, NX>,
+    u: &[SVector<f64, NU>],
+    du: &[SVector<f64, NU>],
+    step: f64,
+    u_trial: &mut [SVector<f64, NU>],
+    x_trial: &mut [SVector<f64, NX>],
+) -> f64 {
+    for ((t, u), d) in u_trial.iter_mut().zip(u).zip(du) {
+        *t = u + d * step;
+    }
+    pb.rollout(x0, u_trial, x_trial);
+    pb.objective(x_trial, u_trial)
+}
+
 /// Backtracks along `du`; on success the trial buffers hold the accepted plan and its cost is
 /// returned. `None` when no step length gives sufficient decrease (or the slope is not a
 /// descent direction).
@@ -32,11 +49,7 @@ pub fn armijo<const NX: usize, const NU: usize>(
     }
     let mut rho = 1.0;
     for _ in 0..=settings.max_backtracks {
-        for ((t, u), d) in u_trial.iter_mut().zip(u).zip(du) {
-            *t = u + d * rho;
-        }
-        pb.rollout(x0, u_trial, x_trial);
-        let j = pb.objective(x_trial, u_trial);
+        let j = trial(pb, x0, u, du, rho, u_trial, x_trial);
         if j <= j0 + settings.armijo * rho * slope {
             return Some(j);
         }
@@ -196,10 +209,6 @@ pub fn exact<const NX: usize, const NU: usize>(
         return None;
     }
     let alpha = minimise_on(&c, settings.max_step);
-    for ((t, u), d) in u_trial.iter_mut().zip(u).zip(du) {
-        *t = u + d * alpha;
-    }
-    pb.rollout(x0, u_trial, x_trial);
-    let j = pb.objective(x_trial, u_trial);
+    let j = trial(pb, x0, u, du, alpha, u_trial, x_trial);
     (j <= j0 + settings.armijo * alpha * slope).then_some(j)
 }

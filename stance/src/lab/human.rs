@@ -330,24 +330,8 @@ fn document(h: &Human, template: &Path) -> String {
          regions (short ≤ 1 s, long 1-10 s): D_s half the lin-lin slope of the short region, H_s \
          and H_l half the log-log slopes, Δt_c where the two lin-lin lines cross.\n"
     );
-    let head = |w: &mut String, first: &str| {
-        let _ = write!(w, "| {first} |");
-        for (n, u) in MEASURES {
-            let _ = write!(
-                w,
-                " {n}{} |",
-                if u.is_empty() {
-                    String::new()
-                } else {
-                    format!(" [{u}]")
-                }
-            );
-        }
-        let _ = writeln!(w);
-        let _ = writeln!(w, "|---|{}", "---|".repeat(6));
-    };
     let _ = writeln!(w, "## The recordings\n");
-    head(w, "trial (subject)");
+    header(w, &["trial (subject)"]);
     for (t, m) in h.trials.iter().zip(&h.recordings) {
         let v = six(m);
         let _ = writeln!(
@@ -373,7 +357,7 @@ fn document(h: &Human, template: &Path) -> String {
         "\n## `{}` (60 s, `stance simulate`)\n",
         template.display()
     );
-    head(w, "run");
+    header(w, &["run"]);
     let q = six(&h.quiet_standing);
     let _ = writeln!(
         w,
@@ -403,6 +387,24 @@ fn document(h: &Human, template: &Path) -> String {
     d
 }
 
+/// A table's header: the `first` columns, then the six measures with their units.
+fn header(w: &mut String, first: &[&str]) {
+    let _ = write!(w, "|");
+    for c in first {
+        let _ = write!(w, " {c} |");
+    }
+    for (n, u) in MEASURES {
+        let unit = if u.is_empty() {
+            String::new()
+        } else {
+            format!(" [{u}]")
+        };
+        let _ = write!(w, " {n}{unit} |");
+    }
+    let _ = writeln!(w);
+    let _ = writeln!(w, "|{}", "---|".repeat(first.len() + MEASURES.len()));
+}
+
 fn thesis_section(w: &mut String, h: &Human) {
     let _ = writeln!(
         w,
@@ -411,19 +413,7 @@ fn thesis_section(w: &mut String, h: &Human) {
          redrawn every sample, so it is in the COP itself. Mean velocity is at the run's own \
          rate where that is below 100 Hz.\n"
     );
-    let _ = write!(w, "| scenario | rate [Hz] |");
-    for (n, u) in MEASURES {
-        let _ = write!(
-            w,
-            " {n}{} |",
-            if u.is_empty() {
-                String::new()
-            } else {
-                format!(" [{u}]")
-            }
-        );
-    }
-    let _ = writeln!(w, "\n|---|---|{}", "---|".repeat(6));
+    header(w, &["scenario", "rate [Hz]"]);
     for (name, rate, m) in &h.thesis {
         match m {
             Some(m) => {
