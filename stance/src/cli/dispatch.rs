@@ -83,7 +83,10 @@ pub fn execute(cli: Cli) -> Result<(), Failure> {
             max_evaluations,
             json,
         } => {
-            let out = out.unwrap_or_else(|| fit::default_out(&recording));
+            let out = out.unwrap_or_else(|| {
+                let stem = recording::Recording::stem_of(&recording);
+                rundir::default_dir(&format!("fit-{stem}"))
+            });
             let r = fit::fit(&fit::FitRequest {
                 recording: &recording,
                 template: &template,
@@ -109,7 +112,7 @@ pub fn execute(cli: Cli) -> Result<(), Failure> {
             work,
             max_evaluations,
         } => {
-            let work = work.unwrap_or_else(human::default_work);
+            let work = work.unwrap_or_else(|| rundir::default_dir("human"));
             human::human(&data, &thesis, &template, &out, &work, max_evaluations)?;
             println!("{}", out.join("HUMAN.md").display());
             Ok(())

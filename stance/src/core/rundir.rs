@@ -8,16 +8,18 @@ use stance_common::table::Table;
 use stance_controller::Status;
 use std::path::{Path, PathBuf};
 
+/// `runs/<name>-<unix seconds>`: where a command writes when not told.
+pub fn default_dir(name: &str) -> PathBuf {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    PathBuf::from("runs").join(format!("{name}-{secs}"))
+}
+
 /// Creates the run directory (default `runs/<scenario>-<unix seconds>`) and writes the
 /// resolved scenario into it.
 pub fn create(out: Option<PathBuf>, scenario: &Scenario) -> Result<PathBuf, super::Failure> {
-    let dir = out.unwrap_or_else(|| {
-        let secs = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.as_secs())
-            .unwrap_or(0);
-        PathBuf::from("runs").join(format!("{}-{secs}", scenario.name))
-    });
+    let dir = out.unwrap_or_else(|| default_dir(&scenario.name));
     std::fs::create_dir_all(&dir).map_err(|e| {
         super::Failure::runtime(format!(
             "cannot create run directory {}: {e}",

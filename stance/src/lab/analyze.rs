@@ -200,30 +200,6 @@ pub fn print_measures(what: &str, m: &analysis::SwayMeasures) {
     }
 }
 
-/// The fields of [`analysis::SwayMeasures`] `print` shows (read back from JSON, where NaN
-/// is null).
-#[derive(serde::Deserialize)]
-struct MeasuresView {
-    #[serde(deserialize_with = "nan_if_null")]
-    rms_mm: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    mean_velocity_mm_s: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    velocity_rate_hz: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    d_short_mm2_s: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    h_short: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    h_long: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    critical_dt_s: f64,
-}
-
-fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
-    Ok(<Option<f64> as serde::Deserialize>::deserialize(d)?.unwrap_or(f64::NAN))
-}
-
 /// Prints the analysis in a few lines.
 pub fn print(v: &Value) {
     println!("── {} ──", v["scenario"].as_str().unwrap_or("?"));
@@ -267,16 +243,17 @@ pub fn print(v: &Value) {
             f["critical_dt_s"].as_f64().unwrap_or(f64::NAN)
         );
     }
-    if let Ok(m) = serde_json::from_value::<MeasuresView>(v["cop_measures"].clone()) {
+    let m = |k: &str| v["cop_measures"][k].as_f64().unwrap_or(f64::NAN);
+    if !v["cop_measures"].is_null() {
         println!(
             "COP sway: RMS {:.2} mm, mean velocity {:.2} mm/s (at {:.0} Hz), D_s {:.2} mm²/s, H_s {:.3}, H_l {:.3}, Δt_c {:.2} s (fixed regions)",
-            m.rms_mm,
-            m.mean_velocity_mm_s,
-            m.velocity_rate_hz,
-            m.d_short_mm2_s,
-            m.h_short,
-            m.h_long,
-            m.critical_dt_s
+            m("rms_mm"),
+            m("mean_velocity_mm_s"),
+            m("velocity_rate_hz"),
+            m("d_short_mm2_s"),
+            m("h_short"),
+            m("h_long"),
+            m("critical_dt_s")
         );
     }
     if let Some(s) = v["motion_share"]["ankle_share"].as_f64() {

@@ -17,7 +17,7 @@ use serde::Serialize;
 use stance_common::Scenario;
 use stance_common::analysis::SwayMeasures;
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// One recording of the data set and its subject.
 #[derive(Clone, Debug, Serialize)]
@@ -574,12 +574,4 @@ fn sd(v: &[f64]) -> f64 {
     }
     let m = v.iter().sum::<f64>() / v.len() as f64;
     (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
-}
-
-/// The default work directory of `stance human` (the fits' own outputs).
-pub fn default_work() -> PathBuf {
-    let t = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    PathBuf::from("runs").join(format!("human-{t}"))
 }

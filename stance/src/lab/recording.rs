@@ -34,6 +34,25 @@ pub struct Recording {
 }
 
 impl Recording {
+    /// The file's name up to its first dot (`BDS00089` of `BDS00089.csv.gz`).
+    pub fn stem(&self) -> String {
+        Self::stem_of(&self.path)
+    }
+
+    /// [`Recording::stem`] of a path.
+    pub fn stem_of(path: &Path) -> String {
+        path.file_name()
+            .map(|n| {
+                n.to_string_lossy()
+                    .split('.')
+                    .next()
+                    .unwrap_or("")
+                    .to_string()
+            })
+            .filter(|s| !s.is_empty())
+            .unwrap_or_else(|| "recording".into())
+    }
+
     /// Duration covered, s.
     pub fn duration_s(&self) -> f64 {
         self.cop_m.len() as f64 * self.dt_s

@@ -49,7 +49,7 @@ use serde::Serialize;
 use serde_json::json;
 use stance_common::Scenario;
 use stance_common::scenario::{BodyConfig, ControllerKind};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// Objective evaluations of a fit by default: about 10 s on this 2-core machine.
@@ -274,18 +274,7 @@ pub fn fit(req: &FitRequest<'_>) -> Result<FitResult, Failure> {
     bar.finish_and_clear();
     let (values, _) = natural(&best);
     let mut scenario = apply(&template, &values);
-    scenario.name = format!(
-        "fitted-{}",
-        req.recording
-            .file_name()
-            .map(|n| n
-                .to_string_lossy()
-                .split('.')
-                .next()
-                .unwrap_or("recording")
-                .to_string())
-            .unwrap_or_else(|| "recording".into())
-    );
+    scenario.name = format!("fitted-{}", rec.stem());
     let (model, per_seed) = model_target(&scenario, &seeds)?
         .ok_or_else(|| Failure::runtime("stance fit: the body falls at the fitted parameters"))?;
     let errors = Errors::between(&model, &target);
@@ -371,24 +360,6 @@ pub fn overlay(path: &Path, name: &str, rec: &Target, model: &Target) -> Result<
         ],
         true,
     )
-}
-
-/// The default output directory of a fit.
-pub fn default_out(recording: &Path) -> PathBuf {
-    let stem = recording
-        .file_name()
-        .map(|n| {
-            n.to_string_lossy()
-                .split('.')
-                .next()
-                .unwrap_or("recording")
-                .to_string()
-        })
-        .unwrap_or_else(|| "recording".into());
-    let t = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    PathBuf::from("runs").join(format!("fit-{stem}-{t}"))
 }
 
 /// Prints a fit: the parameters, then recording against model, measure by measure.
