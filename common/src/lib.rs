@@ -17,6 +17,7 @@ pub mod clock;
 pub mod cost;
 pub mod discretize;
 pub mod histograms;
+pub mod housekeeping;
 pub mod limits;
 pub mod lqr;
 pub mod messages;

@@ -252,6 +252,7 @@ impl LiveTable {
         let spooler = std::thread::Builder::new()
             .name("spool".into())
             .spawn(move || {
+                crate::housekeeping::demote_current_thread();
                 // Rows are formatted into this thread's own buffer and written with plain
                 // write(2) calls, so after an error the rows on disk are known exactly: the
                 // newlines in the bytes the kernel took.

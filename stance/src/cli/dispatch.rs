@@ -175,6 +175,14 @@ pub fn execute(cli: Cli) -> Result<(), Failure> {
             instance,
             seconds,
         } => check_peer::run(role, &instance, &scenario, seconds),
+        Command::Timer {
+            scenario,
+            overrides,
+            out,
+        } => {
+            let s = overrides.resolve(&scenario)?;
+            crate::launcher::sentinel::timer_command(&s, s.duration_s, &out)
+        }
         Command::Cleanup => cleanup(),
         Command::Plant(p) => process(Role::Plant, p),
         Command::Estimator(p) => process(Role::Estimator, p),

@@ -220,6 +220,19 @@ pub enum Command {
         #[arg(long, default_value_t = 3.0)]
         seconds: f64,
     },
+    /// The host's own limit: a lone timer thread (cyclictest-style, absolute sleeps) at the
+    /// scenario's rate with its plant's CPU, priority and memory settings; writes timer.json,
+    /// timer.lateness.hgrm/.hdr and timer.stalls.csv into --out.
+    Timer {
+        /// Scenario file (TOML).
+        scenario: PathBuf,
+        /// Duration (the timer runs that long) and rate (the horizon is ignored).
+        #[command(flatten)]
+        overrides: Overrides,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Remove the stale iceoryx2 resources of every dead node on this machine.
     Cleanup,
     /// The plant process (owns the clock).

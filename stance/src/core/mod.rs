@@ -7,6 +7,7 @@ pub mod records;
 pub mod role;
 pub mod rundir;
 pub mod sizes;
+pub mod timeline;
 
 pub use error::Failure;
 pub use role::Role;

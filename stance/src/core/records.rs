@@ -71,6 +71,39 @@ pub fn controller_header(model: &Model) -> Vec<String> {
     h
 }
 
+/// The plant's timeline per tick (`plant.timing.csv`), ns after `t_sample` of tick `k`:
+/// its wake-up, its measurement's publish; and the arrival of the torque answering tick
+/// `k − 1`, ns after that tick's `t_sample` (NaN on a miss).
+pub const PLANT_TIMING: [&str; 5] = [
+    "k",
+    "wake_ns",
+    "measurement_publish_ns",
+    "answer_arrival_ns",
+    "deadline_miss",
+];
+/// The estimator's timeline per measurement taken (`estimator.timing.csv`), ns after the
+/// measurement's `t_sample`; `estimate_publish_ns` is NaN when a newer measurement was taken
+/// in the same wake-up (only the newest is answered).
+pub const ESTIMATOR_TIMING: [&str; 4] = [
+    "k",
+    "measurement_publish_ns",
+    "measurement_receive_ns",
+    "estimate_publish_ns",
+];
+/// The controller's timeline per estimate taken (`controller.timing.csv`), ns after the
+/// estimate's `t_sample`; `torque_publish_ns` is NaN for an estimate skipped for a newer one.
+pub const CONTROLLER_TIMING: [&str; 4] = [
+    "k",
+    "estimate_publish_ns",
+    "estimate_receive_ns",
+    "torque_publish_ns",
+];
+
+/// A time stamp as ns after `t_sample_ns` (exact in f64 below 2^53 ns, 104 days).
+pub fn after(t_sample_ns: u64, stamp_ns: u64) -> f64 {
+    stamp_ns as f64 - t_sample_ns as f64
+}
+
 /// Fixed-size row buffers (no allocation per tick).
 pub struct RowBuf<const N: usize> {
     /// The values.

@@ -364,6 +364,7 @@ pub fn summarize(
         "expected_samples": scenario.samples(),
         "deadline_misses": misses,
         "miss_gaps": miss_gaps(traj),
+        "misses": super::timeline::Timeline::read(dir).map(|t| t.attribute()),
         "misses_source": misses_source,
         "miss_rate": misses.map(|m| if samples > 0 { m / samples as f64 } else { 0.0 }),
         "controller": if processes["external"]["role"] == "controller" { "external".to_string() } else { format!("{:?}", scenario.controller.kind).to_lowercase() },
@@ -409,6 +410,13 @@ pub fn print_summary(s: &Value) {
         s["samples"], s["expected_samples"]
     );
     println!("deadline misses  {}", describe_misses(s));
+    if s["misses"]["missed_ticks"].as_u64().unwrap_or(0) > 0 {
+        println!(
+            "miss causes      {} ({} events)",
+            super::timeline::describe(&s["misses"]),
+            s["misses"]["events"]
+        );
+    }
     if let Some(m) = s["controller_statuses"].as_object() {
         let parts: Vec<String> = m
             .iter()

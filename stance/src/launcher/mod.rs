@@ -7,6 +7,7 @@ pub mod external;
 pub mod overrides;
 pub mod preflight;
 pub mod run;
+pub mod sentinel;
 pub mod simulate;
 pub mod supervise;
 

@@ -3,6 +3,7 @@
 
 use super::Overrides;
 use super::children::Spawner;
+use super::sentinel::{Sentinel, TimerSettings};
 use super::supervise::{Ending, ExternalWatch, Supervision, Supervisor};
 use crate::core::rundir::{self, Summarised};
 use crate::core::{Failure, Role};
@@ -68,6 +69,7 @@ pub fn run(opts: RunOptions) -> Result<Finished, Failure> {
         scenario.duration_s,
         dir.display()
     );
+    let sentinel = start_sentinel(&scenario, opts.mode);
     let mut sup = Supervisor::start(&spawner, opts.external, opts.supervision)?;
     let mut external = opts
         .external
@@ -95,6 +97,12 @@ pub fn run(opts: RunOptions) -> Result<Finished, Failure> {
         processes["fell_at_s"] = serde_json::json!(t);
     }
     drop(external);
+    if let Some(s) = sentinel {
+        match s.finish().save(&dir, "sentinel") {
+            Ok(v) => processes["sentinel"] = v,
+            Err(e) => eprintln!("stance: the sentinel's files: {}: {e}", dir.display()),
+        }
+    }
     let summarised = summarise(&dir, &scenario, opts.mode, processes)?;
     let Ending {
         failure,
@@ -111,6 +119,25 @@ pub fn run(opts: RunOptions) -> Result<Finished, Failure> {
         summarised,
         result,
     })
+}
+
+/// The sentinel timer for a real-time run (`[realtime] sentinel`), at the sampling period.
+fn start_sentinel(scenario: &Scenario, mode: Mode) -> Option<Sentinel> {
+    if mode != Mode::Realtime || !scenario.realtime.sentinel {
+        return None;
+    }
+    let (cpu, fifo_priority) = scenario.realtime.sentinel_placement();
+    let period_ns = (scenario.dt_s * 1e9).round() as u64;
+    Sentinel::start(TimerSettings {
+        period_ns,
+        cpu,
+        fifo_priority,
+        stall_ns: TimerSettings::stall_threshold_ns(period_ns),
+    })
+    .map_err(|e| {
+        eprintln!("stance: warning: no sentinel timer ({e}); host stalls are not told apart")
+    })
+    .ok()
 }
 
 /// Checks the instance name, removes the stale resources of its dead nodes, and refuses an

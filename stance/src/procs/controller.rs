@@ -3,7 +3,7 @@
 //! the Newton iterations budgeted against the tick's deadline in real-time mode.
 
 use super::{ProcArgs, ProcessFiles, WAIT_SLICE};
-use crate::core::records::{controller_header, push_command};
+use crate::core::records::{CONTROLLER_TIMING, after, controller_header, push_command};
 use crate::core::{Failure, Role};
 use nalgebra::SVector;
 use serde_json::json;
@@ -13,6 +13,7 @@ use stance_common::messages::{
 };
 use stance_common::services::{self, Receiver, Sender};
 use stance_common::signals::stop_requested;
+use stance_common::table::RowSink;
 use stance_common::{Mode, Scenario};
 use stance_controller::policy::{ControlLaw, Policy, ZeroTorque};
 use stance_controller::solver::Unlimited;
@@ -38,13 +39,24 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
     mut law: L,
 ) -> Result<(), Failure> {
     let r = &scenario.realtime;
-    let (_rt, rt_report) = super::rt::apply(Role::Controller, r, &r.controller);
+    let (_rt, rt_report) = super::rt::apply(Role::Controller, r);
     let node = services::node(Role::Controller.as_str(), &args.instance)?;
     let rx = Receiver::<Estimate>::new(&node, &args.instance)?;
     // Created last: the plant starts the clock once this publisher exists.
     let tx = Sender::<Torque>::new(&node, &args.instance)?;
     let files = ProcessFiles::new(Role::Controller, args);
     let mut table = files.live_table(controller_header(&scenario.model()), scenario.samples())?;
+    let mut timing = files.timing_table(&CONTROLLER_TIMING, scenario.samples())?;
+    // An estimate's line of the timeline: its publish and receive, and the publish of the
+    // torque answering it (NaN when skipped for a newer one).
+    let timeline = |e: &Estimate, received: u64, t: Option<&Torque>| {
+        [
+            e.seq as f64,
+            after(e.t_sample_ns, e.t_publish_ns),
+            after(e.t_sample_ns, received),
+            t.map_or(f64::NAN, |t| after(e.t_sample_ns, t.t_publish_ns)),
+        ]
+    };
     let mut h_hop = Recorder::new(
         "estimate_hop",
         "estimate hop, estimator publish to controller receive, ns",
@@ -74,14 +86,17 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
                 Ok(()) => {
                     seq.accepted(e.seq);
                     h_hop.record(received.saturating_sub(e.t_publish_ns));
-                    if newest.is_some() {
+                    if let Some((old, at)) = &newest {
                         skipped += 1;
+                        timing.push(&timeline(old, *at, None));
                     }
-                    newest = Some(e);
+                    newest = Some((e, received));
                 }
             }
         }
-        let Some(e) = newest else { continue };
+        let Some((e, received)) = newest else {
+            continue;
+        };
         if woke.samples == 0 {
             late_wakeups += 1;
         }
@@ -95,7 +110,9 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
         } else {
             law.compute_with_budget(&x, &mut SyntheticLoad::new(&mut Unlimited, spin_ns))
         };
-        tx.send(torque(&e, &u, &info))?;
+        let t = torque(&e, &u, &info);
+        tx.send(t)?;
+        timing.push(&timeline(&e, received, Some(&t)));
         h_solve.record(info.solve_ns);
         h_iter.record(info.iterations as u64);
         push_command(&mut table, e.seq, &u, &info);
@@ -107,7 +124,7 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
         st.insert(s.as_str().into(), json!(statuses[i]));
     }
     let stats = json!({"solves": solves, "seq_resyncs": seq.resyncs(), "saturated_commands": law.saturated(), "skipped_stale_estimates": skipped, "late_wakeups": late_wakeups, "statuses": st, "rejected": rejects.to_json(rx.foreign()), "budgeted": budgeted, "margin_ms": r.margin_ms, "synthetic_iteration_load_us": r.synthetic_iteration_load_us, "realtime": rt_report});
-    files.finish(None, table, &[&h_hop, &h_solve, &h_iter], &stats)
+    files.finish(None, table, timing, &[&h_hop, &h_solve, &h_iter], &stats)
 }
 
 /// The torque answering estimate `e`, stamped last with its publish time.

@@ -3,7 +3,7 @@
 //! or the bare chain's pass-through).
 
 use super::{ProcArgs, ProcessFiles, WAIT_SLICE};
-use crate::core::records::{estimator_header, push_estimate};
+use crate::core::records::{ESTIMATOR_TIMING, after, estimator_header, push_estimate};
 use crate::core::{Failure, Role};
 use nalgebra::SVector;
 use serde_json::json;
@@ -14,6 +14,7 @@ use stance_common::messages::{
 };
 use stance_common::services::{self, Receiver, Sender};
 use stance_common::signals::stop_requested;
+use stance_common::table::RowSink;
 use stance_estimator::{DelayKalman, EstimateOut, Filtering, PassThrough, StateEstimator};
 use std::time::Instant;
 
@@ -39,7 +40,7 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
     mut est: E,
 ) -> Result<(), Failure> {
     let r = &scenario.realtime;
-    let (_rt, rt_report) = super::rt::apply(Role::Estimator, r, &r.estimator);
+    let (_rt, rt_report) = super::rt::apply(Role::Estimator, r);
     let mut h_hop = Recorder::new(
         "measurement_hop",
         "measurement hop, plant publish to estimator receive, ns",
@@ -57,6 +58,7 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
     let rx = Receiver::<Measurement>::new(&node, &args.instance)?;
     let files = ProcessFiles::new(Role::Estimator, args);
     let mut table = files.live_table(estimator_header(&scenario.model()), scenario.samples())?;
+    let mut timing = files.timing_table(&ESTIMATOR_TIMING, scenario.samples())?;
     let (mut rejects, mut torque_rejects) = (RejectCounts::default(), RejectCounts::default());
     let (mut seq, mut torque_seq) = (SeqTracker::default(), SeqTracker::default());
     let (mut updates, mut published, mut peer_deaths, mut late_wakeups) = (0u64, 0u64, 0u64, 0u64);
@@ -64,6 +66,17 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
     // The first tick whose measurement shows a joint beyond 90° (the body fell): what an
     // external plant's run reports, from the measurements.
     let mut fell_at_tick = None::<u64>;
+    // A measurement's line of the timeline: its publish and receive, and the publish of the
+    // estimate answering it (NaN when a newer one was answered instead).
+    let timeline = |m: &(Measurement, u64), e: Option<&Estimate>| {
+        let (m, received) = m;
+        [
+            m.seq as f64,
+            after(m.t_sample_ns, m.t_publish_ns),
+            after(m.t_sample_ns, *received),
+            e.map_or(f64::NAN, |e| after(m.t_sample_ns, e.t_publish_ns)),
+        ]
+    };
     while !stop_requested() {
         let w = rx.wait(WAIT_SLICE)?;
         // A dead-notifier event is a claim (any process can send it): a death counts when
@@ -76,7 +89,7 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             }
         }
         record_commands(&torque, &mut est, &mut torque_seq, &mut torque_rejects)?;
-        let mut newest = None;
+        let mut newest: Option<((Measurement, u64), EstimateOut<NX>, u64)> = None;
         while let Some(m) = rx.take()? {
             let received = monotonic_ns();
             if let Err(r) = m.check(NX, NU, seq.last(), received) {
@@ -98,18 +111,23 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             if fell_at_tick.is_none() && stance_common::body::fallen(y.as_slice(), NU) {
                 fell_at_tick = Some(m.seq);
             }
-            newest = Some((m, out, ns));
+            if let Some((old, ..)) = &newest {
+                timing.push(&timeline(old, None));
+            }
+            newest = Some(((m, received), out, ns));
         }
         if newest.is_some() && w.samples == 0 {
             late_wakeups += 1;
         }
         if let Some((m, out, ns)) = newest {
-            tx.send(estimate(&m, &out, ns))?;
+            let e = estimate(&m.0, &out, ns);
+            tx.send(e)?;
+            timing.push(&timeline(&m, Some(&e)));
             published += 1;
         }
     }
     let stats = json!({"updates": updates, "seq_resyncs": seq.resyncs() + torque_seq.resyncs(), "gated_measurements": est.gated(), "reinitialisations": est.reinitialised(), "published": published, "reported_misses": reported_misses, "fell_at_tick": fell_at_tick, "peer_deaths_seen": peer_deaths, "unconfirmed_dead_events": unconfirmed_dead_events, "late_wakeups": late_wakeups, "rejected_measurements": rejects.to_json(rx.foreign()), "rejected_torques": torque_rejects.to_json(torque.foreign()), "realtime": rt_report});
-    files.finish(None, table, &[&h_hop, &h_compute], &stats)
+    files.finish(None, table, timing, &[&h_hop, &h_compute], &stats)
 }
 
 /// Takes every buffered torque into the estimator's record of the commands in the motor

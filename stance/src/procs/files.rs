@@ -39,6 +39,19 @@ impl ProcessFiles {
         })
     }
 
+    /// The role's timeline (`<stem>.timing.csv`, the columns of
+    /// [`crate::core::records::PLANT_TIMING`] and its siblings), spooled like its table.
+    pub fn timing_table(&self, header: &[&str], rows: usize) -> Result<LiveTable, Failure> {
+        let path = self.dir.join(format!("{}.timing.csv", self.stem));
+        let header = header.iter().map(|h| h.to_string()).collect();
+        LiveTable::create(header, rows, &path, SPOOL_PERIOD).map_err(|e| {
+            Failure::runtime(format!(
+                "{}: cannot start the timing table: {e}",
+                partial_path(&path).display()
+            ))
+        })
+    }
+
     /// Finishes the table, saves the histograms and writes the statistics; every error of
     /// the run (`failure`) and of writing, each on its own line (one failed write does not
     /// hide the others).
@@ -46,18 +59,21 @@ impl ProcessFiles {
         &self,
         failure: Option<String>,
         table: LiveTable,
+        timing: LiveTable,
         histograms: &[&Recorder],
         stats: &serde_json::Value,
     ) -> Result<(), Failure> {
         let mut errors: Vec<String> = failure.into_iter().collect();
-        let dropped = table.dropped();
-        match table.finish() {
-            Err(e) => errors.push(format!("{}: {e}", self.role)),
-            Ok(_) if dropped > 0 => errors.push(format!(
-                "{}: {dropped} rows beyond the reserved capacity were not recorded",
-                self.role
-            )),
-            Ok(_) => {}
+        for t in [table, timing] {
+            let dropped = t.dropped();
+            match t.finish() {
+                Err(e) => errors.push(format!("{}: {e}", self.role)),
+                Ok(_) if dropped > 0 => errors.push(format!(
+                    "{}: {dropped} rows beyond the reserved capacity were not recorded",
+                    self.role
+                )),
+                Ok(_) => {}
+            }
         }
         for h in histograms {
             if let Err(e) = h.save(&self.dir, &self.stem) {

@@ -3,7 +3,9 @@
 //! them, misses and the fallback) and [`Simulator`] (the body, or no body for `--bare`).
 
 use super::{ProcArgs, ProcessFiles, progress::Progress};
-use crate::core::records::{bare_plant_header, plant_header, push_bare_plant, push_plant};
+use crate::core::records::{
+    PLANT_TIMING, after, bare_plant_header, plant_header, push_bare_plant, push_plant,
+};
 use crate::core::{Failure, Role};
 use nalgebra::SVector;
 use serde_json::json;
@@ -68,8 +70,7 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
     header: fn(&Model) -> Vec<String>,
     record: RecordRow<NX, NU>,
 ) -> Result<(), Failure> {
-    let (_rt, rt_report) =
-        super::rt::apply(Role::Plant, &scenario.realtime, &scenario.realtime.plant);
+    let (_rt, rt_report) = super::rt::apply(Role::Plant, &scenario.realtime);
     let mut hist = Histograms::new();
     let node = services::node(Role::Plant.as_str(), &args.instance)?;
     let tx = Sender::<Measurement>::new(&node, &args.instance)?;
@@ -80,6 +81,7 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
     let n = scenario.samples();
     let files = ProcessFiles::new(Role::Plant, args);
     let mut table = files.live_table(header(&scenario.model()), n)?;
+    let mut timing = files.timing_table(&PLANT_TIMING, n)?;
     let miss_policy = MissPolicy::<NX, NU>::for_scenario(scenario)
         .map_err(|e| Failure::runtime(format!("plant: the lqr fallback's DARE: {e}")))?;
     let dt_ns = (scenario.dt_s * 1e9).round() as u64;
@@ -112,8 +114,17 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
         } else {
             NO_ANSWER
         };
-        tx.send(measurement(k, t_sample_ns, answered, &tick))?;
+        let m = measurement(k, t_sample_ns, answered, &tick);
+        tx.send(m)?;
         record(&mut table, &tick, scenario.dt_s, plan.miss, plan.latency_ns);
+        let nan_or = |v: Option<u64>| v.map_or(f64::NAN, |v| v as f64);
+        timing.push(&[
+            k as f64,
+            nan_or(plan.timing.wake_lateness),
+            after(t_sample_ns, m.t_publish_ns),
+            nan_or(plan.timing.end_to_end),
+            if plan.miss { 1.0 } else { 0.0 },
+        ]);
         body.end_tick();
         ticks += 1;
         if body.fallen() {
@@ -138,9 +149,11 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
         "rejected": c.rejected.to_json(rx.foreign()),
         "mode": args.mode.as_str(),
         "bare": args.bare,
+        "t0_ns": pacer.deadline_ns(0),
+        "dt_ns": dt_ns,
         "realtime": rt_report,
     });
-    files.finish(failure, table, &hist.all(), &stats)
+    files.finish(failure, table, timing, &hist.all(), &stats)
 }
 
 /// The last lines on the terminal: ticks and misses, and where the body fell.

@@ -20,6 +20,7 @@ impl Progress {
         let p = state.clone();
         let terminal = std::io::stderr().is_terminal();
         let thread = std::thread::spawn(move || {
+            stance_common::housekeeping::demote_current_thread();
             let mut last_line = std::time::Instant::now();
             while !p.2.load(Ordering::Relaxed) {
                 std::thread::sleep(Duration::from_millis(250));

@@ -4,7 +4,7 @@
 
 use crate::core::Role;
 use serde_json::{Value, json};
-use stance_common::scenario::{ProcessRt, RealtimeConfig};
+use stance_common::scenario::RealtimeConfig;
 use std::io::Write;
 
 /// Keeps the dma-latency request alive (the kernel drops it when the file is closed).
@@ -16,8 +16,15 @@ fn os_err() -> String {
     std::io::Error::last_os_error().to_string()
 }
 
-/// Applies the settings for `role`; returns the guard and `{asked, granted, warnings}`.
-pub fn apply(role: Role, cfg: &RealtimeConfig, p: &ProcessRt) -> (RtGuard, Value) {
+/// Applies the settings for `role` (its own table over the profile's); returns the guard and
+/// `{asked, granted, warnings}`.
+pub fn apply(role: Role, cfg: &RealtimeConfig) -> (RtGuard, Value) {
+    let p = &cfg.process(match role {
+        Role::Plant => stance_common::scenario::RtRole::Plant,
+        Role::Estimator => stance_common::scenario::RtRole::Estimator,
+        Role::Controller => stance_common::scenario::RtRole::Controller,
+    });
+    let (lock_memory, dma_latency_zero) = (cfg.locks_memory(), cfg.holds_dma_latency());
     let mut granted = serde_json::Map::new();
     let mut warnings: Vec<String> = Vec::new();
     if let Some(cpus) = &p.cpus {
@@ -48,7 +55,7 @@ pub fn apply(role: Role, cfg: &RealtimeConfig, p: &ProcessRt) -> (RtGuard, Value
             warnings.push(format!("SCHED_FIFO priority {prio} refused: {}", os_err()));
         }
     }
-    if cfg.lock_memory {
+    if lock_memory {
         // SAFETY: plain syscall.
         if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } == 0 {
             granted.insert("lock_memory".into(), json!(true));
@@ -57,7 +64,7 @@ pub fn apply(role: Role, cfg: &RealtimeConfig, p: &ProcessRt) -> (RtGuard, Value
         }
     }
     let mut dma = None;
-    if cfg.dma_latency_zero {
+    if dma_latency_zero {
         match std::fs::OpenOptions::new()
             .write(true)
             .open("/dev/cpu_dma_latency")
@@ -70,9 +77,9 @@ pub fn apply(role: Role, cfg: &RealtimeConfig, p: &ProcessRt) -> (RtGuard, Value
             Err(e) => warnings.push(format!("holding /dev/cpu_dma_latency at 0 refused: {e}")),
         }
     }
-    let asked = json!({"cpus": p.cpus, "fifo_priority": p.fifo_priority, "lock_memory": cfg.lock_memory, "dma_latency_zero": cfg.dma_latency_zero});
+    let asked = json!({"profile": cfg.profile, "cpus": p.cpus, "fifo_priority": p.fifo_priority, "lock_memory": lock_memory, "dma_latency_zero": dma_latency_zero});
     let any_asked =
-        p.cpus.is_some() || p.fifo_priority.is_some() || cfg.lock_memory || cfg.dma_latency_zero;
+        p.cpus.is_some() || p.fifo_priority.is_some() || lock_memory || dma_latency_zero;
     if any_asked {
         eprintln!(
             "{role}: real-time settings asked {asked}, granted {}",
