@@ -1,19 +1,70 @@
-//! Loop benchmark: the three-process loop at several rates beside a bare three-process chain
-//! (same channels and wake-ups, no work) measured in the same run, then the deadline budget
-//! under synthetic per-iteration load.
+//! Loop benchmark, paired and interleaved: the three-process loop, the bare chain (the same
+//! processes, channels and wake-ups doing no work) and a lone timer thread (the host's own
+//! limit) alternate in short segments (ABC, BCA, CAB, …), so slow changes of the shared host hit
+//! every arm alike, and each comparison is a paired difference with a 95 % interval.
 //!
 //! ```sh
 //! cargo build --release -p stance && cargo run --release -p stance-bench --bin loop-bench -- \
-//!     [--scenario scenarios/ankle-hip-benchmark.toml] [--rates 50,500,1000,2000] [--duration 10] \
-//!     [--load-us 400] [--out runs/loop-bench]
+//!     [--scenario scenarios/ankle-hip-benchmark.toml] [--rates 1000] [--segments 10] \
+//!     [--segment-s 6] [--arms loop,bare,timer,default] [--loads cpu,memory,io] [--out runs/loop-bench]
 //! ```
+//!
+//! Writes `bench.json` (every segment, the paired intervals, the miss causes, the targets) and
+//! merged histograms `<rate>-<arm>.hdr` into `--out`; `stance report <out>` draws them.
 #![allow(missing_docs)]
 
-use serde_json::Value;
+use hdrhistogram::Histogram;
+use serde_json::{Value, json};
+use stance_bench::hogs::{Hog, Load};
+use stance_bench::{Interval, rotation};
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
 
-/// The three-process loop at several rates beside the bare chain, then the budget under load.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum Kind {
+    /// The loop with the scenario's real-time settings (its profile).
+    Loop,
+    /// The bare chain with the same settings.
+    Bare,
+    /// `stance timer` with the plant's settings.
+    Timer,
+    /// The loop under default scheduling (`profile = "none"`, no per-process settings).
+    Default,
+    /// The bare chain under default scheduling.
+    DefaultBare,
+    /// The loop with the deadline budget off.
+    NoBudget,
+}
+
+impl Kind {
+    fn as_str(self) -> &'static str {
+        match self {
+            Kind::Loop => "loop",
+            Kind::Bare => "bare",
+            Kind::Timer => "timer",
+            Kind::Default => "default",
+            Kind::DefaultBare => "default-bare",
+            Kind::NoBudget => "no-budget",
+        }
+    }
+}
+
+#[derive(Clone, Copy)]
+struct Arm {
+    kind: Kind,
+    load: Option<Load>,
+}
+
+impl Arm {
+    fn label(&self) -> String {
+        match self.load {
+            Some(l) => format!("{}+{}", self.kind.as_str(), l.as_str()),
+            None => self.kind.as_str().into(),
+        }
+    }
+}
+
+/// Paired, interleaved loop benchmark.
 #[derive(clap::Parser)]
 #[command(name = "loop-bench")]
 struct Args {
@@ -21,15 +72,26 @@ struct Args {
     #[arg(long, default_value_os_t = root().join("scenarios/ankle-hip-benchmark.toml"))]
     scenario: PathBuf,
     /// Sampling rates, Hz, comma-separated.
-    #[arg(long, value_delimiter = ',', default_value = "50,500,1000,2000")]
+    #[arg(long, value_delimiter = ',', default_value = "1000")]
     rates: Vec<f64>,
-    /// Seconds per run.
-    #[arg(long, default_value_t = 10.0)]
-    duration: f64,
-    /// Synthetic busy work per Newton iteration in the budget runs, µs.
-    #[arg(long, default_value_t = 400.0)]
-    load_us: f64,
-    /// Where the run directories go.
+    /// Segments per arm (each arm runs once per segment, in rotated order).
+    #[arg(long, default_value_t = 10)]
+    segments: usize,
+    /// Seconds per segment.
+    #[arg(long, default_value_t = 6.0)]
+    segment_s: f64,
+    /// The arms, comma-separated.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        value_enum,
+        default_value = "loop,bare,timer,default"
+    )]
+    arms: Vec<Kind>,
+    /// Loads: adds `loop+<load>` and `bare+<load>` arms with the load running beside them.
+    #[arg(long, value_delimiter = ',', value_enum)]
+    loads: Vec<Load>,
+    /// Where the segments' run directories and bench.json go.
     #[arg(long, default_value_os_t = root().join("runs/loop-bench"))]
     out: PathBuf,
     /// The stance executable (a release build).
@@ -44,40 +106,18 @@ fn root() -> PathBuf {
         .to_path_buf()
 }
 
-fn run(a: &Args, scenario: &Path, rate: f64, extra: &[&str], out: &Path) -> Result<Value, String> {
-    let _ = std::fs::remove_dir_all(out);
-    let output = Command::new(&a.stance)
-        .arg("run")
-        .arg(scenario)
-        .args([
-            "--rate-hz",
-            &rate.to_string(),
-            "--duration",
-            &a.duration.to_string(),
-            "--out",
-        ])
-        .arg(out)
-        .args(extra)
-        .output()
-        .map_err(|e| format!("{}: {e}", a.stance.display()))?;
-    if !output.status.success() {
-        return Err(format!(
-            "stance run failed for {}: {}",
-            out.display(),
-            String::from_utf8_lossy(&output.stderr)
-        ));
-    }
-    let path = out.join("summary.json");
-    let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-    serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
-}
-
-fn miss_percent(v: &Value) -> f64 {
-    v["miss_rate"].as_f64().unwrap_or(f64::NAN) * 100.0
-}
-
-fn us(v: &Value, hist: &str, q: &str) -> f64 {
-    v["latency_ns"][hist][q].as_f64().unwrap_or(f64::NAN) / 1e3
+/// One segment of one arm.
+struct Seg {
+    miss_pct: f64,
+    /// Miss events (runs of consecutive missed ticks; for the timer, stalls) per minute.
+    events_per_min: f64,
+    p50_us: f64,
+    p99_us: f64,
+    p999_us: f64,
+    solve_p50_us: f64,
+    solve_p99_us: f64,
+    causes: Value,
+    dir: PathBuf,
 }
 
 fn main() -> ExitCode {
@@ -91,6 +131,137 @@ fn main() -> ExitCode {
     }
 }
 
+/// The scenario of an arm: the given one, or with default scheduling, or without the budget.
+fn arm_scenario(a: &Args, kind: Kind) -> Result<PathBuf, String> {
+    let mut sc = stance_common::Scenario::load(&a.scenario).map_err(|e| e.to_string())?;
+    let name = match kind {
+        Kind::Default | Kind::DefaultBare => {
+            sc.realtime.profile = stance_common::scenario::RtProfile::None;
+            sc.realtime.plant = Default::default();
+            sc.realtime.estimator = Default::default();
+            sc.realtime.controller = Default::default();
+            sc.realtime.lock_memory = false;
+            sc.realtime.dma_latency_zero = false;
+            "default"
+        }
+        Kind::NoBudget => {
+            sc.realtime.budget = false;
+            "no-budget"
+        }
+        _ => "as-given",
+    };
+    let p = a.out.join(format!("{name}.toml"));
+    let text = toml::to_string_pretty(&sc).map_err(|e| e.to_string())?;
+    std::fs::write(&p, text).map_err(|e| format!("{}: {e}", p.display()))?;
+    Ok(p)
+}
+
+fn run_segment(a: &Args, arm: &Arm, scenario: &Path, rate: f64, dir: &Path) -> Result<Seg, String> {
+    let _ = std::fs::remove_dir_all(dir);
+    let mut cmd = Command::new(&a.stance);
+    let timer = arm.kind == Kind::Timer;
+    cmd.arg(if timer { "timer" } else { "run" })
+        .arg(scenario)
+        .args(["--rate-hz", &rate.to_string()])
+        .args(["--duration", &a.segment_s.to_string(), "--out"])
+        .arg(dir);
+    if matches!(arm.kind, Kind::Bare | Kind::DefaultBare) {
+        cmd.arg("--bare");
+    }
+    let hog = arm
+        .load
+        .map(|l| Hog::start(l, &a.out))
+        .transpose()
+        .map_err(|e| format!("starting the load: {e}"))?;
+    let output = cmd
+        .output()
+        .map_err(|e| format!("{}: {e}", a.stance.display()))?;
+    drop(hog);
+    if !output.status.success() {
+        return Err(format!(
+            "{} failed for {}: {}",
+            arm.label(),
+            dir.display(),
+            String::from_utf8_lossy(&output.stderr)
+        ));
+    }
+    let read = |f: &str| -> Result<Value, String> {
+        let p = dir.join(f);
+        let t = std::fs::read_to_string(&p).map_err(|e| format!("{}: {e}", p.display()))?;
+        serde_json::from_str(&t).map_err(|e| format!("{}: {e}", p.display()))
+    };
+    let us = |v: &Value, q: &str| v[q].as_f64().unwrap_or(f64::NAN) / 1e3;
+    let minutes = a.segment_s / 60.0;
+    if timer {
+        let v = read("timer.json")?;
+        let l = &v["lateness_ns"];
+        let wakes =
+            v["wakes"].as_f64().unwrap_or(0.0) + v["skipped_deadlines"].as_f64().unwrap_or(0.0);
+        return Ok(Seg {
+            miss_pct: 100.0 * v["late_beyond_period"].as_f64().unwrap_or(f64::NAN) / wakes.max(1.0),
+            events_per_min: v["stalls"].as_f64().unwrap_or(f64::NAN) / minutes,
+            p50_us: us(l, "p50"),
+            p99_us: us(l, "p99"),
+            p999_us: us(l, "p99_9"),
+            solve_p50_us: f64::NAN,
+            solve_p99_us: f64::NAN,
+            causes: Value::Null,
+            dir: dir.to_path_buf(),
+        });
+    }
+    let s = read("summary.json")?;
+    let e = &s["latency_ns"]["plant.end_to_end"];
+    let solve = &s["latency_ns"]["controller.solve"];
+    Ok(Seg {
+        miss_pct: 100.0 * s["miss_rate"].as_f64().unwrap_or(f64::NAN),
+        events_per_min: s["misses"]["events"].as_f64().unwrap_or(f64::NAN) / minutes,
+        p50_us: us(e, "p50"),
+        p99_us: us(e, "p99"),
+        p999_us: us(e, "p99_9"),
+        solve_p50_us: us(solve, "p50"),
+        solve_p99_us: us(solve, "p99"),
+        causes: s["misses"]["causes"].clone(),
+        dir: dir.to_path_buf(),
+    })
+}
+
+/// The segments' histograms of an arm merged (end to end; the timer's lateness).
+fn merged(segs: &[Seg], timer: bool) -> Histogram<u64> {
+    let mut h = Histogram::<u64>::new_with_bounds(1, stance_common::histograms::HIGHEST_NS, 3)
+        .expect("valid bounds");
+    let f = if timer {
+        "timer.lateness.hdr"
+    } else {
+        "plant.end_to_end.hdr"
+    };
+    for s in segs {
+        if let Ok(x) = stance_common::histograms::load(&s.dir.join(f)) {
+            h.add(&x).expect("same bounds");
+        }
+    }
+    h
+}
+
+fn save_hdr(h: &Histogram<u64>, p: &Path) -> Result<(), String> {
+    use hdrhistogram::serialization::{Serializer, V2Serializer};
+    let mut bin = Vec::new();
+    V2Serializer::new()
+        .serialize(h, &mut bin)
+        .map_err(|e| format!("{e:?}"))?;
+    std::fs::write(p, bin).map_err(|e| format!("{}: {e}", p.display()))
+}
+
+fn sum_causes(segs: &[Seg]) -> Value {
+    let mut m = serde_json::Map::new();
+    for s in segs {
+        for (k, v) in s.causes.as_object().into_iter().flatten() {
+            let n = m.get(k).and_then(Value::as_u64).unwrap_or(0) + v.as_u64().unwrap_or(0);
+            m.insert(k.clone(), json!(n));
+        }
+    }
+    Value::Object(m)
+}
+
 fn bench(a: &Args) -> Result<(), String> {
     if !a.stance.exists() {
         return Err(format!(
@@ -98,90 +269,228 @@ fn bench(a: &Args) -> Result<(), String> {
             a.stance.display()
         ));
     }
-    let scenario = stance_common::Scenario::load(&a.scenario).map_err(|e| e.to_string())?;
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
+    let mut arms: Vec<Arm> = a
+        .arms
+        .iter()
+        .map(|&kind| Arm { kind, load: None })
+        .collect();
+    for &l in &a.loads {
+        for kind in [Kind::Loop, Kind::Bare] {
+            arms.push(Arm {
+                kind,
+                load: Some(l),
+            });
+        }
+    }
+    let scenarios: Vec<PathBuf> = arms
+        .iter()
+        .map(|arm| arm_scenario(a, arm.kind))
+        .collect::<Result<_, _>>()?;
+    let labels: Vec<String> = arms.iter().map(Arm::label).collect();
     println!(
-        "loop benchmark: {} for {} s per run, bare chain measured in the same run",
+        "loop benchmark: {}, arms {} interleaved in {} segments of {} s per rate",
         a.scenario.display(),
-        a.duration
+        labels.join(", "),
+        a.segments,
+        a.segment_s
     );
-    println!(
-        "{:>7} | {:>8} {:>8} {:>8} | {:>8} {:>8} {:>8} | {:>8} {:>8} {:>8} | {:>9} {:>9}",
-        "rate",
-        "miss %",
-        "bare %",
-        "Δ pp",
-        "e2e p50",
-        "p99",
-        "p99.9",
-        "bare p50",
-        "p99",
-        "p99.9",
-        "p99 ratio",
-        "solve p99"
-    );
+    let mut report = Vec::new();
     for &rate in &a.rates {
-        let bare = run(
-            a,
-            &a.scenario,
-            rate,
-            &["--bare"],
-            &a.out.join(format!("bare-{rate}")),
-        )?;
-        let lp = run(
-            a,
-            &a.scenario,
-            rate,
-            &[],
-            &a.out.join(format!("loop-{rate}")),
-        )?;
-        let (m, mb) = (miss_percent(&lp), miss_percent(&bare));
-        let e = |v: &Value, q| us(v, "plant.end_to_end", q);
-        println!(
-            "{:>5} Hz | {:>8.3} {:>8.3} {:>+8.3} | {:>8.1} {:>8.1} {:>8.1} | {:>8.1} {:>8.1} {:>8.1} | {:>8.2}x {:>9.1}",
-            rate,
-            m,
-            mb,
-            m - mb,
-            e(&lp, "p50"),
-            e(&lp, "p99"),
-            e(&lp, "p99_9"),
-            e(&bare, "p50"),
-            e(&bare, "p99"),
-            e(&bare, "p99_9"),
-            e(&lp, "p99") / e(&bare, "p99"),
-            us(&lp, "controller.solve", "p99"),
-        );
+        let mut segs: Vec<Vec<Seg>> = arms.iter().map(|_| Vec::new()).collect();
+        for s in 0..a.segments {
+            for i in rotation(arms.len(), s) {
+                let dir = a.out.join(format!("{rate}/{}/s{s}", labels[i]));
+                eprint!(
+                    "\r{rate} Hz: segment {} of {}, {:<16}",
+                    s + 1,
+                    a.segments,
+                    labels[i]
+                );
+                segs[i].push(run_segment(a, &arms[i], &scenarios[i], rate, &dir)?);
+            }
+        }
+        eprintln!();
+        report.push(summarise(a, rate, &arms, &labels, &segs)?);
     }
-    println!("(end to end: t_sample of tick k to its torque's arrival at the plant, µs)");
-
-    // The budget under load: extra busy work in every Newton iteration at 1 kHz.
+    let path = a.out.join("bench.json");
+    let v = json!({"scenario": a.scenario, "segments": a.segments, "segment_s": a.segment_s, "rates": report});
+    std::fs::write(&path, serde_json::to_string_pretty(&v).expect("plain data"))
+        .map_err(|e| format!("{}: {e}", path.display()))?;
     println!(
-        "\nbudget under {} µs of synthetic work per Newton iteration, 1 kHz:",
-        a.load_us
+        "\n{} (draw it: stance report {})",
+        path.display(),
+        a.out.display()
     );
-    println!("{:>10} | {:>8} | statuses", "budget", "miss %");
-    for budget in [false, true] {
-        let mut sc = scenario.clone();
-        sc.realtime.budget = budget;
-        sc.realtime.synthetic_iteration_load_us = a.load_us;
-        let p = a.out.join(format!("loaded-{budget}.toml"));
-        let text = toml::to_string_pretty(&sc).map_err(|e| e.to_string())?;
-        std::fs::write(&p, text).map_err(|e| format!("{}: {e}", p.display()))?;
-        let s = run(a, &p, 1000.0, &[], &a.out.join(format!("loaded-{budget}")))?;
-        let st: Vec<String> = s["controller_statuses"]
-            .as_object()
-            .into_iter()
-            .flatten()
-            .filter(|(_, v)| v.as_u64().unwrap_or(0) > 0)
-            .map(|(k, v)| format!("{k} {v}"))
-            .collect();
+    Ok(())
+}
+
+fn col(segs: &[Seg], f: fn(&Seg) -> f64) -> Vec<f64> {
+    segs.iter().map(f).collect()
+}
+
+fn summarise(
+    a: &Args,
+    rate: f64,
+    arms: &[Arm],
+    labels: &[String],
+    segs: &[Vec<Seg>],
+) -> Result<Value, String> {
+    println!("\n── {rate} Hz ──");
+    println!(
+        "{:<14} | {:>8} {:>8} | {:>9} | {:>8} {:>8} {:>8} | {:>8} {:>8}",
+        "arm", "miss %", "(max)", "events/min", "p50 µs", "p99", "p99.9", "solve p50", "p99"
+    );
+    let mut arms_json = serde_json::Map::new();
+    let mut hists = Vec::new();
+    for (i, arm) in arms.iter().enumerate() {
+        let s = &segs[i];
+        let timer = arm.kind == Kind::Timer;
+        let h = merged(s, timer);
+        let hp = a.out.join(format!("{rate}-{}.hdr", labels[i]));
+        save_hdr(&h, &hp)?;
+        let q = |x: f64| h.value_at_quantile(x) as f64 / 1e3;
+        let miss = Interval::of(&col(s, |x| x.miss_pct));
+        let max = col(s, |x| x.miss_pct).into_iter().fold(0.0, f64::max);
+        let ev = Interval::of(&col(s, |x| x.events_per_min));
+        let solve50 = col(s, |x| x.solve_p50_us);
+        let solve99 = col(s, |x| x.solve_p99_us);
+        let med = |mut v: Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+        };
         println!(
-            "{:>10} | {:>8.3} | {}",
-            if budget { "on" } else { "off" },
-            miss_percent(&s),
-            st.join(", ")
+            "{:<14} | {:>8.3} {:>8.3} | {:>9.1} | {:>8.1} {:>8.1} {:>8.1} | {:>8.1} {:>8.1}",
+            labels[i],
+            miss.mean,
+            max,
+            ev.mean,
+            q(0.5),
+            q(0.99),
+            q(0.999),
+            med(solve50.clone()),
+            med(solve99.clone())
+        );
+        arms_json.insert(labels[i].clone(), json!({
+            "histogram": hp.file_name().map(|f| f.to_string_lossy().to_string()),
+            "what": if timer { "timer wake-up lateness" } else { "end to end" },
+            "miss_pct": col(s, |x| x.miss_pct), "events_per_min": col(s, |x| x.events_per_min),
+            "p50_us": col(s, |x| x.p50_us), "p99_us": col(s, |x| x.p99_us), "p999_us": col(s, |x| x.p999_us),
+            "merged_us": {"p50": q(0.5), "p99": q(0.99), "p99_9": q(0.999), "max": h.max() as f64 / 1e3},
+            "solve_p50_us": med(solve50), "solve_p99_us": med(solve99),
+            "causes": sum_causes(s),
+        }));
+        hists.push(h);
+    }
+    println!(
+        "(miss %: mean over segments; p50/p99/p99.9: merged histograms — end to end, t_sample to the torque's arrival; the timer's wake-up lateness)"
+    );
+    // Paired differences.
+    let find =
+        |kind: Kind, load: Option<Load>| arms.iter().position(|x| x.kind == kind && x.load == load);
+    let mut pairs = Vec::new();
+    let mut pair = |x: usize, y: usize| {
+        let (sx, sy) = (&segs[x], &segs[y]);
+        let d = |f: fn(&Seg) -> f64| Interval::paired(&col(sx, f), &col(sy, f));
+        let (m, e, p50, p99) = (
+            d(|s| s.miss_pct),
+            d(|s| s.events_per_min),
+            d(|s| s.p50_us),
+            d(|s| s.p99_us),
+        );
+        println!(
+            "{:>14} − {:<14} miss {m} pp, events {e} /min, p50 {p50} µs, p99 {p99} µs",
+            labels[x], labels[y]
+        );
+        let iv = |i: Interval| json!({"mean": i.mean, "lo": i.lo, "hi": i.hi, "n": i.n});
+        pairs.push(json!({"a": labels[x], "b": labels[y], "miss_pp": iv(m), "events_per_min": iv(e), "p50_us": iv(p50), "p99_us": iv(p99)}));
+    };
+    println!("paired differences, mean [95 % interval] over segments:");
+    let (lp, bare) = (find(Kind::Loop, None), find(Kind::Bare, None));
+    for (x, y) in [
+        (lp, bare),
+        (find(Kind::Default, None), lp),
+        (find(Kind::Default, None), find(Kind::DefaultBare, None)),
+        (find(Kind::NoBudget, None), lp),
+        (bare, find(Kind::Timer, None)),
+    ] {
+        if let (Some(x), Some(y)) = (x, y) {
+            pair(x, y);
+        }
+    }
+    for &l in &a.loads {
+        for (x, y) in [
+            (find(Kind::Loop, Some(l)), find(Kind::Bare, Some(l))),
+            (find(Kind::Loop, Some(l)), lp),
+        ] {
+            if let (Some(x), Some(y)) = (x, y) {
+                pair(x, y);
+            }
+        }
+    }
+    let causes = lp.map(|i| sum_causes(&segs[i]));
+    if let Some(c) = &causes {
+        println!("loop miss causes (ticks): {}", describe(c));
+    }
+    if let Some(b) = bare {
+        println!(
+            "bare miss causes (ticks): {}",
+            describe(&sum_causes(&segs[b]))
         );
     }
-    Ok(())
+    let targets = match (lp, bare) {
+        (Some(l), Some(b)) => targets(&segs[l], &segs[b], &hists[l], &hists[b]),
+        _ => Value::Null,
+    };
+    Ok(
+        json!({"rate_hz": rate, "arms": arms_json, "paired": pairs, "loop_causes": causes, "targets": targets}),
+    )
+}
+
+fn describe(c: &Value) -> String {
+    let mut v: Vec<(String, u64)> = c
+        .as_object()
+        .into_iter()
+        .flatten()
+        .filter_map(|(k, v)| v.as_u64().filter(|n| *n > 0).map(|n| (k.clone(), n)))
+        .collect();
+    v.sort_by_key(|(_, n)| std::cmp::Reverse(*n));
+    if v.is_empty() {
+        return "none".into();
+    }
+    v.iter()
+        .map(|(k, n)| format!("{k} {n}"))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The issue's targets for loop against bare, printed and returned.
+fn targets(l: &[Seg], b: &[Seg], hl: &Histogram<u64>, hb: &Histogram<u64>) -> Value {
+    let m = Interval::paired(&col(l, |s| s.miss_pct), &col(b, |s| s.miss_pct));
+    let q = |h: &Histogram<u64>, x: f64| h.value_at_quantile(x) as f64 / 1e3;
+    let med = |v: Vec<f64>| {
+        let mut v = v;
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    };
+    let (s50, s99) = (
+        med(col(l, |s| s.solve_p50_us)),
+        med(col(l, |s| s.solve_p99_us)),
+    );
+    let miss_ok = m.mean <= 0.05 && m.hi <= 0.1;
+    let p99_bound = 1.2 * (q(hb, 0.99) + s99);
+    let p50_bound = q(hb, 0.5) + s50 + 10.0;
+    let (p99_ok, p50_ok) = (q(hl, 0.99) <= p99_bound, q(hl, 0.5) <= p50_bound);
+    let yes = |b: bool| if b { "met" } else { "NOT met" };
+    println!(
+        "targets: loop − bare ≤ 0.05 pp (upper end ≤ 0.1): {m} → {}; loop p99 {:.1} ≤ 1.2 × (bare p99 + solve p99) = {p99_bound:.1} µs → {}; loop p50 {:.1} ≤ bare p50 + solve p50 + 10 = {p50_bound:.1} µs → {}",
+        yes(miss_ok),
+        q(hl, 0.99),
+        yes(p99_ok),
+        q(hl, 0.5),
+        yes(p50_ok)
+    );
+    json!({"miss_pp": {"mean": m.mean, "lo": m.lo, "hi": m.hi, "met": miss_ok},
+           "p99": {"loop_us": q(hl, 0.99), "bound_us": p99_bound, "met": p99_ok},
+           "p50": {"loop_us": q(hl, 0.5), "bound_us": p50_bound, "met": p50_ok}})
 }

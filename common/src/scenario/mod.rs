@@ -268,15 +268,15 @@ impl RealtimeConfig {
                 .or_else(|| two_core.then_some(TWO_CORE_PRIORITIES[rank])),
         }
     }
-    /// Where the launcher's sentinel timer runs: off the plant's CPUs when the plant is pinned
-    /// (the first CPU not among them), with the plant's SCHED_FIFO priority.
+    /// Where the launcher's sentinel timer runs: on the plant's (first) CPU with the plant's
+    /// SCHED_FIFO priority, so it is delayed by what delays the plant's CPU (the host, the
+    /// kernel) and not by the estimator and controller below it.
     pub fn sentinel_placement(&self) -> (Option<usize>, Option<i32>) {
         let p = self.process(RtRole::Plant);
-        let cpu = p
-            .cpus
-            .as_ref()
-            .and_then(|c| (0..=loop_cpu()).find(|i| !c.contains(i)));
-        (cpu, p.fifo_priority)
+        (
+            p.cpus.as_ref().and_then(|c| c.first().copied()),
+            p.fifo_priority,
+        )
     }
     /// `mlockall` in every process (asked, or by the profile).
     pub fn locks_memory(&self) -> bool {

@@ -164,6 +164,11 @@ pub fn execute(cli: Cli) -> Result<(), Failure> {
             doc,
             scenarios,
         }),
+        Command::Report { run_dir } if crate::lab::bench_report::is_bench_dir(&run_dir) => {
+            crate::lab::bench_report::draw(&run_dir)?;
+            println!("report: {}", run_dir.join("bench.md").display());
+            Ok(())
+        }
         Command::Report { run_dir } => {
             report::regenerate(&run_dir)?;
             println!("report: {}", run_dir.join("report.md").display());

@@ -200,9 +200,11 @@ pub enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
-    /// Regenerate a run directory's summary and draw its report (SVG pictures, report.md).
+    /// Regenerate a run directory's summary and draw its report (SVG pictures, report.md); on a
+    /// `loop-bench` output directory, draw its miss causes and percentile distributions
+    /// (bench.md).
     Report {
-        /// Run directory written by `stance run` or `stance simulate`.
+        /// Run directory written by `stance run` or `stance simulate`, or by `loop-bench`.
         run_dir: PathBuf,
     },
     /// Watch a running program's samples on its role's channel and say what is wrong with

@@ -13,12 +13,14 @@
 //! | `estimate_hop` | estimator publish to controller receive |
 //! | `solve` | controller receive to the torque's publish |
 //! | `torque_hop` | the torque was published by `t_k` but not taken by the plant in time |
-//! | `host_stall` | the sentinel (a lone timer thread on another CPU) woke more than its stall threshold late in `[t_j − δ, t_k]` |
+//! | `host_stall` | the sentinel (a lone timer thread on the plant's CPU at its priority) woke more than its stall threshold late in `[t_j − δ, t_k]` |
 //!
-//! A miss goes to `host_stall` when the sentinel saw one in its window; otherwise to the first
-//! stage that never happened (a measurement the estimator never answered: it was late and took a
-//! newer one; an estimate the controller skipped); otherwise to the stage whose duration exceeds
-//! its median over the run's complete chains by the most. Misses are also grouped into
+//! A miss goes to `host_stall` when the sentinel saw one in its window. Otherwise, when the
+//! estimator never answered the measurement (it woke so late that it took a newer one with it),
+//! to `measurement_hop`; when the controller never answered the estimate, to `estimate_hop`;
+//! otherwise to the stage whose duration exceeds its median over the run's complete chains by
+//! the most. A wait in the estimate hop behind a controller still solving an earlier estimate
+//! is that solve's (`solve`). Misses are also grouped into
 //! **events** (runs of consecutive missed ticks), each attributed to the cause of its first tick.
 
 use serde_json::{Value, json};
@@ -51,6 +53,9 @@ pub struct Chain {
     pub estimate_receive: f64,
     /// The controller published the torque (NaN: skipped).
     pub torque_publish: f64,
+    /// The controller was still solving an earlier estimate when this one was published (its
+    /// wait in the estimate hop is that solve's).
+    pub controller_busy: bool,
 }
 
 impl Chain {
@@ -74,20 +79,29 @@ pub fn cause(c: &Chain, medians: &[f64; 5], stalled: bool, period_ns: f64) -> us
         return 0;
     }
     let st = c.stages();
-    // The first stage that never happened.
-    if let Some(i) = st.iter().position(|v| v.is_nan()) {
-        return 1 + i;
-    }
-    if c.torque_publish <= period_ns {
+    let stage = if c.measurement_receive.is_nan() || c.estimate_publish.is_nan() {
+        // Never taken, or taken together with a newer one and not answered: the estimator
+        // woke late.
+        1
+    } else if c.estimate_receive.is_nan() || c.torque_publish.is_nan() {
+        // The same at the controller.
+        3
+    } else if c.torque_publish <= period_ns {
         return 6;
-    }
-    let mut best = (0usize, f64::NEG_INFINITY);
-    for (i, (v, m)) in st.iter().zip(medians).enumerate() {
-        if v - m > best.1 {
-            best = (i, v - m);
+    } else {
+        let mut best = (0usize, f64::NEG_INFINITY);
+        for (i, (v, m)) in st.iter().zip(medians).enumerate() {
+            if v - m > best.1 {
+                best = (i, v - m);
+            }
         }
+        best.0
+    };
+    // An estimate that waited for a busy controller waited for a solve.
+    if stage == 3 && c.controller_busy {
+        return 5;
     }
-    1 + best.0
+    1 + stage
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -153,22 +167,30 @@ impl Timeline {
             p.column("deadline_miss").unwrap_or(4),
         );
         let mut chains = BTreeMap::new();
+        let abs = |k: u64, rel: f64| (self.t0_ns + k * self.period_ns) as f64 + rel;
+        let mut busy_until = f64::NEG_INFINITY;
         for i in 0..p.rows() {
             let r = p.row(i);
             let k = r[ck] as u64;
             let e = est.get(&k);
             let c = ctl.get(&k);
             let nan = f64::NAN;
+            let estimate_publish = e.map_or(nan, |e| e[3]);
+            let torque_publish = c.map_or(nan, |c| c[3]);
             chains.insert(
                 k,
                 Chain {
                     measurement_publish: r[cpub],
                     measurement_receive: e.map_or(nan, |e| e[2]),
-                    estimate_publish: e.map_or(nan, |e| e[3]),
+                    estimate_publish,
                     estimate_receive: c.map_or(nan, |c| c[2]),
-                    torque_publish: c.map_or(nan, |c| c[3]),
+                    torque_publish,
+                    controller_busy: busy_until > abs(k, estimate_publish),
                 },
             );
+            if torque_publish.is_finite() {
+                busy_until = busy_until.max(abs(k, torque_publish));
+            }
         }
         let mut cols: [Vec<f64>; 5] = Default::default();
         for c in chains.values() {
@@ -203,6 +225,7 @@ impl Timeline {
                     estimate_publish: f64::NAN,
                     estimate_receive: f64::NAN,
                     torque_publish: f64::NAN,
+                    controller_busy: false,
                 });
                 let c = cause(&ch, &medians, stalled(j), dt as f64);
                 ticks[c] += 1;
@@ -261,7 +284,7 @@ pub fn describe(misses: &Value) -> String {
         .flatten()
         .filter_map(|(k, v)| v.as_u64().filter(|n| *n > 0).map(|n| (k.clone(), n)))
         .collect();
-    v.sort_by(|a, b| b.1.cmp(&a.1));
+    v.sort_by_key(|x| std::cmp::Reverse(x.1));
     v.iter()
         .map(|(k, n)| format!("{k} {n}"))
         .collect::<Vec<_>>()
@@ -287,6 +310,7 @@ mod tests {
             estimate_publish: s[2],
             estimate_receive: s[3],
             torque_publish: s[4],
+            controller_busy: false,
         }
     }
 
@@ -302,8 +326,11 @@ mod tests {
         assert_eq!(CAUSES[cause(&c, &MED, false, 1e6)], "estimator_compute");
         let c = chain([60e3, 900e3, 5e3, 40e3, 40e3]);
         assert_eq!(CAUSES[cause(&c, &MED, false, 1e6)], "measurement_hop");
-        let c = chain([60e3, 50e3, 5e3, 900e3, 40e3]);
+        let mut c = chain([60e3, 50e3, 5e3, 900e3, 40e3]);
         assert_eq!(CAUSES[cause(&c, &MED, false, 1e6)], "estimate_hop");
+        // The same wait behind a controller still busy with the previous solve is the solve's.
+        c.controller_busy = true;
+        assert_eq!(CAUSES[cause(&c, &MED, false, 1e6)], "solve");
     }
 
     #[test]
@@ -315,14 +342,16 @@ mod tests {
     }
 
     #[test]
-    fn a_stage_that_never_happened_is_the_cause() {
+    fn an_answer_never_given_is_the_late_wake_up_of_who_should_have_given_it() {
         let mut c = chain([60e3, 50e3, 5e3, 40e3, 40e3]);
         c.estimate_publish = f64::NAN; // the estimator answered a newer measurement
-        assert_eq!(CAUSES[cause(&c, &MED, false, 1e6)], "estimator_compute");
+        assert_eq!(CAUSES[cause(&c, &MED, false, 1e6)], "measurement_hop");
         c.measurement_receive = f64::NAN;
         assert_eq!(CAUSES[cause(&c, &MED, false, 1e6)], "measurement_hop");
         let mut c = chain([60e3, 50e3, 5e3, 40e3, 40e3]);
-        c.torque_publish = f64::NAN;
+        c.torque_publish = f64::NAN; // the controller answered a newer estimate
+        assert_eq!(CAUSES[cause(&c, &MED, false, 1e6)], "estimate_hop");
+        c.controller_busy = true; // ... because it was still solving
         assert_eq!(CAUSES[cause(&c, &MED, false, 1e6)], "solve");
     }
 

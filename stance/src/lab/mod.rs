@@ -4,6 +4,7 @@
 //! picture is drawn by `plots`.
 
 pub mod analyze;
+pub mod bench_report;
 pub mod check_peer;
 pub mod fit;
 pub mod human;

@@ -220,3 +220,74 @@ pub fn heatmap(
     root.present().map_err(|e| err(format!("{e:?}")))?;
     Ok(())
 }
+
+/// Grouped bars: for each category, one bar per group (`groups[g].1[c]` is group g's value
+/// in category c), in the palette's colours, with a legend of the groups.
+pub fn grouped_bars(
+    path: &Path,
+    title: &str,
+    y_label: &str,
+    categories: &[&str],
+    groups: &[(String, Vec<f64>)],
+) -> Result<(), Failure> {
+    let err = |e: String| Failure::runtime(format!("{}: {title}: {e}", path.display()));
+    let top = groups
+        .iter()
+        .flat_map(|g| g.1.iter().copied())
+        .filter(|v| plottable(*v, false))
+        .fold(0.0f64, f64::max)
+        .max(1.0)
+        * 1.1;
+    let n = categories.len();
+    let root = SVGBackend::new(path, (900, 420)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(format!("{e:?}")))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..n as f64, 0.0..top)
+        .map_err(|e| err(format!("{e:?}")))?;
+    let names: Vec<String> = categories.iter().map(|c| c.to_string()).collect();
+    chart
+        .configure_mesh()
+        .y_desc(y_label)
+        .x_labels(n * 2 + 1)
+        .x_label_formatter(&|x| {
+            let c = x.floor() as usize;
+            if (x - c as f64 - 0.5).abs() < 1e-6 && c < names.len() {
+                names[c].clone()
+            } else {
+                String::new()
+            }
+        })
+        .disable_x_mesh()
+        .draw()
+        .map_err(|e| err(format!("{e:?}")))?;
+    let w = 0.8 / groups.len().max(1) as f64;
+    for (g, (name, vals)) in groups.iter().enumerate() {
+        let c = COLORS[g % COLORS.len()];
+        chart
+            .draw_series(
+                vals.iter()
+                    .enumerate()
+                    .filter(|(_, v)| plottable(**v, false))
+                    .map(|(i, v)| {
+                        let x0 = i as f64 + 0.1 + g as f64 * w;
+                        Rectangle::new([(x0, 0.0), (x0 + w, *v)], c.filled())
+                    }),
+            )
+            .map_err(|e| err(format!("{e:?}")))?
+            .label(name.as_str())
+            .legend(move |(px, py)| Rectangle::new([(px, py - 5), (px + 12, py + 5)], c.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| err(format!("{e:?}")))?;
+    root.present().map_err(|e| err(format!("{e:?}")))?;
+    Ok(())
+}

@@ -39,27 +39,38 @@ fn columns_plot(
 }
 
 fn latency_plot(dir: &Path, path: &Path) -> Result<bool, Failure> {
-    let files = rundir::histogram_files(dir);
-    let mut curves = Vec::new();
-    for f in files {
+    let mut hists = Vec::new();
+    for f in rundir::histogram_files(dir) {
         let name = f.file_stem().unwrap().to_string_lossy().to_string();
         if name.ends_with(".iterations") {
             continue;
         }
-        let Ok(h) = stance_common::histograms::load(&f) else {
-            continue;
-        };
+        if let Ok(h) = stance_common::histograms::load(&f) {
+            hists.push((name, h));
+        }
+    }
+    percentile_plot(&hists, path, "latency percentile distribution")
+}
+
+/// The percentile distribution of each named histogram (ns) on log axes: x = log10(1/(1-q)),
+/// y = µs; `false` when none has values.
+pub fn percentile_plot(
+    hists: &[(String, hdrhistogram::Histogram<u64>)],
+    path: &Path,
+    title: &str,
+) -> Result<bool, Failure> {
+    let mut curves = Vec::new();
+    for (name, h) in hists {
         if h.is_empty() {
             continue;
         }
-        // x = log10(1 / (1 - q)), y = log10(µs).
         let pts: Vec<(f64, f64)> = h
             .iter_quantiles(4)
             .map(|v| (v.quantile_iterated_to(), v.value_iterated_to() as f64 / 1e3))
             .filter(|(q, y)| *q < 0.999999 && *y >= 0.1)
             .map(|(q, y)| ((1.0 / (1.0 - q)).log10(), y.log10()))
             .collect();
-        curves.push((name, pts));
+        curves.push((name.clone(), pts));
     }
     if curves.is_empty() {
         return Ok(false);
@@ -78,7 +89,7 @@ fn latency_plot(dir: &Path, path: &Path) -> Result<bool, Failure> {
     let root = SVGBackend::new(path, (900, 480)).into_drawing_area();
     root.fill(&WHITE).map_err(draw_err("latency"))?;
     let mut chart = ChartBuilder::on(&root)
-        .caption("latency percentile distribution", ("sans-serif", 18))
+        .caption(title, ("sans-serif", 18))
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(70)

@@ -1,6 +1,6 @@
 //! The host's own timing, measured beside the loop: a lone timer thread, cyclictest-style
 //! (absolute `clock_nanosleep` on CLOCK_MONOTONIC every period, wake-up lateness into an
-//! HdrHistogram), with the plant's scheduling settings but on another CPU.
+//! HdrHistogram), on the plant's CPU with the plant's SCHED_FIFO priority.
 //!
 //! `stance run` starts one in its launcher for the length of a real-time run (the **sentinel**):
 //! a wake-up later than [`Sentinel::stall_ns`] is a **host stall**, kept with its time stamp,

@@ -1,0 +1,180 @@
+//! The per-hop time stamps of a real three-process loop (`<role>.timing.csv`), the miss causes
+//! drawn from them, the sentinel and `stance timer`.
+#![allow(missing_docs)]
+
+mod support;
+
+use std::collections::HashMap;
+use std::path::Path;
+use support::*;
+
+/// `k → row` of a timing table.
+fn rows(path: &Path) -> (Vec<String>, HashMap<u64, Vec<f64>>) {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    let map = lines
+        .map(|l| {
+            let r: Vec<f64> = l.split(',').map(|v| v.parse().unwrap()).collect();
+            (r[0] as u64, r)
+        })
+        .collect();
+    (header, map)
+}
+
+#[test]
+fn every_chain_is_stamped_in_order_and_the_stamps_agree_across_processes() {
+    let dir = tmp("timing-order");
+    ok(&stance(&[
+        "run",
+        scenario("sip-2-2-transient.toml").to_str().unwrap(),
+        "--duration",
+        "2",
+        "--out",
+        dir.to_str().unwrap(),
+    ]));
+    let (ph, plant) = rows(&dir.join("plant.timing.csv"));
+    let (eh, est) = rows(&dir.join("estimator.timing.csv"));
+    let (ch, ctl) = rows(&dir.join("controller.timing.csv"));
+    assert_eq!(
+        ph,
+        [
+            "k",
+            "wake_ns",
+            "measurement_publish_ns",
+            "answer_arrival_ns",
+            "deadline_miss"
+        ]
+    );
+    assert_eq!(
+        eh,
+        [
+            "k",
+            "measurement_publish_ns",
+            "measurement_receive_ns",
+            "estimate_publish_ns"
+        ]
+    );
+    assert_eq!(
+        ch,
+        [
+            "k",
+            "estimate_publish_ns",
+            "estimate_receive_ns",
+            "torque_publish_ns"
+        ]
+    );
+    let n = json(&dir.join("summary.json"))["samples"].as_u64().unwrap();
+    assert_eq!(plant.len() as u64, n);
+    let mut complete = 0;
+    for k in 0..n {
+        let p = &plant[&k];
+        // The plant stamps its measurement after its wake-up; the estimator reads the same
+        // stamp off the message (equal to the ns).
+        assert!(p[2] >= 0.0, "tick {k}: {p:?}");
+        if k > 0 {
+            assert!(p[1] >= 0.0 && p[1] <= p[2], "tick {k}: {p:?}");
+        }
+        let (Some(e), Some(c)) = (est.get(&k), ctl.get(&k)) else {
+            continue;
+        };
+        assert_eq!(e[1], p[2], "tick {k}: measurement publish");
+        assert!(e[2] >= e[1] && e[3] >= e[2], "tick {k}: {e:?}");
+        assert_eq!(c[1], e[3], "tick {k}: estimate publish");
+        assert!(c[2] >= c[1] && c[3] >= c[2], "tick {k}: {c:?}");
+        // The answer reaches the plant after it was published (on time: taken at publish).
+        if let Some(next) = plant.get(&(k + 1))
+            && next[4] == 0.0
+        {
+            assert!(
+                next[3] >= c[3],
+                "tick {k}: arrival {} before publish {}",
+                next[3],
+                c[3]
+            );
+        }
+        complete += 1;
+    }
+    assert!(complete as u64 > n - 5, "{complete} complete chains of {n}");
+    // The plant records its schedule, the launcher its sentinel.
+    let s = json(&dir.join("plant.json"));
+    let dt_s = json(&dir.join("summary.json"))["dt_s"].as_f64().unwrap();
+    assert_eq!(s["dt_ns"].as_f64().unwrap(), (dt_s * 1e9).round());
+    assert!(s["t0_ns"].as_u64().unwrap() > 0);
+    let sum = json(&dir.join("summary.json"));
+    assert!(sum["processes"]["sentinel"]["wakes"].as_u64().unwrap() >= 15);
+    assert!(dir.join("sentinel.lateness.hdr").exists());
+    assert!(sum["misses"]["causes"].is_object(), "{}", sum["misses"]);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_solve_longer_than_the_period_is_named_as_the_cause_of_its_misses() {
+    // 100 Hz with 4 ms of busy work per Newton iteration and no budget: a solve of three or
+    // more iterations outlasts the 10 ms period.
+    let dir = tmp("timing-cause");
+    let s = std::fs::read_to_string(scenario("ankle-hip-benchmark.toml"))
+        .unwrap()
+        .replace(
+            "profile = \"two-core\"",
+            "budget = false\nsynthetic_iteration_load_us = 4000.0",
+        );
+    let sc = dir.join("slow.toml");
+    std::fs::write(&sc, s).unwrap();
+    let out = stance(&[
+        "run",
+        sc.to_str().unwrap(),
+        "--rate-hz",
+        "100",
+        "--duration",
+        "3",
+        "--out",
+        dir.join("run").to_str().unwrap(),
+    ]);
+    ok(&out);
+    let m = &json(&dir.join("run/summary.json"))["misses"];
+    let missed = m["missed_ticks"].as_u64().unwrap();
+    let c = &m["causes"];
+    let solve = c["solve"].as_u64().unwrap();
+    let host = c["host_stall"].as_u64().unwrap();
+    assert!(missed >= 5, "{m}");
+    let total: u64 = c
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|v| v.as_u64().unwrap())
+        .sum();
+    assert_eq!(total, missed, "every miss has one cause: {m}");
+    // The misses the host did not cause are the solve's (a shared test machine may delay a
+    // hop now and then: at most one in five is let go).
+    assert!(solve > 0 && 5 * solve >= 4 * (missed - host), "{m}");
+    assert!(String::from_utf8_lossy(&out.stdout).contains("miss causes"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn the_timer_alone_measures_its_wake_up_lateness() {
+    let dir = tmp("timer");
+    let out = stance(&[
+        "timer",
+        scenario("sip-2-2-transient.toml").to_str().unwrap(),
+        "--rate-hz",
+        "1000",
+        "--duration",
+        "0.5",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    ok(&out);
+    let t = json(&dir.join("timer.json"));
+    let wakes = t["wakes"].as_u64().unwrap() + t["skipped_deadlines"].as_u64().unwrap();
+    assert!((400..=501).contains(&wakes), "{t}");
+    assert_eq!(
+        t["lateness_ns"]["count"].as_u64().unwrap(),
+        t["wakes"].as_u64().unwrap()
+    );
+    assert_eq!(t["settings"]["period_ns"], 1_000_000);
+    assert!(dir.join("timer.lateness.hgrm").exists() && dir.join("timer.stalls.csv").exists());
+    assert!(String::from_utf8_lossy(&out.stdout).contains("lateness p50"));
+    std::fs::remove_dir_all(&dir).ok();
+}
