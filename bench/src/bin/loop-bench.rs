@@ -34,6 +34,12 @@ enum Kind {
     DefaultBare,
     /// The loop with the deadline budget off.
     NoBudget,
+    /// The loop with `--load-us` of busy work in every Newton iteration, budget on.
+    Loaded,
+    /// The same with the budget off.
+    LoadedNoBudget,
+    /// The loop with a scenario of `--variants` (another placement, other priorities, …).
+    Variant,
 }
 
 impl Kind {
@@ -45,21 +51,36 @@ impl Kind {
             Kind::Default => "default",
             Kind::DefaultBare => "default-bare",
             Kind::NoBudget => "no-budget",
+            Kind::Loaded => "loaded",
+            Kind::LoadedNoBudget => "loaded-no-budget",
+            Kind::Variant => "variant",
         }
     }
 }
 
-#[derive(Clone, Copy)]
+#[derive(Clone)]
 struct Arm {
     kind: Kind,
     load: Option<Load>,
+    /// The scenario of a `variant` arm.
+    variant: Option<PathBuf>,
 }
 
 impl Arm {
+    fn plain(kind: Kind, load: Option<Load>) -> Self {
+        Arm {
+            kind,
+            load,
+            variant: None,
+        }
+    }
     fn label(&self) -> String {
-        match self.load {
-            Some(l) => format!("{}+{}", self.kind.as_str(), l.as_str()),
-            None => self.kind.as_str().into(),
+        match (&self.variant, self.load) {
+            (Some(v), _) => v
+                .file_stem()
+                .map_or("variant".into(), |s| s.to_string_lossy().to_string()),
+            (None, Some(l)) => format!("{}+{}", self.kind.as_str(), l.as_str()),
+            (None, None) => self.kind.as_str().into(),
         }
     }
 }
@@ -91,6 +112,12 @@ struct Args {
     /// Loads: adds `loop+<load>` and `bare+<load>` arms with the load running beside them.
     #[arg(long, value_delimiter = ',', value_enum)]
     loads: Vec<Load>,
+    /// Other scenarios, each run as an arm named by its file stem and compared with `loop`.
+    #[arg(long, value_delimiter = ',')]
+    variants: Vec<PathBuf>,
+    /// Synthetic busy work per Newton iteration in the `loaded` arms, µs.
+    #[arg(long, default_value_t = 400.0)]
+    load_us: f64,
     /// Where the segments' run directories and bench.json go.
     #[arg(long, default_value_os_t = root().join("runs/loop-bench"))]
     out: PathBuf,
@@ -117,6 +144,9 @@ struct Seg {
     solve_p50_us: f64,
     solve_p99_us: f64,
     causes: Value,
+    statuses: Value,
+    /// Miss events, and how many keep the modal phase of a 10 Hz period (±2 ticks).
+    ten_hz: (u64, u64),
     dir: PathBuf,
 }
 
@@ -132,8 +162,11 @@ fn main() -> ExitCode {
 }
 
 /// The scenario of an arm: the given one, or with default scheduling, or without the budget.
-fn arm_scenario(a: &Args, kind: Kind) -> Result<PathBuf, String> {
-    let mut sc = stance_common::Scenario::load(&a.scenario).map_err(|e| e.to_string())?;
+fn arm_scenario(a: &Args, arm: &Arm) -> Result<PathBuf, String> {
+    let kind = arm.kind;
+    let from = arm.variant.as_ref().unwrap_or(&a.scenario);
+    let mut sc = stance_common::Scenario::load(from).map_err(|e| e.to_string())?;
+    let label = arm.label();
     let name = match kind {
         Kind::Default | Kind::DefaultBare => {
             sc.realtime.profile = stance_common::scenario::RtProfile::None;
@@ -147,6 +180,16 @@ fn arm_scenario(a: &Args, kind: Kind) -> Result<PathBuf, String> {
         Kind::NoBudget => {
             sc.realtime.budget = false;
             "no-budget"
+        }
+        Kind::Variant => label.as_str(),
+        Kind::Loaded | Kind::LoadedNoBudget => {
+            sc.realtime.budget = kind == Kind::Loaded;
+            sc.realtime.synthetic_iteration_load_us = a.load_us;
+            if sc.realtime.budget {
+                "loaded"
+            } else {
+                "loaded-no-budget"
+            }
         }
         _ => "as-given",
     };
@@ -206,6 +249,8 @@ fn run_segment(a: &Args, arm: &Arm, scenario: &Path, rate: f64, dir: &Path) -> R
             solve_p50_us: f64::NAN,
             solve_p99_us: f64::NAN,
             causes: Value::Null,
+            statuses: Value::Null,
+            ten_hz: (0, 0),
             dir: dir.to_path_buf(),
         });
     }
@@ -221,6 +266,13 @@ fn run_segment(a: &Args, arm: &Arm, scenario: &Path, rate: f64, dir: &Path) -> R
         solve_p50_us: us(solve, "p50"),
         solve_p99_us: us(solve, "p99"),
         causes: s["misses"]["causes"].clone(),
+        statuses: s["controller_statuses"].clone(),
+        ten_hz: (
+            s["misses"]["events"].as_u64().unwrap_or(0),
+            s["misses"]["ten_hz_phase"]["events_within_2_ticks"]
+                .as_u64()
+                .unwrap_or(0),
+        ),
         dir: dir.to_path_buf(),
     })
 }
@@ -251,10 +303,11 @@ fn save_hdr(h: &Histogram<u64>, p: &Path) -> Result<(), String> {
     std::fs::write(p, bin).map_err(|e| format!("{}: {e}", p.display()))
 }
 
-fn sum_causes(segs: &[Seg]) -> Value {
+/// The counts of `field` (miss causes, controller statuses) summed over segments.
+fn sum_counts(segs: &[Seg], field: fn(&Seg) -> &Value) -> Value {
     let mut m = serde_json::Map::new();
     for s in segs {
-        for (k, v) in s.causes.as_object().into_iter().flatten() {
+        for (k, v) in field(s).as_object().into_iter().flatten() {
             let n = m.get(k).and_then(Value::as_u64).unwrap_or(0) + v.as_u64().unwrap_or(0);
             m.insert(k.clone(), json!(n));
         }
@@ -273,19 +326,24 @@ fn bench(a: &Args) -> Result<(), String> {
     let mut arms: Vec<Arm> = a
         .arms
         .iter()
-        .map(|&kind| Arm { kind, load: None })
+        .filter(|k| **k != Kind::Variant)
+        .map(|&kind| Arm::plain(kind, None))
         .collect();
+    for v in &a.variants {
+        arms.push(Arm {
+            kind: Kind::Variant,
+            load: None,
+            variant: Some(v.clone()),
+        });
+    }
     for &l in &a.loads {
         for kind in [Kind::Loop, Kind::Bare] {
-            arms.push(Arm {
-                kind,
-                load: Some(l),
-            });
+            arms.push(Arm::plain(kind, Some(l)));
         }
     }
     let scenarios: Vec<PathBuf> = arms
         .iter()
-        .map(|arm| arm_scenario(a, arm.kind))
+        .map(|arm| arm_scenario(a, arm))
         .collect::<Result<_, _>>()?;
     let labels: Vec<String> = arms.iter().map(Arm::label).collect();
     println!(
@@ -378,7 +436,12 @@ fn summarise(
             "p50_us": col(s, |x| x.p50_us), "p99_us": col(s, |x| x.p99_us), "p999_us": col(s, |x| x.p999_us),
             "merged_us": {"p50": q(0.5), "p99": q(0.99), "p99_9": q(0.999), "max": h.max() as f64 / 1e3},
             "solve_p50_us": med(solve50), "solve_p99_us": med(solve99),
-            "causes": sum_causes(s),
+            "causes": sum_counts(s, |x| &x.causes),
+            "statuses": sum_counts(s, |x| &x.statuses),
+            "ten_hz_phase": {
+                "events": s.iter().map(|x| x.ten_hz.0).sum::<u64>(),
+                "within_2_ticks_of_modal_phase": s.iter().map(|x| x.ten_hz.1).sum::<u64>(),
+            },
         }));
         hists.push(h);
     }
@@ -412,10 +475,16 @@ fn summarise(
         (find(Kind::Default, None), lp),
         (find(Kind::Default, None), find(Kind::DefaultBare, None)),
         (find(Kind::NoBudget, None), lp),
+        (find(Kind::LoadedNoBudget, None), find(Kind::Loaded, None)),
         (bare, find(Kind::Timer, None)),
     ] {
         if let (Some(x), Some(y)) = (x, y) {
             pair(x, y);
+        }
+    }
+    for (i, arm) in arms.iter().enumerate() {
+        if let (Kind::Variant, Some(l)) = (arm.kind, lp) {
+            pair(i, l);
         }
     }
     for &l in &a.loads {
@@ -428,15 +497,37 @@ fn summarise(
             }
         }
     }
-    let causes = lp.map(|i| sum_causes(&segs[i]));
+    for i in [lp, bare].into_iter().flatten() {
+        let (ev, near) = segs[i]
+            .iter()
+            .fold((0, 0), |(a, b), x| (a + x.ten_hz.0, b + x.ten_hz.1));
+        let period = (rate / 10.0).round().max(1.0);
+        println!(
+            "{}: {near} of {ev} miss events within ±2 ticks of their segment's modal phase of a 10 Hz period ({} ticks; evenly spread events give {:.0} %)",
+            labels[i],
+            period,
+            100.0 * 5.0f64.min(period) / period
+        );
+    }
+    let causes = lp.map(|i| sum_counts(&segs[i], |x| &x.causes));
     if let Some(c) = &causes {
         println!("loop miss causes (ticks): {}", describe(c));
     }
     if let Some(b) = bare {
         println!(
             "bare miss causes (ticks): {}",
-            describe(&sum_causes(&segs[b]))
+            describe(&sum_counts(&segs[b], |x| &x.causes))
         );
+    }
+    for k in [Kind::Loaded, Kind::LoadedNoBudget] {
+        if let Some(i) = find(k, None) {
+            println!(
+                "{} ({} µs per Newton iteration) controller statuses: {}",
+                labels[i],
+                a.load_us,
+                describe(&sum_counts(&segs[i], |x| &x.statuses))
+            );
+        }
     }
     let targets = match (lp, bare) {
         (Some(l), Some(b)) => targets(&segs[l], &segs[b], &hists[l], &hists[b]),

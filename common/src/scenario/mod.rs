@@ -188,6 +188,11 @@ pub struct RealtimeConfig {
     /// Run the launcher's sentinel timer beside a real-time loop (host stalls, `docs/realtime.md`).
     #[serde(default = "yes")]
     pub sentinel: bool,
+    /// Keep the plant's CPU from halting when idle, as the kernel's `idle=poll` does: the
+    /// launcher runs a SCHED_IDLE thread spinning on that CPU for the length of a real-time run
+    /// (it yields to every other thread; it costs that CPU's idle time). Off by default.
+    #[serde(default)]
+    pub idle_poll: bool,
     /// The controller's deadline for tick k is `t_{k+1} - margin_ms` (real-time mode).
     #[serde(default = "default_margin_ms")]
     pub margin_ms: f64,
@@ -226,6 +231,7 @@ impl Default for RealtimeConfig {
         RealtimeConfig {
             profile: RtProfile::None,
             sentinel: true,
+            idle_poll: false,
             margin_ms: default_margin_ms(),
             budget: true,
             lock_memory: false,

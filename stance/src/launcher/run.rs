@@ -3,7 +3,7 @@
 
 use super::Overrides;
 use super::children::Spawner;
-use super::sentinel::{Sentinel, TimerSettings};
+use super::sentinel::{IdlePoll, Sentinel, TimerSettings};
 use super::supervise::{Ending, ExternalWatch, Supervision, Supervisor};
 use crate::core::rundir::{self, Summarised};
 use crate::core::{Failure, Role};
@@ -70,6 +70,7 @@ pub fn run(opts: RunOptions) -> Result<Finished, Failure> {
         dir.display()
     );
     let sentinel = start_sentinel(&scenario, opts.mode);
+    let idle_poll = start_idle_poll(&scenario, opts.mode);
     let mut sup = Supervisor::start(&spawner, opts.external, opts.supervision)?;
     let mut external = opts
         .external
@@ -97,6 +98,7 @@ pub fn run(opts: RunOptions) -> Result<Finished, Failure> {
         processes["fell_at_s"] = serde_json::json!(t);
     }
     drop(external);
+    drop(idle_poll);
     if let Some(s) = sentinel {
         match s.finish().save(&dir, "sentinel") {
             Ok(v) => processes["sentinel"] = v,
@@ -138,6 +140,22 @@ fn start_sentinel(scenario: &Scenario, mode: Mode) -> Option<Sentinel> {
         eprintln!("stance: warning: no sentinel timer ({e}); host stalls are not told apart")
     })
     .ok()
+}
+
+/// The idle-poll thread of a real-time run that asks for it, on the plant's CPU (the loop
+/// CPU when the plant is not pinned).
+fn start_idle_poll(scenario: &Scenario, mode: Mode) -> Option<IdlePoll> {
+    if mode != Mode::Realtime || !scenario.realtime.idle_poll {
+        return None;
+    }
+    let cpu = scenario
+        .realtime
+        .sentinel_placement()
+        .0
+        .unwrap_or_else(stance_common::scenario::loop_cpu);
+    IdlePoll::start(cpu)
+        .map_err(|e| eprintln!("stance: warning: no idle-poll thread ({e})"))
+        .ok()
 }
 
 /// Checks the instance name, removes the stale resources of its dead nodes, and refuses an

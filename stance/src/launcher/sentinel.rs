@@ -136,6 +136,50 @@ fn run(s: &TimerSettings, stop: &AtomicBool) -> TimerRecord {
     }
 }
 
+/// A SCHED_IDLE thread spinning on one CPU (`[realtime] idle_poll`): that CPU never halts, so
+/// a wake-up on it never waits for the (virtual) CPU to come out of its idle state. It runs only
+/// when nothing else on the CPU wants to.
+pub struct IdlePoll {
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl IdlePoll {
+    /// Starts spinning on `cpu`.
+    pub fn start(cpu: usize) -> std::io::Result<Self> {
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = stop.clone();
+        let thread = std::thread::Builder::new()
+            .name("idle-poll".into())
+            .spawn(move || {
+                // SAFETY: plain syscalls on the calling thread with plain-data arguments.
+                unsafe {
+                    let mut set: libc::cpu_set_t = std::mem::zeroed();
+                    libc::CPU_SET(cpu.min(1023), &mut set);
+                    libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+                    let param = libc::sched_param { sched_priority: 0 };
+                    libc::sched_setscheduler(0, libc::SCHED_IDLE, &param);
+                }
+                while !flag.load(Ordering::Relaxed) {
+                    std::hint::spin_loop();
+                }
+            })?;
+        Ok(IdlePoll {
+            stop,
+            thread: Some(thread),
+        })
+    }
+}
+
+impl Drop for IdlePoll {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
 /// `stance timer`: the timer alone for `duration_s`, on the plant's CPU with the plant's
 /// priority, memory lock and dma-latency request of `scenario`; writes `timer.lateness.*`,
 /// `timer.stalls.csv` and `timer.json` into `out` and prints the lateness percentiles.
