@@ -116,7 +116,11 @@ fn soak(a: &Args) -> Result<(), String> {
         for r in roles {
             row[format!("{r}_kib")] = json!(pid_of(r, &instance).and_then(rss_kib));
         }
-        eprint!("\rsoak: {:.0} of {} s", t0.elapsed().as_secs_f64(), a.duration_s);
+        eprint!(
+            "\rsoak: {:.0} of {} s",
+            t0.elapsed().as_secs_f64(),
+            a.duration_s
+        );
         rss.push(row);
     }
     eprintln!();
@@ -150,7 +154,9 @@ fn soak(a: &Args) -> Result<(), String> {
             .filter(|(t, _)| *t >= 60.0)
             .collect();
         match (v.first(), v.last()) {
-            (Some(a), Some(b)) => json!({"first_kib": a.1, "last_kib": b.1, "growth_kib": b.1 - a.1}),
+            (Some(a), Some(b)) => {
+                json!({"first_kib": a.1, "last_kib": b.1, "growth_kib": b.1 - a.1})
+            }
             _ => Value::Null,
         }
     };
@@ -159,14 +165,21 @@ fn soak(a: &Args) -> Result<(), String> {
         rss_growth.insert(r.into(), growth(&format!("{r}_kib")));
     }
     rss_growth.insert("launcher".into(), growth("launcher_kib"));
-    let windows = windows(&read("plant.timing.csv")?, &read("controller.timing.csv")?, a);
+    let windows = windows(
+        &read("plant.timing.csv")?,
+        &read("controller.timing.csv")?,
+        a,
+    );
     println!(
         "soak: {} s at {} Hz, exit {status}; rows {} (expected {expected})",
         a.duration_s,
         a.rate_hz,
         Value::Object(complete.clone())
     );
-    println!("resident set growth after the first minute: {}", Value::Object(rss_growth.clone()));
+    println!(
+        "resident set growth after the first minute: {}",
+        Value::Object(rss_growth.clone())
+    );
     println!(
         "{:>8} | {:>8} {:>7} | {:>8} {:>8} {:>9} | {:>9}",
         "window", "miss %", "events", "e2e p50", "p99", "max µs", "solve p99"
