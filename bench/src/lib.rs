@@ -4,6 +4,27 @@
 pub mod hogs;
 
 use statrs::distribution::{ContinuousCDF, StudentsT};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// The repository's root (the defaults of the benchmark binaries' paths hang off it).
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("bench/ has a parent")
+        .to_path_buf()
+}
+
+/// A benchmark binary's exit: the error on stderr as `<name>: error: …`.
+pub fn exit(name: &str, r: Result<(), String>) -> ExitCode {
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("{name}: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
 
 /// A mean with its two-sided 95 % confidence interval.
 #[derive(Clone, Copy, Debug, PartialEq)]

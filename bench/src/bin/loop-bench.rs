@@ -16,7 +16,7 @@
 use hdrhistogram::Histogram;
 use serde_json::{Value, json};
 use stance_bench::hogs::{Hog, Load};
-use stance_bench::{Interval, rotation};
+use stance_bench::{Interval, root, rotation};
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
 
@@ -126,12 +126,6 @@ struct Args {
     stance: PathBuf,
 }
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .expect("bench/ has a parent")
-        .to_path_buf()
-}
 
 /// One segment of one arm.
 struct Seg {
@@ -152,13 +146,7 @@ struct Seg {
 
 fn main() -> ExitCode {
     let a = <Args as clap::Parser>::parse();
-    match bench(&a) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("loop-bench: error: {e}");
-            ExitCode::FAILURE
-        }
-    }
+    stance_bench::exit("loop-bench", bench(&a))
 }
 
 /// The scenario of an arm: the given one, or with default scheduling, or without the budget.

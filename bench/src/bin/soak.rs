@@ -11,7 +11,8 @@
 #![allow(missing_docs)]
 
 use serde_json::{Value, json};
-use std::path::{Path, PathBuf};
+use stance_bench::root;
+use std::path::PathBuf;
 use std::process::{Command, ExitCode, Stdio};
 use std::time::{Duration, Instant};
 
@@ -41,43 +42,12 @@ struct Args {
     stance: PathBuf,
 }
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .expect("bench/ has a parent")
-        .to_path_buf()
-}
 
 fn main() -> ExitCode {
     let a = <Args as clap::Parser>::parse();
-    match soak(&a) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("soak: error: {e}");
-            ExitCode::FAILURE
-        }
-    }
+    stance_bench::exit("soak", soak(&a))
 }
 
-/// The pids of `role` processes of `instance` (`stance <role> … --instance <instance>`).
-fn pid_of(role: &str, instance: &str) -> Option<u32> {
-    for e in std::fs::read_dir("/proc").ok()?.flatten() {
-        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        let Ok(cmd) = std::fs::read(e.path().join("cmdline")) else {
-            continue;
-        };
-        let args: Vec<String> = cmd
-            .split(|b| *b == 0)
-            .map(|s| String::from_utf8_lossy(s).to_string())
-            .collect();
-        if args.get(1).is_some_and(|a| a == role) && args.iter().any(|a| a == instance) {
-            return Some(pid);
-        }
-    }
-    None
-}
 
 fn rss_kib(pid: u32) -> Option<f64> {
     let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
@@ -112,9 +82,11 @@ fn soak(a: &Args) -> Result<(), String> {
         if child.try_wait().map_err(|e| e.to_string())?.is_some() {
             break;
         }
+        let live = stance_common::services::live_nodes_of(&instance);
         let mut row = json!({"t_s": t0.elapsed().as_secs_f64(), "launcher_kib": rss_kib(launcher)});
         for r in roles {
-            row[format!("{r}_kib")] = json!(pid_of(r, &instance).and_then(rss_kib));
+            let pid = live.iter().find(|(n, _)| n == r).map(|(_, p)| *p);
+            row[format!("{r}_kib")] = json!(pid.and_then(rss_kib));
         }
         eprint!(
             "\rsoak: {:.0} of {} s",

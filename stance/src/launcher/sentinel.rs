@@ -207,9 +207,15 @@ pub fn timer_command(
         })
         .flatten();
     let period_ns = (scenario.dt_s * 1e9).round() as u64;
+    let cpu = plant.cpus.as_ref().and_then(|c| c.first().copied());
+    // The same idle policy as a run of the scenario.
+    let _idle_poll = rt
+        .idle_poll
+        .then(|| IdlePoll::start(cpu.unwrap_or_else(stance_common::scenario::loop_cpu)).ok())
+        .flatten();
     let t = Sentinel::start(TimerSettings {
         period_ns,
-        cpu: plant.cpus.as_ref().and_then(|c| c.first().copied()),
+        cpu,
         fifo_priority: plant.fifo_priority,
         stall_ns: TimerSettings::stall_threshold_ns(period_ns),
     })
@@ -221,6 +227,7 @@ pub fn timer_command(
     let beyond = h.count_between(period_ns + 1, h.max().max(period_ns + 1));
     v["late_beyond_period"] = json!(beyond + r.skipped);
     v["lock_memory"] = json!(locked);
+    v["idle_poll"] = json!(_idle_poll.is_some());
     v["dma_latency_zero"] = json!(_dma.is_some());
     let path = out.join("timer.json");
     std::fs::write(&path, serde_json::to_string_pretty(&v).expect("plain data"))
