@@ -126,7 +126,6 @@ struct Args {
     stance: PathBuf,
 }
 
-
 /// One segment of one arm.
 struct Seg {
     miss_pct: f64,

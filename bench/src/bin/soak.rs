@@ -42,12 +42,10 @@ struct Args {
     stance: PathBuf,
 }
 
-
 fn main() -> ExitCode {
     let a = <Args as clap::Parser>::parse();
     stance_bench::exit("soak", soak(&a))
 }
-
 
 fn rss_kib(pid: u32) -> Option<f64> {
     let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
