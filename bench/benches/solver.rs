@@ -3,7 +3,9 @@
 //! KKT step, and Clarabel solving the same quartic problem as an SOCP.
 //!
 //! `cargo bench -p stance-bench --bench solver` prints criterion's report, then a table of
-//! medians and ratios read from criterion's own estimates.
+//! medians and ratios read from criterion's own estimates, for both model sizes at horizons
+//! N = 10, 20, 40, 80, 160 (the scaling table: time per stage shows the O(N) growth of the
+//! structured step against the dense KKT and Clarabel in the same run).
 #![allow(missing_docs)]
 
 #[path = "../socp/mod.rs"]
@@ -109,16 +111,29 @@ fn median_ns(group: &str, id: &str) -> Option<f64> {
     v["median"]["point_estimate"].as_f64()
 }
 
+/// The horizons of the scaling table.
+const HORIZONS: [usize; 5] = [10, 20, 40, 80, 160];
+
 fn main() {
     let mut c = Criterion::default().configure_from_args();
-    bench_case::<2, 1>(&mut c, "sip_n20", "sip-2-2-transient.toml", 20);
-    bench_case::<4, 2>(&mut c, "ankle_hip_n40", "ankle-hip-ankle-strategy.toml", 40);
+    let mut groups = Vec::new();
+    for n in HORIZONS {
+        let g = format!("sip_n{n}");
+        bench_case::<2, 1>(&mut c, &g, "sip-2-2-transient.toml", n);
+        groups.push((g, n));
+    }
+    for n in HORIZONS {
+        let g = format!("ankle_hip_n{n}");
+        bench_case::<4, 2>(&mut c, &g, "ankle-hip-ankle-strategy.toml", n);
+        groups.push((g, n));
+    }
     bench_case::<4, 2>(
         &mut c,
         "ankle_hip_cop_n40",
         "ankle-hip-cop-transient.toml",
         40,
     );
+    groups.push(("ankle_hip_cop_n40".into(), 40));
     c.final_summary();
 
     println!("\nmedians (µs) and ratios, all measured in this run:");
@@ -134,7 +149,7 @@ fn main() {
         "dense/riccati",
         "clarabel/cold"
     );
-    for g in ["sip_n20", "ankle_hip_n40", "ankle_hip_cop_n40"] {
+    for (g, _) in &groups {
         let m = |id: &str| median_ns(g, id).unwrap_or(f64::NAN);
         let (it, ri, de, co, wa, cl) = (
             m("newton_iteration"),
@@ -157,4 +172,24 @@ fn main() {
         );
     }
     println!("(warm = set_plan rollout + shifted-warm solve from the next planned state)");
+
+    println!("\nscaling: ns per stage (median / N), all measured in this run:");
+    println!(
+        "{:<20} {:>5} {:>10} {:>10} {:>10} {:>12} {:>10}",
+        "case", "N", "riccati/N", "cold/N", "dense/N", "clarabel/N", "dense/ric"
+    );
+    for (g, n) in &groups {
+        let m = |id: &str| median_ns(g, id).unwrap_or(f64::NAN) / *n as f64;
+        let (ri, co, de, cl) = (
+            m("riccati_step"),
+            m("solve_cold"),
+            m("dense_kkt_step"),
+            m("clarabel_socp/setup+solve"),
+        );
+        println!(
+            "{g:<20} {n:>5} {ri:>10.1} {co:>10.1} {de:>10.1} {cl:>12.1} {:>9.0}x",
+            de / ri
+        );
+    }
+    println!("(a constant riccati/N over N is O(N); the dense KKT step grows like N²-N³)");
 }
