@@ -11,6 +11,7 @@
 //! Iterates are always rollouts of their inputs, so every plan is dynamically feasible.
 
 pub mod budget;
+mod kernels;
 pub mod line_search;
 pub mod riccati;
 mod settings;

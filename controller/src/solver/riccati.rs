@@ -90,34 +90,14 @@ pub fn newton_step<const NX: usize, const NU: usize>(
     let mut P = ws.Q[n];
     let mut p = ws.q[n];
     for k in (0..n).rev() {
-        let BtP = B.transpose() * P;
-        let Quu = ws.R[k] + BtP * B;
-        let Qux = ws.S[k] + BtP * A;
-        let Qxx = ws.Q[k] + A.transpose() * P * A;
-        let qu = ws.r[k] + B.transpose() * p;
-        let qx = ws.q[k] + A.transpose() * p;
-        let chol = match Quu.cholesky() {
-            Some(c) => c,
-            None => {
-                // Only reachable without an r·u² term: ridge by a trace-relative amount.
-                let ridge = 1e-12 * Quu.trace().abs().max(1e-300);
-                match (Quu + SMatrix::<f64, NU, NU>::identity() * ridge).cholesky() {
-                    Some(c) => c,
-                    None => {
-                        ws.K[k].fill(0.0);
-                        ws.k[k].fill(0.0);
-                        P = Qxx;
-                        p = qx;
-                        continue;
-                    }
-                }
-            }
-        };
-        ws.K[k] = -chol.solve(&Qux);
-        ws.k[k] = -chol.solve(&qu);
-        P = Qxx + Qux.transpose() * ws.K[k];
-        P = (P + P.transpose()) * 0.5;
-        p = qx + Qux.transpose() * ws.k[k];
+        // Fixed-size kernels (`kernels`): Cholesky of Quu, ridged by a trace-relative amount
+        // when it is singular (only reachable without an r·u² term).
+        let d = (&ws.q[k], &ws.r[k], &ws.Q[k], &ws.S[k], &ws.R[k]);
+        let (st, _) = super::kernels::stage(A, B, &P, &p, d, 0.0);
+        ws.K[k] = st.K;
+        ws.k[k] = st.k;
+        P = st.P;
+        p = st.p;
     }
 
     dx[0].fill(0.0);
