@@ -19,13 +19,13 @@
 use crate::problem::Problem;
 use nalgebra::{SMatrix, SVector};
 
-/// Per-stage derivative and factor storage, allocated once for the horizon.
+/// Per-stage gradient and gain storage, allocated once for the horizon (the Hessian blocks
+/// are formed stage by stage in the backward pass and not kept).
 pub struct Workspace<const NX: usize, const NU: usize> {
     q: Vec<SVector<f64, NX>>,
     r: Vec<SVector<f64, NU>>,
-    Q: Vec<SMatrix<f64, NX, NX>>,
-    S: Vec<SMatrix<f64, NU, NX>>,
-    R: Vec<SMatrix<f64, NU, NU>>,
+    /// The terminal Hessian.
+    QN: SMatrix<f64, NX, NX>,
     /// Feedback gains `K_k` of the last step.
     pub K: Vec<SMatrix<f64, NU, NX>>,
     k: Vec<SVector<f64, NU>>,
@@ -37,9 +37,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
         Workspace {
             q: vec![SVector::zeros(); n + 1],
             r: vec![SVector::zeros(); n],
-            Q: vec![SMatrix::zeros(); n + 1],
-            S: vec![SMatrix::zeros(); n],
-            R: vec![SMatrix::zeros(); n],
+            QN: SMatrix::zeros(),
             K: vec![SMatrix::zeros(); n],
             k: vec![SVector::zeros(); n],
         }
@@ -73,26 +71,31 @@ pub fn newton_step<const NX: usize, const NU: usize>(
         u.len(),
         du.len()
     );
-    for k in 0..n {
+    pb.terminal_derivatives(&x[n], &mut ws.q[n], &mut ws.QN);
+
+    let (A, B) = (&pb.a, &pb.b);
+    let mut P = ws.QN;
+    let mut p = ws.q[n];
+    let (mut Qk, mut Sk, mut Rk) = (
+        SMatrix::<f64, NX, NX>::zeros(),
+        SMatrix::<f64, NU, NX>::zeros(),
+        SMatrix::<f64, NU, NU>::zeros(),
+    );
+    for k in (0..n).rev() {
+        // The stage's derivatives are formed where they are used (the gradient is kept for
+        // the forward pass's slope); then the fixed-size kernels (`kernels`): Cholesky of Quu,
+        // ridged by a trace-relative amount when it is singular (only reachable without an
+        // r·u² term).
         pb.stage_derivatives(
             &x[k],
             &u[k],
             &mut ws.q[k],
             &mut ws.r[k],
-            &mut ws.Q[k],
-            &mut ws.S[k],
-            &mut ws.R[k],
+            &mut Qk,
+            &mut Sk,
+            &mut Rk,
         );
-    }
-    pb.terminal_derivatives(&x[n], &mut ws.q[n], &mut ws.Q[n]);
-
-    let (A, B) = (&pb.a, &pb.b);
-    let mut P = ws.Q[n];
-    let mut p = ws.q[n];
-    for k in (0..n).rev() {
-        // Fixed-size kernels (`kernels`): Cholesky of Quu, ridged by a trace-relative amount
-        // when it is singular (only reachable without an r·u² term).
-        let d = (&ws.q[k], &ws.r[k], &ws.Q[k], &ws.S[k], &ws.R[k]);
+        let d = (&ws.q[k], &ws.r[k], &Qk, &Sk, &Rk);
         let (st, _) = super::kernels::stage(A, B, &P, &p, d, 0.0);
         ws.K[k] = st.K;
         ws.k[k] = st.k;
