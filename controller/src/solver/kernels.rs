@@ -114,6 +114,15 @@ fn backward<const N: usize, const C: usize>(l: &Cm<N, N>, b: &Cm<N, C>) -> Cm<N,
     x
 }
 
+/// One stage's cost derivatives: `q`, `r`, `Q`, `S`, `R`.
+pub type Derivatives<'a, const NX: usize, const NU: usize> = (
+    &'a SVector<f64, NX>,
+    &'a SVector<f64, NU>,
+    &'a SMatrix<f64, NX, NX>,
+    &'a SMatrix<f64, NU, NX>,
+    &'a SMatrix<f64, NU, NU>,
+);
+
 /// What one backward stage produces.
 pub struct Stage<const NX: usize, const NU: usize> {
     /// Feedback gain `K`.
@@ -136,13 +145,7 @@ pub fn stage<const NX: usize, const NU: usize>(
     b: &SMatrix<f64, NX, NU>,
     P: &SMatrix<f64, NX, NX>,
     p: &SVector<f64, NX>,
-    d: (
-        &SVector<f64, NX>,
-        &SVector<f64, NU>,
-        &SMatrix<f64, NX, NX>,
-        &SMatrix<f64, NU, NX>,
-        &SMatrix<f64, NU, NU>,
-    ),
+    d: Derivatives<'_, NX, NU>,
     ridge: f64,
 ) -> (Stage<NX, NU>, bool) {
     let (q, r, Qk, Sk, Rk) = d;
@@ -237,13 +240,7 @@ mod tests {
         b: &SMatrix<f64, NX, NU>,
         P: &SMatrix<f64, NX, NX>,
         p: &SVector<f64, NX>,
-        d: (
-            &SVector<f64, NX>,
-            &SVector<f64, NU>,
-            &SMatrix<f64, NX, NX>,
-            &SMatrix<f64, NU, NX>,
-            &SMatrix<f64, NU, NU>,
-        ),
+        d: Derivatives<'_, NX, NU>,
     ) -> Stage<NX, NU> {
         let (q, r, Q, S, R) = d;
         let quu = R + b.transpose() * P * b;
