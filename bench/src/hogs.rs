@@ -132,7 +132,11 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         for load in [Load::Cpu, Load::Memory, Load::Io] {
             let h = Hog::start(load, &dir).unwrap();
-            std::thread::sleep(std::time::Duration::from_millis(300));
+            // Until it has done some work (an fsync on a slow disk can take a while).
+            let t = std::time::Instant::now();
+            while h.work.load(Ordering::Relaxed) == 0 && t.elapsed().as_secs() < 30 {
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
             let w = h.work.clone();
             drop(h);
             let done = w.load(Ordering::Relaxed);

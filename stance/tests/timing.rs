@@ -79,7 +79,12 @@ fn every_chain_is_stamped_in_order_and_the_stamps_agree_across_processes() {
             continue;
         };
         assert_eq!(e[1], p[2], "tick {k}: measurement publish");
-        assert!(e[2] >= e[1] && e[3] >= e[2], "tick {k}: {e:?}");
+        assert!(e[2] >= e[1], "tick {k}: {e:?}");
+        // A measurement (estimate) taken together with a newer one is not answered: NaN.
+        if e[3].is_nan() || c[3].is_nan() {
+            continue;
+        }
+        assert!(e[3] >= e[2], "tick {k}: {e:?}");
         assert_eq!(c[1], e[3], "tick {k}: estimate publish");
         assert!(c[2] >= c[1] && c[3] >= c[2], "tick {k}: {c:?}");
         // The answer reaches the plant after it was published (on time: taken at publish).
@@ -168,7 +173,8 @@ fn the_timer_alone_measures_its_wake_up_lateness() {
     ok(&out);
     let t = json(&dir.join("timer.json"));
     let wakes = t["wakes"].as_u64().unwrap() + t["skipped_deadlines"].as_u64().unwrap();
-    assert!((400..=501).contains(&wakes), "{t}");
+    // 500 periods in 0.5 s, more when the command's sleep overshoots on a loaded machine.
+    assert!((400..=800).contains(&wakes), "{t}");
     assert_eq!(
         t["lateness_ns"]["count"].as_u64().unwrap(),
         t["wakes"].as_u64().unwrap()

@@ -286,6 +286,7 @@ mod tests {
     #[test]
     fn the_timer_wakes_once_per_period_and_keeps_what_it_measured() {
         let period_ns = 2_000_000;
+        let t0 = std::time::Instant::now();
         let t = Sentinel::start(TimerSettings {
             period_ns,
             cpu: None,
@@ -295,8 +296,14 @@ mod tests {
         .unwrap();
         std::thread::sleep(std::time::Duration::from_millis(200));
         let r = t.finish();
-        // 100 periods in 200 ms; a loaded test machine may skip some, never add any.
-        assert!((60..=101).contains(&(r.wakes + r.skipped)), "{}", r.wakes);
+        // One deadline per period of the time it ran (absolute deadlines: a late wake-up skips
+        // the deadlines it overran, it never adds any); 10 ms allowed for the thread's start.
+        let periods = (t0.elapsed().as_nanos() / period_ns as u128) as u64;
+        let seen = r.wakes + r.skipped;
+        assert!(
+            seen <= periods + 1 && seen + 5 >= periods,
+            "{seen} deadlines in {periods} periods"
+        );
         assert_eq!(r.lateness.hist.len(), r.wakes);
         // A zero threshold keeps every wake-up later than 0 ns as a stall, in time order, one
         // period apart at least.
