@@ -155,3 +155,38 @@ impl RealtimeConfig {
         self.dma_latency_zero || self.profile == RtProfile::TwoCore
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_two_core_profile_resolves_per_process_and_yields_to_their_own_keys() {
+        let rt: RealtimeConfig =
+            toml::from_str("profile = \"two-core\"\n[plant]\nfifo_priority = 90\n").unwrap();
+        let cpu = loop_cpu();
+        let plant = rt.process(RtRole::Plant);
+        assert_eq!(plant.fifo_priority, Some(90));
+        assert_eq!(plant.cpus, Some(vec![cpu]));
+        let est = rt.process(RtRole::Estimator);
+        assert_eq!((est.cpus, est.fifo_priority), (Some(vec![cpu]), Some(79)));
+        assert_eq!(rt.process(RtRole::Controller).fifo_priority, Some(78));
+        assert!(rt.locks_memory() && rt.holds_dma_latency());
+        assert_eq!(rt.sentinel_placement(), (Some(cpu), Some(90)));
+        assert!(rt.sentinel && !rt.idle_poll);
+    }
+
+    #[test]
+    fn no_profile_asks_for_nothing_and_an_unknown_one_is_refused() {
+        let rt = RealtimeConfig::default();
+        assert_eq!(rt.process(RtRole::Plant), ProcessRt::default());
+        assert!(!rt.locks_memory() && !rt.holds_dma_latency());
+        assert_eq!(rt.sentinel_placement(), (None, None));
+        let e = toml::from_str::<RealtimeConfig>("profile = \"four-core\"").unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.contains("four-core") && msg.contains("two-core"),
+            "{msg}"
+        );
+    }
+}
