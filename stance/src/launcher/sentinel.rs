@@ -108,7 +108,10 @@ fn run(s: &TimerSettings, stop: &AtomicBool) -> TimerRecord {
         "timer wake-up lateness after its absolute deadline, ns",
         "ns",
     );
-    let mut stalls = Vec::with_capacity(MAX_STALLS);
+    // Reserved and written once here, so the pages are resident from the start: the
+    // launcher's resident set does not grow as stalls are kept (it is not `mlockall`ed).
+    let mut stalls = vec![(u64::MAX, u64::MAX); MAX_STALLS];
+    stalls.clear();
     let (mut wakes, mut skipped) = (0u64, 0u64);
     let mut clock = MonotonicClock;
     let mut deadline = clock.now_ns() + s.period_ns;
