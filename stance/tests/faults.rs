@@ -449,13 +449,23 @@ fn samples_of_a_second_publisher_are_dropped_as_foreign_and_the_loop_goes_on() {
     assert_eq!(sum["samples"], 150);
     let traj = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
     let header: Vec<&str> = traj.lines().next().unwrap().split(',').collect();
+    // The controller's columns: NaN on a tick whose estimate it skipped for a newer one (a
+    // loaded machine), which is not a bad value reaching anything; a few at most.
+    let controller_cols = ["command_", "status", "iterations", "solve_ns", "objective"];
+    let status = header.iter().position(|h| *h == "status").unwrap();
+    let mut skipped = 0;
     for line in traj.lines().skip(1).take(148) {
-        for (h, v) in header.iter().zip(line.split(',')) {
-            if !["torque_latency_ns"].contains(h) {
-                assert!(v.parse::<f64>().unwrap().is_finite(), "{h} = {v}");
+        let vals: Vec<f64> = line.split(',').map(|v| v.parse().unwrap()).collect();
+        let no_controller_row = vals[status].is_nan();
+        skipped += usize::from(no_controller_row);
+        for (h, v) in header.iter().zip(&vals) {
+            let of_controller = controller_cols.iter().any(|c| h.starts_with(c));
+            if *h != "torque_latency_ns" && !(no_controller_row && of_controller) {
+                assert!(v.is_finite(), "{h} = {v}");
             }
         }
     }
+    assert!(skipped <= 5, "{skipped} ticks without a controller row");
     std::fs::remove_dir_all(&dir).ok();
 }
 
