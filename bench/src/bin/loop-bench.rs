@@ -370,6 +370,12 @@ fn bench(a: &Args) -> Result<(), String> {
     Ok(())
 }
 
+/// The median of the segments' values (NaN for none).
+fn med(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
 fn col(segs: &[Seg], f: fn(&Seg) -> f64) -> Vec<f64> {
     segs.iter().map(f).collect()
 }
@@ -400,10 +406,6 @@ fn summarise(
         let ev = Interval::of(&col(s, |x| x.events_per_min));
         let solve50 = col(s, |x| x.solve_p50_us);
         let solve99 = col(s, |x| x.solve_p99_us);
-        let med = |mut v: Vec<f64>| {
-            v.sort_by(f64::total_cmp);
-            v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
-        };
         println!(
             "{:<14} | {:>8.3} {:>8.3} | {:>9.1} | {:>8.1} {:>8.1} {:>8.1} | {:>8.1} {:>8.1}",
             labels[i],
@@ -546,11 +548,6 @@ fn describe(c: &Value) -> String {
 fn targets(l: &[Seg], b: &[Seg], hl: &Histogram<u64>, hb: &Histogram<u64>) -> Value {
     let m = Interval::paired(&col(l, |s| s.miss_pct), &col(b, |s| s.miss_pct));
     let q = |h: &Histogram<u64>, x: f64| h.value_at_quantile(x) as f64 / 1e3;
-    let med = |v: Vec<f64>| {
-        let mut v = v;
-        v.sort_by(f64::total_cmp);
-        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
-    };
     let (s50, s99) = (
         med(col(l, |s| s.solve_p50_us)),
         med(col(l, |s| s.solve_p99_us)),
