@@ -25,6 +25,7 @@ pub mod mode;
 pub mod scenario;
 pub mod services;
 pub mod signals;
+pub mod stats;
 pub mod table;
 
 pub use body::{AnkleHip, Body, Model, Sip};

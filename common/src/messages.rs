@@ -205,6 +205,11 @@ impl RejectCounts {
         serde_json::Value::Object(m)
     }
 
+    /// Refusals of every kind.
+    pub fn total(&self) -> u64 {
+        self.0.iter().sum()
+    }
+
     /// Counts one refusal.
     pub fn count(&mut self, r: Reject) {
         self.0[Reject::ALL.iter().position(|k| *k == r).unwrap_or(0)] += 1;

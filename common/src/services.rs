@@ -36,6 +36,8 @@ pub enum Channel {
     Estimate,
     /// Controller → plant and estimator.
     Torque,
+    /// Every loop process → monitors (`stance top`, `stance record`): [`crate::stats::Stats`].
+    Stats,
 }
 
 impl Channel {
@@ -45,6 +47,7 @@ impl Channel {
             Channel::Measurement => "measurement",
             Channel::Estimate => "estimate",
             Channel::Torque => "torque",
+            Channel::Stats => "stats",
         }
     }
 }
@@ -58,6 +61,10 @@ pub fn service_name(instance: &str, channel: Channel) -> String {
 pub trait ChannelPayload: Debug + Copy + ZeroCopySend + 'static {
     /// The channel it travels on.
     const CHANNEL: Channel;
+    /// Publishers the service admits.
+    const MAX_PUBLISHERS: usize = MAX_PUBLISHERS;
+    /// Nodes the service admits.
+    const MAX_NODES: usize = MAX_NODES;
 }
 impl ChannelPayload for Measurement {
     const CHANNEL: Channel = Channel::Measurement;
@@ -67,6 +74,12 @@ impl ChannelPayload for Estimate {
 }
 impl ChannelPayload for Torque {
     const CHANNEL: Channel = Channel::Torque;
+}
+/// The stats service: one publisher per loop process, and room for restarts.
+impl ChannelPayload for crate::stats::Stats {
+    const CHANNEL: Channel = Channel::Stats;
+    const MAX_PUBLISHERS: usize = 8;
+    const MAX_NODES: usize = 16;
 }
 
 /// Any iceoryx2 failure, with what was being done.
@@ -112,7 +125,11 @@ pub fn node(role: &str, instance: &str) -> Result<Node<ipc::Service>, IpcError> 
         .map_err(|e| err("create iceoryx2 node", e))
 }
 
-/// Live stance nodes of `instance` (other than this process): `(role, pid)`.
+/// Onlookers' node roles (`stance-<role>-<instance>`): they subscribe to a loop but are not
+/// part of it, so they never make an instance look in use.
+pub const ONLOOKERS: [&str; 3] = ["record", "monitor", "replay"];
+
+/// Live stance nodes of `instance` (other than this process and onlookers): `(role, pid)`.
 pub fn live_nodes_of(instance: &str) -> Vec<(String, u32)> {
     let mut found = Vec::new();
     let me = std::process::id();
@@ -128,6 +145,7 @@ pub fn live_nodes_of(instance: &str) -> Vec<(String, u32)> {
                     .strip_prefix("stance-")
                     .and_then(|r| r.strip_suffix(suffix.as_str()))
                 && !role.contains('-')
+                && !ONLOOKERS.contains(&role)
             {
                 found.push((role.to_string(), pid));
             }
@@ -261,9 +279,9 @@ pub fn open<T: ChannelPayload>(
         .enable_safe_overflow(true)
         .subscriber_max_buffer_size(BUFFER)
         .history_size(0)
-        .max_publishers(MAX_PUBLISHERS)
+        .max_publishers(T::MAX_PUBLISHERS)
         .max_subscribers(MAX_SUBSCRIBERS)
-        .max_nodes(MAX_NODES)
+        .max_nodes(T::MAX_NODES)
         .open_or_create()
         .map_err(|e| {
             err(
@@ -278,9 +296,9 @@ pub fn open<T: ChannelPayload>(
         .service_builder(&sname)
         .event()
         .notifier_dead_event(DEAD_EVENT)
-        .max_notifiers(MAX_PUBLISHERS + 2)
+        .max_notifiers(T::MAX_PUBLISHERS + 2)
         .max_listeners(MAX_SUBSCRIBERS)
-        .max_nodes(MAX_NODES)
+        .max_nodes(T::MAX_NODES)
         .open_or_create()
         .map_err(|e| err(format!("open event service {name}"), e))?;
     Ok((ps, ev))

@@ -21,6 +21,7 @@ mod cli;
 mod core;
 mod lab;
 mod launcher;
+mod monitor;
 mod procs;
 
 use clap::Parser;

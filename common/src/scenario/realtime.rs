@@ -55,6 +55,10 @@ pub struct RealtimeConfig {
     /// (it yields to every other thread; it costs that CPU's idle time). Off by default.
     #[serde(default)]
     pub idle_poll: bool,
+    /// How often each loop process publishes its live statistics on `stance/<instance>/stats`
+    /// (`stance top`, `stance record`), Hz; 0 publishes none.
+    #[serde(default = "default_stats_hz")]
+    pub stats_hz: f64,
     /// The controller's deadline for tick k is `t_{k+1} - margin_ms` (real-time mode).
     #[serde(default = "default_margin_ms")]
     pub margin_ms: f64,
@@ -84,6 +88,9 @@ pub struct RealtimeConfig {
 fn default_margin_ms() -> f64 {
     0.1
 }
+fn default_stats_hz() -> f64 {
+    2.0
+}
 fn yes() -> bool {
     true
 }
@@ -94,6 +101,7 @@ impl Default for RealtimeConfig {
             profile: RtProfile::None,
             sentinel: true,
             idle_poll: false,
+            stats_hz: default_stats_hz(),
             margin_ms: default_margin_ms(),
             budget: true,
             lock_memory: false,

@@ -311,6 +311,13 @@ fn realtime(s: &Scenario, ck: &Checker<'_>) -> Result<(), ScenarioError> {
         "realtime.synthetic_iteration_load_us",
         rt.synthetic_iteration_load_us,
     )?;
+    if !(rt.stats_hz >= 0.0 && rt.stats_hz <= 100.0) {
+        return Err(ck.fail(
+            "realtime.stats_hz",
+            rt.stats_hz,
+            "a rate from 0 (no statistics) to 100 Hz",
+        ));
+    }
     for (role, p) in [
         ("plant", &rt.plant),
         ("estimator", &rt.estimator),

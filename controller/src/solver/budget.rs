@@ -25,6 +25,17 @@ impl Budget for Unlimited {
     }
 }
 
+/// Exactly `0` iterations at most: a recorded budget decision replayed without the clock
+/// (a solve the deadline stopped after k iterations is stopped after k again, with the same
+/// status: `Fallback` for k = 0, `BudgetExhausted` otherwise).
+pub struct IterationCap(pub usize);
+
+impl Budget for IterationCap {
+    fn allows_iteration(&mut self, done: usize) -> bool {
+        done < self.0
+    }
+}
+
 pub use stance_common::clock::{Clock, MonotonicClock};
 
 /// Allows an iteration only if it is predicted to finish by `deadline_ns`.

@@ -38,6 +38,7 @@ pub fn execute(cli: Cli) -> Result<(), Failure> {
             restart,
             max_restarts,
             restart_delay_ms,
+            record,
         } => {
             let finished = run(RunOptions {
                 scenario,
@@ -47,6 +48,7 @@ pub fn execute(cli: Cli) -> Result<(), Failure> {
                 out,
                 bare,
                 external,
+                record,
                 supervision: Supervision {
                     on_death: if restart { OnDeath::Restart } else { on_death },
                     max_restarts,
@@ -185,6 +187,64 @@ pub fn execute(cli: Cli) -> Result<(), Failure> {
             println!("report: {}", run_dir.join("report.md").display());
             Ok(())
         }
+        Command::Top {
+            instance,
+            once,
+            json,
+        } => {
+            if once {
+                crate::monitor::top::once(instance.as_deref(), json)
+            } else {
+                crate::monitor::tui::run(instance.as_deref())
+            }
+        }
+        Command::Record {
+            instance,
+            out,
+            duration,
+            scenario,
+        } => crate::monitor::record::record(&instance, &out, duration, scenario.as_deref())
+            .map(|_| ()),
+        Command::Replay {
+            file,
+            role,
+            scenario,
+            out,
+            json,
+        } => {
+            let v = crate::monitor::replay::replay(&file, role, scenario.as_deref(), out)?;
+            if json {
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&v.to_json()).expect("JSON")
+                );
+            }
+            if v.identical() {
+                println!(
+                    "replay: {} of {} recorded {} answers equal bit for bit ({} inputs fed)",
+                    v.equal,
+                    v.compared,
+                    role.as_str(),
+                    v.fed
+                );
+                Ok(())
+            } else {
+                let first = v.first_difference.as_ref().map_or_else(
+                    || "nothing to compare".to_string(),
+                    |(seq, field, a, b)| {
+                        format!("first at seq {seq}: {field} recorded {a}, replayed {b}")
+                    },
+                );
+                Err(Failure::runtime(format!(
+                    "replay: {} of {} recorded {} answers differ; {first}; largest difference {}",
+                    v.compared - v.equal,
+                    v.compared,
+                    role.as_str(),
+                    v.largest
+                        .map_or("—".to_string(), |(d, seq)| format!("{d:e} at seq {seq}"))
+                )))
+            }
+        }
         Command::CheckPeer {
             scenario,
             role,
@@ -226,6 +286,7 @@ fn process(role: Role, p: ProcCli) -> Result<(), Failure> {
         out: p.out,
         bare: p.bare,
         incarnation: p.incarnation,
+        iteration_caps: p.iteration_caps,
     };
     procs::run(role, &args, &scenario)
 }

@@ -97,6 +97,10 @@ pub enum Command {
         /// With restarts: how soon after the death, ms.
         #[arg(long, default_value_t = 200)]
         restart_delay_ms: u64,
+        /// Record every sample of the run's channels into `<run dir>/recording.mcap` (as
+        /// `stance record`, with the scenario inside, for `stance replay`).
+        #[arg(long)]
+        record: bool,
     },
     /// The thesis's measures of a run: torque energy windows, sway, SDF with the Collins-De
     /// Luca fit, motion shares (writes analysis.json and sdf.svg into the run directory).
@@ -217,6 +221,54 @@ pub enum Command {
         /// Run directory written by `stance run` or `stance simulate`, or by `loop-bench`.
         run_dir: PathBuf,
     },
+    /// A live view of the running loops: per process its rate, misses, hop percentiles,
+    /// solver statuses and restarts (from the stats each process publishes), with a sparkline.
+    Top {
+        /// Only this instance.
+        #[arg(long)]
+        instance: Option<String>,
+        /// One look (after two stats windows) printed, instead of the live view.
+        #[arg(long)]
+        once: bool,
+        /// With --once: JSON on stdout.
+        #[arg(long, requires = "once")]
+        json: bool,
+    },
+    /// Record every sample of a running loop's measurement, estimate, torque and stats
+    /// channels into an MCAP file (JSON messages, JSON Schemas; opens in Foxglove), until the
+    /// loop ends, --duration, or Ctrl-C.
+    Record {
+        /// The loop's instance name.
+        #[arg(long)]
+        instance: String,
+        /// The MCAP file to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// Stop after this many seconds.
+        #[arg(long)]
+        duration: Option<f64>,
+        /// The scenario the loop runs, stored in the file for `stance replay`.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+    },
+    /// Feed a recording's inputs of one role to a fresh process of it (lockstep) and compare
+    /// its answers with the recorded ones, bit for bit; exit 1 on a difference.
+    Replay {
+        /// An MCAP file from `stance record` or `stance run --record`.
+        file: PathBuf,
+        /// The role to replay.
+        #[arg(long, value_enum)]
+        role: Role,
+        /// The scenario to run it on (default: the one stored in the recording).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Where the replayed process writes its files (default FILE.replay/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// The verdict as JSON on stdout.
+        #[arg(long)]
+        json: bool,
+    },
     /// Watch a running program's samples on its role's channel and say what is wrong with
     /// them (rate, sequence, time stamps, lengths, values, a plant's sign of torque).
     CheckPeer {
@@ -289,4 +341,9 @@ pub struct ProcCli {
     /// Restart number (set by `stance run --restart`): files are named `<role>.r<N>.*`.
     #[arg(long, default_value_t = 0)]
     pub incarnation: u32,
+    /// Controller, as `stance replay` starts it: a CSV of `seq,iterations` giving the solves
+    /// a recording's deadline cut short, each allowed exactly that many Newton iterations
+    /// (the recorded budget decision, reproduced without the clock).
+    #[arg(long)]
+    pub iteration_caps: Option<PathBuf>,
 }

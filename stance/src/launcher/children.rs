@@ -22,6 +22,8 @@ pub struct Spawner {
     pub dir: PathBuf,
     /// The bare chain.
     pub bare: bool,
+    /// Arguments added to every process's command line.
+    pub extra_args: Vec<std::ffi::OsString>,
 }
 
 impl Spawner {
@@ -42,6 +44,7 @@ impl Spawner {
             mode,
             dir,
             bare,
+            extra_args: Vec::new(),
         })
     }
 
@@ -62,7 +65,8 @@ impl Spawner {
                 "--out",
             ])
             .arg(&self.dir)
-            .args(if self.bare { &["--bare"][..] } else { &[][..] });
+            .args(if self.bare { &["--bare"][..] } else { &[][..] })
+            .args(&self.extra_args);
         // SAFETY: the closure calls only prctl(2), which is async-signal-safe.
         unsafe {
             c.pre_exec(|| {

@@ -2,7 +2,7 @@
 //! around a [`ControlLaw`] (the scenario's [`Policy`], or the bare chain's zero torque), with
 //! the Newton iterations budgeted against the tick's deadline in real-time mode.
 
-use super::{ProcArgs, ProcessFiles, WAIT_SLICE};
+use super::{ProcArgs, ProcessFiles, WAIT_SLICE, stats::Publish};
 use crate::core::records::{CONTROLLER_TIMING, after, controller_header, push_command};
 use crate::core::{Failure, Role};
 use nalgebra::SVector;
@@ -13,11 +13,12 @@ use stance_common::messages::{
 };
 use stance_common::services::{self, Receiver, Sender};
 use stance_common::signals::stop_requested;
+use stance_common::stats::{MAX_STATUSES, Totals};
 use stance_common::table::RowSink;
 use stance_common::{Mode, Scenario};
 use stance_controller::policy::{ControlLaw, Policy, ZeroTorque};
 use stance_controller::solver::Unlimited;
-use stance_controller::solver::budget::{Deadline, MonotonicClock, SyntheticLoad};
+use stance_controller::solver::budget::{Deadline, IterationCap, MonotonicClock, SyntheticLoad};
 use stance_controller::{SolveInfo, Status};
 
 /// Runs the controller process until SIGTERM / SIGINT.
@@ -44,6 +45,13 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
     let rx = Receiver::<Estimate>::new(&node, &args.instance)?;
     // Created last: the plant starts the clock once this publisher exists.
     let tx = Sender::<Torque>::new(&node, &args.instance)?;
+    let mut live = Publish::new(
+        &node,
+        args,
+        scenario,
+        Role::Controller,
+        &["solve", "estimate_hop"],
+    )?;
     let files = ProcessFiles::new(Role::Controller, args);
     let mut table = files.live_table(controller_header(&scenario.model()), scenario.samples())?;
     let mut timing = files.timing_table(&CONTROLLER_TIMING, scenario.samples())?;
@@ -73,8 +81,26 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
     let budgeted = args.mode == Mode::Realtime && r.budget;
     let spin_ns = (r.synthetic_iteration_load_us * 1e3).round() as u64;
     let mut deadline = Deadline::new(MonotonicClock, 0.0);
+    let caps = args
+        .iteration_caps
+        .as_deref()
+        .map(load_caps)
+        .transpose()?
+        .unwrap_or_default();
     while !stop_requested() {
         let woke = rx.wait(WAIT_SLICE)?;
+        live.poll(|| {
+            let mut st = [0u64; MAX_STATUSES];
+            for (d, s) in st.iter_mut().zip(&statuses) {
+                *d = *s;
+            }
+            Totals {
+                samples: solves,
+                rejected: rejects.total() + rx.foreign(),
+                statuses: st,
+                ..Totals::default()
+            }
+        });
         let mut newest = None;
         while let Some(e) = rx.take()? {
             let received = monotonic_ns();
@@ -86,6 +112,7 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
                 Ok(()) => {
                     seq.accepted(e.seq);
                     h_hop.record(received.saturating_sub(e.t_publish_ns));
+                    live.hop(1, received.saturating_sub(e.t_publish_ns));
                     if let Some((old, at)) = &newest {
                         skipped += 1;
                         timing.push(&timeline(old, *at, None));
@@ -101,7 +128,9 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
             late_wakeups += 1;
         }
         let x = SVector::<f64, NX>::from_fn(|i, _| e.x_control[i]);
-        let (u, info) = if budgeted {
+        let (u, info) = if let Some(&cap) = caps.get(&e.seq) {
+            law.compute_with_budget(&x, &mut SyntheticLoad::new(&mut IterationCap(cap), spin_ns))
+        } else if budgeted {
             deadline.deadline_ns = e
                 .t_sample_ns
                 .saturating_add(dt_ns)
@@ -115,6 +144,9 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
         timing.push(&timeline(&e, received, Some(&t)));
         h_solve.record(info.solve_ns);
         h_iter.record(info.iterations as u64);
+        live.hop(0, info.solve_ns);
+        live.iterations(info.iterations as u32);
+        live.sample();
         push_command(&mut table, e.seq, &u, &info);
         solves += 1;
         statuses[info.status.code() as usize] += 1;
@@ -125,6 +157,29 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
     }
     let stats = json!({"solves": solves, "seq_resyncs": seq.resyncs(), "saturated_commands": law.saturated(), "skipped_stale_estimates": skipped, "late_wakeups": late_wakeups, "statuses": st, "rejected": rejects.to_json(rx.foreign()), "budgeted": budgeted, "margin_ms": r.margin_ms, "synthetic_iteration_load_us": r.synthetic_iteration_load_us, "realtime": rt_report});
     files.finish(None, table, timing, &[&h_hop, &h_solve, &h_iter], &stats)
+}
+
+/// `seq,iterations` lines (`--iteration-caps`, written by `stance replay`).
+fn load_caps(path: &std::path::Path) -> Result<std::collections::HashMap<u64, usize>, Failure> {
+    let text = std::fs::read_to_string(path).map_err(Failure::io(path))?;
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| {
+            let bad = || {
+                Failure::usage(format!(
+                    "{} line {}: `{l}`: expected `seq,iterations` (two unsigned integers)",
+                    path.display(),
+                    i + 1
+                ))
+            };
+            let (a, b) = l.split_once(',').ok_or_else(bad)?;
+            Ok((
+                a.trim().parse().map_err(|_| bad())?,
+                b.trim().parse().map_err(|_| bad())?,
+            ))
+        })
+        .collect()
 }
 
 /// The torque answering estimate `e`, stamped last with its publish time.

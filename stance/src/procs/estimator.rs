@@ -2,7 +2,7 @@
 //! estimate channels around a [`StateEstimator`] (the Kalman filter with delay prediction,
 //! or the bare chain's pass-through).
 
-use super::{ProcArgs, ProcessFiles, WAIT_SLICE};
+use super::{ProcArgs, ProcessFiles, WAIT_SLICE, stats::Publish};
 use crate::core::records::{ESTIMATOR_TIMING, after, estimator_header, push_estimate};
 use crate::core::{Failure, Role};
 use nalgebra::SVector;
@@ -14,6 +14,7 @@ use stance_common::messages::{
 };
 use stance_common::services::{self, Receiver, Sender};
 use stance_common::signals::stop_requested;
+use stance_common::stats::{MissEvents, Totals};
 use stance_common::table::RowSink;
 use stance_estimator::{DelayKalman, EstimateOut, Filtering, PassThrough, StateEstimator};
 use std::time::Instant;
@@ -56,6 +57,14 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
     let torque = Receiver::<Torque>::new(&node, &args.instance)?;
     // Created last: the plant starts the clock once this subscriber exists.
     let rx = Receiver::<Measurement>::new(&node, &args.instance)?;
+    let mut live = Publish::new(
+        &node,
+        args,
+        scenario,
+        Role::Estimator,
+        &["compute", "measurement_hop"],
+    )?;
+    let mut miss_events = MissEvents::default();
     let files = ProcessFiles::new(Role::Estimator, args);
     let mut table = files.live_table(estimator_header(&scenario.model()), scenario.samples())?;
     let mut timing = files.timing_table(&ESTIMATOR_TIMING, scenario.samples())?;
@@ -99,12 +108,16 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             }
             seq.accepted(m.seq);
             h_hop.record(received.saturating_sub(m.t_publish_ns));
+            live.hop(1, received.saturating_sub(m.t_publish_ns));
             let t0 = Instant::now();
             let y = SVector::<f64, NX>::from_fn(|i, _| m.y[i]);
             let a = SVector::<f64, NU>::from_fn(|i, _| m.applied_torque_nm[i]);
             let out = est.update(m.seq, &y, &a);
             let ns = t0.elapsed().as_nanos() as u64;
             h_compute.record(ns);
+            live.hop(0, ns);
+            live.sample();
+            miss_events.tick(m.missed());
             push_estimate(&mut table, m.seq, &out.now, &out.control, ns, m.missed());
             updates += 1;
             reported_misses += u64::from(m.missed());
@@ -125,6 +138,13 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             timing.push(&timeline(&m, Some(&e)));
             published += 1;
         }
+        live.poll(|| Totals {
+            samples: updates,
+            misses: Some(miss_events.misses),
+            miss_events: Some(miss_events.events),
+            rejected: rejects.total() + torque_rejects.total() + rx.foreign() + torque.foreign(),
+            ..Totals::default()
+        });
     }
     let stats = json!({"updates": updates, "seq_resyncs": seq.resyncs() + torque_seq.resyncs(), "gated_measurements": est.gated(), "reinitialisations": est.reinitialised(), "published": published, "reported_misses": reported_misses, "fell_at_tick": fell_at_tick, "peer_deaths_seen": peer_deaths, "unconfirmed_dead_events": unconfirmed_dead_events, "late_wakeups": late_wakeups, "rejected_measurements": rejects.to_json(rx.foreign()), "rejected_torques": torque_rejects.to_json(torque.foreign()), "realtime": rt_report});
     files.finish(None, table, timing, &[&h_hop, &h_compute], &stats)

@@ -12,6 +12,7 @@ mod files;
 pub mod plant;
 mod progress;
 pub mod rt;
+mod stats;
 
 use crate::core::sizes::with_sizes;
 use crate::core::{Failure, Role};
@@ -33,6 +34,8 @@ pub struct ProcArgs {
     pub bare: bool,
     /// 0 for the first process of a role, i for its i-th restart (`stance run --restart`).
     pub incarnation: u32,
+    /// The controller's recorded budget decisions (`stance replay`): `seq,iterations` lines.
+    pub iteration_caps: Option<PathBuf>,
 }
 
 /// How long the estimator and controller block on their listener before looking at the

@@ -2,7 +2,7 @@
 //! channels around the plant library's [`Pacer`] (when ticks start, which torque answers
 //! them, misses and the fallback) and [`Simulator`] (the body, or no body for `--bare`).
 
-use super::{ProcArgs, ProcessFiles, progress::Progress};
+use super::{ProcArgs, ProcessFiles, progress::Progress, stats::Publish};
 use crate::core::records::{
     PLANT_TIMING, after, bare_plant_header, plant_header, push_bare_plant, push_plant,
 };
@@ -16,6 +16,7 @@ use stance_common::messages::{
 };
 use stance_common::services::{self, Receiver, Sender};
 use stance_common::signals::stop_requested;
+use stance_common::stats::{MissEvents, Totals};
 use stance_common::table::RowSink;
 use stance_common::{Model, Scenario};
 use stance_plant::pacer::{Next, Timing};
@@ -75,6 +76,19 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
     let node = services::node(Role::Plant.as_str(), &args.instance)?;
     let tx = Sender::<Measurement>::new(&node, &args.instance)?;
     let rx = Receiver::<Torque>::new(&node, &args.instance)?;
+    let mut live = Publish::new(
+        &node,
+        args,
+        scenario,
+        Role::Plant,
+        &[
+            "end_to_end",
+            "torque_hop",
+            "wake_lateness",
+            "deadline_slack",
+        ],
+    )?;
+    let mut miss_events = MissEvents::default();
     if !wait_for_peers(args, &tx, &rx)? {
         return Ok(());
     }
@@ -106,6 +120,21 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
             }
         };
         hist.record(&plan.timing);
+        for (i, v) in [
+            plan.timing.end_to_end,
+            plan.timing.hop,
+            plan.timing.wake_lateness,
+            plan.timing.slack,
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            if let Some(v) = v {
+                live.hop(i, v);
+            }
+        }
+        live.sample();
+        miss_events.tick(plan.miss);
         let t_sample_ns = pacer.t_sample_ns(k);
         let tick = body.begin_tick(plan.command);
         last_y = tick.y;
@@ -132,6 +161,13 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
             break;
         }
         progress.update(ticks, pacer.counts().misses);
+        live.poll(|| Totals {
+            samples: ticks,
+            misses: Some(pacer.counts().misses),
+            miss_events: Some(miss_events.events),
+            rejected: pacer.counts().rejected.total() + rx.foreign(),
+            ..Totals::default()
+        });
     }
     progress.finish();
     let c = *pacer.counts();
