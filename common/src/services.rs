@@ -3,7 +3,8 @@
 //! Names carry the instance, so two loops run side by side: `stance/<instance>/measurement`,
 //! `stance/<instance>/estimate`, `stance/<instance>/torque`. Each has an event service of the
 //! same name: [`SAMPLE_EVENT`] after every publish, [`DEAD_EVENT`] when a notifier's process
-//! died. QoS is latest-value: a small buffer with safe overflow, no history.
+//! died. QoS is latest-value: a small buffer with safe overflow, no history (an onlooker such as
+//! the recorder may ask for up to [`MAX_BUFFER`]).
 
 use crate::messages::{Estimate, Measurement, Torque};
 use iceoryx2::node::NodeView;
@@ -18,8 +19,12 @@ use std::fmt::Debug;
 pub const SAMPLE_EVENT: EventId = EventId::new(1);
 /// Event id the service emits when a notifier's process died.
 pub const DEAD_EVENT: EventId = EventId::new(2);
-/// Subscriber buffer (samples); safe overflow drops the oldest.
+/// The loop's subscriber buffer (samples); safe overflow drops the oldest.
 pub const BUFFER: usize = 4;
+/// The largest buffer a subscriber may ask for (the service's setting): room for an onlooker
+/// that may fall behind for a moment (`stance record`), the loop's own subscribers asking
+/// for [`BUFFER`].
+pub const MAX_BUFFER: usize = 64;
 /// Publishers per service (1 in normal use; room for a replacement after a crash).
 pub const MAX_PUBLISHERS: usize = 2;
 /// Subscribers per service (plant, estimator, recorder, a probe).
@@ -277,7 +282,7 @@ pub fn open<T: ChannelPayload>(
         .service_builder(&sname)
         .publish_subscribe::<T>()
         .enable_safe_overflow(true)
-        .subscriber_max_buffer_size(BUFFER)
+        .subscriber_max_buffer_size(MAX_BUFFER)
         .history_size(0)
         .max_publishers(T::MAX_PUBLISHERS)
         .max_subscribers(MAX_SUBSCRIBERS)
@@ -387,6 +392,7 @@ impl<T: ChannelPayload> Receiver<T> {
         let subscriber = services
             .0
             .subscriber_builder()
+            .buffer_size(BUFFER)
             .create()
             .map_err(|e| err(format!("subscriber on {}", T::CHANNEL.as_str()), e))?;
         let listener = services

@@ -357,6 +357,20 @@ mod tests {
     }
 
     #[test]
+    fn the_layout_is_the_documented_one() {
+        // docs/protocol.md, `stance.v2.Stats`.
+        use std::mem::{offset_of, size_of};
+        assert_eq!(size_of::<Stats>(), 376);
+        assert_eq!(size_of::<HopWindow>(), 56);
+        assert_eq!(offset_of!(Stats, samples), 32);
+        assert_eq!(offset_of!(Stats, misses), 56);
+        assert_eq!(offset_of!(Stats, statuses), 80);
+        assert_eq!(offset_of!(Stats, iterations_p50), 144);
+        assert_eq!(offset_of!(Stats, hops), 152);
+        assert_eq!(offset_of!(HopWindow, count), 24);
+    }
+
+    #[test]
     fn no_rate_no_window() {
         assert!(StatsWindow::new(StatsRole::Estimator, 0, &[], 0.0).is_none());
     }

@@ -247,7 +247,7 @@ def run_loop(a, p, dt, sc) -> int:
     torque, _ = sp.open_channel(iox2, node, a.instance, "torque", sp.Torque)
     publisher = meas.publisher_builder().create()
     notifier = meas_event.notifier_builder().create()
-    subscriber = torque.subscriber_builder().create()
+    subscriber = torque.subscriber_builder().buffer_size(4).create()
     t_wait = time.monotonic()
     while not (sp.value(sp.value(meas.dynamic_config).number_of_subscribers) >= 1
                and sp.value(sp.value(torque.dynamic_config).number_of_publishers) >= 1):

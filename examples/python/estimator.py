@@ -45,7 +45,7 @@ def main() -> int:
     publisher = est.publisher_builder().create()
     notifier = est_event.notifier_builder().create()
     listener = meas_event.listener_builder().create()
-    subscriber = meas.subscriber_builder().create()
+    subscriber = meas.subscriber_builder().buffer_size(4).create()
     answered = rejected = reported_misses = 0
     last_seq = -1
     while not stop:

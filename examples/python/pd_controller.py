@@ -40,7 +40,7 @@ def main() -> int:
     node = iox2.NodeBuilder.new().name(iox2.NodeName.new(f"python-controller-{a.instance}")).create(iox2.ServiceType.Ipc)
     est, est_event = sp.open_channel(iox2, node, a.instance, "estimate", sp.Estimate)
     torque, torque_event = sp.open_channel(iox2, node, a.instance, "torque", sp.Torque)
-    subscriber = est.subscriber_builder().create()
+    subscriber = est.subscriber_builder().buffer_size(4).create()
     listener = est_event.listener_builder().create()
     publisher = torque.publisher_builder().create()
     notifier = torque_event.notifier_builder().create()

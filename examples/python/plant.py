@@ -71,7 +71,7 @@ def main() -> int:
     torque, _ = sp.open_channel(iox2, node, a.instance, "torque", sp.Torque)
     publisher = meas.publisher_builder().create()
     notifier = meas_event.notifier_builder().create()
-    subscriber = torque.subscriber_builder().create()
+    subscriber = torque.subscriber_builder().buffer_size(4).create()
 
     # Wait for the estimator (a measurement subscriber) and a controller (a torque publisher).
     t_wait = time.monotonic()

@@ -198,3 +198,83 @@ fn the_loop_step_code_allocates_nothing_after_start_up() {
     s_map.controller.map_coarsen = 10;
     assert_eq!(steps::<2, 1>(&s_map), 0, "SIP, torque map");
 }
+
+/// The live statistics a loop process keeps and publishes (`stance_common::stats`): values
+/// recorded per tick, the window's sample made and the window reset, without allocating after
+/// start-up. Sending the sample on a real iceoryx2 service is counted apart: iceoryx2 0.10's
+/// `Publisher::loan_uninit` (under `send_copy`) boxes one small shared state (`Rc`) per
+/// sample, as it does for every sample of the loop's three channels, and the notifier now and
+/// then one more (measured here: 1.0 to 1.6 per send); stance's own code allocates nothing.
+#[test]
+fn the_live_statistics_allocate_nothing_after_start_up() {
+    use stance_common::services::{self, Sender};
+    use stance_common::stats::{MissEvents, Stats, StatsRole, StatsWindow, Totals};
+    let instance = format!("noalloc{}", std::process::id());
+    let node = services::node("plant", &instance).unwrap();
+    let tx = Sender::<Stats>::new(&node, &instance).unwrap();
+    // A subscriber, so the samples are delivered somewhere.
+    let rx = services::Receiver::<Stats>::new(&node, &instance).unwrap();
+    let mut w = StatsWindow::new(
+        StatsRole::Plant,
+        0,
+        &[
+            "end_to_end",
+            "torque_hop",
+            "wake_lateness",
+            "deadline_slack",
+        ],
+        1000.0,
+    )
+    .unwrap();
+    let mut misses = MissEvents::default();
+    let mut samples = Vec::with_capacity(4096);
+    let mut tick = |k: u64, w: &mut StatsWindow, out: &mut Vec<Stats>| {
+        for i in 0..4 {
+            w.hop(i, 1000 + k * 37 + i as u64);
+        }
+        w.sample();
+        w.iterations((k % 7) as u32);
+        misses.tick(k % 11 == 0);
+        let now = stance_common::messages::monotonic_ns();
+        if w.due(now) {
+            out.push(w.take(
+                now,
+                &Totals {
+                    samples: k,
+                    misses: Some(misses.misses),
+                    miss_events: Some(misses.events),
+                    ..Totals::default()
+                },
+            ));
+        }
+    };
+    for k in 0..50 {
+        tick(k, &mut w, &mut samples);
+        std::thread::sleep(std::time::Duration::from_micros(100));
+    }
+    samples.clear();
+    let (_, n) = count(|| {
+        for k in 50..2000 {
+            tick(k, &mut w, &mut samples);
+            std::thread::sleep(std::time::Duration::from_micros(20));
+        }
+    });
+    assert_eq!(n, 0, "allocations while keeping the statistics");
+    assert!(samples.len() > 10, "{} windows", samples.len());
+    let (_, n) = count(|| {
+        for s in &samples {
+            tx.send(*s).unwrap();
+        }
+    });
+    // A small constant per sample (iceoryx2's), never growing with the run.
+    assert!(
+        n >= samples.len() && n <= 2 * samples.len(),
+        "{n} allocations for {} samples sent",
+        samples.len()
+    );
+    let mut got = 0;
+    while rx.take().unwrap().is_some() {
+        got += 1;
+    }
+    assert!(got > 0, "no stats sample arrived");
+}

@@ -220,13 +220,20 @@ pub fn execute(cli: Cli) -> Result<(), Failure> {
                 );
             }
             if v.identical() {
-                println!(
+                let say = |line: String| {
+                    if json {
+                        eprintln!("{line}")
+                    } else {
+                        println!("{line}")
+                    }
+                };
+                say(format!(
                     "replay: {} of {} recorded {} answers equal bit for bit ({} inputs fed)",
                     v.equal,
                     v.compared,
                     role.as_str(),
                     v.fed
-                );
+                ));
                 Ok(())
             } else {
                 let first = v.first_difference.as_ref().map_or_else(

@@ -67,6 +67,7 @@ struct Tap<T: ChannelPayload + Codec> {
     _services: (PubSub<T>, Event),
     channel_id: u16,
     written: u64,
+    first_seq: Option<u64>,
     last_seq: Option<u64>,
     gaps: u64,
 }
@@ -105,6 +106,7 @@ impl<T: ChannelPayload + Codec + Stamped + Wrap> Tap<T> {
         let sub = services
             .0
             .subscriber_builder()
+            .buffer_size(services::MAX_BUFFER)
             .create()
             .map_err(|e| Failure::runtime(format!("record: subscriber on {ch}: {e:?}")))?;
         let listener = services
@@ -135,6 +137,7 @@ impl<T: ChannelPayload + Codec + Stamped + Wrap> Tap<T> {
             _services: services,
             channel_id,
             written: 0,
+            first_seq: None,
             last_seq: None,
             gaps: 0,
         })
@@ -158,6 +161,7 @@ impl<T: ChannelPayload + Codec + Stamped + Wrap> Tap<T> {
                 self.gaps += v.seq() - l - 1;
             }
             self.last_seq = Some(v.seq());
+            self.first_seq.get_or_insert(v.seq());
             let _ = to.send(T::wrap(self.channel_id, monotonic_ns(), v));
             self.written += 1;
         }
@@ -211,8 +215,11 @@ pub struct Recorded {
     pub path: PathBuf,
     /// Samples per channel: measurement, estimate, torque, stats.
     pub samples: [u64; 4],
-    /// Measurement `seq` values the recorder never saw (its subscriber fell behind).
+    /// Measurement `seq` values the recorder never saw between the first and the last it saw
+    /// (its subscriber fell behind).
     pub measurement_gaps: u64,
+    /// The first and last measurement `seq` recorded.
+    pub measurement_seqs: Option<(u64, u64)>,
     /// File size, bytes.
     pub bytes: u64,
 }
@@ -220,7 +227,7 @@ pub struct Recorded {
 impl Recorded {
     /// The summary as JSON.
     pub fn to_json(&self) -> serde_json::Value {
-        json!({"file": self.path, "bytes": self.bytes, "measurement": self.samples[0], "estimate": self.samples[1], "torque": self.samples[2], "stats": self.samples[3], "measurement_gaps": self.measurement_gaps})
+        json!({"file": self.path, "bytes": self.bytes, "measurement": self.samples[0], "estimate": self.samples[1], "torque": self.samples[2], "stats": self.samples[3], "measurement_gaps": self.measurement_gaps, "measurement_seqs": self.measurement_seqs})
     }
 }
 
@@ -341,6 +348,7 @@ impl Recorder {
                 self.s.written,
             ],
             measurement_gaps: self.m.gaps,
+            measurement_seqs: self.m.first_seq.zip(self.m.last_seq),
             bytes,
         })
     }
