@@ -234,7 +234,7 @@ fn the_live_statistics_allocate_nothing_after_start_up() {
         }
         w.sample();
         w.iterations((k % 7) as u32);
-        misses.tick(k % 11 == 0);
+        misses.tick(k.is_multiple_of(11));
         let now = stance_common::messages::monotonic_ns();
         if w.due(now) {
             out.push(w.take(
