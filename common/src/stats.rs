@@ -71,6 +71,14 @@ pub struct HopWindow {
 }
 
 impl HopWindow {
+    /// An unused slot.
+    pub const EMPTY: HopWindow = HopWindow {
+        name: [0; HOP_NAME_LEN],
+        count: 0,
+        p50_ns: 0,
+        p99_ns: 0,
+        max_ns: 0,
+    };
     /// The hop's name.
     pub fn name(&self) -> &str {
         let n = self
@@ -228,14 +236,7 @@ impl StatsWindow {
     }
     /// The sample of the window ending at `now_ns` (then a new window starts); no allocation.
     pub fn take(&mut self, now_ns: u64, totals: &Totals) -> Stats {
-        let empty = HopWindow {
-            name: [0; HOP_NAME_LEN],
-            count: 0,
-            p50_ns: 0,
-            p99_ns: 0,
-            max_ns: 0,
-        };
-        let mut hops = [empty; MAX_HOPS];
+        let mut hops = [HopWindow::EMPTY; MAX_HOPS];
         for (i, h) in hops.iter_mut().enumerate().take(self.n_hops) {
             let src = self.names[i].as_bytes();
             let n = src.len().min(HOP_NAME_LEN);

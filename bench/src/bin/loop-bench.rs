@@ -40,6 +40,11 @@ enum Kind {
     LoadedNoBudget,
     /// The loop with a scenario of `--variants` (another placement, other priorities, …).
     Variant,
+    /// The loop without its live statistics (`[realtime] stats_hz = 0`): what publishing
+    /// them costs, paired with `loop`.
+    NoStats,
+    /// The loop recorded into MCAP (`stance run --record`): what recording costs.
+    Record,
 }
 
 impl Kind {
@@ -54,6 +59,8 @@ impl Kind {
             Kind::Loaded => "loaded",
             Kind::LoadedNoBudget => "loaded-no-budget",
             Kind::Variant => "variant",
+            Kind::NoStats => "no-stats",
+            Kind::Record => "record",
         }
     }
 }
@@ -168,6 +175,10 @@ fn arm_scenario(a: &Args, arm: &Arm) -> Result<PathBuf, String> {
             sc.realtime.budget = false;
             "no-budget"
         }
+        Kind::NoStats => {
+            sc.realtime.stats_hz = 0.0;
+            "no-stats"
+        }
         Kind::Variant => label.as_str(),
         Kind::Loaded | Kind::LoadedNoBudget => {
             sc.realtime.budget = kind == Kind::Loaded;
@@ -197,6 +208,9 @@ fn run_segment(a: &Args, arm: &Arm, scenario: &Path, rate: f64, dir: &Path) -> R
         .arg(dir);
     if matches!(arm.kind, Kind::Bare | Kind::DefaultBare) {
         cmd.arg("--bare");
+    }
+    if arm.kind == Kind::Record {
+        cmd.arg("--record");
     }
     let hog = arm
         .load
@@ -464,6 +478,8 @@ fn summarise(
         (find(Kind::Default, None), lp),
         (find(Kind::Default, None), find(Kind::DefaultBare, None)),
         (find(Kind::NoBudget, None), lp),
+        (lp, find(Kind::NoStats, None)),
+        (find(Kind::Record, None), lp),
         (find(Kind::LoadedNoBudget, None), find(Kind::Loaded, None)),
         (bare, find(Kind::Timer, None)),
     ] {

@@ -258,14 +258,7 @@ impl Codec for Stats {
         })
     }
     fn from_json(v: &Value) -> Result<Self, String> {
-        let empty = HopWindow {
-            name: [0; HOP_NAME_LEN],
-            count: 0,
-            p50_ns: 0,
-            p99_ns: 0,
-            max_ns: 0,
-        };
-        let mut hops = [empty; MAX_HOPS];
+        let mut hops = [HopWindow::EMPTY; MAX_HOPS];
         let map = get(v, "hops")?
             .as_object()
             .ok_or("field `hops`: expected an object")?;

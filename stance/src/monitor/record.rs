@@ -39,26 +39,16 @@ enum Taken {
 trait Wrap: Sized {
     fn wrap(channel: u16, log_time: u64, v: Self) -> Taken;
 }
-impl Wrap for Measurement {
-    fn wrap(c: u16, t: u64, v: Self) -> Taken {
-        Taken::Measurement(c, t, v)
-    }
+macro_rules! wrap {
+    ($($t:ident),*) => {$(
+        impl Wrap for $t {
+            fn wrap(c: u16, t: u64, v: Self) -> Taken {
+                Taken::$t(c, t, v)
+            }
+        }
+    )*};
 }
-impl Wrap for Estimate {
-    fn wrap(c: u16, t: u64, v: Self) -> Taken {
-        Taken::Estimate(c, t, v)
-    }
-}
-impl Wrap for Torque {
-    fn wrap(c: u16, t: u64, v: Self) -> Taken {
-        Taken::Torque(c, t, v)
-    }
-}
-impl Wrap for Stats {
-    fn wrap(c: u16, t: u64, v: Self) -> Taken {
-        Taken::Stats(c, t, v)
-    }
-}
+wrap!(Measurement, Estimate, Torque, Stats);
 
 /// One recorded channel: its ports, its MCAP channel, its counts.
 struct Tap<T: ChannelPayload + Codec> {
