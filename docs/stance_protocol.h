@@ -40,7 +40,7 @@ typedef struct {
     uint64_t t_sample_ns;
     uint64_t t_publish_ns;
     uint32_t n_states;
-    uint32_t reserved;       /* zero */
+    uint32_t updates;        /* measurements taken since the previous estimate (1; 0 = not counted) */
     double x_control[STANCE_MAX_STATES]; /* predicted state where the answering torque acts */
     double x_now[STANCE_MAX_STATES];     /* estimate of the current state */
     uint64_t compute_ns;

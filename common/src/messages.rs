@@ -65,8 +65,11 @@ pub struct Estimate {
     pub t_publish_ns: u64,
     /// Number of valid entries in the state arrays.
     pub n_states: u32,
-    /// Reserved, zero.
-    pub reserved: u32,
+    /// Measurements the filter took since the previous published estimate, this one's
+    /// included: 1, or more when several were waiting (they are consecutive: a full receive
+    /// buffer drops its oldest). 0 = not told (a program that does not count). What `stance
+    /// replay` needs to feed a fresh estimator exactly the measurements the live one saw.
+    pub updates: u32,
     /// Predicted state at the tick where the answering torque takes effect,
     /// `x̂_{k+1+n_m | k}`, SI.
     pub x_control: [f64; MAX_STATES],

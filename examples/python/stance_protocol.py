@@ -51,7 +51,7 @@ class Estimate(ctypes.Structure):
         ("t_sample_ns", ctypes.c_uint64),
         ("t_publish_ns", ctypes.c_uint64),
         ("n_states", ctypes.c_uint32),
-        ("reserved", ctypes.c_uint32),
+        ("updates", ctypes.c_uint32),
         ("x_control", ctypes.c_double * MAX_STATES),
         ("x_now", ctypes.c_double * MAX_STATES),
         ("compute_ns", ctypes.c_uint64),

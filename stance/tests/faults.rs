@@ -361,7 +361,7 @@ fn samples_of_a_second_publisher_are_dropped_as_foreign_and_the_loop_goes_on() {
         t_sample_ns: 0,
         t_publish_ns: monotonic_ns(),
         n_states: 2,
-        reserved: 0,
+        updates: 1,
         x_control: [0.0; MAX_STATES],
         x_now: [0.0; MAX_STATES],
         compute_ns: 0,

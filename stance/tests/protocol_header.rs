@@ -32,7 +32,7 @@ fn the_c_header_matches_the_rust_layout() {
                 "t_sample_ns",
                 "t_publish_ns",
                 "n_states",
-                "reserved",
+                "updates",
                 "x_control",
                 "x_now",
                 "compute_ns",
@@ -110,7 +110,7 @@ fn the_c_header_matches_the_rust_layout() {
             t_sample_ns,
             t_publish_ns,
             n_states,
-            reserved,
+            updates,
             x_control,
             x_now,
             compute_ns

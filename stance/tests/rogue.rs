@@ -82,7 +82,7 @@ fn rogue(inst: &str, stop: Arc<AtomicBool>, sent: Arc<Sent>) {
             t_sample_ns: t_sample,
             t_publish_ns: t_publish,
             n_states: if n > 0 { n } else { 2 },
-            reserved: 0,
+            updates: 1,
             x_control: [value; MAX_STATES],
             x_now: [value; MAX_STATES],
             compute_ns: 0,

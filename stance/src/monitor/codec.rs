@@ -159,6 +159,7 @@ impl Codec for Estimate {
             "t_sample_ns": self.t_sample_ns,
             "t_publish_ns": self.t_publish_ns,
             "n_states": self.n_states,
+            "updates": self.updates,
             "x_control": floats(&self.x_control[..nx]),
             "x_now": floats(&self.x_now[..nx]),
             "compute_ns": self.compute_ns,
@@ -170,7 +171,7 @@ impl Codec for Estimate {
             t_sample_ns: u64_of(v, "t_sample_ns")?,
             t_publish_ns: u64_of(v, "t_publish_ns")?,
             n_states: u32_of(v, "n_states")?,
-            reserved: 0,
+            updates: v.get("updates").and_then(Value::as_u64).unwrap_or(0) as u32,
             x_control: [0.0; MAX_STATES],
             x_now: [0.0; MAX_STATES],
             compute_ns: u64_of(v, "compute_ns")?,
@@ -183,7 +184,7 @@ impl Codec for Estimate {
         schema(
             Self::TYPE_NAME,
             "Estimator to controller, answering measurement seq: the state predicted to where the answering torque takes effect (x_control) and the current estimate (x_now).",
-            json!({"seq": int(), "t_sample_ns": int(), "t_publish_ns": int(), "n_states": int(), "x_control": arr(), "x_now": arr(), "compute_ns": int()}),
+            json!({"seq": int(), "t_sample_ns": int(), "t_publish_ns": int(), "n_states": int(), "updates": int(), "x_control": arr(), "x_now": arr(), "compute_ns": int()}),
         )
     }
 }

@@ -3,10 +3,12 @@
 //! answers each; its answers are compared with the recorded ones, bit for bit in every value
 //! field (time stamps and compute times are not compared: they are the machine's).
 //!
-//! * estimator: the recorded measurements and, as its efference copy, the torques, in the
-//!   order they were published (a torque published before measurement k reached the
-//!   estimator before k). Every estimate recorded is compared (the live estimator updates on
-//!   every measurement but publishes only the newest when several wait).
+//! * estimator: the recorded measurements it took and, as its efference copy, the torques it
+//!   had taken by then. Each estimate says how many measurements its wake took (`updates`:
+//!   the newest ones; a full receive buffer drops the oldest, and the recorder's buffer is
+//!   larger than the loop's), and the torques taken are those published before that wake.
+//!   Every estimate recorded is compared (the live estimator updates on every measurement it
+//!   takes but publishes only the newest when several wait).
 //! * controller: the recorded estimates it answered (the torques say which: a skipped
 //!   estimate never reached the solver, whose warm start follows its solves).
 //!
@@ -110,6 +112,8 @@ pub struct Verdict {
     pub equal: u64,
     /// Inputs fed.
     pub fed: u64,
+    /// Inputs the answers name that the recording does not hold (its recorder missed them).
+    pub missing_inputs: u64,
     /// The first differing answer: its seq, the field, recorded and replayed values.
     pub first_difference: Option<(u64, String, String, String)>,
     /// The largest absolute difference of a value field, and the seq where it is.
@@ -127,6 +131,7 @@ impl Verdict {
             "compared": self.compared,
             "equal": self.equal,
             "fed": self.fed,
+            "missing_inputs": self.missing_inputs,
             "identical": self.identical(),
             "first_difference": self.first_difference.as_ref().map(|(seq, field, rec, rep)| json!({"seq": seq, "field": field, "recorded": rec, "replayed": rep})),
             "largest_difference": self.largest.map(|(d, seq)| json!({"abs": d, "seq": seq})),
@@ -302,45 +307,73 @@ fn feed_estimator(
     wait_until("the estimator subscribed", || {
         tx_m.subscribers() >= 1 && tx_t.subscribers() >= 1 && rx.publishers() >= 1
     })?;
-    let recorded: std::collections::HashMap<u64, &Estimate> =
-        rec.estimates.iter().map(|e| (e.seq, e)).collect();
-    // Every input in publish order: torques (0) before a measurement (1) at the same instant.
-    let mut order: Vec<(u64, u8, usize)> = rec
-        .torques
-        .iter()
-        .enumerate()
-        .map(|(i, t)| (t.t_publish_ns, 0, i))
-        .chain(
-            rec.measurements
-                .iter()
-                .enumerate()
-                .map(|(i, m)| (m.t_publish_ns, 1, i)),
-        )
-        .collect();
-    order.sort();
-    for (_, kind, i) in order {
-        if kind == 0 {
-            let mut t = rec.torques[i];
+    let mut torques: Vec<&Torque> = rec.torques.iter().collect();
+    torques.sort_by_key(|t| t.t_publish_ns);
+    let mut next_torque = 0;
+    let mut send_torques_before = |t_ns: u64| -> Result<(), Failure> {
+        while let Some(t) = torques.get(next_torque).filter(|t| t.t_publish_ns < t_ns) {
+            let mut t = **t;
             (t.t_sample_ns, t.t_publish_ns) = restamp(t.t_sample_ns, t.t_publish_ns);
             tx_t.send(t)?;
-            continue;
+            next_torque += 1;
         }
-        let m = &rec.measurements[i];
+        Ok(())
+    };
+    let feed = |m: &Measurement, v: &mut Verdict| -> Result<Estimate, Failure> {
         let mut s = *m;
         (s.t_sample_ns, s.t_publish_ns) = restamp(m.t_sample_ns, m.t_publish_ns);
         tx_m.send(s)?;
         v.fed += 1;
-        let got = answer(rx, m.seq)?;
+        answer(rx, m.seq)
+    };
+    let compare = |v: &mut Verdict, want: &Estimate, got: &Estimate| {
+        let n = (want.n_states as usize).min(want.x_now.len());
+        v.compare(
+            want.seq,
+            &[
+                ("x_control", &want.x_control[..n], &got.x_control[..n]),
+                ("x_now", &want.x_now[..n], &got.x_now[..n]),
+            ],
+            &[("n_states", want.n_states.into(), got.n_states.into())],
+        );
+    };
+    if !rec.estimates.is_empty() && rec.estimates.iter().all(|e| e.updates > 0) {
+        // As the live estimator saw them: each estimate says how many measurements its wake
+        // took (the newest ones: a full buffer drops its oldest), and the torques it had
+        // taken by then are those published before its wake (its publish time less the
+        // updates' compute time).
+        let by_seq: std::collections::HashMap<u64, &Measurement> =
+            rec.measurements.iter().map(|m| (m.seq, m)).collect();
+        for want in &rec.estimates {
+            let u = u64::from(want.updates);
+            send_torques_before(
+                want.t_publish_ns
+                    .saturating_sub(want.compute_ns.saturating_mul(u)),
+            )?;
+            let mut last = None;
+            for seq in want.seq.saturating_sub(u - 1)..=want.seq {
+                match by_seq.get(&seq) {
+                    Some(m) => last = Some(feed(m, v)?),
+                    None => v.missing_inputs += 1,
+                }
+            }
+            if let Some(got) = last.filter(|g| g.seq == want.seq) {
+                compare(v, want, &got);
+            }
+        }
+        return Ok(());
+    }
+    // A recording of an estimator that does not count its updates: every measurement, and
+    // the torques in publish order before each.
+    let recorded: std::collections::HashMap<u64, &Estimate> =
+        rec.estimates.iter().map(|e| (e.seq, e)).collect();
+    let mut ms: Vec<&Measurement> = rec.measurements.iter().collect();
+    ms.sort_by_key(|m| m.t_publish_ns);
+    for m in ms {
+        send_torques_before(m.t_publish_ns)?;
+        let got = feed(m, v)?;
         if let Some(want) = recorded.get(&m.seq) {
-            let n = (want.n_states as usize).min(want.x_now.len());
-            v.compare(
-                m.seq,
-                &[
-                    ("x_control", &want.x_control[..n], &got.x_control[..n]),
-                    ("x_now", &want.x_now[..n], &got.x_now[..n]),
-                ],
-                &[("n_states", want.n_states.into(), got.n_states.into())],
-            );
+            compare(v, want, &got);
         }
     }
     Ok(())

@@ -99,6 +99,8 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
         }
         record_commands(&torque, &mut est, &mut torque_seq, &mut torque_rejects)?;
         let mut newest: Option<((Measurement, u64), EstimateOut<NX>, u64)> = None;
+        // Measurements taken in this wake (consecutive: a full buffer drops its oldest).
+        let mut batch = 0u32;
         while let Some(m) = rx.take()? {
             let received = monotonic_ns();
             if let Err(r) = m.check(NX, NU, seq.last(), received) {
@@ -120,6 +122,7 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             miss_events.tick(m.missed());
             push_estimate(&mut table, m.seq, &out.now, &out.control, ns, m.missed());
             updates += 1;
+            batch += 1;
             reported_misses += u64::from(m.missed());
             if fell_at_tick.is_none() && stance_common::body::fallen(y.as_slice(), NU) {
                 fell_at_tick = Some(m.seq);
@@ -133,7 +136,7 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             late_wakeups += 1;
         }
         if let Some((m, out, ns)) = newest {
-            let e = estimate(&m.0, &out, ns);
+            let e = estimate(&m.0, &out, ns, batch);
             tx.send(e)?;
             timing.push(&timeline(&m, Some(&e)));
             published += 1;
@@ -174,13 +177,18 @@ fn record_commands<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
 }
 
 /// The estimate answering measurement `m`, stamped last with its publish time.
-fn estimate<const NX: usize>(m: &Measurement, out: &EstimateOut<NX>, compute_ns: u64) -> Estimate {
+fn estimate<const NX: usize>(
+    m: &Measurement,
+    out: &EstimateOut<NX>,
+    compute_ns: u64,
+    updates: u32,
+) -> Estimate {
     let mut e = Estimate {
         seq: m.seq,
         t_sample_ns: m.t_sample_ns,
         t_publish_ns: 0,
         n_states: NX as u32,
-        reserved: 0,
+        updates,
         x_control: [0.0; MAX_STATES],
         x_now: [0.0; MAX_STATES],
         compute_ns,
