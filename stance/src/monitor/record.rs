@@ -4,12 +4,14 @@
 //! type name (`super::codec`). Log time is when the recorder took the sample, publish time the
 //! sample's `t_publish_ns` (both CLOCK_MONOTONIC ns). A metadata record `stance` holds the
 //! instance, the protocol version and, when known, the scenario's TOML (what `stance replay`
-//! runs). The recorder is an onlooker: its own subscribers, woken by the channels' events
-//! (no polling), never a publisher.
+//! runs). The recorder is an onlooker: its own subscribers (a 64-sample buffer each), never a
+//! publisher, and no listener on the loop's events: every listener is one more wake-up the
+//! publisher sends on the loop's critical path (measured: +18 µs median end to end at 1 kHz
+//! with three), so the recorder drains its subscribers on a timer instead ([`DRAIN_PERIOD`],
+//! a sleep, not a spin; the buffer holds 64 ms of samples at 1 kHz).
 
 use super::codec::Codec;
 use crate::core::Failure;
-use iceoryx2::port::listener::Listener;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use serde_json::json;
@@ -21,6 +23,9 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
+
+/// How often the recorder takes what its subscribers hold.
+pub const DRAIN_PERIOD: Duration = Duration::from_millis(2);
 
 /// The metadata record's name.
 pub const METADATA: &str = "stance";
@@ -53,7 +58,6 @@ wrap!(Measurement, Estimate, Torque, Stats);
 /// One recorded channel: its ports, its MCAP channel, its counts.
 struct Tap<T: ChannelPayload + Codec> {
     sub: Subscriber<ipc::Service, T, ()>,
-    listener: Listener<ipc::Service>,
     _services: (PubSub<T>, Event),
     channel_id: u16,
     written: u64,
@@ -99,11 +103,6 @@ impl<T: ChannelPayload + Codec + Stamped + Wrap> Tap<T> {
             .buffer_size(services::MAX_BUFFER)
             .create()
             .map_err(|e| Failure::runtime(format!("record: subscriber on {ch}: {e:?}")))?;
-        let listener = services
-            .1
-            .listener_builder()
-            .create()
-            .map_err(|e| Failure::runtime(format!("record: listener on {ch}: {e:?}")))?;
         let schema = serde_json::to_vec(&T::schema()).expect("JSON");
         let schema_id = w
             .add_schema(T::TYPE_NAME, "jsonschema", &schema)
@@ -123,7 +122,6 @@ impl<T: ChannelPayload + Codec + Stamped + Wrap> Tap<T> {
             .map_err(mcap_err(path))?;
         Ok(Tap {
             sub,
-            listener,
             _services: services,
             channel_id,
             written: 0,
@@ -133,15 +131,9 @@ impl<T: ChannelPayload + Codec + Stamped + Wrap> Tap<T> {
         })
     }
 
-    fn fd(&self) -> i32 {
-        // SAFETY: the descriptor stays valid for the listener's lifetime; it is only polled.
-        unsafe { self.listener.file_descriptor().native_handle() }
-    }
-
     /// Hands every buffered sample to the writer thread (which encodes, compresses and
     /// writes: a chunk's compression never holds up the subscribers).
     fn drain(&mut self, to: &std::sync::mpsc::Sender<Taken>) {
-        let _ = self.listener.try_wait(|_| {});
         while let Ok(Some(s)) = self.sub.receive() {
             let v = *s.payload();
             drop(s);
@@ -296,18 +288,7 @@ impl Recorder {
         let path = self.path.clone();
         let writer = std::thread::spawn(move || write_all(w, path, from));
         loop {
-            let mut fds: [libc::pollfd; 4] = [self.m.fd(), self.e.fd(), self.t.fd(), self.s.fd()]
-                .map(|fd| libc::pollfd {
-                    fd,
-                    events: libc::POLLIN,
-                    revents: 0,
-                });
-            let ts = libc::timespec {
-                tv_sec: 0,
-                tv_nsec: 100_000_000,
-            };
-            // SAFETY: four valid pollfds, a valid timespec, no signal mask change.
-            unsafe { libc::ppoll(fds.as_mut_ptr(), 4, &ts, std::ptr::null()) };
+            std::thread::sleep(DRAIN_PERIOD);
             self.drain_all()?;
             if stop() || duration.is_some_and(|d| t0.elapsed() >= d) {
                 break;
