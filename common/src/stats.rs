@@ -176,7 +176,8 @@ pub struct StatsWindow {
     hops: [Histogram<u64>; MAX_HOPS],
     iterations: Histogram<u64>,
     window_start_ns: u64,
-    window_samples: u64,
+    /// `Totals::samples` when the window started: the window's count is derived from it.
+    samples_at_start: u64,
     seq: u64,
 }
 
@@ -208,7 +209,7 @@ impl StatsWindow {
             hops: std::array::from_fn(|_| window_histogram()),
             iterations: Histogram::new_with_bounds(1, 1 << 20, 2).expect("valid bounds"),
             window_start_ns: monotonic_ns(),
-            window_samples: 0,
+            samples_at_start: 0,
             seq: 0,
         })
     }
@@ -218,11 +219,6 @@ impl StatsWindow {
         if i < self.n_hops {
             self.hops[i].saturating_record(v_ns.max(1));
         }
-    }
-    /// Counts one handled sample in the window.
-    #[inline]
-    pub fn sample(&mut self) {
-        self.window_samples += 1;
     }
     /// Records the iterations of one solve.
     #[inline]
@@ -267,7 +263,7 @@ impl StatsWindow {
             incarnation: self.incarnation,
             n_hops: self.n_hops as u32,
             samples: totals.samples,
-            window_samples: self.window_samples,
+            window_samples: totals.samples.saturating_sub(self.samples_at_start),
             window_ns: now_ns.saturating_sub(self.window_start_ns),
             misses: totals.misses.unwrap_or(UNKNOWN),
             miss_events: totals.miss_events.unwrap_or(UNKNOWN),
@@ -278,7 +274,7 @@ impl StatsWindow {
             hops,
         };
         self.seq += 1;
-        self.window_samples = 0;
+        self.samples_at_start = totals.samples;
         self.window_start_ns = now_ns;
         s
     }
@@ -321,7 +317,6 @@ mod tests {
         assert!(w.due(t0 + 500_000_000));
         for v in 1..=100u64 {
             w.hop(0, v * 1000);
-            w.sample();
         }
         w.hop(1, 7);
         w.hop(5, 1); // not a hop: ignored
@@ -352,7 +347,13 @@ mod tests {
         assert_eq!((s.misses, s.miss_events, s.rejected), (3, 2, 1));
         // The next window holds only what came after.
         w.hop(0, 5);
-        let s2 = w.take(t0 + 1_000_000_000, &Totals::default());
+        let s2 = w.take(
+            t0 + 1_000_000_000,
+            &Totals {
+                samples: 100,
+                ..Totals::default()
+            },
+        );
         assert_eq!((s2.seq, s2.hops()[0].count, s2.hops()[0].max_ns), (1, 1, 5));
         assert_eq!((s2.window_samples, s2.misses), (0, UNKNOWN));
     }

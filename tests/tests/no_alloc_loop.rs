@@ -232,7 +232,6 @@ fn the_live_statistics_allocate_nothing_after_start_up() {
         for i in 0..4 {
             w.hop(i, 1000 + k * 37 + i as u64);
         }
-        w.sample();
         w.iterations((k % 7) as u32);
         misses.tick(k.is_multiple_of(11));
         let now = stance_common::messages::monotonic_ns();

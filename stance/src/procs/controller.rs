@@ -91,9 +91,7 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
         let woke = rx.wait(WAIT_SLICE)?;
         live.poll(|| {
             let mut st = [0u64; MAX_STATUSES];
-            for (d, s) in st.iter_mut().zip(&statuses) {
-                *d = *s;
-            }
+            st[..statuses.len()].copy_from_slice(&statuses);
             Totals {
                 samples: solves,
                 rejected: rejects.total() + rx.foreign(),
@@ -146,7 +144,6 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
         h_iter.record(info.iterations as u64);
         live.hop(0, info.solve_ns);
         live.iterations(info.iterations as u32);
-        live.sample();
         push_command(&mut table, e.seq, &u, &info);
         solves += 1;
         statuses[info.status.code() as usize] += 1;

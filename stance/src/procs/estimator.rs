@@ -118,7 +118,6 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             let ns = t0.elapsed().as_nanos() as u64;
             h_compute.record(ns);
             live.hop(0, ns);
-            live.sample();
             miss_events.tick(m.missed());
             push_estimate(&mut table, m.seq, &out.now, &out.control, ns, m.missed());
             updates += 1;

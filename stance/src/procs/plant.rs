@@ -133,7 +133,6 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
                 live.hop(i, v);
             }
         }
-        live.sample();
         miss_events.tick(plan.miss);
         let t_sample_ns = pacer.t_sample_ns(k);
         let tick = body.begin_tick(plan.command);

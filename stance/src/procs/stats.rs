@@ -44,13 +44,6 @@ impl Publish {
             w.hop(i, v_ns);
         }
     }
-    /// Counts a handled sample.
-    #[inline]
-    pub fn sample(&mut self) {
-        if let Some((w, _)) = &mut self.inner {
-            w.sample();
-        }
-    }
     /// Records a solve's iterations.
     #[inline]
     pub fn iterations(&mut self, n: u32) {
