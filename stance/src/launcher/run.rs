@@ -73,7 +73,7 @@ pub fn run(opts: RunOptions) -> Result<Finished, Failure> {
     );
     let recorder = opts
         .record
-        .then(|| start_recorder(&instance, &dir))
+        .then(|| crate::monitor::record::spawn(&instance, &dir))
         .transpose()?;
     let sentinel = start_sentinel(&scenario, opts.mode);
     let idle_poll = start_idle_poll(&scenario, opts.mode);
@@ -136,52 +136,6 @@ pub fn run(opts: RunOptions) -> Result<Finished, Failure> {
         summarised,
         result,
     })
-}
-
-/// The recorder of `stance run --record`: a thread of the launcher, subscribed before the
-/// loop's processes start (so it has tick 0), stopped after they have ended.
-struct RunRecorder {
-    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
-    thread: std::thread::JoinHandle<Result<crate::monitor::record::Recorded, Failure>>,
-}
-
-impl RunRecorder {
-    fn finish(self) -> Result<crate::monitor::record::Recorded, Failure> {
-        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
-        self.thread
-            .join()
-            .unwrap_or_else(|_| Err(Failure::runtime("the recorder thread panicked")))
-    }
-}
-
-fn start_recorder(instance: &str, dir: &std::path::Path) -> Result<RunRecorder, Failure> {
-    let toml = std::fs::read_to_string(dir.join("scenario.toml"))
-        .map_err(Failure::io(&dir.join("scenario.toml")))?;
-    let (instance, path) = (instance.to_string(), dir.join("recording.mcap"));
-    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
-    let flag = stop.clone();
-    let thread = std::thread::spawn(move || {
-        let r = match crate::monitor::record::Recorder::open(&instance, &path, Some(&toml)) {
-            Ok(r) => {
-                let _ = ready_tx.send(Ok(()));
-                r
-            }
-            Err(e) => {
-                let _ = ready_tx.send(Err(e));
-                return Err(Failure::runtime("the recorder did not start"));
-            }
-        };
-        // Until the launcher says stop, or the plant has left the channel.
-        r.run(None, || flag.load(std::sync::atomic::Ordering::Relaxed))
-    });
-    match ready_rx.recv() {
-        Ok(Ok(())) => Ok(RunRecorder { stop, thread }),
-        Ok(Err(e)) => Err(e),
-        Err(_) => Err(Failure::runtime(
-            "the recorder thread ended before it was ready",
-        )),
-    }
 }
 
 /// The sentinel timer for a real-time run (`[realtime] sentinel`), at the sampling period.

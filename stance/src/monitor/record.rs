@@ -338,6 +338,55 @@ impl Recorder {
     }
 }
 
+/// The recorder of `stance run --record`: a thread of the launcher, subscribed before the
+/// loop's processes start (so it has tick 0), stopped after they have ended.
+pub struct RunRecorder {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    thread: std::thread::JoinHandle<Result<Recorded, Failure>>,
+}
+
+impl RunRecorder {
+    /// Stops the recorder and finishes the file.
+    pub fn finish(self) -> Result<Recorded, Failure> {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        self.thread
+            .join()
+            .unwrap_or_else(|_| Err(Failure::runtime("the recorder thread panicked")))
+    }
+}
+
+/// Starts the recorder of a run into `<dir>/recording.mcap`, with `<dir>/scenario.toml`
+/// inside; returns once it is subscribed.
+pub fn spawn(instance: &str, dir: &std::path::Path) -> Result<RunRecorder, Failure> {
+    let toml = std::fs::read_to_string(dir.join("scenario.toml"))
+        .map_err(Failure::io(&dir.join("scenario.toml")))?;
+    let (instance, path) = (instance.to_string(), dir.join("recording.mcap"));
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let flag = stop.clone();
+    let thread = std::thread::spawn(move || {
+        let r = match Recorder::open(&instance, &path, Some(&toml)) {
+            Ok(r) => {
+                let _ = ready_tx.send(Ok(()));
+                r
+            }
+            Err(e) => {
+                let _ = ready_tx.send(Err(e));
+                return Err(Failure::runtime("the recorder did not start"));
+            }
+        };
+        // Until the launcher says stop, or the plant has left the channel.
+        r.run(None, || flag.load(std::sync::atomic::Ordering::Relaxed))
+    });
+    match ready_rx.recv() {
+        Ok(Ok(())) => Ok(RunRecorder { stop, thread }),
+        Ok(Err(e)) => Err(e),
+        Err(_) => Err(Failure::runtime(
+            "the recorder thread ended before it was ready",
+        )),
+    }
+}
+
 /// `stance record --instance X --out FILE`: until the loop ends, `--duration`, or Ctrl-C.
 pub fn record(
     instance: &str,
