@@ -21,6 +21,9 @@ pub struct Recorder {
     pub unit: &'static str,
     /// The histogram.
     pub hist: Histogram<u64>,
+    /// The same values since the last live-statistics window (`stats::StatsWindow::take`
+    /// reads and resets it), when the recorder is [`Recorder::windowed`].
+    pub window: Option<Histogram<u64>>,
 }
 
 impl Recorder {
@@ -31,12 +34,22 @@ impl Recorder {
             what,
             unit,
             hist: Histogram::new_with_bounds(1, HIGHEST_NS, 3).expect("valid bounds"),
+            window: None,
         }
+    }
+    /// Also keeps the values of the current live-statistics window (2 significant digits;
+    /// allocated here).
+    pub fn windowed(mut self) -> Self {
+        self.window = Some(Histogram::new_with_bounds(1, HIGHEST_NS, 2).expect("valid bounds"));
+        self
     }
     /// Records one value (clamped to the trackable range; no allocation).
     #[inline]
     pub fn record(&mut self, v: u64) {
         self.hist.saturating_record(v.max(1));
+        if let Some(w) = &mut self.window {
+            w.saturating_record(v.max(1));
+        }
     }
     /// Writes `<role>.<name>.hgrm` and `<role>.<name>.hdr` into `dir`.
     pub fn save(&self, dir: &Path, role: &str) -> std::io::Result<()> {

@@ -4,11 +4,12 @@
 //! One [`Stats`] sample per process per window: counts since the process started (samples
 //! handled, deadline misses and miss events where the role sees them, refused samples, solver
 //! statuses) and, over the last window only, the rate and the p50 / p99 / max of each of the
-//! process's hops. [`StatsWindow`] gathers them in the loop without allocating (its histograms
-//! are made at start-up and reset in place). `docs/protocol.md` has the layout.
+//! process's hops. [`StatsWindow`] makes them from the process's own histograms, which keep a
+//! window beside their totals ([`Recorder::windowed`], made at start-up, reset in place): no
+//! allocation in the loop. `docs/protocol.md` has the layout.
 
+use crate::histograms::Recorder;
 use crate::messages::monotonic_ns;
-use hdrhistogram::Histogram;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Hops a [`Stats`] sample holds.
@@ -165,103 +166,80 @@ pub struct Totals {
     pub statuses: [u64; MAX_STATUSES],
 }
 
-/// The loop side of the statistics: hop values and iterations recorded into per-window
-/// histograms (allocated once), a sample made and the window restarted when it is due.
+/// The loop side of the statistics: a sample made from the process's own histograms'
+/// windows ([`Recorder::windowed`]) and its totals when a window is due; no allocation.
 pub struct StatsWindow {
     role: StatsRole,
     incarnation: u32,
     period_ns: u64,
-    names: [&'static str; MAX_HOPS],
-    n_hops: usize,
-    hops: [Histogram<u64>; MAX_HOPS],
-    iterations: Histogram<u64>,
     window_start_ns: u64,
     /// `Totals::samples` when the window started: the window's count is derived from it.
     samples_at_start: u64,
     seq: u64,
 }
 
-fn window_histogram() -> Histogram<u64> {
-    Histogram::new_with_bounds(1, crate::histograms::HIGHEST_NS, 2).expect("valid bounds")
-}
-
 impl StatsWindow {
-    /// A window for `role`'s hops `names` (at most [`MAX_HOPS`]), publishing at `rate_hz`
-    /// (`None` when 0: the process publishes no statistics).
-    pub fn new(
-        role: StatsRole,
-        incarnation: u32,
-        names: &[&'static str],
-        rate_hz: f64,
-    ) -> Option<Self> {
+    /// A window for `role` publishing at `rate_hz` (`None` when 0: the process publishes no
+    /// statistics).
+    pub fn new(role: StatsRole, incarnation: u32, rate_hz: f64) -> Option<Self> {
         if rate_hz <= 0.0 || !rate_hz.is_finite() {
             return None;
         }
-        let mut n = [""; MAX_HOPS];
-        let n_hops = names.len().min(MAX_HOPS);
-        n[..n_hops].copy_from_slice(&names[..n_hops]);
         Some(StatsWindow {
             role,
             incarnation,
             period_ns: (1e9 / rate_hz).round() as u64,
-            names: n,
-            n_hops,
-            hops: std::array::from_fn(|_| window_histogram()),
-            iterations: Histogram::new_with_bounds(1, 1 << 20, 2).expect("valid bounds"),
             window_start_ns: monotonic_ns(),
             samples_at_start: 0,
             seq: 0,
         })
-    }
-    /// Records a value of hop `i` (its index in the names given to [`StatsWindow::new`]).
-    #[inline]
-    pub fn hop(&mut self, i: usize, v_ns: u64) {
-        if i < self.n_hops {
-            self.hops[i].saturating_record(v_ns.max(1));
-        }
-    }
-    /// Records the iterations of one solve.
-    #[inline]
-    pub fn iterations(&mut self, n: u32) {
-        self.iterations.saturating_record(u64::from(n).max(1));
     }
     /// Whether a sample is due at `now_ns`.
     #[inline]
     pub fn due(&self, now_ns: u64) -> bool {
         now_ns.saturating_sub(self.window_start_ns) >= self.period_ns
     }
-    /// The sample of the window ending at `now_ns` (then a new window starts); no allocation.
-    pub fn take(&mut self, now_ns: u64, totals: &Totals) -> Stats {
-        let mut hops = [HopWindow::EMPTY; MAX_HOPS];
-        for (i, h) in hops.iter_mut().enumerate().take(self.n_hops) {
-            let src = self.names[i].as_bytes();
+    /// The sample of the window ending at `now_ns`: `hops` (at most [`MAX_HOPS`], the main
+    /// one first) and `iterations` (a solver's) read from their windows, which are reset;
+    /// then a new window starts. No allocation.
+    pub fn take(
+        &mut self,
+        now_ns: u64,
+        totals: &Totals,
+        hops: &mut [&mut Recorder],
+        iterations: Option<&mut Recorder>,
+    ) -> Stats {
+        let mut out = [HopWindow::EMPTY; MAX_HOPS];
+        let n_hops = hops.len().min(MAX_HOPS);
+        for (h, r) in out.iter_mut().zip(hops.iter_mut()) {
+            let src = r.name.as_bytes();
             let n = src.len().min(HOP_NAME_LEN);
             h.name[..n].copy_from_slice(&src[..n]);
-            let hist = &mut self.hops[i];
-            h.count = hist.len();
-            if h.count > 0 {
-                h.p50_ns = hist.value_at_quantile(0.5);
-                h.p99_ns = hist.value_at_quantile(0.99);
-                h.max_ns = hist.max();
+            if let Some(w) = &mut r.window {
+                h.count = w.len();
+                if h.count > 0 {
+                    h.p50_ns = w.value_at_quantile(0.5);
+                    h.p99_ns = w.value_at_quantile(0.99);
+                    h.max_ns = w.max();
+                }
+                w.reset();
             }
-            hist.reset();
         }
-        let (iterations_p50, iterations_max) = if self.iterations.is_empty() {
-            (0, 0)
-        } else {
-            (
-                self.iterations.value_at_quantile(0.5) as u32,
-                self.iterations.max() as u32,
-            )
-        };
-        self.iterations.reset();
+        let (mut iterations_p50, mut iterations_max) = (0, 0);
+        if let Some(w) = iterations.and_then(|r| r.window.as_mut()) {
+            if !w.is_empty() {
+                iterations_p50 = w.value_at_quantile(0.5) as u32;
+                iterations_max = w.max() as u32;
+            }
+            w.reset();
+        }
         let s = Stats {
             seq: self.seq,
             t_publish_ns: monotonic_ns(),
             pid: std::process::id(),
             role: self.role as u32,
             incarnation: self.incarnation,
-            n_hops: self.n_hops as u32,
+            n_hops: n_hops as u32,
             samples: totals.samples,
             window_samples: totals.samples.saturating_sub(self.samples_at_start),
             window_ns: now_ns.saturating_sub(self.window_start_ns),
@@ -271,7 +249,7 @@ impl StatsWindow {
             statuses: totals.statuses,
             iterations_p50,
             iterations_max,
-            hops,
+            hops: out,
         };
         self.seq += 1;
         self.samples_at_start = totals.samples;
@@ -310,16 +288,16 @@ mod tests {
 
     #[test]
     fn a_window_reports_its_own_values_and_starts_again() {
-        let mut w = StatsWindow::new(StatsRole::Plant, 1, &["end_to_end", "torque_hop"], 2.0)
-            .expect("publishing");
+        let mut w = StatsWindow::new(StatsRole::Plant, 1, 2.0).expect("publishing");
+        let mut e2e = Recorder::new("end_to_end", "", "ns").windowed();
+        let mut hop = Recorder::new("torque_hop", "", "ns").windowed();
         let t0 = w.window_start_ns;
         assert!(!w.due(t0 + 499_999_999));
         assert!(w.due(t0 + 500_000_000));
         for v in 1..=100u64 {
-            w.hop(0, v * 1000);
+            e2e.record(v * 1000);
         }
-        w.hop(1, 7);
-        w.hop(5, 1); // not a hop: ignored
+        hop.record(7);
         let totals = Totals {
             samples: 100,
             misses: Some(3),
@@ -327,7 +305,7 @@ mod tests {
             rejected: 1,
             statuses: [0; MAX_STATUSES],
         };
-        let s = w.take(t0 + 500_000_000, &totals);
+        let s = w.take(t0 + 500_000_000, &totals, &mut [&mut e2e, &mut hop], None);
         assert_eq!(s.role(), Some(StatsRole::Plant));
         assert_eq!((s.seq, s.incarnation, s.n_hops), (0, 1, 2));
         assert_eq!(s.hops()[0].name(), "end_to_end");
@@ -345,17 +323,36 @@ mod tests {
         assert_eq!((s.hops()[1].count, s.hops()[1].max_ns), (1, 7));
         assert!((s.rate_hz() - 200.0).abs() < 1e-9, "{}", s.rate_hz());
         assert_eq!((s.misses, s.miss_events, s.rejected), (3, 2, 1));
-        // The next window holds only what came after.
-        w.hop(0, 5);
+        // The next window holds only what came after; the totals keep everything.
+        e2e.record(5);
         let s2 = w.take(
             t0 + 1_000_000_000,
             &Totals {
                 samples: 100,
                 ..Totals::default()
             },
+            &mut [&mut e2e, &mut hop],
+            None,
         );
         assert_eq!((s2.seq, s2.hops()[0].count, s2.hops()[0].max_ns), (1, 1, 5));
         assert_eq!((s2.window_samples, s2.misses), (0, UNKNOWN));
+        assert_eq!(e2e.hist.len(), 101);
+    }
+
+    #[test]
+    fn iterations_come_from_the_solvers_histogram() {
+        let mut w = StatsWindow::new(StatsRole::Controller, 0, 2.0).unwrap();
+        let mut it = Recorder::new("iterations", "", "iterations").windowed();
+        for n in [3, 3, 4, 9] {
+            it.record(n);
+        }
+        let s = w.take(
+            w.window_start_ns + 1,
+            &Totals::default(),
+            &mut [],
+            Some(&mut it),
+        );
+        assert_eq!((s.iterations_p50, s.iterations_max, s.n_hops), (3, 9, 0));
     }
 
     #[test]
@@ -374,7 +371,7 @@ mod tests {
 
     #[test]
     fn no_rate_no_window() {
-        assert!(StatsWindow::new(StatsRole::Estimator, 0, &[], 0.0).is_none());
+        assert!(StatsWindow::new(StatsRole::Estimator, 0, 0.0).is_none());
     }
 
     #[test]

@@ -200,13 +200,15 @@ fn the_loop_step_code_allocates_nothing_after_start_up() {
 }
 
 /// The live statistics a loop process keeps and publishes (`stance_common::stats`): values
-/// recorded per tick, the window's sample made and the window reset, without allocating after
+/// recorded per tick into windowed histograms, the window's sample made from them and the
+/// windows reset, without allocating after
 /// start-up. Sending the sample on a real iceoryx2 service is counted apart: iceoryx2 0.10's
 /// `Publisher::loan_uninit` (under `send_copy`) boxes one small shared state (`Rc`) per
 /// sample, as it does for every sample of the loop's three channels, and the notifier now and
 /// then one more (measured here: 1.0 to 1.6 per send); stance's own code allocates nothing.
 #[test]
 fn the_live_statistics_allocate_nothing_after_start_up() {
+    use stance_common::histograms::Recorder;
     use stance_common::services::{self, Sender};
     use stance_common::stats::{MissEvents, Stats, StatsRole, StatsWindow, Totals};
     let instance = format!("noalloc{}", std::process::id());
@@ -214,25 +216,22 @@ fn the_live_statistics_allocate_nothing_after_start_up() {
     let tx = Sender::<Stats>::new(&node, &instance).unwrap();
     // A subscriber, so the samples are delivered somewhere.
     let rx = services::Receiver::<Stats>::new(&node, &instance).unwrap();
-    let mut w = StatsWindow::new(
-        StatsRole::Plant,
-        0,
-        &[
-            "end_to_end",
-            "torque_hop",
-            "wake_lateness",
-            "deadline_slack",
-        ],
-        1000.0,
-    )
-    .unwrap();
+    let mut w = StatsWindow::new(StatsRole::Plant, 0, 1000.0).unwrap();
+    let [mut h0, mut h1, mut h2, mut h3] = [
+        "end_to_end",
+        "torque_hop",
+        "wake_lateness",
+        "deadline_slack",
+    ]
+    .map(|n| Recorder::new(n, "", "ns").windowed());
+    let mut iterations = Recorder::new("iterations", "", "iterations").windowed();
     let mut misses = MissEvents::default();
     let mut samples = Vec::with_capacity(4096);
     let mut tick = |k: u64, w: &mut StatsWindow, out: &mut Vec<Stats>| {
-        for i in 0..4 {
-            w.hop(i, 1000 + k * 37 + i as u64);
+        for (i, h) in [&mut h0, &mut h1, &mut h2, &mut h3].into_iter().enumerate() {
+            h.record(1000 + k * 37 + i as u64);
         }
-        w.iterations((k % 7) as u32);
+        iterations.record(k % 7);
         misses.tick(k.is_multiple_of(11));
         let now = stance_common::messages::monotonic_ns();
         if w.due(now) {
@@ -244,6 +243,8 @@ fn the_live_statistics_allocate_nothing_after_start_up() {
                     miss_events: Some(misses.events),
                     ..Totals::default()
                 },
+                &mut [&mut h0, &mut h1, &mut h2, &mut h3],
+                Some(&mut iterations),
             ));
         }
     };

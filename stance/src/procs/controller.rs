@@ -45,13 +45,7 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
     let rx = Receiver::<Estimate>::new(&node, &args.instance)?;
     // Created last: the plant starts the clock once this publisher exists.
     let tx = Sender::<Torque>::new(&node, &args.instance)?;
-    let mut live = Publish::new(
-        &node,
-        args,
-        scenario,
-        Role::Controller,
-        &["solve", "estimate_hop"],
-    )?;
+    let mut live = Publish::new(&node, args, scenario, Role::Controller)?;
     let files = ProcessFiles::new(Role::Controller, args);
     let mut table = files.live_table(controller_header(&scenario.model()), scenario.samples())?;
     let mut timing = files.timing_table(&CONTROLLER_TIMING, scenario.samples())?;
@@ -69,9 +63,12 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
         "estimate_hop",
         "estimate hop, estimator publish to controller receive, ns",
         "ns",
-    );
-    let mut h_solve = Recorder::new("solve", "controller compute time per torque, ns", "ns");
-    let mut h_iter = Recorder::new("iterations", "Newton iterations per solve", "iterations");
+    )
+    .windowed();
+    let mut h_solve =
+        Recorder::new("solve", "controller compute time per torque, ns", "ns").windowed();
+    let mut h_iter =
+        Recorder::new("iterations", "Newton iterations per solve", "iterations").windowed();
     let mut rejects = RejectCounts::default();
     let mut seq = SeqTracker::default();
     let (mut solves, mut skipped, mut late_wakeups) = (0u64, 0u64, 0u64);
@@ -89,7 +86,7 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
         .unwrap_or_default();
     while !stop_requested() {
         let woke = rx.wait(WAIT_SLICE)?;
-        live.poll(|| {
+        live.poll(&mut [&mut h_solve, &mut h_hop], Some(&mut h_iter), || {
             let mut st = [0u64; MAX_STATUSES];
             st[..statuses.len()].copy_from_slice(&statuses);
             Totals {
@@ -110,7 +107,6 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
                 Ok(()) => {
                     seq.accepted(e.seq);
                     h_hop.record(received.saturating_sub(e.t_publish_ns));
-                    live.hop(1, received.saturating_sub(e.t_publish_ns));
                     if let Some((old, at)) = &newest {
                         skipped += 1;
                         timing.push(&timeline(old, *at, None));
@@ -142,8 +138,6 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
         timing.push(&timeline(&e, received, Some(&t)));
         h_solve.record(info.solve_ns);
         h_iter.record(info.iterations as u64);
-        live.hop(0, info.solve_ns);
-        live.iterations(info.iterations as u32);
         push_command(&mut table, e.seq, &u, &info);
         solves += 1;
         statuses[info.status.code() as usize] += 1;

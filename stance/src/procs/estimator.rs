@@ -46,24 +46,20 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
         "measurement_hop",
         "measurement hop, plant publish to estimator receive, ns",
         "ns",
-    );
+    )
+    .windowed();
     let mut h_compute = Recorder::new(
         "compute",
         "estimator compute time per measurement, ns",
         "ns",
-    );
+    )
+    .windowed();
     let node = services::node(Role::Estimator.as_str(), &args.instance)?;
     let tx = Sender::<Estimate>::new(&node, &args.instance)?;
     let torque = Receiver::<Torque>::new(&node, &args.instance)?;
     // Created last: the plant starts the clock once this subscriber exists.
     let rx = Receiver::<Measurement>::new(&node, &args.instance)?;
-    let mut live = Publish::new(
-        &node,
-        args,
-        scenario,
-        Role::Estimator,
-        &["compute", "measurement_hop"],
-    )?;
+    let mut live = Publish::new(&node, args, scenario, Role::Estimator)?;
     let mut miss_events = MissEvents::default();
     let files = ProcessFiles::new(Role::Estimator, args);
     let mut table = files.live_table(estimator_header(&scenario.model()), scenario.samples())?;
@@ -110,14 +106,12 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             }
             seq.accepted(m.seq);
             h_hop.record(received.saturating_sub(m.t_publish_ns));
-            live.hop(1, received.saturating_sub(m.t_publish_ns));
             let t0 = Instant::now();
             let y = SVector::<f64, NX>::from_fn(|i, _| m.y[i]);
             let a = SVector::<f64, NU>::from_fn(|i, _| m.applied_torque_nm[i]);
             let out = est.update(m.seq, &y, &a);
             let ns = t0.elapsed().as_nanos() as u64;
             h_compute.record(ns);
-            live.hop(0, ns);
             miss_events.tick(m.missed());
             push_estimate(&mut table, m.seq, &out.now, &out.control, ns, m.missed());
             updates += 1;
@@ -140,7 +134,7 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             timing.push(&timeline(&m, Some(&e)));
             published += 1;
         }
-        live.poll(|| Totals {
+        live.poll(&mut [&mut h_compute, &mut h_hop], None, || Totals {
             samples: updates,
             misses: Some(miss_events.misses),
             miss_events: Some(miss_events.events),

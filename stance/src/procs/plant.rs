@@ -76,18 +76,7 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
     let node = services::node(Role::Plant.as_str(), &args.instance)?;
     let tx = Sender::<Measurement>::new(&node, &args.instance)?;
     let rx = Receiver::<Torque>::new(&node, &args.instance)?;
-    let mut live = Publish::new(
-        &node,
-        args,
-        scenario,
-        Role::Plant,
-        &[
-            "end_to_end",
-            "torque_hop",
-            "wake_lateness",
-            "deadline_slack",
-        ],
-    )?;
+    let mut live = Publish::new(&node, args, scenario, Role::Plant)?;
     let mut miss_events = MissEvents::default();
     if !wait_for_peers(args, &tx, &rx)? {
         return Ok(());
@@ -120,19 +109,6 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
             }
         };
         hist.record(&plan.timing);
-        for (i, v) in [
-            plan.timing.end_to_end,
-            plan.timing.hop,
-            plan.timing.wake_lateness,
-            plan.timing.slack,
-        ]
-        .into_iter()
-        .enumerate()
-        {
-            if let Some(v) = v {
-                live.hop(i, v);
-            }
-        }
         miss_events.tick(plan.miss);
         let t_sample_ns = pacer.t_sample_ns(k);
         let tick = body.begin_tick(plan.command);
@@ -160,13 +136,18 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
             break;
         }
         progress.update(ticks, pacer.counts().misses);
-        live.poll(|| Totals {
-            samples: ticks,
-            misses: Some(pacer.counts().misses),
-            miss_events: Some(miss_events.events),
-            rejected: pacer.counts().rejected.total() + rx.foreign(),
-            ..Totals::default()
-        });
+        let h = &mut hist;
+        live.poll(
+            &mut [&mut h.e2e, &mut h.hop, &mut h.wake, &mut h.slack],
+            None,
+            || Totals {
+                samples: ticks,
+                misses: Some(pacer.counts().misses),
+                miss_events: Some(miss_events.events),
+                rejected: pacer.counts().rejected.total() + rx.foreign(),
+                ..Totals::default()
+            },
+        );
     }
     progress.finish();
     let c = *pacer.counts();
@@ -221,22 +202,26 @@ impl Histograms {
                 "wake_lateness",
                 "plant wake-up lateness after t_k, ns",
                 "ns",
-            ),
+            )
+            .windowed(),
             hop: Recorder::new(
                 "torque_hop",
                 "torque hop, controller publish to plant receive, ns",
                 "ns",
-            ),
+            )
+            .windowed(),
             e2e: Recorder::new(
                 "end_to_end",
                 "end to end, t_sample of tick k to its torque's arrival at the plant, ns",
                 "ns",
-            ),
+            )
+            .windowed(),
             slack: Recorder::new(
                 "deadline_slack",
                 "deadline slack, t_(k+1) minus the torque's arrival (on-time torques), ns",
                 "ns",
-            ),
+            )
+            .windowed(),
         }
     }
 

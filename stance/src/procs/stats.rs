@@ -4,6 +4,7 @@
 use super::ProcArgs;
 use crate::core::{Failure, Role};
 use stance_common::Scenario;
+use stance_common::histograms::Recorder;
 use stance_common::messages::monotonic_ns;
 use stance_common::services::{NodeHandle, Sender};
 use stance_common::stats::{Stats, StatsRole, StatsWindow, Totals};
@@ -14,21 +15,19 @@ pub struct Publish {
 }
 
 impl Publish {
-    /// Opens the stats service for `role` with the hops `names`.
+    /// Opens the stats service for `role`.
     pub fn new(
         node: &NodeHandle,
         args: &ProcArgs,
         scenario: &Scenario,
         role: Role,
-        names: &[&'static str],
     ) -> Result<Self, Failure> {
         let role = match role {
             Role::Plant => StatsRole::Plant,
             Role::Estimator => StatsRole::Estimator,
             Role::Controller => StatsRole::Controller,
         };
-        let Some(window) =
-            StatsWindow::new(role, args.incarnation, names, scenario.realtime.stats_hz)
+        let Some(window) = StatsWindow::new(role, args.incarnation, scenario.realtime.stats_hz)
         else {
             return Ok(Publish { inner: None });
         };
@@ -37,28 +36,20 @@ impl Publish {
             inner: Some((window, tx)),
         })
     }
-    /// Records a value of hop `i`.
+    /// Publishes the window's sample when it is due, from the process's windowed histograms
+    /// (`hops`, the main one first; a solver's `iterations`) and its `totals` (asked only
+    /// then). A failed publish is not the loop's failure: the statistics are for onlookers.
     #[inline]
-    pub fn hop(&mut self, i: usize, v_ns: u64) {
-        if let Some((w, _)) = &mut self.inner {
-            w.hop(i, v_ns);
-        }
-    }
-    /// Records a solve's iterations.
-    #[inline]
-    pub fn iterations(&mut self, n: u32) {
-        if let Some((w, _)) = &mut self.inner {
-            w.iterations(n);
-        }
-    }
-    /// Publishes the window's sample when it is due (`totals` is asked only then). A failed
-    /// publish is not the loop's failure: the statistics are for onlookers.
-    #[inline]
-    pub fn poll(&mut self, totals: impl FnOnce() -> Totals) {
+    pub fn poll(
+        &mut self,
+        hops: &mut [&mut Recorder],
+        iterations: Option<&mut Recorder>,
+        totals: impl FnOnce() -> Totals,
+    ) {
         if let Some((w, tx)) = &mut self.inner {
             let now = monotonic_ns();
             if w.due(now) {
-                let s = w.take(now, &totals());
+                let s = w.take(now, &totals(), hops, iterations);
                 let _ = tx.send(s);
             }
         }
