@@ -19,6 +19,7 @@ pub mod discretize;
 pub mod histograms;
 pub mod housekeeping;
 pub mod limits;
+pub mod link;
 pub mod lqr;
 pub mod messages;
 pub mod mode;

@@ -19,6 +19,49 @@ use std::fmt::Debug;
 pub const SAMPLE_EVENT: EventId = EventId::new(1);
 /// Event id the service emits when a notifier's process died.
 pub const DEAD_EVENT: EventId = EventId::new(2);
+/// Event id a plant sends on its measurement event service when its run has ended (after
+/// its last measurement). On one host the launcher sees the plant's publisher go; across a
+/// tunnel the tunnel's own publisher stays, so this event is how the far side learns the end.
+pub const END_EVENT: EventId = EventId::new(3);
+
+/// The environment variable naming the iceoryx2 domain stance's processes join: unset, the
+/// machine's default domain (iceoryx2's config file as it finds it, or its defaults); set to
+/// `NAME`, the service and node files get the prefix `iox2_NAME_`, a system of its own that
+/// shares nothing with the default one. Two "hosts" on one machine (docs/cross-host.md).
+pub const DOMAIN_ENV: &str = "STANCE_DOMAIN";
+
+/// The iceoryx2 configuration of this process's domain ([`DOMAIN_ENV`]), read once.
+pub fn config() -> &'static Config {
+    static CONFIG: std::sync::OnceLock<Config> = std::sync::OnceLock::new();
+    CONFIG.get_or_init(|| {
+        // iceoryx2 logs at info level by default and warns that no config file was loaded
+        // (its defaults are what stance wants); keep errors.
+        set_log_level(LogLevel::Error);
+        let mut config = Config::global_config().clone();
+        if let Some(domain) = domain() {
+            config.global.prefix = format!("iox2_{domain}_")
+                .as_str()
+                .try_into()
+                .unwrap_or(config.global.prefix);
+        }
+        config
+    })
+}
+
+/// The domain named by [`DOMAIN_ENV`], when set and valid (letters, digits, `_`, `-`; at
+/// most 32 characters); `None` otherwise.
+pub fn domain() -> Option<String> {
+    let d = std::env::var(DOMAIN_ENV).ok()?;
+    valid_domain(&d).then_some(d)
+}
+
+/// Whether `d` can name a domain (it becomes part of file names).
+pub fn valid_domain(d: &str) -> bool {
+    !d.is_empty()
+        && d.len() <= 32
+        && d.chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+}
 /// The loop's subscriber buffer (samples); safe overflow drops the oldest.
 pub const BUFFER: usize = 4;
 /// The largest buffer a subscriber may ask for (the service's setting): room for an onlooker
@@ -43,6 +86,8 @@ pub enum Channel {
     Torque,
     /// Every loop process → monitors (`stance top`, `stance record`): [`crate::stats::Stats`].
     Stats,
+    /// A tunnel → the processes on its side: [`crate::link::LinkState`] (never carried).
+    Link,
 }
 
 impl Channel {
@@ -53,6 +98,7 @@ impl Channel {
             Channel::Estimate => "estimate",
             Channel::Torque => "torque",
             Channel::Stats => "stats",
+            Channel::Link => "link",
         }
     }
 }
@@ -118,7 +164,7 @@ pub fn node(role: &str, instance: &str) -> Result<Node<ipc::Service>, IpcError> 
     // is opened. stance does it explicitly instead, per instance, at the start of a run
     // ([`cleanup_dead_nodes_of`]), so that it can say what it removed and loops side by side
     // never clean up after each other.
-    let mut config = Config::global_config().clone();
+    let mut config = config().clone();
     config.global.node.cleanup_dead_nodes_on_creation = false;
     config.global.node.cleanup_dead_nodes_on_destruction = false;
     config.global.service.cleanup_dead_nodes_on_open = false;
@@ -131,15 +177,16 @@ pub fn node(role: &str, instance: &str) -> Result<Node<ipc::Service>, IpcError> 
 }
 
 /// Onlookers' node roles (`stance-<role>-<instance>`): they subscribe to a loop but are not
-/// part of it, so they never make an instance look in use.
-pub const ONLOOKERS: [&str; 3] = ["record", "monitor", "replay"];
+/// part of it, so they never make an instance look in use. The tunnel (`stance tunnel`) is
+/// among them: it is started before the loop it carries, on both hosts.
+pub const ONLOOKERS: [&str; 4] = ["record", "monitor", "replay", "tunnel"];
 
 /// Live stance nodes of `instance` (other than this process and onlookers): `(role, pid)`.
 pub fn live_nodes_of(instance: &str) -> Vec<(String, u32)> {
     let mut found = Vec::new();
     let me = std::process::id();
     let suffix = format!("-{instance}");
-    let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
+    let _ = Node::<ipc::Service>::list(config(), |state| {
         if let NodeState::Alive(view) = state
             && let Some(d) = view.details()
         {
@@ -173,7 +220,7 @@ pub fn cleanup_all_dead_nodes(node: &Node<ipc::Service>) -> (u64, u64) {
 pub fn cleanup_dead_nodes_of(instance: &str) -> (u64, u64) {
     let suffix = format!("-{instance}");
     let mut dead = Vec::new();
-    let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
+    let _ = Node::<ipc::Service>::list(config(), |state| {
         if let NodeState::Dead(view) = state {
             let mine = view.details().as_ref().is_some_and(|d| {
                 let name = d.name().to_string();
@@ -353,6 +400,13 @@ impl<T: ChannelPayload> Sender<T> {
     pub fn subscribers(&self) -> usize {
         self.services.0.dynamic_config().number_of_subscribers()
     }
+    /// Tells the listeners the run has ended ([`END_EVENT`]), after the last sample.
+    pub fn end(&self) -> Result<(), IpcError> {
+        self.notifier
+            .notify_with_custom_event_id(END_EVENT)
+            .map(|_| ())
+            .map_err(|e| err(format!("notify the end on {}", T::CHANNEL.as_str()), e))
+    }
 }
 
 /// A subscriber with its listener, bound to one publisher.
@@ -383,6 +437,8 @@ pub struct Woken {
     pub samples: u64,
     /// A publisher's process died.
     pub peer_died: bool,
+    /// The plant said its run has ended ([`END_EVENT`]).
+    pub ended: bool,
 }
 
 impl<T: ChannelPayload> Receiver<T> {
@@ -436,6 +492,8 @@ impl<T: ChannelPayload> Receiver<T> {
             .try_wait(|a| {
                 if a.id == DEAD_EVENT {
                     w.peer_died = true;
+                } else if a.id == END_EVENT {
+                    w.ended = true;
                 } else {
                     w.samples += a.count;
                 }

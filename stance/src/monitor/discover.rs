@@ -27,7 +27,7 @@ pub struct Process {
 pub fn instances() -> BTreeMap<String, Vec<Process>> {
     let mut seen: BTreeMap<String, BTreeMap<(u32, String), BTreeSet<String>>> = BTreeMap::new();
     let me = std::process::id();
-    let _ = ipc::Service::list(Config::global_config(), |s| {
+    let _ = ipc::Service::list(stance_common::services::config(), |s| {
         let name = s.static_details.name().to_string();
         let mut parts = name.splitn(3, '/');
         let (Some("stance"), Some(instance), Some(channel)) =
