@@ -309,6 +309,24 @@ fn visit_dead<T: ChannelPayload>(ps: &PubSub<T>, mut f: impl FnMut(u32, &str) ->
     });
 }
 
+/// The process id of a live tunnel (`stance tunnel`, node `stance-tunnel-<instance>`)
+/// attached to the channel, if one is: its ports stand for the processes on another host.
+pub fn tunnel_on<T: ChannelPayload>(ps: &PubSub<T>) -> Option<u32> {
+    use iceoryx2::prelude::PortFactory;
+    let mut found = None;
+    let _ = ps.nodes(|state| {
+        if let NodeState::Alive(view) = &state
+            && let Some(d) = view.details()
+            && d.name().as_str().starts_with("stance-tunnel-")
+        {
+            found = Some(d.process_id().value() as u32);
+            return CallbackProgression::Stop;
+        }
+        CallbackProgression::Continue
+    });
+    found
+}
+
 /// The publish-subscribe service of `T` for `instance`.
 pub type PubSub<T> =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;

@@ -26,6 +26,7 @@ pub fn execute(cli: Cli) -> Result<(), Failure> {
             repeat,
             json,
         } => solve::run(&scenario, x0, horizon, repeat, json),
+        Command::Tunnel { args } => tunnel(&args),
         Command::Run {
             scenario,
             mode,
@@ -34,6 +35,7 @@ pub fn execute(cli: Cli) -> Result<(), Failure> {
             out,
             bare,
             external,
+            remote_plant,
             on_death,
             restart,
             max_restarts,
@@ -48,6 +50,7 @@ pub fn execute(cli: Cli) -> Result<(), Failure> {
                 out,
                 bare,
                 external,
+                remote_plant,
                 record,
                 supervision: Supervision {
                     on_death: if restart { OnDeath::Restart } else { on_death },
@@ -285,6 +288,20 @@ fn finish(dir: &Path, s: &Summarised) {
 }
 
 /// One process of the loop, started by hand or by `stance run`.
+/// `stance tunnel ARGS`: the `stance-tunnel` binary beside this one, in this process's place
+/// (it links Zenoh, which the loop processes never need).
+fn tunnel(args: &[String]) -> Result<(), Failure> {
+    use std::os::unix::process::CommandExt;
+    let exe = std::env::current_exe()
+        .map_err(|e| Failure::runtime(format!("this binary's path: {e}")))?;
+    let bin = exe.with_file_name("stance-tunnel");
+    let err = std::process::Command::new(&bin).args(args).exec();
+    Err(Failure::runtime(format!(
+        "cannot start {} ({err}): it is built beside `stance` (cargo build --release)",
+        bin.display()
+    )))
+}
+
 fn process(role: Role, p: ProcCli) -> Result<(), Failure> {
     let scenario = Scenario::load(&p.scenario)?;
     let args = ProcArgs {

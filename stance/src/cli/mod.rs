@@ -61,6 +61,16 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// One side of a loop split across two hosts: iceoryx2's Zenoh tunnel for one instance
+    /// (`stance tunnel --instance X --listen tcp/0.0.0.0:7447` on one host, `--connect
+    /// tcp/<that host>:7447` on the other; `stance tunnel --help` for the rest;
+    /// docs/cross-host.md).
+    #[command(disable_help_flag = true)]
+    Tunnel {
+        /// The tunnel's arguments (see `stance tunnel --help`).
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
     /// Run the three-process loop (plant, estimator, controller) over iceoryx2.
     Run {
         /// Scenario file (TOML).
@@ -84,6 +94,11 @@ pub enum Command {
         /// and wait for it.
         #[arg(long, value_enum)]
         external: Option<Role>,
+        /// The plant is on another host: start the estimator and controller here and reach
+        /// the plant through `stance tunnel` (docs/cross-host.md). The run ends when the
+        /// plant's does; a link outage is recorded and waited out (up to 60 s).
+        #[arg(long, conflicts_with = "external")]
+        remote_plant: bool,
         /// When the estimator or controller dies mid-run: stop the loop (default), continue
         /// (the plant keeps its clock on its `[fallback]` law), or restart it.
         #[arg(long, value_enum, default_value = "stop")]

@@ -3,8 +3,12 @@
 //! has died (iceoryx2's node registry: a dead node attached to that service).
 
 use crate::core::{Failure, Role};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::ipc;
+use serde_json::{Value, json};
+use stance_common::link::{self, LinkState, LinkWatch};
 use stance_common::messages::{Estimate, Measurement, Torque};
-use stance_common::services::{self, NodeHandle, Peer, PubSub};
+use stance_common::services::{self, Channel as Ch, NodeHandle, Peer, PubSub};
 use std::time::Duration;
 
 /// How long `stance run --external` waits for the external program.
@@ -39,5 +43,130 @@ impl Channel {
             Channel::Estimator(ps) => services::watch_channel(ps, ours),
             Channel::Controller(ps) => services::watch_channel(ps, ours),
         }
+    }
+}
+
+/// A plant on another host (`stance run --remote-plant`), seen through the local tunnel: its
+/// state (`stance/<instance>/link`) says whether the plant's channels cross, and the plant's
+/// end event (carried with the measurement channel's events) says when its run is over.
+pub struct Remote {
+    link: LinkWatch,
+    /// A listener on the measurement events, for the plant's end (looked at, never waited on).
+    end: Listener<ipc::Service>,
+    _events: services::Event,
+    up: bool,
+    /// Outages: `(down_at_s, up_at_s)`, the last open while the link is down.
+    outages: Vec<(f64, Option<f64>)>,
+    tunnel_pid: Option<u32>,
+}
+
+/// What a look at the remote plant found.
+pub enum RemoteEvent {
+    /// Nothing new.
+    None,
+    /// The plant's channels cross for the first time (the tunnel's pid).
+    Connected(u32),
+    /// The link went down (why).
+    Down(String),
+    /// It is up again.
+    Up,
+    /// The plant said its run has ended.
+    Ended,
+}
+
+/// The plant's channels: its measurements out, the torques in.
+const PLANT: u32 = link::bit(Ch::Measurement) | link::bit(Ch::Torque);
+
+impl Remote {
+    /// Subscribes to the local tunnel's state and listens for the plant's end.
+    pub fn new(node: &NodeHandle, instance: &str) -> Result<Self, Failure> {
+        let link = LinkWatch::new(node, instance)?;
+        let (_, events) = services::open::<Measurement>(node, instance)?;
+        let end = events
+            .listener_builder()
+            .create()
+            .map_err(|e| Failure::runtime(format!("listener on the measurement events: {e:?}")))?;
+        Ok(Self {
+            link,
+            end,
+            _events: events,
+            up: false,
+            outages: Vec::new(),
+            tunnel_pid: None,
+        })
+    }
+
+    /// Looks at the link and the end event, at `t_s` into the run; `seen`: connected before.
+    pub fn poll(&mut self, t_s: f64, seen: bool) -> RemoteEvent {
+        let mut ended = false;
+        let _ = self.end.try_wait(|a| ended |= a.id == services::END_EVENT);
+        if ended && seen {
+            return RemoteEvent::Ended;
+        }
+        let state = self.link.fresh();
+        if let Some(s) = state {
+            self.tunnel_pid = Some(s.pid);
+        }
+        let up = state.is_some_and(|s| s.carries(PLANT));
+        if up == self.up {
+            return RemoteEvent::None;
+        }
+        self.up = up;
+        if up {
+            if !seen {
+                return RemoteEvent::Connected(state.map_or(0, |s| s.pid));
+            }
+            if let Some(last) = self.outages.last_mut() {
+                last.1 = Some(t_s);
+            }
+            return RemoteEvent::Up;
+        }
+        if !seen {
+            return RemoteEvent::None;
+        }
+        self.outages.push((t_s, None));
+        RemoteEvent::Down(describe(state))
+    }
+
+    /// How long the link has been down at `t_s`, when it is.
+    pub fn down_for(&self, t_s: f64) -> Option<f64> {
+        match self.outages.last() {
+            Some((down, None)) => Some(t_s - down),
+            _ => None,
+        }
+    }
+
+    /// The link as it is now, in words.
+    pub fn describe(&mut self) -> String {
+        describe(self.link.fresh())
+    }
+
+    /// `processes.external.remote` of `summary.json`.
+    pub fn to_json(&self) -> Value {
+        let outages: Vec<Value> = self
+            .outages
+            .iter()
+            .map(|(d, u)| json!({"down_at_s": d, "up_at_s": u}))
+            .collect();
+        json!({"tunnel_pid": self.tunnel_pid, "link_outages": outages})
+    }
+}
+
+fn describe(state: Option<LinkState>) -> String {
+    match state {
+        None => "no tunnel publishes the link state here: is `stance tunnel` running?".into(),
+        Some(s) if s.peers == 0 => format!(
+            "the tunnel (pid {}) has no peer: is the other host's tunnel running and reachable?",
+            s.pid
+        ),
+        Some(s) if s.disputed != 0 => format!(
+            "the other side offers {} under another protocol version",
+            LinkState::names(s.disputed)
+        ),
+        Some(s) => format!(
+            "the other side offers {}, bridged {}",
+            LinkState::names(s.remote),
+            LinkState::names(s.bridged)
+        ),
     }
 }

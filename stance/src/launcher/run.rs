@@ -28,6 +28,8 @@ pub struct RunOptions {
     pub bare: bool,
     /// A role left to an external program.
     pub external: Option<Role>,
+    /// The plant is on another host, reached through a tunnel (`--remote-plant`).
+    pub remote_plant: bool,
     /// What to do when the estimator or controller dies.
     pub supervision: Supervision,
     /// Record the run's channels into `<run dir>/recording.mcap`.
@@ -77,11 +79,19 @@ pub fn run(opts: RunOptions) -> Result<Finished, Failure> {
         .transpose()?;
     let sentinel = start_sentinel(&scenario, opts.mode);
     let idle_poll = start_idle_poll(&scenario, opts.mode);
-    let mut sup = Supervisor::start(&spawner, opts.external, opts.supervision)?;
-    let mut external = opts
-        .external
-        .map(|r| ExternalWatch::new(r, &instance))
-        .transpose()?;
+    let left_out = if opts.remote_plant {
+        Some(Role::Plant)
+    } else {
+        opts.external
+    };
+    let mut sup = Supervisor::start(&spawner, left_out, opts.supervision)?;
+    let mut external = if opts.remote_plant {
+        Some(ExternalWatch::remote_plant(&instance)?)
+    } else {
+        opts.external
+            .map(|r| ExternalWatch::new(r, &instance))
+            .transpose()?
+    };
     let mut ending = sup.watch(scenario.fallback.kind, external.as_mut())?;
     if let Some(f) = &ending.failure {
         eprintln!("stance: {f}; stopping the others");
@@ -94,7 +104,7 @@ pub fn run(opts: RunOptions) -> Result<Finished, Failure> {
     if let Some(x) = &external {
         processes["external"] = x.to_json();
     }
-    if opts.external == Some(Role::Plant)
+    if left_out == Some(Role::Plant)
         && let Some(k) = processes["estimator"]["stats"]["fell_at_tick"].as_u64()
     {
         let t = k as f64 * scenario.dt_s;

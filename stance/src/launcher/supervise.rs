@@ -73,12 +73,38 @@ pub struct ExternalWatch {
     channel: external::Channel,
     seen: bool,
     died: Option<Value>,
+    /// A plant on another host, through a tunnel (`--remote-plant`).
+    remote: Option<external::Remote>,
 }
 
 impl ExternalWatch {
-    /// `processes.external` of `summary.json`: the role and whether it connected.
+    /// `processes.external` of `summary.json`: the role, whether it connected, and for a
+    /// remote plant the link's outages.
     pub fn to_json(&self) -> Value {
-        json!({"role": self.role.as_str(), "connected": self.seen, "died": self.died})
+        let mut v = json!({"role": self.role.as_str(), "connected": self.seen, "died": self.died});
+        if let Some(r) = &self.remote {
+            v["remote"] = r.to_json();
+        }
+        v
+    }
+
+    /// Watches for a plant on another host, reached through a tunnel on `instance`.
+    pub fn remote_plant(instance: &str) -> Result<Self, Failure> {
+        eprintln!(
+            "stance: waiting for a plant on another host, through the tunnel on instance `{instance}` (`stance tunnel --instance {instance}` on both hosts; up to {} s; see docs/cross-host.md)",
+            EXTERNAL_TIMEOUT.as_secs()
+        );
+        let node = services::node("launcher", instance)?;
+        let channel = external::Channel::open(&node, instance, Role::Plant)?;
+        let remote = external::Remote::new(&node, instance)?;
+        Ok(ExternalWatch {
+            role: Role::Plant,
+            _node: node,
+            channel,
+            seen: false,
+            died: None,
+            remote: Some(remote),
+        })
     }
 
     /// Watches for an external `role` on `instance`, saying so.
@@ -106,6 +132,7 @@ impl ExternalWatch {
             channel,
             seen: false,
             died: None,
+            remote: None,
         })
     }
 }
@@ -213,6 +240,9 @@ impl<'a> Supervisor<'a> {
     /// `true` when the external program has ended the run: an external plant, once seen, has
     /// gone (the end of its run), or the external program died (a failure).
     fn poll_external(&self, x: &mut ExternalWatch, ending: &mut Ending) -> Result<bool, Failure> {
+        if x.remote.is_some() {
+            return Ok(self.poll_remote(x, ending));
+        }
         let (n, dead) = x.channel.watch(&self.pids);
         if let Some(d) = dead.first() {
             ending.failure.get_or_insert(format!(
@@ -241,6 +271,53 @@ impl<'a> Supervisor<'a> {
             ));
         }
         Ok(false)
+    }
+
+    /// [`Self::poll_external`] for a plant on another host: connected and up while the local
+    /// tunnel carries the plant's channels; ended by the plant's end event; a link down is
+    /// recorded (the plant keeps its clock on its fallback meanwhile) and waited out for up to
+    /// [`EXTERNAL_TIMEOUT`].
+    fn poll_remote(&self, x: &mut ExternalWatch, ending: &mut Ending) -> bool {
+        // A dead tunnel here (killed) leaves its ports: removed, so its successor's bind.
+        let _ = x.channel.watch(&self.pids);
+        let Some(r) = x.remote.as_mut() else {
+            return false;
+        };
+        let t = self.elapsed_s();
+        let seen = x.seen;
+        match r.poll(t, seen) {
+            external::RemoteEvent::None => {}
+            external::RemoteEvent::Connected(pid) => {
+                x.seen = true;
+                eprintln!(
+                    "stance: the plant on the other host is connected (through the tunnel, pid {pid})"
+                );
+            }
+            external::RemoteEvent::Down(why) => eprintln!(
+                "\nstance: the link to the plant is down at {t:.2} s ({why}); the plant keeps its clock on its fallback"
+            ),
+            external::RemoteEvent::Up => {
+                eprintln!("\nstance: the link to the plant is up again at {t:.2} s")
+            }
+            external::RemoteEvent::Ended => return true,
+        }
+        if !x.seen && self.t_start.elapsed() > EXTERNAL_TIMEOUT {
+            ending.failure.get_or_insert(format!(
+                "no plant reached through a tunnel on instance `{}` within {} s ({})",
+                self.spawner.instance,
+                EXTERNAL_TIMEOUT.as_secs(),
+                r.describe()
+            ));
+        }
+        if let Some(down_s) = r.down_for(t)
+            && down_s > EXTERNAL_TIMEOUT.as_secs_f64()
+        {
+            ending.failure.get_or_insert(format!(
+                "the link to the plant has been down for {down_s:.0} s ({})",
+                r.describe()
+            ));
+        }
+        false
     }
 
     /// A process has exited with `s` during the run.

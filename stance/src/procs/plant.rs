@@ -11,10 +11,11 @@ use nalgebra::SVector;
 use serde_json::json;
 use stance_common::clock::MonotonicClock;
 use stance_common::histograms::Recorder;
+use stance_common::link::{self, LinkState, LinkWatch};
 use stance_common::messages::{
     MAX_INPUTS, MAX_STATES, Measurement, NO_ANSWER, Torque, monotonic_ns,
 };
-use stance_common::services::{self, Receiver, Sender};
+use stance_common::services::{self, Channel, Receiver, Sender};
 use stance_common::signals::stop_requested;
 use stance_common::stats::{MissEvents, Totals};
 use stance_common::table::RowSink;
@@ -78,7 +79,7 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
     let rx = Receiver::<Torque>::new(&node, &args.instance)?;
     let mut live = Publish::new(&node, args, scenario, Role::Plant)?;
     let mut miss_events = MissEvents::default();
-    if !wait_for_peers(args, &tx, &rx)? {
+    if !wait_for_peers(args, &node, &tx, &rx)? {
         return Ok(());
     }
     let n = scenario.samples();
@@ -150,6 +151,9 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
         );
     }
     progress.finish();
+    // The end, said after the last measurement: across a tunnel it is how the other side
+    // learns it (there the tunnel's ports stay).
+    let _ = tx.end();
     let c = *pacer.counts();
     report_end(ticks, c.misses, fell_at_tick, scenario.dt_s);
     let stats = json!({
@@ -248,17 +252,50 @@ impl Histograms {
 /// torques; `false` when a stop was requested first.
 fn wait_for_peers(
     args: &ProcArgs,
+    node: &services::NodeHandle,
     tx: &Sender<Measurement>,
     rx: &Receiver<Torque>,
 ) -> Result<bool, Failure> {
     let t_wait = Instant::now();
-    while tx.subscribers() < 1 || rx.publishers() < 1 {
+    let mut link: Option<LinkWatch> = None;
+    loop {
         if stop_requested() {
             return Ok(false);
         }
+        if tx.subscribers() >= 1 && rx.publishers() >= 1 {
+            // Through a tunnel the ports seen here are the tunnel's, there as soon as it is:
+            // the estimator and controller are there when the tunnel says the other side
+            // offers the measurement and torque channels and it has bridged them.
+            let Some(pid) = services::tunnel_on(&rx.services.0) else {
+                break;
+            };
+            if link.is_none() {
+                link = Some(LinkWatch::new(node, &args.instance)?);
+            }
+            let want = link::bit(Channel::Measurement) | link::bit(Channel::Torque);
+            if let Some(l) = link.as_mut().and_then(|l| l.fresh())
+                && l.carries(want)
+            {
+                eprintln!(
+                    "plant: the estimator and controller are on another host, through the tunnel (pid {pid})"
+                );
+                break;
+            }
+        }
         if t_wait.elapsed() > PEER_TIMEOUT {
+            let via = match link.as_mut().map(|l| l.fresh()) {
+                None => String::new(),
+                Some(None) => "; a tunnel is attached but publishes no link state".into(),
+                Some(Some(l)) => format!(
+                    "; through the tunnel (pid {}): {} peer(s), the other side offers {}, bridged {}",
+                    l.pid,
+                    l.peers,
+                    LinkState::names(l.remote),
+                    LinkState::names(l.bridged)
+                ),
+            };
             return Err(Failure::runtime(format!(
-                "plant: no estimator and controller on instance `{}` after {} s (measurement subscribers {}, torque publishers {})",
+                "plant: no estimator and controller on instance `{}` after {} s (measurement subscribers {}, torque publishers {}{via})",
                 args.instance,
                 PEER_TIMEOUT.as_secs(),
                 tx.subscribers(),

@@ -34,10 +34,10 @@ use std::time::{Duration, Instant};
 
 /// One side of a loop split across hosts (see docs/cross-host.md).
 #[derive(Parser, Debug)]
-#[command(name = "stance tunnel", version)]
+#[command(name = "stance tunnel", bin_name = "stance tunnel", version)]
 struct Cli {
     /// The loop's instance: its channels `stance/<instance>/*` are carried, nothing else.
-    #[arg(long, default_value = "default")]
+    #[arg(long)]
     instance: String,
     /// Listen for the other side on this Zenoh endpoint (e.g. `tcp/0.0.0.0:7447`); repeatable.
     #[arg(long, value_name = "ENDPOINT")]
