@@ -20,6 +20,7 @@
 #define STANCE_MAX_INPUTS 4
 #define STANCE_SAMPLE_EVENT 1
 #define STANCE_DEAD_EVENT 2
+#define STANCE_END_EVENT 3 /* a plant's end of run, on the measurement event service */
 /* answered_seq of a tick no torque answered in time (a deadline miss), and of tick 0 */
 #define STANCE_NO_ANSWER UINT64_MAX
 
