@@ -45,6 +45,10 @@ enum Kind {
     NoStats,
     /// The loop recorded into MCAP (`stance run --record`): what recording costs.
     Record,
+    /// The loop split across two hosts on this machine: the plant in one iceoryx2 domain,
+    /// estimator and controller in another, joined by `stance tunnel` over Zenoh on loopback
+    /// (docs/cross-host.md): what the tunnel costs, paired with `loop`.
+    Tunnel,
 }
 
 impl Kind {
@@ -61,6 +65,7 @@ impl Kind {
             Kind::Variant => "variant",
             Kind::NoStats => "no-stats",
             Kind::Record => "record",
+            Kind::Tunnel => "tunnel",
         }
     }
 }
@@ -199,6 +204,9 @@ fn arm_scenario(a: &Args, arm: &Arm) -> Result<PathBuf, String> {
 
 fn run_segment(a: &Args, arm: &Arm, scenario: &Path, rate: f64, dir: &Path) -> Result<Seg, String> {
     let _ = std::fs::remove_dir_all(dir);
+    if arm.kind == Kind::Tunnel {
+        return tunnel_segment(a, scenario, rate, dir);
+    }
     let mut cmd = Command::new(&a.stance);
     let timer = arm.kind == Kind::Timer;
     cmd.arg(if timer { "timer" } else { "run" })
@@ -275,6 +283,131 @@ fn run_segment(a: &Args, arm: &Arm, scenario: &Path, rate: f64, dir: &Path) -> R
                 .unwrap_or(0),
         ),
         dir: dir.to_path_buf(),
+    })
+}
+
+/// A segment of the loop split across two domains: host B (`<dir>`) runs `stance run
+/// --remote-plant`, host A (`<dir>/host-a`) `stance plant`, each with its `stance tunnel`.
+/// Measured as the plant sees it (its own clock: misses and end to end), the solve from B.
+fn tunnel_segment(a: &Args, scenario: &Path, rate: f64, dir: &Path) -> Result<Seg, String> {
+    use std::process::Stdio;
+    let tag = format!("{}{}", std::process::id(), rate as u64);
+    let (da, db, inst) = (format!("lba{tag}"), format!("lbb{tag}"), format!("lb{tag}"));
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map_err(|e| format!("a free port: {e}"))?
+        .port();
+    let host_a = dir.join("host-a");
+    std::fs::create_dir_all(&host_a).map_err(|e| format!("{}: {e}", host_a.display()))?;
+    let spawn = |domain: &str, args: &[&str], log: &str| {
+        let f = std::fs::File::create(dir.join(log)).map_err(|e| format!("{log}: {e}"))?;
+        let g = f.try_clone().map_err(|e| format!("{log}: {e}"))?;
+        Command::new(&a.stance)
+            .env("STANCE_DOMAIN", domain)
+            .args(args)
+            .stdout(Stdio::from(f))
+            .stderr(Stdio::from(g))
+            .spawn()
+            .map_err(|e| format!("{}: {e}", a.stance.display()))
+    };
+    let ep = |verb: &str| format!("{verb}=tcp/127.0.0.1:{port}");
+    let mut tb = spawn(
+        &db,
+        &["tunnel", "--instance", &inst, &ep("--listen")],
+        "tunnel-b.log",
+    )?;
+    let mut ta = spawn(
+        &da,
+        &["tunnel", "--instance", &inst, &ep("--connect")],
+        "tunnel-a.log",
+    )?;
+    let (sc, rate_s, dur) = (
+        scenario.to_string_lossy().to_string(),
+        rate.to_string(),
+        a.segment_s.to_string(),
+    );
+    let out_b = dir.to_string_lossy().to_string();
+    let mut run = spawn(
+        &db,
+        &[
+            "run",
+            &sc,
+            "--remote-plant",
+            "--instance",
+            &inst,
+            "--rate-hz",
+            &rate_s,
+            "--duration",
+            &dur,
+            "--out",
+            &out_b,
+        ],
+        "run-b.log",
+    )?;
+    let run_sc = dir.join("scenario.toml");
+    let t = std::time::Instant::now();
+    while !run_sc.exists() && t.elapsed().as_secs() < 20 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let plant = spawn(
+        &da,
+        &[
+            "plant",
+            &run_sc.to_string_lossy(),
+            "--instance",
+            &inst,
+            "--out",
+            &host_a.to_string_lossy(),
+        ],
+        "plant-a.log",
+    )?
+    .wait_with_output();
+    let run_ok = run.wait().is_ok_and(|s| s.success());
+    for t in [&mut ta, &mut tb] {
+        // SAFETY: kill(2) on our own child.
+        unsafe { libc::kill(t.id() as i32, libc::SIGINT) };
+        let _ = t.wait();
+    }
+    let log = |f: &str| std::fs::read_to_string(dir.join(f)).unwrap_or_default();
+    if !plant.as_ref().is_ok_and(|o| o.status.success()) || !run_ok {
+        return Err(format!(
+            "tunnel failed for {}:\nplant: {}\nrun: {}",
+            dir.display(),
+            log("plant-a.log"),
+            log("run-b.log")
+        ));
+    }
+    let read = |p: PathBuf| -> Result<Value, String> {
+        let t = std::fs::read_to_string(&p).map_err(|e| format!("{}: {e}", p.display()))?;
+        serde_json::from_str(&t).map_err(|e| format!("{}: {e}", p.display()))
+    };
+    let pj = read(host_a.join("plant.json"))?;
+    let s = read(dir.join("summary.json"))?;
+    let e2e = stance_common::histograms::load(&host_a.join("plant.end_to_end.hdr"))
+        .map_err(|e| format!("{}: {e}", host_a.display()))?;
+    let q = |x: f64| e2e.value_at_quantile(x) as f64 / 1e3;
+    // Miss events: runs of consecutive missed ticks, from the plant's timing table.
+    let timing = std::fs::read_to_string(host_a.join("plant.timing.csv")).unwrap_or_default();
+    let (mut events, mut prev) = (0u64, false);
+    for l in timing.lines().skip(1) {
+        let miss = l.rsplit(',').next() == Some("1");
+        events += u64::from(miss && !prev);
+        prev = miss;
+    }
+    let solve = &s["latency_ns"]["controller.solve"];
+    let ticks = pj["ticks"].as_f64().unwrap_or(f64::NAN);
+    Ok(Seg {
+        miss_pct: 100.0 * pj["deadline_misses"].as_f64().unwrap_or(f64::NAN) / ticks,
+        events_per_min: events as f64 / (a.segment_s / 60.0),
+        p50_us: q(0.5),
+        p99_us: q(0.99),
+        p999_us: q(0.999),
+        solve_p50_us: solve["p50"].as_f64().unwrap_or(f64::NAN) / 1e3,
+        solve_p99_us: solve["p99"].as_f64().unwrap_or(f64::NAN) / 1e3,
+        causes: Value::Null,
+        statuses: s["controller_statuses"].clone(),
+        ten_hz: (events, 0),
+        dir: host_a,
     })
 }
 
@@ -480,6 +613,7 @@ fn summarise(
         (find(Kind::NoBudget, None), lp),
         (lp, find(Kind::NoStats, None)),
         (find(Kind::Record, None), lp),
+        (find(Kind::Tunnel, None), lp),
         (find(Kind::LoadedNoBudget, None), find(Kind::Loaded, None)),
         (bare, find(Kind::Timer, None)),
     ] {
