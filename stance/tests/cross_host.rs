@@ -261,6 +261,14 @@ fn a_realtime_loop_across_the_tunnel_runs_and_ends_with_the_plant() {
     // Every measurement reached the estimator on B.
     let est = json(&x.dir.join("b/estimator.json"));
     assert_eq!(est["updates"], 200);
+    // B stamps and checks times on the plant's clock, learned from its samples: here both
+    // hosts share one clock, so the offset is minus the fastest measurement's latency.
+    for role in ["estimator", "controller"] {
+        let off = json(&x.dir.join(format!("b/{role}.json")))["plant_clock_offset_ns"]
+            .as_i64()
+            .unwrap();
+        assert!((-20_000_000..0).contains(&off), "{role}: offset {off} ns");
+    }
     // The plant's end to end (its own clock) is well inside a tick: the tunnel wakes on
     // every sample (a lost wake-up shows as a torque seen only at the deadline, 20 ms).
     let e2e = std::fs::read_to_string(x.dir.join("a/plant.end_to_end.hgrm")).unwrap();

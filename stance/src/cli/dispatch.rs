@@ -311,6 +311,7 @@ fn process(role: Role, p: ProcCli) -> Result<(), Failure> {
         bare: p.bare,
         incarnation: p.incarnation,
         iteration_caps: p.iteration_caps,
+        remote_plant: p.remote_plant,
     };
     procs::run(role, &args, &scenario)
 }

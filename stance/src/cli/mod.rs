@@ -361,4 +361,8 @@ pub struct ProcCli {
     /// (the recorded budget decision, reproduced without the clock).
     #[arg(long)]
     pub iteration_caps: Option<PathBuf>,
+    /// Estimator and controller, as `stance run --remote-plant` starts them: the plant is on
+    /// another host, so times are stamped and checked on its clock, learned from its samples.
+    #[arg(long)]
+    pub remote_plant: bool,
 }

@@ -59,7 +59,7 @@ pub fn run(opts: RunOptions) -> Result<Finished, Failure> {
     claim_instance(&instance)?;
     let dir = rundir::create(opts.out.clone(), &scenario)?;
     stance_common::signals::install();
-    let spawner = Spawner::new(
+    let mut spawner = Spawner::new(
         dir.join("scenario.toml"),
         instance.clone(),
         opts.mode,
@@ -73,6 +73,9 @@ pub fn run(opts: RunOptions) -> Result<Finished, Failure> {
         scenario.duration_s,
         dir.display()
     );
+    if opts.remote_plant {
+        spawner.extra_args.push("--remote-plant".into());
+    }
     let recorder = opts
         .record
         .then(|| crate::monitor::record::spawn(&instance, &dir))

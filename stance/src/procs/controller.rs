@@ -7,6 +7,7 @@ use crate::core::records::{CONTROLLER_TIMING, after, controller_header, push_com
 use crate::core::{Failure, Role};
 use nalgebra::SVector;
 use serde_json::json;
+use stance_common::clock::PlantClock;
 use stance_common::histograms::Recorder;
 use stance_common::messages::{
     Estimate, MAX_INPUTS, RejectCounts, SeqTracker, Torque, monotonic_ns,
@@ -78,6 +79,8 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
     let budgeted = args.mode == Mode::Realtime && r.budget;
     let spin_ns = (r.synthetic_iteration_load_us * 1e3).round() as u64;
     let mut deadline = Deadline::new(MonotonicClock, 0.0);
+    // The plant's clock (another host's with --remote-plant): every time on the wire is on it.
+    let mut clock = PlantClock::new(args.remote_plant);
     let caps = args
         .iteration_caps
         .as_deref()
@@ -98,13 +101,18 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
         });
         let mut newest = None;
         while let Some(e) = rx.take()? {
-            let received = monotonic_ns();
+            let local = monotonic_ns();
+            if clock.learning() {
+                clock.observe(e.t_publish_ns, local);
+            }
+            let received = clock.at(local);
             match e.check(NX, seq.last(), received) {
                 Err(r) => {
                     rejects.count(r);
                     seq.refused(r);
                 }
                 Ok(()) => {
+                    clock.observe(e.t_publish_ns, local);
                     seq.accepted(e.seq);
                     h_hop.record(received.saturating_sub(e.t_publish_ns));
                     if let Some((old, at)) = &newest {
@@ -125,15 +133,16 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
         let (u, info) = if let Some(&cap) = caps.get(&e.seq) {
             law.compute_with_budget(&x, &mut SyntheticLoad::new(&mut IterationCap(cap), spin_ns))
         } else if budgeted {
-            deadline.deadline_ns = e
-                .t_sample_ns
-                .saturating_add(dt_ns)
-                .saturating_sub(margin_ns);
+            deadline.deadline_ns = clock.local_of(
+                e.t_sample_ns
+                    .saturating_add(dt_ns)
+                    .saturating_sub(margin_ns),
+            );
             law.compute_with_budget(&x, &mut SyntheticLoad::new(&mut deadline, spin_ns))
         } else {
             law.compute_with_budget(&x, &mut SyntheticLoad::new(&mut Unlimited, spin_ns))
         };
-        let t = torque(&e, &u, &info);
+        let t = torque(&e, &u, &info, &clock);
         tx.send(t)?;
         timing.push(&timeline(&e, received, Some(&t)));
         h_solve.record(info.solve_ns);
@@ -146,7 +155,7 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
     for (i, s) in Status::ALL.iter().enumerate() {
         st.insert(s.as_str().into(), json!(statuses[i]));
     }
-    let stats = json!({"solves": solves, "seq_resyncs": seq.resyncs(), "saturated_commands": law.saturated(), "skipped_stale_estimates": skipped, "late_wakeups": late_wakeups, "statuses": st, "rejected": rejects.to_json(rx.foreign()), "budgeted": budgeted, "margin_ms": r.margin_ms, "synthetic_iteration_load_us": r.synthetic_iteration_load_us, "realtime": rt_report});
+    let stats = json!({"solves": solves, "seq_resyncs": seq.resyncs(), "saturated_commands": law.saturated(), "skipped_stale_estimates": skipped, "late_wakeups": late_wakeups, "plant_clock_offset_ns": clock.offset_ns(), "statuses": st, "rejected": rejects.to_json(rx.foreign()), "budgeted": budgeted, "margin_ms": r.margin_ms, "synthetic_iteration_load_us": r.synthetic_iteration_load_us, "realtime": rt_report});
     files.finish(None, table, timing, &[&h_hop, &h_solve, &h_iter], &stats)
 }
 
@@ -174,7 +183,12 @@ fn load_caps(path: &std::path::Path) -> Result<std::collections::HashMap<u64, us
 }
 
 /// The torque answering estimate `e`, stamped last with its publish time.
-fn torque<const NU: usize>(e: &Estimate, u: &SVector<f64, NU>, info: &SolveInfo) -> Torque {
+fn torque<const NU: usize>(
+    e: &Estimate,
+    u: &SVector<f64, NU>,
+    info: &SolveInfo,
+    clock: &PlantClock,
+) -> Torque {
     let mut t = Torque {
         seq: e.seq,
         t_sample_ns: e.t_sample_ns,
@@ -188,6 +202,6 @@ fn torque<const NU: usize>(e: &Estimate, u: &SVector<f64, NU>, info: &SolveInfo)
         objective: info.objective,
     };
     t.torque_nm[..NU].copy_from_slice(u.as_slice());
-    t.t_publish_ns = monotonic_ns();
+    t.t_publish_ns = clock.now_ns();
     t
 }

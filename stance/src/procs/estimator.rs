@@ -8,6 +8,7 @@ use crate::core::{Failure, Role};
 use nalgebra::SVector;
 use serde_json::json;
 use stance_common::Scenario;
+use stance_common::clock::PlantClock;
 use stance_common::histograms::Recorder;
 use stance_common::messages::{
     Estimate, MAX_STATES, Measurement, RejectCounts, SeqTracker, Torque, monotonic_ns,
@@ -67,6 +68,8 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
     let (mut rejects, mut torque_rejects) = (RejectCounts::default(), RejectCounts::default());
     let (mut seq, mut torque_seq) = (SeqTracker::default(), SeqTracker::default());
     let (mut updates, mut published, mut peer_deaths, mut late_wakeups) = (0u64, 0u64, 0u64, 0u64);
+    // The plant's clock (another host's with --remote-plant): every time on the wire is on it.
+    let mut clock = PlantClock::new(args.remote_plant);
     let (mut reported_misses, mut unconfirmed_dead_events) = (0u64, 0u64);
     // The first tick whose measurement shows a joint beyond 90° (the body fell): what an
     // external plant's run reports, from the measurements.
@@ -93,17 +96,28 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
                 peer_deaths += 1;
             }
         }
-        record_commands(&torque, &mut est, &mut torque_seq, &mut torque_rejects)?;
+        record_commands(
+            &torque,
+            &clock,
+            &mut est,
+            &mut torque_seq,
+            &mut torque_rejects,
+        )?;
         let mut newest: Option<((Measurement, u64), EstimateOut<NX>, u64)> = None;
         // Measurements taken in this wake (consecutive: a full buffer drops its oldest).
         let mut batch = 0u32;
         while let Some(m) = rx.take()? {
-            let received = monotonic_ns();
+            let local = monotonic_ns();
+            if clock.learning() {
+                clock.observe(m.t_publish_ns, local);
+            }
+            let received = clock.at(local);
             if let Err(r) = m.check(NX, NU, seq.last(), received) {
                 rejects.count(r);
                 seq.refused(r);
                 continue;
             }
+            clock.observe(m.t_publish_ns, local);
             seq.accepted(m.seq);
             h_hop.record(received.saturating_sub(m.t_publish_ns));
             let t0 = Instant::now();
@@ -129,7 +143,7 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             late_wakeups += 1;
         }
         if let Some((m, out, ns)) = newest {
-            let e = estimate(&m.0, &out, ns, batch);
+            let e = estimate(&m.0, &out, ns, batch, &clock);
             tx.send(e)?;
             timing.push(&timeline(&m, Some(&e)));
             published += 1;
@@ -142,7 +156,7 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             ..Totals::default()
         });
     }
-    let stats = json!({"updates": updates, "seq_resyncs": seq.resyncs() + torque_seq.resyncs(), "gated_measurements": est.gated(), "reinitialisations": est.reinitialised(), "published": published, "reported_misses": reported_misses, "fell_at_tick": fell_at_tick, "peer_deaths_seen": peer_deaths, "unconfirmed_dead_events": unconfirmed_dead_events, "late_wakeups": late_wakeups, "rejected_measurements": rejects.to_json(rx.foreign()), "rejected_torques": torque_rejects.to_json(torque.foreign()), "realtime": rt_report});
+    let stats = json!({"updates": updates, "seq_resyncs": seq.resyncs() + torque_seq.resyncs(), "gated_measurements": est.gated(), "reinitialisations": est.reinitialised(), "published": published, "reported_misses": reported_misses, "fell_at_tick": fell_at_tick, "peer_deaths_seen": peer_deaths, "unconfirmed_dead_events": unconfirmed_dead_events, "late_wakeups": late_wakeups, "plant_clock_offset_ns": clock.offset_ns(), "rejected_measurements": rejects.to_json(rx.foreign()), "rejected_torques": torque_rejects.to_json(torque.foreign()), "realtime": rt_report});
     files.finish(None, table, timing, &[&h_hop, &h_compute], &stats)
 }
 
@@ -150,12 +164,13 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
 /// pathway (the efference copy), refusing bad ones.
 fn record_commands<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
     torque: &Receiver<Torque>,
+    clock: &PlantClock,
     est: &mut E,
     seq: &mut SeqTracker,
     rejects: &mut RejectCounts,
 ) -> Result<(), Failure> {
     while let Some(t) = torque.take()? {
-        match t.check(NU, seq.last(), monotonic_ns()) {
+        match t.check(NU, seq.last(), clock.now_ns()) {
             Err(r) => {
                 rejects.count(r);
                 seq.refused(r);
@@ -175,6 +190,7 @@ fn estimate<const NX: usize>(
     out: &EstimateOut<NX>,
     compute_ns: u64,
     updates: u32,
+    clock: &PlantClock,
 ) -> Estimate {
     let mut e = Estimate {
         seq: m.seq,
@@ -188,6 +204,6 @@ fn estimate<const NX: usize>(
     };
     e.x_control[..NX].copy_from_slice(out.control.as_slice());
     e.x_now[..NX].copy_from_slice(out.now.as_slice());
-    e.t_publish_ns = monotonic_ns();
+    e.t_publish_ns = clock.now_ns();
     e
 }

@@ -36,6 +36,9 @@ pub struct ProcArgs {
     pub incarnation: u32,
     /// The controller's recorded budget decisions (`stance replay`): `seq,iterations` lines.
     pub iteration_caps: Option<PathBuf>,
+    /// The plant is on another host: stamp and check times on its clock
+    /// ([`stance_common::clock::PlantClock`]).
+    pub remote_plant: bool,
 }
 
 /// How long the estimator and controller block on their listener before looking at the

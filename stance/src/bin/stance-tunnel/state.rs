@@ -7,7 +7,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::service_hash::ServiceHash;
 use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
 use iceoryx2_link::Link;
-use iceoryx2_link_backend::service_description::ServiceTypes;
+use iceoryx2_link_backend::service_description::{ServiceDescriptor, ServiceTypes};
 use iceoryx2_link_carrier::Carrier;
 use iceoryx2_link_tunnel::Tunnel;
 use stance_common::link::{self, HEARTBEAT_MS, LinkState};
@@ -88,22 +88,9 @@ impl Watch {
             ..LinkState::default()
         };
         let _ = self.offers.offers(&mut |offer| {
-            let ServiceTypes::PublishSubscribe(types) = &offer.descriptor.types else {
-                return;
-            };
-            let Some(i) = self
-                .names
-                .iter()
-                .position(|n| n == offer.descriptor.name.as_str())
-            else {
-                return;
-            };
-            let bit = link::bit(CARRIED[i]);
-            if types.payload.type_name == self.payloads[i] {
-                s.remote |= bit;
-            } else {
-                s.disputed |= bit;
-            }
+            let (remote, disputed) = classify(&offer.descriptor, &self.names, &self.payloads);
+            s.remote |= remote;
+            s.disputed |= disputed;
         });
         for (i, h) in self.hashes.iter().enumerate() {
             if tunnel.bridges().contains(h) {
@@ -126,7 +113,72 @@ impl Watch {
     }
 }
 
+/// The bits an offer of the far side sets: `(remote, disputed)`. A publish-subscribe offer
+/// of one of `names` (by [`CARRIED`]) is the far side's channel, disputed when its payload
+/// type differs from `payloads` (another protocol version: the tunnel keys a channel by its
+/// types, so such samples never cross). Anything else sets nothing.
+pub fn classify(offer: &ServiceDescriptor, names: &[String], payloads: &[String]) -> (u32, u32) {
+    let ServiceTypes::PublishSubscribe(types) = &offer.types else {
+        return (0, 0);
+    };
+    let Some(i) = names.iter().position(|n| n == offer.name.as_str()) else {
+        return (0, 0);
+    };
+    let bit = link::bit(CARRIED[i]);
+    if types.payload.type_name == payloads[i] {
+        (bit, 0)
+    } else {
+        (0, bit)
+    }
+}
+
 /// Whether what the tunnel carries differs (not the sample number or time).
 pub fn changed(a: &LinkState, b: &LinkState) -> bool {
     (a.peers, a.remote, a.bridged, a.disputed) != (b.peers, b.remote, b.bridged, b.disputed)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use iceoryx2::service::service_name::ServiceName;
+    use iceoryx2_link_backend::service_description::{PublishSubscribeTypes, TypeDescription};
+
+    fn offer(name: &str, payload: &str, hash_of: &PubSub<LinkState>) -> ServiceDescriptor {
+        let t = |n: &str, size| TypeDescription {
+            variant: iceoryx2::service::static_config::message_type_details::TypeVariant::FixedSize,
+            type_name: n.into(),
+            size,
+            alignment: 8,
+        };
+        ServiceDescriptor {
+            name: ServiceName::new(name).unwrap(),
+            hash: *hash_of.service_hash(),
+            types: ServiceTypes::PublishSubscribe(PublishSubscribeTypes {
+                payload: t(payload, 136),
+                user_header: t("()", 0),
+            }),
+        }
+    }
+
+    #[test]
+    fn an_offer_of_another_protocol_version_is_disputed_not_remote() {
+        let inst = format!("classify{}", std::process::id());
+        let node = services::node("tunnel", &inst).unwrap();
+        let (ps, _) = services::open::<LinkState>(&node, &inst).unwrap();
+        let names: Vec<String> = CARRIED
+            .iter()
+            .map(|c| services::service_name(&inst, *c))
+            .collect();
+        let payloads: Vec<String> = ["Measurement", "Estimate", "Torque", "Stats"]
+            .iter()
+            .map(|n| format!("stance.v2.{n}"))
+            .collect();
+        let m = link::bit(stance_common::services::Channel::Measurement);
+        let same = offer(&names[0], "stance.v2.Measurement", &ps);
+        assert_eq!(classify(&same, &names, &payloads), (m, 0));
+        let older = offer(&names[0], "stance.v1.Measurement", &ps);
+        assert_eq!(classify(&older, &names, &payloads), (0, m));
+        let other = offer("stance/elsewhere/measurement", "stance.v2.Measurement", &ps);
+        assert_eq!(classify(&other, &names, &payloads), (0, 0));
+    }
 }
