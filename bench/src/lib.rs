@@ -2,6 +2,7 @@
 //! computes from its segments, so it is tested apart from the machine it runs on.
 
 pub mod hogs;
+pub mod split;
 
 use statrs::distribution::{ContinuousCDF, StudentsT};
 use std::path::{Path, PathBuf};
