@@ -503,16 +503,22 @@ impl<T: ChannelPayload> Receiver<T> {
         // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
         let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
         let mut w = Woken::default();
-        if r <= 0 {
+        if r < 0 {
             return Ok(w);
         }
+        // A timeout still drains: iceoryx2 0.10's listener can be left "notified" with no
+        // byte in its socket (a notification landing while it was being drained), and then
+        // no later notification writes one either, so without a drain every later wait would
+        // time out. Sample events found so are not counted: the caller counts the samples
+        // taken after such a wait as late wake-ups, as any found after an empty wait.
+        let timed_out = r == 0;
         self.listener
             .try_wait(|a| {
                 if a.id == DEAD_EVENT {
                     w.peer_died = true;
                 } else if a.id == END_EVENT {
                     w.ended = true;
-                } else {
+                } else if !timed_out {
                     w.samples += a.count;
                 }
             })

@@ -168,10 +168,14 @@ fn a_python_pd_controller_keeps_the_pendulum_upright() {
     );
     let s = json(&dir.join("summary.json"));
     assert_eq!(s["controller"], "external");
+    // Misses the loop caused, not the host: a stall of this shared VM (the sentinel's timer
+    // stalled in the same window, `misses.causes.host_stall`) can take a few ticks at once.
+    let host = s["misses"]["causes"]["host_stall"].as_f64().unwrap_or(0.0);
     assert!(
-        s["deadline_misses"].as_f64().unwrap() <= 2.5,
-        "{}",
-        s["deadline_misses"]
+        s["deadline_misses"].as_f64().unwrap() - host <= 2.5,
+        "{} misses, {host} of them host stalls: {}",
+        s["deadline_misses"],
+        s["misses"]
     );
     std::fs::remove_dir_all(&dir).ok();
 }
