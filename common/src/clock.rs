@@ -65,7 +65,7 @@ impl Sleep for MonotonicClock {
 /// torque is never stamped before its tick; hop latencies measured on it are the link's
 /// latency beyond its shortest.
 ///
-/// [`PlantClock::local`] (one host) is `CLOCK_MONOTONIC` itself: offset 0, nothing learned.
+/// `PlantClock::new(false)` (one host) is `CLOCK_MONOTONIC` itself: offset 0, nothing learned.
 #[derive(Debug, Clone, Copy)]
 pub struct PlantClock {
     remote: bool,
@@ -73,21 +73,22 @@ pub struct PlantClock {
     offset: Option<(i64, u64)>,
 }
 
+/// When a sample arrived: this host's clock, and the plant's.
+#[derive(Debug, Clone, Copy)]
+pub struct Arrival {
+    /// `CLOCK_MONOTONIC` here, ns.
+    pub local: u64,
+    /// The same instant on the plant's clock, ns.
+    pub at: u64,
+}
+
 /// How fast the learned offset is let down, parts per million of the time elapsed: above a
 /// crystal's drift (tens of ppm).
 pub const DRIFT_PPM: i64 = 200;
 
 impl PlantClock {
-    /// One host: the plant's clock is this one.
-    pub fn local() -> Self {
-        PlantClock {
-            remote: false,
-            offset: None,
-        }
-    }
-
-    /// Another host's plant, its offset learned from the samples (`remote = true`), or
-    /// [`Self::local`].
+    /// Another host's plant, its offset learned from the samples (`remote = true`), or one
+    /// host's (`false`: `CLOCK_MONOTONIC` itself).
     pub fn new(remote: bool) -> Self {
         PlantClock {
             remote,
@@ -115,10 +116,28 @@ impl PlantClock {
         self.at(crate::messages::monotonic_ns())
     }
 
-    /// A sample stamped `t_publish_ns` (plant's clock) arrived at `local_ns`: call before
-    /// checking it when no offset is known yet (the first sample sets it, or nothing could
-    /// pass the checks), after accepting it otherwise. No-op on one host.
-    pub fn observe(&mut self, t_publish_ns: u64, local_ns: u64) {
+    /// A sample stamped `t_publish_ns` (plant's clock) arrives now: its arrival, on both
+    /// clocks. The first sample from a remote plant sets the offset (else nothing could pass
+    /// the checks made with [`Arrival::at`]); call [`Self::accepted`] once it passed them.
+    pub fn arrived(&mut self, t_publish_ns: u64) -> Arrival {
+        let local = crate::messages::monotonic_ns();
+        if self.learning() {
+            self.observe(t_publish_ns, local);
+        }
+        Arrival {
+            local,
+            at: self.at(local),
+        }
+    }
+
+    /// The sample of `arrival`, stamped `t_publish_ns`, passed the checks: learn from it.
+    pub fn accepted(&mut self, t_publish_ns: u64, arrival: Arrival) {
+        self.observe(t_publish_ns, arrival.local);
+    }
+
+    /// Learns from a sample stamped `t_publish_ns` that arrived at `local_ns` (no-op on one
+    /// host).
+    fn observe(&mut self, t_publish_ns: u64, local_ns: u64) {
         if !self.remote {
             return;
         }
@@ -145,7 +164,7 @@ mod plant_clock_tests {
 
     #[test]
     fn one_host_is_the_monotonic_clock() {
-        let mut c = PlantClock::local();
+        let mut c = PlantClock::new(false);
         c.observe(5_000_000_000, 1);
         assert_eq!(c.offset_ns(), 0);
         assert_eq!(c.at(123), 123);

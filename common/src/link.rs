@@ -24,8 +24,16 @@ pub const fn bit(channel: Channel) -> u32 {
     }
 }
 
-/// The loop's three channels' bits.
-pub const LOOP: u32 = bit(Channel::Measurement) | bit(Channel::Estimate) | bit(Channel::Torque);
+/// The channels a tunnel can carry, in the order of [`bit`].
+pub const CHANNELS: [Channel; 4] = [
+    Channel::Measurement,
+    Channel::Estimate,
+    Channel::Torque,
+    Channel::Stats,
+];
+
+/// A plant's channels: its measurements out, the torques in (what must cross for it to run).
+pub const PLANT: u32 = bit(Channel::Measurement) | bit(Channel::Torque);
 
 /// A tunnel's state (protocol v2, `stance.v2.Link`), published when it changes and every
 /// [`HEARTBEAT_MS`] ms.
@@ -64,21 +72,50 @@ impl LinkState {
 
     /// The channels of `mask` by name, `+`-joined (`measurement+torque`), `-` for none.
     pub fn names(mask: u32) -> String {
-        let names: Vec<&str> = [
-            Channel::Measurement,
-            Channel::Estimate,
-            Channel::Torque,
-            Channel::Stats,
-        ]
-        .into_iter()
-        .filter(|c| mask & bit(*c) != 0)
-        .map(Channel::as_str)
-        .collect();
+        let names: Vec<&str> = CHANNELS
+            .into_iter()
+            .filter(|c| mask & bit(*c) != 0)
+            .map(Channel::as_str)
+            .collect();
         if names.is_empty() {
             "-".into()
         } else {
             names.join("+")
         }
+    }
+}
+
+/// `N peer(s); the other side offers …; bridged …` and what it refuses.
+impl std::fmt::Display for LinkState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} peer(s); the other side offers {}; bridged {}",
+            self.peers,
+            LinkState::names(self.remote),
+            LinkState::names(self.bridged)
+        )?;
+        if self.disputed != 0 {
+            write!(
+                f,
+                "; REFUSED {} (the other side speaks another protocol version: docs/protocol.md)",
+                LinkState::names(self.disputed)
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// The local tunnel as a process waiting on it sees it (`None`: no fresh state), in words,
+/// with what to look at.
+pub fn describe(state: Option<LinkState>) -> String {
+    match state {
+        None => "no tunnel publishes the link state here: is `stance tunnel` running?".into(),
+        Some(s) if s.peers == 0 => format!(
+            "the tunnel (pid {}) has no peer: is the other host's tunnel running and reachable?",
+            s.pid
+        ),
+        Some(s) => format!("the tunnel (pid {}): {s}", s.pid),
     }
 }
 
@@ -144,23 +181,31 @@ mod tests {
 
     #[test]
     fn carries_needs_the_peer_its_offers_and_the_bridges() {
+        let all = bit(Channel::Measurement) | bit(Channel::Estimate) | bit(Channel::Torque);
         let mut s = LinkState {
             peers: 1,
-            remote: LOOP,
-            bridged: LOOP,
+            remote: all,
+            bridged: all,
             ..LinkState::default()
         };
-        assert!(s.carries(LOOP));
+        assert!(s.carries(all));
+        assert!(s.carries(PLANT));
         s.bridged = bit(Channel::Measurement);
-        assert!(!s.carries(LOOP));
+        assert!(!s.carries(all));
         assert!(s.carries(bit(Channel::Measurement)));
-        s.bridged = LOOP;
+        s.bridged = all;
         s.peers = 0;
-        assert!(!s.carries(LOOP));
+        assert!(!s.carries(all));
         s.peers = 1;
-        s.remote = LOOP & !bit(Channel::Torque);
-        assert!(!s.carries(LOOP));
-        assert_eq!(LinkState::names(LOOP), "measurement+estimate+torque");
+        s.remote = all & !bit(Channel::Torque);
+        assert!(!s.carries(all));
+        assert!(!s.carries(PLANT));
+        assert_eq!(LinkState::names(all), "measurement+estimate+torque");
         assert_eq!(LinkState::names(0), "-");
+        s.disputed = bit(Channel::Torque);
+        assert_eq!(
+            s.to_string(),
+            "1 peer(s); the other side offers measurement+estimate; bridged measurement+estimate+torque; REFUSED torque (the other side speaks another protocol version: docs/protocol.md)"
+        );
     }
 }

@@ -38,7 +38,7 @@ pub fn config() -> &'static Config {
         // (its defaults are what stance wants); keep errors.
         set_log_level(LogLevel::Error);
         let mut config = Config::global_config().clone();
-        if let Some(domain) = domain() {
+        if let Ok(Some(domain)) = domain() {
             config.global.prefix = format!("iox2_{domain}_")
                 .as_str()
                 .try_into()
@@ -48,19 +48,25 @@ pub fn config() -> &'static Config {
     })
 }
 
-/// The domain named by [`DOMAIN_ENV`], when set and valid (letters, digits, `_`, `-`; at
-/// most 32 characters); `None` otherwise.
-pub fn domain() -> Option<String> {
-    let d = std::env::var(DOMAIN_ENV).ok()?;
-    valid_domain(&d).then_some(d)
-}
-
-/// Whether `d` can name a domain (it becomes part of file names).
-pub fn valid_domain(d: &str) -> bool {
-    !d.is_empty()
+/// The domain named by [`DOMAIN_ENV`] (`None` when unset), or why its value cannot name one
+/// (it becomes part of file names: letters, digits, `_`, `-`, at most 32). Checked by every
+/// command at start-up, so a bad value is an error, never a silent fall-back to the default
+/// domain.
+pub fn domain() -> Result<Option<String>, String> {
+    let Ok(d) = std::env::var(DOMAIN_ENV) else {
+        return Ok(None);
+    };
+    let ok = !d.is_empty()
         && d.len() <= 32
         && d.chars()
-            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+    if ok {
+        Ok(Some(d))
+    } else {
+        Err(format!(
+            "{DOMAIN_ENV}={d:?}: expected 1 to 32 letters, digits, `_` or `-` (it names the iceoryx2 domain's files)"
+        ))
+    }
 }
 /// The loop's subscriber buffer (samples); safe overflow drops the oldest.
 pub const BUFFER: usize = 4;
@@ -455,8 +461,6 @@ pub struct Woken {
     pub samples: u64,
     /// A publisher's process died.
     pub peer_died: bool,
-    /// The plant said its run has ended ([`END_EVENT`]).
-    pub ended: bool,
 }
 
 impl<T: ChannelPayload> Receiver<T> {
@@ -516,9 +520,7 @@ impl<T: ChannelPayload> Receiver<T> {
             .try_wait(|a| {
                 if a.id == DEAD_EVENT {
                     w.peer_died = true;
-                } else if a.id == END_EVENT {
-                    w.ended = true;
-                } else if !timed_out {
+                } else if a.id != END_EVENT && !timed_out {
                     w.samples += a.count;
                 }
             })

@@ -37,6 +37,12 @@ fn main() -> ExitCode {
         // SAFETY: signal(2) with the default disposition, before any thread is started.
         unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
     }
+    // A bad STANCE_DOMAIN is bad input, said at once (never a silent fall-back to the
+    // default domain, where the loop would not meet its other half).
+    if let Err(e) = stance_common::services::domain() {
+        eprintln!("stance: error: {e}");
+        return ExitCode::from(2);
+    }
     match cli::execute(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(f) => {

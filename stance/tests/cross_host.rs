@@ -347,3 +347,23 @@ fn a_killed_tunnel_is_an_outage_on_the_fallback_and_the_loop_resumes_on_its_rest
     );
     assert!(x.log("run-b.log").contains("the link to the plant is down"));
 }
+
+#[test]
+fn a_bad_domain_is_refused_naming_the_variable_and_the_value() {
+    let sc = scenario("sip-2-2-transient.toml");
+    let model: Vec<&str> = vec!["model", sc.to_str().unwrap()];
+    let tunnel: Vec<&str> = vec!["tunnel", "--instance", "x", "--listen", "tcp/127.0.0.1:1"];
+    for cmd in [model, tunnel] {
+        let out = Command::new(env!("CARGO_BIN_EXE_stance"))
+            .env("STANCE_DOMAIN", "no/slashes")
+            .args(&cmd)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{cmd:?}: {err}");
+        assert!(
+            err.contains("STANCE_DOMAIN=\"no/slashes\"") && err.contains("expected"),
+            "{cmd:?}: {err}"
+        );
+    }
+}

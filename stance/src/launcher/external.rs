@@ -6,9 +6,9 @@ use crate::core::{Failure, Role};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::prelude::ipc;
 use serde_json::{Value, json};
-use stance_common::link::{self, LinkState, LinkWatch};
+use stance_common::link::{self, LinkWatch};
 use stance_common::messages::{Estimate, Measurement, Torque};
-use stance_common::services::{self, Channel as Ch, NodeHandle, Peer, PubSub};
+use stance_common::services::{self, NodeHandle, Peer, PubSub};
 use std::time::Duration;
 
 /// How long `stance run --external` waits for the external program.
@@ -74,9 +74,6 @@ pub enum RemoteEvent {
     Ended,
 }
 
-/// The plant's channels: its measurements out, the torques in.
-const PLANT: u32 = link::bit(Ch::Measurement) | link::bit(Ch::Torque);
-
 impl Remote {
     /// Subscribes to the local tunnel's state and listens for the plant's end.
     pub fn new(node: &NodeHandle, instance: &str) -> Result<Self, Failure> {
@@ -107,7 +104,7 @@ impl Remote {
         if let Some(s) = state {
             self.tunnel_pid = Some(s.pid);
         }
-        let up = state.is_some_and(|s| s.carries(PLANT));
+        let up = state.is_some_and(|s| s.carries(link::PLANT));
         if up == self.up {
             return RemoteEvent::None;
         }
@@ -125,7 +122,7 @@ impl Remote {
             return RemoteEvent::None;
         }
         self.outages.push((t_s, None));
-        RemoteEvent::Down(describe(state))
+        RemoteEvent::Down(link::describe(state))
     }
 
     /// How long the link has been down at `t_s`, when it is.
@@ -138,7 +135,7 @@ impl Remote {
 
     /// The link as it is now, in words.
     pub fn describe(&mut self) -> String {
-        describe(self.link.fresh())
+        link::describe(self.link.fresh())
     }
 
     /// `processes.external.remote` of `summary.json`.
@@ -149,24 +146,5 @@ impl Remote {
             .map(|(d, u)| json!({"down_at_s": d, "up_at_s": u}))
             .collect();
         json!({"tunnel_pid": self.tunnel_pid, "link_outages": outages})
-    }
-}
-
-fn describe(state: Option<LinkState>) -> String {
-    match state {
-        None => "no tunnel publishes the link state here: is `stance tunnel` running?".into(),
-        Some(s) if s.peers == 0 => format!(
-            "the tunnel (pid {}) has no peer: is the other host's tunnel running and reachable?",
-            s.pid
-        ),
-        Some(s) if s.disputed != 0 => format!(
-            "the other side offers {} under another protocol version",
-            LinkState::names(s.disputed)
-        ),
-        Some(s) => format!(
-            "the other side offers {}, bridged {}",
-            LinkState::names(s.remote),
-            LinkState::names(s.bridged)
-        ),
     }
 }

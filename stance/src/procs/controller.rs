@@ -9,9 +9,7 @@ use nalgebra::SVector;
 use serde_json::json;
 use stance_common::clock::PlantClock;
 use stance_common::histograms::Recorder;
-use stance_common::messages::{
-    Estimate, MAX_INPUTS, RejectCounts, SeqTracker, Torque, monotonic_ns,
-};
+use stance_common::messages::{Estimate, MAX_INPUTS, RejectCounts, SeqTracker, Torque};
 use stance_common::services::{self, Receiver, Sender};
 use stance_common::signals::stop_requested;
 use stance_common::stats::{MAX_STATUSES, Totals};
@@ -101,18 +99,15 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
         });
         let mut newest = None;
         while let Some(e) = rx.take()? {
-            let local = monotonic_ns();
-            if clock.learning() {
-                clock.observe(e.t_publish_ns, local);
-            }
-            let received = clock.at(local);
+            let arrival = clock.arrived(e.t_publish_ns);
+            let received = arrival.at;
             match e.check(NX, seq.last(), received) {
                 Err(r) => {
                     rejects.count(r);
                     seq.refused(r);
                 }
                 Ok(()) => {
-                    clock.observe(e.t_publish_ns, local);
+                    clock.accepted(e.t_publish_ns, arrival);
                     seq.accepted(e.seq);
                     h_hop.record(received.saturating_sub(e.t_publish_ns));
                     if let Some((old, at)) = &newest {

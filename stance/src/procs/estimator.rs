@@ -11,7 +11,7 @@ use stance_common::Scenario;
 use stance_common::clock::PlantClock;
 use stance_common::histograms::Recorder;
 use stance_common::messages::{
-    Estimate, MAX_STATES, Measurement, RejectCounts, SeqTracker, Torque, monotonic_ns,
+    Estimate, MAX_STATES, Measurement, RejectCounts, SeqTracker, Torque,
 };
 use stance_common::services::{self, Receiver, Sender};
 use stance_common::signals::stop_requested;
@@ -107,17 +107,14 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
         // Measurements taken in this wake (consecutive: a full buffer drops its oldest).
         let mut batch = 0u32;
         while let Some(m) = rx.take()? {
-            let local = monotonic_ns();
-            if clock.learning() {
-                clock.observe(m.t_publish_ns, local);
-            }
-            let received = clock.at(local);
+            let arrival = clock.arrived(m.t_publish_ns);
+            let received = arrival.at;
             if let Err(r) = m.check(NX, NU, seq.last(), received) {
                 rejects.count(r);
                 seq.refused(r);
                 continue;
             }
-            clock.observe(m.t_publish_ns, local);
+            clock.accepted(m.t_publish_ns, arrival);
             seq.accepted(m.seq);
             h_hop.record(received.saturating_sub(m.t_publish_ns));
             let t0 = Instant::now();

@@ -11,11 +11,11 @@ use nalgebra::SVector;
 use serde_json::json;
 use stance_common::clock::MonotonicClock;
 use stance_common::histograms::Recorder;
-use stance_common::link::{self, LinkState, LinkWatch};
+use stance_common::link::{self, LinkWatch};
 use stance_common::messages::{
     MAX_INPUTS, MAX_STATES, Measurement, NO_ANSWER, Torque, monotonic_ns,
 };
-use stance_common::services::{self, Channel, Receiver, Sender};
+use stance_common::services::{self, Receiver, Sender};
 use stance_common::signals::stop_requested;
 use stance_common::stats::{MissEvents, Totals};
 use stance_common::table::RowSink;
@@ -272,9 +272,8 @@ fn wait_for_peers(
             if link.is_none() {
                 link = Some(LinkWatch::new(node, &args.instance)?);
             }
-            let want = link::bit(Channel::Measurement) | link::bit(Channel::Torque);
             if let Some(l) = link.as_mut().and_then(|l| l.fresh())
-                && l.carries(want)
+                && l.carries(link::PLANT)
             {
                 eprintln!(
                     "plant: the estimator and controller are on another host, through the tunnel (pid {pid})"
@@ -283,17 +282,9 @@ fn wait_for_peers(
             }
         }
         if t_wait.elapsed() > PEER_TIMEOUT {
-            let via = match link.as_mut().map(|l| l.fresh()) {
-                None => String::new(),
-                Some(None) => "; a tunnel is attached but publishes no link state".into(),
-                Some(Some(l)) => format!(
-                    "; through the tunnel (pid {}): {} peer(s), the other side offers {}, bridged {}",
-                    l.pid,
-                    l.peers,
-                    LinkState::names(l.remote),
-                    LinkState::names(l.bridged)
-                ),
-            };
+            let via = link.as_mut().map_or(String::new(), |l| {
+                format!("; {}", link::describe(l.fresh()))
+            });
             return Err(Failure::runtime(format!(
                 "plant: no estimator and controller on instance `{}` after {} s (measurement subscribers {}, torque publishers {}{via})",
                 args.instance,

@@ -61,6 +61,9 @@ struct Cli {
         default_value = "measurement,torque,stats"
     )]
     carry: Vec<Carried>,
+    /// Print how long each discovery round took (a round stops propagation meanwhile).
+    #[arg(long)]
+    show_discovery: bool,
     /// Zenoh's low-latency transport (no priorities, no fragmentation of large samples).
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     lowlatency: bool,
@@ -105,6 +108,7 @@ fn run(cli: Cli) -> Result<()> {
             cli.discovery_ms
         );
     }
+    services::domain().map_err(anyhow::Error::msg)?;
     signals::install();
     let inst = cli.instance.as_str();
     // A tunnel restarted after a crash takes over from its dead predecessor: remove its ports
@@ -139,11 +143,6 @@ fn run(cli: Cli) -> Result<()> {
     let mirror = mirror_config();
     let mut link = Link::new(node, Tunnel::new(carrier, &mirror))
         .with_filter(move |name: &ServiceName| allowed.iter().any(|a| a == name.as_str()));
-    if std::env::var_os("STANCE_TUNNEL_MONITOR").is_some() {
-        link = link.with_monitoring();
-        iceoryx2::prelude::set_log_level(LogLevel::Trace);
-    }
-    let timing = std::env::var_os("STANCE_TUNNEL_TIMING").is_some();
     let arrivals = link
         .listener()
         .map_err(|e| anyhow::anyhow!("{e:?}"))
@@ -170,7 +169,10 @@ fn run(cli: Cli) -> Result<()> {
     }
     eprintln!(
         "stance tunnel: instance `{inst}`{}, carrying {}, zenoh peer {} (listen {:?}, connect {:?}){}",
-        services::domain().map_or(String::new(), |d| format!(" (domain {d})")),
+        services::domain()
+            .ok()
+            .flatten()
+            .map_or(String::new(), |d| format!(" (domain {d})")),
         LinkState::names(
             cli.carry
                 .iter()
@@ -226,7 +228,7 @@ fn run(cli: Cli) -> Result<()> {
                 if let Err(e) = link.discover() {
                     eprintln!("stance tunnel: discovery: {e}");
                 }
-                if timing {
+                if cli.show_discovery {
                     eprintln!(
                         "stance tunnel: discovery took {} us",
                         t0.elapsed().as_micros()
@@ -238,20 +240,7 @@ fn run(cli: Cli) -> Result<()> {
             }
             let s = watch.publish(&link, last.as_ref())?;
             if last.is_none_or(|l| state::changed(&l, &s)) {
-                eprintln!(
-                    "stance tunnel: {} peer(s); the other side offers {}; bridged {}{}",
-                    s.peers,
-                    LinkState::names(s.remote),
-                    LinkState::names(s.bridged),
-                    if s.disputed != 0 {
-                        format!(
-                            "; REFUSED {} (the other side speaks another protocol version: docs/protocol.md)",
-                            LinkState::names(s.disputed)
-                        )
-                    } else {
-                        String::new()
-                    }
-                );
+                eprintln!("stance tunnel: {s}");
             }
             last = Some(s);
         }
@@ -264,13 +253,8 @@ fn run(cli: Cli) -> Result<()> {
 /// in the ports it watches: a process dying without closing its ports, say).
 const FULL_DISCOVERY: Duration = Duration::from_secs(5);
 
-/// The channels a tunnel carries.
-pub const CARRIED: [Channel; 4] = [
-    Channel::Measurement,
-    Channel::Estimate,
-    Channel::Torque,
-    Channel::Stats,
-];
+/// The channels a tunnel can carry.
+pub use stance_common::link::CHANNELS as CARRIED;
 
 /// The settings the tunnel's mirrors ask of a service. Every carried service exists before the
 /// tunnel starts (created by [`Channels::open`] with the loop's settings), and opening asks
