@@ -14,6 +14,7 @@ mod socp;
 use criterion::{BenchmarkId, Criterion};
 use nalgebra::SVector;
 use stance_common::Scenario;
+use stance_controller::solver::LineSearch;
 use stance_controller::solver::riccati::{self, Workspace};
 use stance_controller::{Settings, Solver, WarmStart, dense, from_scenario};
 use std::hint::black_box;
@@ -54,7 +55,7 @@ fn bench_case<const NX: usize, const NU: usize>(
     // A non-optimal starting plan for the one-iteration benchmarks: the LQ seed.
     let mut seed_u = vec![SVector::<f64, NU>::zeros(); horizon];
     let mut seed_x = vec![SVector::<f64, NX>::zeros(); horizon + 1];
-    let mut ws = Workspace::<NX, NU>::new(horizon);
+    let mut ws = Workspace::<NX, NU>::new(&pb);
     riccati::lq_seed(&pb, &x0, &mut ws, &mut seed_u, &mut seed_x);
 
     let mut g = c.benchmark_group(label);
@@ -93,9 +94,44 @@ fn bench_case<const NX: usize, const NU: usize>(
             black_box(solver.solve(black_box(&x1), WarmStart::Shifted))
         })
     });
+    // The exact line search (opt-in, `line_search = "exact"`), cold and warm as above, and cold
+    // from a small lean (0.02 rad at the ankle, 0.01 rad at the hip).
+    let exact = Settings {
+        line_search: LineSearch::Exact,
+        ..settings.clone()
+    };
+    let mut sx = Solver::new(pb.clone(), exact).unwrap();
+    let ix = sx.solve(&x0, WarmStart::Cold);
+    let lean = SVector::<f64, NX>::from_fn(|i, _| [0.02, 0.01].get(i).copied().unwrap_or(0.0));
+    let il = sx.solve(&lean, WarmStart::Cold);
+    eprintln!(
+        "{label}: exact line search: cold {} iterations, from the lean {} iterations",
+        ix.iterations, il.iterations
+    );
+    sx.solve(&x0, WarmStart::Cold);
+    let ux: Vec<_> = sx.inputs().to_vec();
+    g.bench_function("solve_cold_exact", |b| {
+        b.iter(|| black_box(sx.solve(black_box(&x0), WarmStart::Cold)))
+    });
+    g.bench_function("solve_warm_exact", |b| {
+        b.iter(|| {
+            sx.set_plan(&x0, &ux);
+            black_box(sx.solve(black_box(&x1), WarmStart::Shifted))
+        })
+    });
+    g.bench_function("solve_lean_exact", |b| {
+        b.iter(|| black_box(sx.solve(black_box(&lean), WarmStart::Cold)))
+    });
+    g.bench_function("solve_lean", |b| {
+        b.iter(|| black_box(solver.solve(black_box(&lean), WarmStart::Cold)))
+    });
     let socp = socp::Socp::new(&pb, &x0, false).unwrap();
     g.bench_function(BenchmarkId::new("clarabel_socp", "setup+solve"), |b| {
         b.iter(|| black_box(socp.solve::<NU>()))
+    });
+    let socp_lean = socp::Socp::new(&pb, &lean, false).unwrap();
+    g.bench_function(BenchmarkId::new("clarabel_socp_lean", "setup+solve"), |b| {
+        b.iter(|| black_box(socp_lean.solve::<NU>()))
     });
     g.finish();
 }
@@ -138,16 +174,22 @@ fn main() {
 
     println!("\nmedians (µs) and ratios, all measured in this run:");
     println!(
-        "{:<20} {:>10} {:>10} {:>10} {:>10} {:>10} {:>12} {:>14} {:>14}",
+        "{:<20} {:>9} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>10} {:>9} {:>9} {:>9} {:>9}",
         "case",
         "iteration",
         "riccati",
         "dense",
         "cold",
         "warm",
+        "cold ex",
+        "warm ex",
+        "lean",
+        "lean ex",
         "clarabel",
-        "dense/riccati",
-        "clarabel/cold"
+        "cl/cold",
+        "cl/coldex",
+        "cl/warmex",
+        "cl/leanex"
     );
     for (g, _) in &groups {
         let m = |id: &str| median_ns(g, id).unwrap_or(f64::NAN);
@@ -159,19 +201,36 @@ fn main() {
             m("solve_warm_shifted"),
             m("clarabel_socp/setup+solve"),
         );
+        let (cx, wx, le, lx) = (
+            m("solve_cold_exact"),
+            m("solve_warm_exact"),
+            m("solve_lean"),
+            m("solve_lean_exact"),
+        );
+        let cll = m("clarabel_socp_lean/setup+solve");
         println!(
-            "{g:<20} {:>10.2} {:>10.2} {:>10.1} {:>10.2} {:>10.2} {:>12.1} {:>13.0}x {:>13.0}x",
+            "{g:<20} {:>9.2} {:>8.2} {:>8.1} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>8.2} {:>10.1} {:>8.0}x {:>8.0}x {:>8.0}x {:>8.0}x",
             it / 1e3,
             ri / 1e3,
             de / 1e3,
             co / 1e3,
             wa / 1e3,
+            cx / 1e3,
+            wx / 1e3,
+            le / 1e3,
+            lx / 1e3,
             cl / 1e3,
-            de / ri,
-            cl / co
+            cl / co,
+            cl / cx,
+            cl / wx,
+            cll / lx
         );
     }
-    println!("(warm = set_plan rollout + shifted-warm solve from the next planned state)");
+    println!(
+        "(warm = set_plan rollout + shifted-warm solve from the next planned state; ex = the exact \
+         line search; lean = cold from x0 = (0.02, 0.01, 0, ...) rad, against Clarabel from that \
+         state (cl/leanex); dense/riccati below)"
+    );
 
     println!("\nscaling: ns per stage (median / N), all measured in this run:");
     println!(

@@ -12,6 +12,10 @@
 //! A linear form that involves an input is not defined at the terminal state and is left out
 //! there.
 
+/// Highest power a cost term may have (even powers from 2 to this): the scenario validates it
+/// and the solver's problem refuses any above it.
+pub const MAX_POWER: u32 = 16;
+
 use nalgebra::DMatrix;
 use serde::Serialize;
 

@@ -4,7 +4,7 @@
 //! `Δx_0 = 0`, `Δx_{k+1} - A Δx_k - B Δu_k = 0`. O((N(nx+nu))^3): a test reference and
 //! a benchmark baseline, not the product.
 
-use crate::problem::Problem;
+use crate::problem::{Problem, StageDerivatives};
 use faer::Mat;
 use faer::linalg::solvers::Solve;
 use nalgebra::{SMatrix, SVector};
@@ -22,14 +22,10 @@ pub fn newton_step<const NX: usize, const NU: usize>(
     let ui = |k: usize| NX * (n + 1) + NU * k; // offset of u_k
     let mut kkt = Mat::<f64>::zeros(nz + nc, nz + nc);
     let mut rhs = Mat::<f64>::zeros(nz + nc, 1);
-    let (mut q, mut r) = (SVector::<f64, NX>::zeros(), SVector::<f64, NU>::zeros());
-    let (mut Q, mut S, mut R) = (
-        SMatrix::<f64, NX, NX>::zeros(),
-        SMatrix::<f64, NU, NX>::zeros(),
-        SMatrix::<f64, NU, NU>::zeros(),
-    );
+    let mut d = StageDerivatives::default();
     for k in 0..n {
-        pb.stage_derivatives(&x[k], &u[k], &mut q, &mut r, &mut Q, &mut S, &mut R);
+        pb.stage_derivatives(&x[k], &u[k], &mut d);
+        let (q, r, Q, S, R) = (&d.q, &d.r, &d.Q, &d.S, &d.R);
         for i in 0..NX {
             rhs[(xi(k) + i, 0)] = -q[i];
             for j in 0..NX {
@@ -47,6 +43,7 @@ pub fn newton_step<const NX: usize, const NU: usize>(
             }
         }
     }
+    let (mut q, mut Q) = (SVector::<f64, NX>::zeros(), SMatrix::<f64, NX, NX>::zeros());
     pb.terminal_derivatives(&x[n], &mut q, &mut Q);
     for i in 0..NX {
         rhs[(xi(n) + i, 0)] = -q[i];

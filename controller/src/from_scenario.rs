@@ -26,10 +26,7 @@ pub fn settings(scenario: &Scenario) -> crate::solver::Settings {
     crate::solver::Settings {
         max_iterations: scenario.controller.max_iterations,
         tolerance: scenario.controller.tolerance,
-        line_search: match scenario.controller.line_search {
-            stance_common::scenario::LineSearchKind::Armijo => crate::solver::LineSearch::Armijo,
-            stance_common::scenario::LineSearchKind::Exact => crate::solver::LineSearch::Exact,
-        },
+        line_search: scenario.controller.line_search,
         ..crate::solver::Settings::default()
     }
 }

@@ -16,5 +16,5 @@ pub mod policy;
 pub mod problem;
 pub mod solver;
 
-pub use problem::{Problem, ProblemError, StageTerm, StageTermKind};
+pub use problem::{Problem, ProblemError, StageDerivatives, StageTerm, StageTermKind};
 pub use solver::{Settings, SolveInfo, Solver, Status, WarmStart};

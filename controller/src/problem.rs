@@ -28,6 +28,56 @@ pub fn power_parts(v: f64, p: u32) -> (f64, f64, f64) {
     (pm2 * v2, pf * pm2 * v, pf * (pf - 1.0) * pm2)
 }
 
+/// Adds the gradient `2 P x` and Hessian `2 P` of the terminal `x' P x` (if any) to `(q, Q)`.
+#[allow(non_snake_case)]
+pub(crate) fn add_terminal_matrix<const NX: usize>(
+    P: Option<&SMatrix<f64, NX, NX>>,
+    x: &SVector<f64, NX>,
+    q: &mut SVector<f64, NX>,
+    Q: &mut SMatrix<f64, NX, NX>,
+) {
+    if let Some(P) = P {
+        q.gemv(2.0, P, x, 1.0);
+        *Q += P * 2.0;
+    }
+}
+
+/// Highest power a cost term may have ([`stance_common::cost::MAX_POWER`]), as an index bound.
+pub const MAX_POWER: usize = stance_common::cost::MAX_POWER as usize;
+
+/// Adds `w (v + α d)^p = w Σ_i C(p, i) v^{p-i} d^i α^i` to the polynomial `c` in `α`
+/// (coefficients lowest first, at least `p + 1` of them; `p ≤ MAX_POWER`); powers 2 and 4
+/// written out.
+#[inline]
+pub fn add_power_polynomial(c: &mut [f64], w: f64, v: f64, d: f64, p: u32) {
+    if p == 2 {
+        c[0] += w * v * v;
+        c[1] += 2.0 * w * v * d;
+        c[2] += w * d * d;
+        return;
+    }
+    if p == 4 {
+        let (v2, d2) = (v * v, d * d);
+        c[0] += w * v2 * v2;
+        c[1] += 4.0 * w * v2 * v * d;
+        c[2] += 6.0 * w * v2 * d2;
+        c[3] += 4.0 * w * v * d2 * d;
+        c[4] += w * d2 * d2;
+        return;
+    }
+    let p = p as usize;
+    let (mut vp, mut dp) = ([1.0f64; MAX_POWER + 1], [1.0f64; MAX_POWER + 1]);
+    for j in 1..=p {
+        vp[j] = vp[j - 1] * v;
+        dp[j] = dp[j - 1] * d;
+    }
+    let mut binom = w;
+    for i in 0..=p {
+        c[i] += binom * vp[p - i] * dp[i];
+        binom = binom * (p - i) as f64 / (i + 1) as f64;
+    }
+}
+
 /// What a stage term penalises, fixed-size.
 #[derive(Clone, Debug, PartialEq)]
 pub enum StageTermKind<const NX: usize, const NU: usize> {
@@ -46,7 +96,7 @@ pub struct StageTerm<const NX: usize, const NU: usize> {
     pub kind: StageTermKind<NX, NU>,
     /// Weight (SI, scale folded in), ≥ 0.
     pub weight: f64,
-    /// Even power ≥ 2.
+    /// Even power from 2 to [`MAX_POWER`] (`Problem::from_spec` refuses others).
     pub power: u32,
 }
 
@@ -65,6 +115,99 @@ impl<const NX: usize, const NU: usize> StageTerm<NX, NU> {
                 None if e.iter().all(|&v| v == 0.0) => Some(c.dot(x)),
                 None => None,
             },
+        }
+    }
+
+    /// `w v^p` at `(x, u)`; at `x_N` (`u = None`) zero for a term that needs an input.
+    #[inline]
+    pub(crate) fn cost_at(&self, x: &SVector<f64, NX>, u: Option<&SVector<f64, NU>>) -> f64 {
+        self.value_of(x, u)
+            .map_or(0.0, |v| self.weight * power_parts(v, self.power).0)
+    }
+
+    /// Adds this term's gradient and Hessian at `(x, u)` to `d`.
+    #[inline]
+    pub(crate) fn add_derivatives(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        d: &mut StageDerivatives<NX, NU>,
+    ) {
+        let w = self.weight;
+        match &self.kind {
+            StageTermKind::State(i) => {
+                let (_, d1, d2) = power_parts(x[*i], self.power);
+                d.q[*i] += w * d1;
+                d.Q[(*i, *i)] += w * d2;
+            }
+            StageTermKind::Input(i) => {
+                let (_, d1, d2) = power_parts(u[*i], self.power);
+                d.r[*i] += w * d1;
+                d.R[(*i, *i)] += w * d2;
+            }
+            StageTermKind::Linear(c, e) => {
+                let (_, d1, d2) = power_parts(c.dot(x) + e.dot(u), self.power);
+                let (g, h) = (w * d1, w * d2);
+                d.q.axpy(g, c, 1.0);
+                d.r.axpy(g, e, 1.0);
+                d.Q.ger(h, c, c, 1.0);
+                d.S.ger(h, e, c, 1.0);
+                d.R.ger(h, e, e, 1.0);
+            }
+        }
+    }
+
+    /// Adds this term's gradient and Hessian at `x_N` to `(q, Q)` (nothing for a term that
+    /// needs an input).
+    pub(crate) fn add_terminal_derivatives(
+        &self,
+        x: &SVector<f64, NX>,
+        q: &mut SVector<f64, NX>,
+        Q: &mut SMatrix<f64, NX, NX>,
+    ) {
+        let Some(v) = self.value_of(x, None) else {
+            return;
+        };
+        let (_, d1, d2) = power_parts(v, self.power);
+        let (g, h) = (self.weight * d1, self.weight * d2);
+        match &self.kind {
+            StageTermKind::State(i) => {
+                q[*i] += g;
+                Q[(*i, *i)] += h;
+            }
+            StageTermKind::Linear(c, _) => {
+                q.axpy(g, c, 1.0);
+                Q.ger(h, c, c, 1.0);
+            }
+            StageTermKind::Input(_) => unreachable!("value_of gives no input term at x_N"),
+        }
+    }
+}
+
+/// The gradient and Hessian of a stage cost at `(x, u)`:
+/// `ℓ ≈ ℓ0 + q'dx + r'du + ½ [dx; du]' [[Q, S'], [S, R]] [dx; du]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StageDerivatives<const NX: usize, const NU: usize> {
+    /// `∂ℓ/∂x`.
+    pub q: SVector<f64, NX>,
+    /// `∂ℓ/∂u`.
+    pub r: SVector<f64, NU>,
+    /// `∂²ℓ/∂x²`.
+    pub Q: SMatrix<f64, NX, NX>,
+    /// `∂²ℓ/∂u∂x`.
+    pub S: SMatrix<f64, NU, NX>,
+    /// `∂²ℓ/∂u²`.
+    pub R: SMatrix<f64, NU, NU>,
+}
+
+impl<const NX: usize, const NU: usize> Default for StageDerivatives<NX, NU> {
+    fn default() -> Self {
+        StageDerivatives {
+            q: SVector::zeros(),
+            r: SVector::zeros(),
+            Q: SMatrix::zeros(),
+            S: SMatrix::zeros(),
+            R: SMatrix::zeros(),
         }
     }
 }
@@ -155,10 +298,10 @@ impl<const NX: usize, const NU: usize> Problem<NX, NU> {
     }
 
     fn term_of(index: usize, t: &Term) -> Result<StageTerm<NX, NU>, ProblemError> {
-        if t.power < 2 || !t.power.is_multiple_of(2) {
+        if t.power < 2 || !t.power.is_multiple_of(2) || t.power as usize > MAX_POWER {
             return Err(ProblemError::Term {
                 index,
-                why: format!("power {} is not even and ≥ 2", t.power),
+                why: format!("power {} is not even from 2 to {MAX_POWER}", t.power),
             });
         }
         if !(t.weight.is_finite() && t.weight >= 0.0) {
@@ -214,27 +357,12 @@ impl<const NX: usize, const NU: usize> Problem<NX, NU> {
 
     /// Stage cost `ℓ(x, u)`.
     pub fn stage_cost(&self, x: &SVector<f64, NX>, u: &SVector<f64, NU>) -> f64 {
-        self.terms
-            .iter()
-            .map(|t| {
-                t.weight
-                    * t.value_of(x, Some(u))
-                        .map_or(0.0, |v| power_parts(v, t.power).0)
-            })
-            .sum()
+        self.terms.iter().map(|t| t.cost_at(x, Some(u))).sum()
     }
 
     /// Terminal cost `ℓ_N(x)`.
     pub fn terminal_cost(&self, x: &SVector<f64, NX>) -> f64 {
-        let stage: f64 = self
-            .terms
-            .iter()
-            .map(|t| {
-                t.weight
-                    * t.value_of(x, None)
-                        .map_or(0.0, |v| power_parts(v, t.power).0)
-            })
-            .sum();
+        let stage: f64 = self.terms.iter().map(|t| t.cost_at(x, None)).sum();
         stage + self.terminal.map_or(0.0, |p| (x.transpose() * p * x)[0])
     }
 
@@ -248,47 +376,16 @@ impl<const NX: usize, const NU: usize> Problem<NX, NU> {
         j + self.terminal_cost(&x[n])
     }
 
-    /// Gradient and Hessian of the stage cost at `(x, u)`: `(q, r, Q, S, R)` with
-    /// `ℓ ≈ ℓ0 + q'dx + r'du + ½ [dx; du]' [[Q, S'], [S, R]] [dx; du]`.
-    #[allow(clippy::type_complexity)]
+    /// Gradient and Hessian of the stage cost at `(x, u)`, into `d`.
     pub fn stage_derivatives(
         &self,
         x: &SVector<f64, NX>,
         u: &SVector<f64, NU>,
-        q: &mut SVector<f64, NX>,
-        r: &mut SVector<f64, NU>,
-        Q: &mut SMatrix<f64, NX, NX>,
-        S: &mut SMatrix<f64, NU, NX>,
-        R: &mut SMatrix<f64, NU, NU>,
+        d: &mut StageDerivatives<NX, NU>,
     ) {
-        q.fill(0.0);
-        r.fill(0.0);
-        Q.fill(0.0);
-        S.fill(0.0);
-        R.fill(0.0);
+        *d = StageDerivatives::default();
         for t in &self.terms {
-            let w = t.weight;
-            match &t.kind {
-                StageTermKind::State(i) => {
-                    let (_, d1, d2) = power_parts(x[*i], t.power);
-                    q[*i] += w * d1;
-                    Q[(*i, *i)] += w * d2;
-                }
-                StageTermKind::Input(i) => {
-                    let (_, d1, d2) = power_parts(u[*i], t.power);
-                    r[*i] += w * d1;
-                    R[(*i, *i)] += w * d2;
-                }
-                StageTermKind::Linear(c, e) => {
-                    let (_, d1, d2) = power_parts(c.dot(x) + e.dot(u), t.power);
-                    let (g, h) = (w * d1, w * d2);
-                    q.axpy(g, c, 1.0);
-                    r.axpy(g, e, 1.0);
-                    Q.ger(h, c, c, 1.0);
-                    S.ger(h, e, c, 1.0);
-                    R.ger(h, e, e, 1.0);
-                }
-            }
+            t.add_derivatives(x, u, d);
         }
     }
 
@@ -303,27 +400,9 @@ impl<const NX: usize, const NU: usize> Problem<NX, NU> {
         q.fill(0.0);
         Q.fill(0.0);
         for t in &self.terms {
-            let Some(v) = t.value_of(x, None) else {
-                continue;
-            };
-            let (_, d1, d2) = power_parts(v, t.power);
-            let (g, h) = (t.weight * d1, t.weight * d2);
-            match &t.kind {
-                StageTermKind::State(i) => {
-                    q[*i] += g;
-                    Q[(*i, *i)] += h;
-                }
-                StageTermKind::Linear(c, _) => {
-                    q.axpy(g, c, 1.0);
-                    Q.ger(h, c, c, 1.0);
-                }
-                StageTermKind::Input(_) => unreachable!("value_of gives no input term at x_N"),
-            }
+            t.add_terminal_derivatives(x, q, Q);
         }
-        if let Some(P) = &self.terminal {
-            q.gemv(2.0, P, x, 1.0);
-            *Q += P * 2.0;
-        }
+        add_terminal_matrix(self.terminal.as_ref(), x, q, Q);
     }
 
     /// Rolls the dynamics out from `x0` under `u` into `x` (N+1 entries).

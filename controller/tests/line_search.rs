@@ -7,7 +7,8 @@ use common::{normal, random_plan, random_problem, rng};
 use nalgebra::SVector;
 use stance_controller::problem::Problem;
 use stance_controller::solver::line_search::{cost_polynomial, eval, minimise_on};
-use stance_controller::solver::{LineSearch, Settings, Solver, Status, WarmStart};
+use stance_controller::solver::riccati::{Workspace, newton_step_unless_converged};
+use stance_controller::solver::{Costs, LineSearch, Settings, Solver, Status, WarmStart};
 
 /// A problem, a plan, and the Newton direction there.
 #[allow(clippy::type_complexity)]
@@ -52,7 +53,7 @@ fn cost_at(
 fn the_cost_along_the_newton_direction_is_the_polynomial() {
     for seed in 0..20 {
         let (pb, x0, x, u, dx, du) = at_a_plan(seed);
-        let c = cost_polynomial(&pb, &x, &u, &dx, &du);
+        let c = cost_polynomial(&Costs::new(&pb), &x, &u, &dx, &du);
         for a in [0.0, 0.3, 1.0, 2.5, 7.0] {
             let (p, _) = eval(&c, a);
             let j = cost_at(&pb, &x0, &u, &du, a);
@@ -65,13 +66,45 @@ fn the_cost_along_the_newton_direction_is_the_polynomial() {
     }
 }
 
+/// The polynomial the Newton step's forward pass forms (per-coordinate partial sums, what the
+/// solver's exact line search uses) equals the separate pass's coefficients to 1e-13 relative.
+#[test]
+fn the_forward_pass_forms_the_same_polynomial() {
+    for seed in 0..20 {
+        let (pb, _, x, u, _, _) = at_a_plan(200 + seed);
+        let n = pb.horizon;
+        let mut ws = Workspace::new(&pb);
+        let (mut dx, mut du) = (vec![SVector::zeros(); n + 1], vec![SVector::zeros(); n]);
+        let mut fused = [0.0; 17];
+        newton_step_unless_converged(
+            &pb,
+            &x,
+            &u,
+            &mut ws,
+            &mut dx,
+            &mut du,
+            Some(&mut fused),
+            f64::NEG_INFINITY,
+        )
+        .expect("no stop");
+        let separate = cost_polynomial(&Costs::new(&pb), &x, &u, &dx, &du);
+        let scale = separate.iter().fold(0.0f64, |m, c| m.max(c.abs()));
+        for (i, (f, s)) in fused.iter().zip(&separate).enumerate() {
+            assert!(
+                (f - s).abs() <= 1e-13 * scale,
+                "seed {seed} coefficient {i}: {f} vs {s}"
+            );
+        }
+    }
+}
+
 /// The exact step's cost equals a golden-section minimisation of the rolled-out cost on
 /// [0, 8] (to an interval of 1e-12) within 1e-10 relative.
 #[test]
 fn the_exact_step_is_the_brute_force_minimiser_along_the_line() {
     for seed in 0..20 {
         let (pb, x0, x, u, dx, du) = at_a_plan(100 + seed);
-        let c = cost_polynomial(&pb, &x, &u, &dx, &du);
+        let c = cost_polynomial(&Costs::new(&pb), &x, &u, &dx, &du);
         let a_exact = minimise_on(&c, 8.0);
         let g = (5f64.sqrt() - 1.0) / 2.0;
         let (mut lo, mut hi) = (0.0, 8.0);
@@ -105,6 +138,7 @@ fn exact_line_search_is_never_worse_than_armijo_and_needs_fewer_iterations() {
     // Far from the optimum a sixth power needs many Armijo iterations: room for them.
     let armijo = Settings {
         max_iterations: 500,
+        line_search: LineSearch::Armijo,
         ..Settings::default()
     };
     let exact = Settings {
@@ -131,4 +165,51 @@ fn exact_line_search_is_never_worse_than_armijo_and_needs_fewer_iterations() {
     }
     eprintln!("Newton iterations over 100 solves: Armijo {ia}, exact {ie}");
     assert!(ie < ia, "exact {ie} ≥ Armijo {ia}");
+}
+
+/// Issue 15's measure, on a coarse grid (every 10th point per axis of Table 4.2's, 1281 cold
+/// solves per map): over the four chapter-4 torque maps, the exact line search converges at
+/// every point, as Armijo does, with a median no higher and fewer iterations in all.
+/// (The full maps: `stance torque-map SCENARIO --line-search exact`; figures in
+/// docs/scenarios.md.)
+#[test]
+fn over_the_torque_maps_exact_needs_fewer_iterations_and_converges_everywhere() {
+    use stance_common::Scenario;
+    use stance_common::scenario::LineSearchKind;
+    use stance_controller::map::{TorqueMap, thesis_grid_deg};
+    let (x1, x2) = thesis_grid_deg(10);
+    for mn in ["11", "12", "21", "22"] {
+        let path = format!(
+            "{}/../scenarios/thesis/ch4-sip-{mn}-transient.toml",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        let mut s = Scenario::load(&path).unwrap();
+        let mut map = |kind| {
+            s.controller.line_search = kind;
+            let m = TorqueMap::build(&s, s.dt_s, s.controller.horizon, &x1, &x2).unwrap();
+            let mut it = m.iterations.clone();
+            it.sort_unstable();
+            (m.not_converged, it[it.len() / 2], it.iter().sum::<u32>())
+        };
+        let (nc_a, median_a, total_a) = map(LineSearchKind::Armijo);
+        let (nc_e, median_e, total_e) = map(LineSearchKind::Exact);
+        eprintln!(
+            "[{mn}] Armijo: median {median_a}, total {total_a}; exact: median {median_e}, total {total_e}"
+        );
+        assert_eq!((nc_a, nc_e), (0, 0), "[{mn}] not converged (Armijo, exact)");
+        if mn == "11" {
+            // All powers 2: the LQ seed is the optimum, no Newton iteration is needed.
+            assert_eq!(
+                (total_a, total_e),
+                (0, 0),
+                "[11] iterations (Armijo, exact)"
+            );
+        } else {
+            assert!(
+                median_e <= median_a,
+                "[{mn}] median {median_e} > {median_a}"
+            );
+            assert!(total_e < total_a, "[{mn}] total {total_e} ≥ {total_a}");
+        }
+    }
 }

@@ -6,9 +6,10 @@ mod common;
 use common::*;
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use stance_common::lqr;
-use stance_controller::solver::riccati::{Workspace, newton_step};
+use stance_controller::solver::LineSearch;
+use stance_controller::solver::riccati::{Workspace, newton_step, newton_step_unless_converged};
 use stance_controller::{
-    Problem, Settings, Solver, StageTerm, StageTermKind, Status, WarmStart, dense,
+    Problem, Settings, Solver, StageDerivatives, StageTerm, StageTermKind, Status, WarmStart, dense,
 };
 
 fn step_matches_dense<const NX: usize, const NU: usize>(seed: u64) {
@@ -17,7 +18,7 @@ fn step_matches_dense<const NX: usize, const NU: usize>(seed: u64) {
         for zero_states in [false, true] {
             let pb: Problem<NX, NU> = random_problem(&mut r, n, &[2, 4, 6]);
             let (x, u) = random_plan::<NX, NU>(&mut r, n, zero_states);
-            let mut ws = Workspace::new(n);
+            let mut ws = Workspace::new(&pb);
             let mut dx = vec![SVector::zeros(); n + 1];
             let mut du = vec![SVector::zeros(); n];
             newton_step(&pb, &x, &u, &mut ws, &mut dx, &mut du);
@@ -59,6 +60,41 @@ fn newton_step_matches_dense_kkt_solve() {
     step_matches_dense::<7, 3>(9);
 }
 
+/// The squared decrement the backward pass sums (`Σ qu' Quu⁻¹ qu`, what the solver's
+/// convergence test reads before it makes the forward pass) equals the forward pass's `−∇J'Δ`,
+/// on random problems and plans, to 1e-10 relative; a stop above it skips the forward pass.
+#[test]
+fn the_backward_pass_decrement_is_the_forward_pass_slope() {
+    let mut r = rng(12);
+    for n in [1usize, 7, 40] {
+        let pb: Problem<4, 2> = random_problem(&mut r, n, &[2, 4, 6]);
+        let (x, u) = random_plan::<4, 2>(&mut r, n, false);
+        let mut ws = Workspace::new(&pb);
+        let mut dx = vec![SVector::zeros(); n + 1];
+        let mut du = vec![SVector::zeros(); n];
+        let mut step = |stop: f64, dx: &mut [SVector<f64, 4>], du: &mut [SVector<f64, 2>]| {
+            newton_step_unless_converged(&pb, &x, &u, &mut ws, dx, du, None, stop)
+        };
+        let fwd =
+            step(f64::NEG_INFINITY, &mut dx, &mut du).expect("no stop: the forward pass is made");
+        // A sentinel the forward pass would overwrite.
+        dx.iter_mut().for_each(|v| v.fill(7.0));
+        du.iter_mut().for_each(|v| v.fill(7.0));
+        let back = step(f64::INFINITY, &mut dx, &mut du)
+            .expect_err("stop at infinity: converged after the backward pass");
+        assert!(fwd > 0.0 && back > 0.0);
+        assert!(
+            (fwd - back).abs() <= 1e-10 * fwd,
+            "N {n}: forward {fwd:e} vs backward {back:e}"
+        );
+        assert!(
+            dx.iter().all(|v| v.iter().all(|e| *e == 7.0))
+                && du.iter().all(|v| v.iter().all(|e| *e == 7.0)),
+            "N {n}: the skipped forward pass wrote into the direction"
+        );
+    }
+}
+
 #[test]
 fn newton_step_handles_exactly_singular_state_hessians() {
     // All state terms quartic and every state exactly zero: every Q_k block is exactly zero,
@@ -72,7 +108,7 @@ fn newton_step_handles_exactly_singular_state_hessians() {
     let u: Vec<SVector<f64, 2>> = (0..n)
         .map(|_| SVector::from_fn(|_, _| normal(&mut r)))
         .collect();
-    let mut ws = Workspace::new(n);
+    let mut ws = Workspace::new(&pb);
     let mut dx = vec![SVector::zeros(); n + 1];
     let mut du = vec![SVector::zeros(); n];
     let lambda2 = newton_step(&pb, &x, &u, &mut ws, &mut dx, &mut du);
@@ -149,9 +185,17 @@ fn fd_gradient_check<const NX: usize, const NU: usize>(seed: u64) {
     let pb: Problem<NX, NU> = random_problem(&mut r, 3, &[2, 4, 6, 8]);
     let x = SVector::<f64, NX>::from_fn(|_, _| 0.7 * normal(&mut r));
     let u = SVector::<f64, NU>::from_fn(|_, _| 0.7 * normal(&mut r));
-    let (mut q, mut rr) = (SVector::zeros(), SVector::zeros());
-    let (mut Q, mut S, mut R) = (SMatrix::zeros(), SMatrix::zeros(), SMatrix::zeros());
-    pb.stage_derivatives(&x, &u, &mut q, &mut rr, &mut Q, &mut S, &mut R);
+    let mut d = StageDerivatives::default();
+    pb.stage_derivatives(&x, &u, &mut d);
+    let StageDerivatives {
+        q, r: rr, Q, S, R, ..
+    } = d;
+    // The derivatives at a displaced point: (q, r).
+    let at = |x: &SVector<f64, NX>, u: &SVector<f64, NU>| {
+        let mut d = StageDerivatives::default();
+        pb.stage_derivatives(x, u, &mut d);
+        (d.q, d.r)
+    };
     let h = 1e-6;
     let tol = |v: f64| 1e-6 * (1.0 + v.abs());
     for i in 0..NX {
@@ -162,15 +206,7 @@ fn fd_gradient_check<const NX: usize, const NU: usize>(seed: u64) {
         let g = (pb.stage_cost(&xp, &u) - pb.stage_cost(&xm, &u)) / (2.0 * h);
         assert!((g - q[i]).abs() < tol(g), "dℓ/dx{i}: fd {g} vs {}", q[i]);
         // Hessian columns from FD of the analytic gradient.
-        let (mut qp, mut rp, mut qm, mut rm) = (
-            SVector::zeros(),
-            SVector::zeros(),
-            SVector::zeros(),
-            SVector::zeros(),
-        );
-        let (mut a1, mut a2, mut a3) = (SMatrix::zeros(), SMatrix::zeros(), SMatrix::zeros());
-        pb.stage_derivatives(&xp, &u, &mut qp, &mut rp, &mut a1, &mut a2, &mut a3);
-        pb.stage_derivatives(&xm, &u, &mut qm, &mut rm, &mut a1, &mut a2, &mut a3);
+        let ((qp, rp), (qm, rm)) = (at(&xp, &u), at(&xm, &u));
         let col_q: SVector<f64, NX> = (qp - qm) / (2.0 * h);
         let col_s: SVector<f64, NU> = (rp - rm) / (2.0 * h);
         for j in 0..NX {
@@ -197,15 +233,7 @@ fn fd_gradient_check<const NX: usize, const NU: usize>(seed: u64) {
         um[i] -= h;
         let g = (pb.stage_cost(&x, &up) - pb.stage_cost(&x, &um)) / (2.0 * h);
         assert!((g - rr[i]).abs() < tol(g), "dℓ/du{i}: fd {g} vs {}", rr[i]);
-        let (mut qp, mut rp, mut qm, mut rm) = (
-            SVector::zeros(),
-            SVector::zeros(),
-            SVector::zeros(),
-            SVector::zeros(),
-        );
-        let (mut a1, mut a2, mut a3) = (SMatrix::zeros(), SMatrix::zeros(), SMatrix::zeros());
-        pb.stage_derivatives(&x, &up, &mut qp, &mut rp, &mut a1, &mut a2, &mut a3);
-        pb.stage_derivatives(&x, &um, &mut qm, &mut rm, &mut a1, &mut a2, &mut a3);
+        let ((qp, rp), (qm, rm)) = (at(&x, &up), at(&x, &um));
         let col_r: SVector<f64, NU> = (rp - rm) / (2.0 * h);
         let col_s: SVector<f64, NX> = (qp - qm) / (2.0 * h);
         for j in 0..NU {
@@ -242,10 +270,16 @@ fn analytic_gradients_and_hessians_match_finite_differences() {
 #[test]
 fn cost_never_increases_across_iterations_and_iterates_stay_feasible() {
     let mut r = rng(41);
-    for seed in 0..5 {
+    // Both line searches; the exact one moves the states as x + α dx and rolls the plan out
+    // at the end of each solve, so this checks that closing rollout and its guard too.
+    for (seed, line_search) in (0..10).map(|s| {
+        let ls = [LineSearch::Armijo, LineSearch::Exact][s % 2];
+        (s, ls)
+    }) {
         let pb: Problem<4, 2> = random_problem(&mut r, 40, &[2, 4, 6]);
         let settings = Settings {
             max_iterations: 1,
+            line_search,
             ..Settings::default()
         };
         let mut solver = Solver::new(pb.clone(), settings).unwrap();
@@ -258,7 +292,7 @@ fn cost_never_increases_across_iterations_and_iterates_stay_feasible() {
             warm = WarmStart::Previous;
             assert!(
                 info.objective <= last,
-                "seed {seed} iteration {it}: {} > {last}",
+                "seed {seed} ({line_search:?}) iteration {it}: {} > {last}",
                 info.objective
             );
             last = info.objective;
@@ -266,15 +300,21 @@ fn cost_never_increases_across_iterations_and_iterates_stay_feasible() {
             let (x, u) = (solver.states(), solver.inputs());
             assert_eq!(x[0], x0);
             for k in 0..40 {
-                let e = (x[k + 1] - (pb.a * x[k] + pb.b * u[k])).amax();
-                assert!(e <= 1e-12 * (1.0 + x[k + 1].amax()), "stage {k}: {e:e}");
+                assert_eq!(
+                    x[k + 1],
+                    pb.a * x[k] + pb.b * u[k],
+                    "seed {seed} ({line_search:?}): stage {k} is not the rollout"
+                );
             }
             if info.status == Status::Converged {
                 converged = true;
                 break;
             }
         }
-        assert!(converged, "seed {seed}: not converged in 60 iterations");
+        assert!(
+            converged,
+            "seed {seed} ({line_search:?}): not converged in 60 iterations"
+        );
     }
 }
 

@@ -193,6 +193,52 @@ fn solve_takes_x0_horizon_and_repeat() {
 }
 
 #[test]
+fn line_search_overrides_the_scenarios_and_reaches_the_same_optimum() {
+    // Table 6.2's state of the ankle strategy: Armijo takes 15 Newton iterations, the exact
+    // line search 9 (docs/scenarios.md); both converge to the same objective.
+    let s = scenario("ankle-hip-ankle-strategy.toml");
+    let run = |ls: &str| {
+        json(&stance(&[
+            "solve",
+            s.to_str().unwrap(),
+            "--line-search",
+            ls,
+            "--json",
+        ]))
+    };
+    let (a, e) = (run("armijo"), run("exact"));
+    assert_eq!(
+        (a["line_search"].as_str(), e["line_search"].as_str()),
+        (Some("armijo"), Some("exact"))
+    );
+    assert_eq!(
+        (a["status"].as_str(), e["status"].as_str()),
+        (Some("converged"), Some("converged"))
+    );
+    let (ia, ie) = (
+        a["iterations"].as_u64().unwrap(),
+        e["iterations"].as_u64().unwrap(),
+    );
+    assert!(ie < ia, "exact {ie} iterations, Armijo {ia}");
+    let (ja, je) = (
+        a["objective"].as_f64().unwrap(),
+        e["objective"].as_f64().unwrap(),
+    );
+    assert!(
+        (ja - je).abs() <= 1e-9 * ja.abs(),
+        "objectives {ja} and {je}"
+    );
+    // A bad value names the flag and the choices.
+    let out = stance(&["solve", s.to_str().unwrap(), "--line-search", "newton"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--line-search") && err.contains("armijo") && err.contains("exact"),
+        "{err}"
+    );
+}
+
+#[test]
 fn bad_arguments_and_bad_scenarios_exit_with_code_2_and_say_why() {
     let s = scenario("sip-2-2-transient.toml");
     let out = stance(&["solve", s.to_str().unwrap(), "--x0", "0.1,0.2,0.3"]);

@@ -385,7 +385,9 @@ fn an_interrupted_run_writes_everything_recorded_up_to_then() {
         let s = scenario("sip-2-2-transient.toml");
         let run = run_bg(&s, "30", &inst, &dir, &[]);
         wait_for_plant(&inst);
-        std::thread::sleep(Duration::from_secs(1));
+        // 1.5 s of ticks, of which at least 1 s is checked below: the plant's service appears
+        // before its clock starts (a CI run recorded 72 rows after a 1 s wait).
+        std::thread::sleep(Duration::from_millis(1500));
         // SAFETY: kill(2) on this test's own child.
         unsafe { libc::kill(run.id() as i32, sig) };
         let out = finish(run);
@@ -393,8 +395,8 @@ fn an_interrupted_run_writes_everything_recorded_up_to_then() {
         let sum = json(&dir.join("summary.json"));
         assert_eq!(sum["processes"]["interrupted"], true);
         let (_, rows) = read_table(&dir.join("trajectory.csv"));
-        // ≥ 1.5 s of 50 Hz ticks, and all of what the plant recorded.
-        assert!(rows.len() >= 75, "{label}: {} rows", rows.len());
+        // ≥ 1 s of 50 Hz ticks, and all of what the plant recorded.
+        assert!(rows.len() >= 50, "{label}: {} rows", rows.len());
         assert_eq!(sum["samples"].as_u64().unwrap(), rows.len() as u64);
         for f in ["plant.csv", "estimator.csv", "controller.csv"] {
             assert!(dir.join(f).exists(), "{label}: {f}");

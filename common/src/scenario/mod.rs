@@ -268,11 +268,34 @@ pub enum ControllerKind {
 #[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum LineSearchKind {
-    /// Armijo backtracking from the Newton step.
+    /// Armijo backtracking from the Newton step (the thesis's Alg. 4.2; default).
     #[default]
     Armijo,
     /// The exact minimiser along the Newton direction.
     Exact,
+}
+
+impl LineSearchKind {
+    /// Every kind, in the spelling of the scenario files.
+    pub const ALL: [LineSearchKind; 2] = [LineSearchKind::Armijo, LineSearchKind::Exact];
+
+    /// The name in the scenario files (`"armijo"`, `"exact"`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            LineSearchKind::Armijo => "armijo",
+            LineSearchKind::Exact => "exact",
+        }
+    }
+}
+
+impl std::str::FromStr for LineSearchKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|k| k.as_str() == s)
+            .ok_or_else(|| format!("line search {s:?}: expected \"armijo\" or \"exact\""))
+    }
 }
 
 /// Controller and solver settings.

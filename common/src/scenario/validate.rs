@@ -51,10 +51,11 @@ impl Checker<'_> {
         }
     }
     fn power(&self, key: &str, p: u32) -> Result<(), ScenarioError> {
-        if p >= 2 && p.is_multiple_of(2) && p <= 16 {
+        if p >= 2 && p.is_multiple_of(2) && p <= crate::cost::MAX_POWER {
             Ok(())
         } else {
-            Err(self.fail(key, p, "an even power from 2 to 16"))
+            let expected = format!("an even power from 2 to {}", crate::cost::MAX_POWER);
+            Err(self.fail(key, p, &expected))
         }
     }
     /// An optional list of noise levels: empty, or `n` numbers (one per `what`), each ≥ 0.

@@ -7,15 +7,19 @@
 //!   far from the optimum a quartic term makes the full Newton step too short (for `x⁴` alone
 //!   it moves `x` to `2x/3`), which the exact step corrects.
 //!
-//! Trial plans are rollouts of `u + ρ du`, so they are dynamically feasible.
+//! Armijo's trial plans are rollouts of `u + ρ du`; the exact step moves the plan to
+//! `x + α dx`, that rollout to rounding, and the solver rolls its final plan out once, so every
+//! plan a solve returns is dynamically feasible.
 
-use super::Settings;
-use crate::problem::Problem;
+use super::costs::Polynomial;
+use super::{Costs, Settings};
+use crate::problem::{MAX_POWER, Problem};
 use nalgebra::SVector;
 
 /// The trial plan `u + step·du`, rolled out into the trial buffers; returns its true cost.
 fn trial<const NX: usize, const NU: usize>(
     pb: &Problem<NX, NU>,
+    costs: &Costs<NX, NU>,
     x0: &SVector<f64, NX>,
     u: &[SVector<f64, NU>],
     du: &[SVector<f64, NU>],
@@ -27,14 +31,16 @@ fn trial<const NX: usize, const NU: usize>(
         *t = u + d * step;
     }
     pb.rollout(x0, u_trial, x_trial);
-    pb.objective(x_trial, u_trial)
+    costs.objective(x_trial, u_trial)
 }
 
 /// Backtracks along `du`; on success the trial buffers hold the accepted plan and its cost is
 /// returned. `None` when no step length gives sufficient decrease (or the slope is not a
 /// descent direction).
+#[allow(clippy::too_many_arguments)]
 pub fn armijo<const NX: usize, const NU: usize>(
     pb: &Problem<NX, NU>,
+    costs: &Costs<NX, NU>,
     settings: &Settings,
     x0: &SVector<f64, NX>,
     j0: f64,
@@ -49,7 +55,7 @@ pub fn armijo<const NX: usize, const NU: usize>(
     }
     let mut rho = 1.0;
     for _ in 0..=settings.max_backtracks {
-        let j = trial(pb, x0, u, du, rho, u_trial, x_trial);
+        let j = trial(pb, costs, x0, u, du, rho, u_trial, x_trial);
         if j <= j0 + settings.armijo * rho * slope {
             return Some(j);
         }
@@ -58,73 +64,24 @@ pub fn armijo<const NX: usize, const NU: usize>(
     None
 }
 
-/// Highest power a cost term may have (the scenario validates even powers to 16).
-const MAX_DEGREE: usize = 16;
-
 /// The cost along the Newton direction as a polynomial in the step `α`: with linear dynamics
 /// the plan `u + α du` rolls out to `x + α dx`, so every term `w (v + α d)^p` and the
 /// terminal `(x + α dx)' P (x + α dx)` is a polynomial in `α`. Coefficients, lowest first,
 /// from one pass over the stages (no rollout).
 pub fn cost_polynomial<const NX: usize, const NU: usize>(
-    pb: &Problem<NX, NU>,
+    costs: &Costs<NX, NU>,
     x: &[SVector<f64, NX>],
     u: &[SVector<f64, NU>],
     dx: &[SVector<f64, NX>],
     du: &[SVector<f64, NU>],
-) -> [f64; MAX_DEGREE + 1] {
-    let mut c = [0.0f64; MAX_DEGREE + 1];
-    let mut add = |w: f64, v: f64, d: f64, p: u32| {
-        // w Σ_i C(p, i) v^{p-i} d^i α^i; the thesis's powers 2 and 4 written out.
-        if p == 2 {
-            c[0] += w * v * v;
-            c[1] += 2.0 * w * v * d;
-            c[2] += w * d * d;
-            return;
-        }
-        if p == 4 {
-            let (v2, d2) = (v * v, d * d);
-            c[0] += w * v2 * v2;
-            c[1] += 4.0 * w * v2 * v * d;
-            c[2] += 6.0 * w * v2 * d2;
-            c[3] += 4.0 * w * v * d2 * d;
-            c[4] += w * d2 * d2;
-            return;
-        }
-        let p = (p as usize).min(MAX_DEGREE);
-        let (mut vp, mut dp) = ([1.0f64; MAX_DEGREE + 1], [1.0f64; MAX_DEGREE + 1]);
-        for j in 1..=p {
-            vp[j] = vp[j - 1] * v;
-            dp[j] = dp[j - 1] * d;
-        }
-        let mut binom = w;
-        for i in 0..=p {
-            c[i] += binom * vp[p - i] * dp[i];
-            binom = binom * (p - i) as f64 / (i + 1) as f64;
-        }
-    };
-    let n = pb.horizon;
+) -> [f64; MAX_POWER + 1] {
+    let mut c = Polynomial::new();
+    let n = u.len();
     for k in 0..n {
-        for t in &pb.terms {
-            if let (Some(v), Some(d)) = (
-                t.value_of(&x[k], Some(&u[k])),
-                t.value_of(&dx[k], Some(&du[k])),
-            ) {
-                add(t.weight, v, d, t.power);
-            }
-        }
+        costs.add_stage_polynomial(&x[k], &u[k], &dx[k], &du[k], &mut c);
     }
-    for t in &pb.terms {
-        if let (Some(v), Some(d)) = (t.value_of(&x[n], None), t.value_of(&dx[n], None)) {
-            add(t.weight, v, d, t.power);
-        }
-    }
-    if let Some(p) = &pb.terminal {
-        let (xn, dn) = (&x[n], &dx[n]);
-        c[0] += (xn.transpose() * p * xn)[0];
-        c[1] += 2.0 * (dn.transpose() * p * xn)[0];
-        c[2] += (dn.transpose() * p * dn)[0];
-    }
-    c
+    costs.add_terminal_polynomial(&x[n], &dx[n], &mut c);
+    c.finish()
 }
 
 /// `Σ c_i α^i` and its derivative, by Horner.
@@ -151,7 +108,9 @@ fn eval2(c: &[f64], a: f64) -> (f64, f64, f64) {
 /// The minimiser of the convex polynomial `c` on `[0, hi]`: `hi` if it still descends there,
 /// else the root of its derivative (increasing: every term is an even power of a linear
 /// function of `α` with weight ≥ 0), by Newton's method from `α = 1` kept inside a shrinking
-/// bracket (a bisection step whenever Newton would leave it), to machine precision.
+/// bracket (a bisection step whenever Newton would leave it), until the step is below
+/// `1e-12 max(α, 1)`: the cost there is within `~f''·1e-24` of the minimum, far below its
+/// rounding.
 pub fn minimise_on(c: &[f64], hi: f64) -> f64 {
     let deg = c.iter().rposition(|v| *v != 0.0).unwrap_or(0);
     let c = &c[..=deg];
@@ -173,9 +132,7 @@ pub fn minimise_on(c: &[f64], hi: f64) -> f64 {
         } else {
             0.5 * (lo + up)
         };
-        if (next - a).abs() <= 4.0 * f64::EPSILON * a.abs().max(f64::MIN_POSITIVE)
-            || up - lo <= f64::EPSILON * up
-        {
+        if (next - a).abs() <= 1e-12 * a.abs().max(1.0) || up - lo <= 1e-12 * up.max(1.0) {
             return next;
         }
         a = next;
@@ -183,17 +140,23 @@ pub fn minimise_on(c: &[f64], hi: f64) -> f64 {
     a
 }
 
-/// The exact line search: the step minimising the cost along `du` exactly (steps up to
-/// `settings.max_step`, so longer than 1 where a quartic term slows Newton), then one
-/// rollout of it. Safeguards: `None` (the caller falls back to [`armijo`]) when the direction
-/// does not descend, when the polynomial's slope at 0 disagrees with `slope` (numerically
-/// doubtful), or when the rolled-out plan misses Armijo's sufficient decrease.
+/// The exact line search: the step `α` minimising the cost along the Newton direction, whose
+/// polynomial `c` is given ([`cost_polynomial`], or
+/// [`super::riccati::newton_step_unless_converged`]'s), exactly (steps up to `settings.max_step`, so
+/// longer than 1 where a quartic term slows Newton). The plan moves to `(x + α dx, u + α du)`
+/// in the trial buffers: with linear dynamics that is the rollout of `u + α du` to rounding, so
+/// no rollout is made (the solver rolls the final plan out once, [`super::Solver`]); its cost
+/// is evaluated once. Safeguards: `None` (the caller falls back to [`armijo`]) when the
+/// direction does not descend, when the polynomial's slope at 0 disagrees with the slope it was
+/// built for (numerically doubtful), or when the cost at `α` misses Armijo's sufficient
+/// decrease.
+#[allow(clippy::too_many_arguments)]
 pub fn exact<const NX: usize, const NU: usize>(
-    pb: &Problem<NX, NU>,
+    costs: &Costs<NX, NU>,
     settings: &Settings,
-    x0: &SVector<f64, NX>,
     j0: f64,
     slope: f64,
+    c: &[f64; MAX_POWER + 1],
     x: &[SVector<f64, NX>],
     u: &[SVector<f64, NU>],
     dx: &[SVector<f64, NX>],
@@ -204,11 +167,19 @@ pub fn exact<const NX: usize, const NU: usize>(
     if slope.is_nan() || slope >= 0.0 {
         return None;
     }
-    let c = cost_polynomial(pb, x, u, dx, du);
-    if !c.iter().all(|v| v.is_finite()) || (c[1] - slope).abs() > 1e-6 * slope.abs().max(1e-300) {
+    let doubtful = !c.iter().all(|v| v.is_finite()) || (c[1] - slope).abs() > 1e-6 * slope.abs();
+    if doubtful {
         return None;
     }
-    let alpha = minimise_on(&c, settings.max_step);
-    let j = trial(pb, x0, u, du, alpha, u_trial, x_trial);
+    let alpha = minimise_on(c, settings.max_step);
+    for ((t, u), d) in u_trial.iter_mut().zip(u).zip(du) {
+        *t = u + d * alpha;
+    }
+    for ((t, x), d) in x_trial.iter_mut().zip(x).zip(dx) {
+        *t = x + d * alpha;
+    }
+    // Accepted on the cost itself: the polynomial only chooses the step, so rounding in its
+    // coefficients cannot accept a worse plan.
+    let j = costs.objective(x_trial, u_trial);
     (j <= j0 + settings.armijo * alpha * slope).then_some(j)
 }

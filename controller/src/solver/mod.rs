@@ -5,12 +5,15 @@
 //!   O(N (nx+nu)^3). Needs only `R_k + B'P_{k+1}B ≻ 0` (erratum 5): singular state blocks
 //!   (quartic terms at zero) are fine.
 //! * [`line_search`]: Armijo backtracking on the true cost, one update per iteration
-//!   (erratum 6).
+//!   (erratum 6), or the exact minimiser along the direction (a polynomial in the step).
 //! * [`budget`]: the deadline gate consulted between iterations.
 //!
-//! Iterates are always rollouts of their inputs, so every plan is dynamically feasible.
+//! Every plan a solve returns is a rollout of its inputs, bit for bit, so it is dynamically
+//! feasible (Armijo's iterates are rollouts; the exact line search moves the states as
+//! `x + α dx`, the rollout to rounding, and the solve rolls its final plan out once).
 
 pub mod budget;
+mod costs;
 mod kernels;
 pub mod line_search;
 pub mod riccati;
@@ -18,10 +21,11 @@ mod settings;
 mod status;
 
 pub use budget::{Budget, Unlimited};
+pub use costs::Costs;
 pub use settings::{LineSearch, Settings, SettingsError};
 pub use status::{SolveInfo, Status};
 
-use crate::problem::Problem;
+use crate::problem::{MAX_POWER, Problem};
 use nalgebra::SVector;
 use std::time::Instant;
 
@@ -53,10 +57,14 @@ pub struct Solver<const NX: usize, const NU: usize> {
     u: Vec<SVector<f64, NU>>,
     /// Line-search trial plan.
     x_trial: Vec<SVector<f64, NX>>,
+    /// The inputs a solve's iterations start from.
+    u_start: Vec<SVector<f64, NU>>,
     u_trial: Vec<SVector<f64, NU>>,
     /// Newton step.
     dx: Vec<SVector<f64, NX>>,
     du: Vec<SVector<f64, NU>>,
+    /// The cost along the Newton direction, as a polynomial in the step (exact line search).
+    polynomial: [f64; MAX_POWER + 1],
     ws: riccati::Workspace<NX, NU>,
 }
 
@@ -69,10 +77,12 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
             x: vec![SVector::zeros(); n + 1],
             u: vec![SVector::zeros(); n],
             x_trial: vec![SVector::zeros(); n + 1],
+            u_start: vec![SVector::zeros(); n],
             u_trial: vec![SVector::zeros(); n],
             dx: vec![SVector::zeros(); n + 1],
             du: vec![SVector::zeros(); n],
-            ws: riccati::Workspace::new(n),
+            polynomial: [0.0; MAX_POWER + 1],
+            ws: riccati::Workspace::new(&problem),
             problem,
             settings,
         })
@@ -108,15 +118,28 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
     }
 
     /// Computes the Newton step at the current plan; returns `λ²` (the squared Newton
-    /// decrement, `-∇J'Δ`).
+    /// decrement, `-∇J'Δ`). With the exact line search, the cost along it too.
     pub fn newton_step(&mut self) -> f64 {
-        riccati::newton_step(
+        self.step_unless_converged(f64::NEG_INFINITY)
+            .unwrap_or_else(|l| l)
+    }
+
+    /// [`Solver::newton_step`] unless the plan has converged (`λ²/2 ≤ stop` after the backward
+    /// pass: [`riccati::newton_step_unless_converged`]).
+    fn step_unless_converged(&mut self, stop: f64) -> Result<f64, f64> {
+        let poly = match self.settings.line_search {
+            LineSearch::Exact => Some(&mut self.polynomial),
+            LineSearch::Armijo => None,
+        };
+        riccati::newton_step_unless_converged(
             &self.problem,
             &self.x,
             &self.u,
             &mut self.ws,
             &mut self.dx,
             &mut self.du,
+            poly,
+            stop,
         )
     }
 
@@ -128,7 +151,8 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
     /// Solves from `x0`, asking `budget` before each iteration whether one more fits.
     ///
     /// The returned plan is never worse than the warm start's rollout: each accepted step
-    /// decreases the true cost (Armijo), and a stopped solve keeps its last accepted iterate.
+    /// decreases the true cost (Armijo's test), a stopped solve keeps its last accepted iterate,
+    /// and after exact steps the final rollout's cost is checked against the start's.
     pub fn solve_with_budget(
         &mut self,
         x0: &SVector<f64, NX>,
@@ -165,7 +189,7 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
             };
         }
         self.problem.rollout(x0, &self.u, &mut self.x);
-        let mut objective = self.problem.objective(&self.x, &self.u);
+        let mut objective = self.ws.costs.objective(&self.x, &self.u);
         if let WarmStart::Cold = warm {
             riccati::lq_seed(
                 &self.problem,
@@ -174,13 +198,18 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
                 &mut self.u_trial,
                 &mut self.x_trial,
             );
-            let seeded = self.problem.objective(&self.x_trial, &self.u_trial);
+            let seeded = self.ws.costs.objective(&self.x_trial, &self.u_trial);
             if seeded < objective {
                 std::mem::swap(&mut self.u, &mut self.u_trial);
                 std::mem::swap(&mut self.x, &mut self.x_trial);
                 objective = seeded;
             }
         }
+        // The plan the iterations start from, kept for the closing check below.
+        self.u_start.copy_from_slice(&self.u);
+        let start_objective = objective;
+        // Whether an exact step moved the plan as x + α dx (not rolled out).
+        let mut moved_along = false;
         let mut decrement = f64::INFINITY;
         let mut iterations = 0;
         budget.start();
@@ -195,22 +224,26 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
                     Status::BudgetExhausted
                 };
             }
-            let lambda2 = self.newton_step();
+            // Converged when λ²/2 is within the tolerance, by the backward pass's λ² (then the
+            // forward pass is not made) or the forward pass's.
+            let stop = self.settings.tolerance * objective.abs().max(self.settings.tolerance_floor);
+            let lambda2 = match self.step_unless_converged(stop) {
+                Ok(l) if 0.5 * l > stop => l,
+                Ok(l) | Err(l) => {
+                    decrement = 0.5 * l;
+                    budget.iteration_done(iterations);
+                    break Status::Converged;
+                }
+            };
             decrement = 0.5 * lambda2;
-            if decrement
-                <= self.settings.tolerance * objective.abs().max(self.settings.tolerance_floor)
-            {
-                budget.iteration_done(iterations);
-                break Status::Converged;
-            }
             iterations += 1;
             let exact = match self.settings.line_search {
                 LineSearch::Exact => line_search::exact(
-                    &self.problem,
+                    &self.ws.costs,
                     &self.settings,
-                    x0,
                     objective,
                     -lambda2,
+                    &self.polynomial,
                     &self.x,
                     &self.u,
                     &self.dx,
@@ -220,9 +253,11 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
                 ),
                 LineSearch::Armijo => None,
             };
+            moved_along |= exact.is_some();
             let accepted = exact.or_else(|| {
                 line_search::armijo(
                     &self.problem,
+                    &self.ws.costs,
                     &self.settings,
                     x0,
                     objective,
@@ -243,6 +278,20 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
                 None => break Status::LineSearchStalled,
             }
         };
+        if moved_along {
+            // Exact steps moved the states as x + α dx: the plan is rolled out once, so it is
+            // a rollout of its inputs bit for bit, and its cost is that rollout's. Should the
+            // rounding of those steps have cost more than the start (only possible where the
+            // last decrease is at rounding level), the start is returned instead: a plan is
+            // never worse than its warm start.
+            self.problem.rollout(x0, &self.u, &mut self.x);
+            objective = self.ws.costs.objective(&self.x, &self.u);
+            if objective > start_objective {
+                self.u.copy_from_slice(&self.u_start);
+                self.problem.rollout(x0, &self.u, &mut self.x);
+                objective = start_objective;
+            }
+        }
         SolveInfo {
             status,
             iterations,

@@ -16,12 +16,18 @@
 //! then forward `du_k = K_k dx_k + k_k`. Only `Quu ≻ 0` is needed (Cholesky), which an
 //! `r u²` term on every input guarantees; `Q_k` may be singular (erratum 5).
 
-use crate::problem::Problem;
+use super::Costs;
+use super::costs::Polynomial;
+use super::kernels::affine;
+use crate::problem::{MAX_POWER, Problem, StageDerivatives};
 use nalgebra::{SMatrix, SVector};
 
-/// Per-stage gradient and gain storage, allocated once for the horizon (the Hessian blocks
-/// are formed stage by stage in the backward pass and not kept).
+/// A problem's cost in the solver's form ([`Costs`]) and per-stage gradient and gain storage,
+/// allocated once for the horizon (the Hessian blocks are formed stage by stage in the
+/// backward pass and not kept).
 pub struct Workspace<const NX: usize, const NU: usize> {
+    /// The cost of the problem the workspace was made for.
+    pub costs: Costs<NX, NU>,
     q: Vec<SVector<f64, NX>>,
     r: Vec<SVector<f64, NU>>,
     /// The terminal Hessian.
@@ -32,9 +38,12 @@ pub struct Workspace<const NX: usize, const NU: usize> {
 }
 
 impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
-    /// Allocates storage for `n` stages.
-    pub fn new(n: usize) -> Self {
+    /// The workspace of `pb` (its cost gathered, storage for its horizon): use it with `pb`
+    /// only.
+    pub fn new(pb: &Problem<NX, NU>) -> Self {
+        let n = pb.horizon;
         Workspace {
+            costs: Costs::new(pb),
             q: vec![SVector::zeros(); n + 1],
             r: vec![SVector::zeros(); n],
             QN: SMatrix::zeros(),
@@ -57,6 +66,48 @@ pub fn newton_step<const NX: usize, const NU: usize>(
     dx: &mut [SVector<f64, NX>],
     du: &mut [SVector<f64, NU>],
 ) -> f64 {
+    newton_step_unless_converged(pb, x, u, ws, dx, du, None, f64::NEG_INFINITY)
+        .unwrap_or_else(|b| b)
+}
+
+/// The Newton step unless the iterate has converged: the squared decrement is known after the
+/// backward pass (`λ² = Σ_k qu_k' Quu_k⁻¹ qu_k`, the quadratic model's minimum being `−λ²/2`),
+/// so when `λ²/2 ≤ stop` the forward pass is skipped and `Err(λ²)` returned (the direction
+/// buffers are then stale). Otherwise [`newton_step`], and with `polynomial` the cost along the
+/// step as a polynomial in its length (coefficients lowest first, as
+/// [`super::line_search::cost_polynomial`] makes them), formed in the forward pass, whose
+/// dependent chain its additions fill: `Ok(λ²)` from the forward pass's slope.
+#[track_caller]
+pub fn newton_step_unless_converged<const NX: usize, const NU: usize>(
+    pb: &Problem<NX, NU>,
+    x: &[SVector<f64, NX>],
+    u: &[SVector<f64, NU>],
+    ws: &mut Workspace<NX, NU>,
+    dx: &mut [SVector<f64, NX>],
+    du: &mut [SVector<f64, NU>],
+    polynomial: Option<&mut [f64; MAX_POWER + 1]>,
+    stop: f64,
+) -> Result<f64, f64> {
+    match polynomial {
+        Some(c) => step::<NX, NU, true>(pb, x, u, ws, dx, du, c, stop),
+        None => step::<NX, NU, false>(pb, x, u, ws, dx, du, &mut [0.0; MAX_POWER + 1], stop),
+    }
+}
+
+/// The step's two passes, compiled twice: for the baseline x86-64 and for AVX2, picked at run
+/// time by the CPU (`multiversion`). Both do the same operations in the same order (no
+/// fused multiply-add is allowed to form), so they give the same numbers, bit for bit.
+#[multiversion::multiversion(targets("x86_64+avx2+avx"))]
+fn step<const NX: usize, const NU: usize, const POLY: bool>(
+    pb: &Problem<NX, NU>,
+    x: &[SVector<f64, NX>],
+    u: &[SVector<f64, NU>],
+    ws: &mut Workspace<NX, NU>,
+    dx: &mut [SVector<f64, NX>],
+    du: &mut [SVector<f64, NU>],
+    polynomial: &mut [f64; MAX_POWER + 1],
+    stop: f64,
+) -> Result<f64, f64> {
     let n = pb.horizon;
     assert!(
         x.len() == n + 1 && dx.len() == n + 1,
@@ -71,48 +122,63 @@ pub fn newton_step<const NX: usize, const NU: usize>(
         u.len(),
         du.len()
     );
-    pb.terminal_derivatives(&x[n], &mut ws.q[n], &mut ws.QN);
+    assert_eq!(ws.K.len(), n, "workspace made for another horizon");
+    ws.costs
+        .terminal_derivatives(&x[n], &mut ws.q[n], &mut ws.QN);
 
     let (A, B) = (&pb.a, &pb.b);
     let mut P = ws.QN;
     let mut p = ws.q[n];
-    let (mut Qk, mut Sk, mut Rk) = (
-        SMatrix::<f64, NX, NX>::zeros(),
-        SMatrix::<f64, NU, NX>::zeros(),
-        SMatrix::<f64, NU, NU>::zeros(),
-    );
+    let mut d = StageDerivatives::default();
+    let mut lambda2 = 0.0;
     for k in (0..n).rev() {
         // The stage's derivatives are formed where they are used (the gradient is kept for
-        // the forward pass's slope); then the fixed-size kernels (`kernels`): Cholesky of Quu,
+        // the forward pass's slope); then the fixed-size kernels (`kernels`): LDL' of Quu,
         // ridged by a trace-relative amount when it is singular (only reachable without an
         // r·u² term).
-        pb.stage_derivatives(
-            &x[k],
-            &u[k],
-            &mut ws.q[k],
-            &mut ws.r[k],
-            &mut Qk,
-            &mut Sk,
-            &mut Rk,
-        );
-        let d = (&ws.q[k], &ws.r[k], &Qk, &Sk, &Rk);
-        let (st, _) = super::kernels::stage(A, B, &P, &p, d, 0.0);
+        ws.costs.stage_derivatives(&x[k], &u[k], &mut d);
+        let (st, _) = super::kernels::stage(A, B, &P, &p, &d, 0.0);
+        lambda2 += st.decrement;
+        ws.q[k] = d.q;
+        ws.r[k] = d.r;
         ws.K[k] = st.K;
         ws.k[k] = st.k;
         P = st.P;
         p = st.p;
     }
 
-    dx[0].fill(0.0);
-    let mut slope = 0.0;
-    for k in 0..n {
-        du[k] = ws.K[k] * dx[k] + ws.k[k];
-        dx[k + 1] = A * dx[k] + B * du[k];
-        slope += ws.q[k].dot(&dx[k]) + ws.r[k].dot(&du[k]);
+    if 0.5 * lambda2 <= stop {
+        return Err(lambda2);
     }
-    slope += ws.q[n].dot(&dx[n]);
-    -slope
+
+    // Forward: dx is the linear rollout of du (as the rollout of u + α du will be), so the slope
+    // and the polynomial are those of the plans the line search tries, even where an unstable
+    // A amplifies rounding over a long horizon.
+    dx[0].fill(0.0);
+    let (mut slope_x, mut slope_u) = (0.0, 0.0);
+    let mut poly = Polynomial::<NX, NU>::new();
+    for k in 0..n {
+        du[k] = affine(&ws.K[k], &dx[k], &ws.k[k]);
+        dx[k + 1] = A * dx[k] + B * du[k];
+        slope_x += ws.q[k].dot(&dx[k]);
+        slope_u += ws.r[k].dot(&du[k]);
+        if POLY {
+            ws.costs
+                .add_stage_polynomial(&x[k], &u[k], &dx[k], &du[k], &mut poly);
+        }
+    }
+    if POLY {
+        ws.costs.add_terminal_polynomial(&x[n], &dx[n], &mut poly);
+        *polynomial = poly.finish();
+    }
+    Ok(-(slope_x + slope_u + ws.q[n].dot(&dx[n])))
 }
+
+/// Relative change of the LQ seed's gain from one stage to the next below which the seed's
+/// recursion stops (`lq_seed`). Measured here (`stance solve`, ankle-hip, from Table 6.2's
+/// state and from a small lean; the COP model): the Newton iterations are the same with the
+/// whole recursion, and the recursion stops 13 stages early of 40.
+const SEED_GAIN_TOL: f64 = 1e-4;
 
 /// Seeds a cold start: the closed-loop rollout, from `x0`, of the time-invariant LQ regulator
 /// whose weights are the cost's Hessian blocks at `(x0, 0)` (terminal block at `x0`).
@@ -121,6 +187,9 @@ pub fn newton_step<const NX: usize, const NU: usize>(
 /// where a quartic term makes Newton contract the error by only 1/3 per step; this seed is
 /// stabilising whenever the frozen weights detect the unstable modes. The caller keeps
 /// whichever of the seed and the zero plan costs less, so the seed never makes a start worse.
+///
+/// Compiled for AVX2 as well, as [`newton_step`].
+#[multiversion::multiversion(targets("x86_64+avx2+avx"))]
 pub fn lq_seed<const NX: usize, const NU: usize>(
     pb: &Problem<NX, NU>,
     x0: &SVector<f64, NX>,
@@ -129,36 +198,39 @@ pub fn lq_seed<const NX: usize, const NU: usize>(
     x: &mut [SVector<f64, NX>],
 ) {
     let n = pb.horizon;
-    let (mut q, mut r) = (SVector::<f64, NX>::zeros(), SVector::<f64, NU>::zeros());
-    let (mut Qb, mut Sb, mut Rb) = (
-        SMatrix::<f64, NX, NX>::zeros(),
-        SMatrix::<f64, NU, NX>::zeros(),
-        SMatrix::<f64, NU, NU>::zeros(),
-    );
-    pb.stage_derivatives(
-        x0,
-        &SVector::zeros(),
-        &mut q,
-        &mut r,
-        &mut Qb,
-        &mut Sb,
-        &mut Rb,
-    );
+    // The frozen weights: the Hessian blocks at (x0, 0), with zero gradients (only the gains
+    // and P of the kernels' stage are used).
+    let mut d = StageDerivatives::default();
+    ws.costs.stage_derivatives(x0, &SVector::zeros(), &mut d);
+    (d.q, d.r) = (SVector::zeros(), SVector::zeros());
+    let mut q = SVector::<f64, NX>::zeros();
     let mut P = SMatrix::<f64, NX, NX>::zeros();
-    pb.terminal_derivatives(x0, &mut q, &mut P);
+    ws.costs.terminal_derivatives(x0, &mut q, &mut P);
     let (A, B) = (&pb.a, &pb.b);
-    for k in (0..n).rev() {
-        let BtP = B.transpose() * P;
-        let Quu = Rb + BtP * B;
-        let Qux = Sb + BtP * A;
-        let Some(chol) = Quu.cholesky() else {
-            ws.K[k].fill(0.0);
-            P = Qb + A.transpose() * P * A;
-            continue;
+    let zx = SVector::<f64, NX>::zeros();
+    // The weights do not change over the stages, so the gains converge (backwards) to the
+    // stationary LQ gain; once a stage's gain is within SEED_GAIN_TOL of the next one's, the
+    // earlier stages take it (a starting plan needs no more digits: the iterations do not
+    // depend on them, only on the plan being close).
+    let mut k = n;
+    while k > 0 {
+        k -= 1;
+        let (st, _) = super::kernels::stage(A, B, &P, &zx, &d, 0.0);
+        let stationary = k + 1 < n && {
+            let (mut change, mut size) = (0.0f64, 0.0f64);
+            for (a, b) in st.K.iter().zip(ws.K[k + 1].iter()) {
+                change = change.max((a - b).abs());
+                size = size.max(a.abs());
+            }
+            change <= SEED_GAIN_TOL * size
         };
-        ws.K[k] = -chol.solve(&Qux);
-        P = Qb + A.transpose() * P * A + Qux.transpose() * ws.K[k];
-        P = (P + P.transpose()) * 0.5;
+        ws.K[k] = st.K;
+        P = st.P;
+        if stationary {
+            let gain = ws.K[k];
+            ws.K[..k].fill(gain);
+            break;
+        }
     }
     x[0] = *x0;
     for k in 0..n {

@@ -21,16 +21,12 @@ pub struct Settings {
     pub max_step: f64,
 }
 
-/// The line search of each Newton iteration.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
-pub enum LineSearch {
-    /// Backtracking from the Newton step (thesis Alg. 4.2).
-    #[default]
-    Armijo,
-    /// The exact minimiser of the cost along the Newton direction (a polynomial in the step
-    /// with linear dynamics), steps longer than 1 allowed; Armijo where it is doubtful.
-    Exact,
-}
+/// The line search of each Newton iteration: the scenario's `[controller] line_search`, one
+/// type for both (`Armijo`: backtracking from the Newton step, thesis Alg. 4.2, the default;
+/// `Exact`: the exact minimiser of the cost along the Newton direction, a polynomial in the
+/// step with linear dynamics, steps longer than 1 allowed, Armijo where it is doubtful; never a
+/// worse plan than Armijo's, in fewer iterations: `controller/tests/line_search.rs`).
+pub use stance_common::scenario::LineSearchKind as LineSearch;
 
 impl Default for Settings {
     fn default() -> Self {

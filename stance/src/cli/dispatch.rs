@@ -24,8 +24,9 @@ pub fn execute(cli: Cli) -> Result<(), Failure> {
             x0,
             horizon,
             repeat,
+            line_search,
             json,
-        } => solve::run(&scenario, x0, horizon, repeat, json),
+        } => solve::run(&scenario, x0, horizon, repeat, line_search, json),
         Command::Tunnel { args } => tunnel(&args),
         Command::Run {
             scenario,
@@ -142,17 +143,23 @@ pub fn execute(cli: Cli) -> Result<(), Failure> {
         Command::TorqueMap {
             scenario,
             coarsen,
+            line_search,
             out,
         } => {
-            let s = Scenario::load(&scenario)?;
+            let mut s = Scenario::load(&scenario)?;
+            if let Some(l) = line_search {
+                s.controller.line_search = l;
+            }
             let stem = format!("torque-map-{}", s.name);
             let i = torque_map::torque_map(&s, coarsen, &out, &stem)?;
             println!(
-                "torque map: {} solves ({} not converged; Newton iterations median {}, max {}) in {:.1} s → {}/{stem}.csv, .svg",
+                "torque map: {} solves ({} not converged; {} line search, Newton iterations median {}, p99 {}, max {}) in {:.1} s → {}/{stem}.csv, .svg",
                 i.solves,
                 i.not_converged,
-                i.iterations_median_max.0,
-                i.iterations_median_max.1,
+                s.controller.line_search.as_str(),
+                i.iterations.median,
+                i.iterations.p99,
+                i.iterations.max,
                 i.seconds,
                 out.display()
             );

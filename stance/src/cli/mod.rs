@@ -11,6 +11,7 @@ use crate::launcher::Overrides;
 use crate::launcher::supervise::OnDeath;
 use clap::{Parser, Subcommand};
 use stance_common::Mode;
+use stance_common::scenario::LineSearchKind;
 use std::path::PathBuf;
 
 /// The `stance` command.
@@ -27,10 +28,26 @@ pub struct Cli {
 }
 
 /// `--mode realtime|lockstep`.
-fn mode_parser() -> impl clap::builder::TypedValueParser<Value = Mode> {
+/// A value parser for one of `names` (clap lists them in help and errors), parsed by the
+/// type's `FromStr` (the scenario files' spelling): `Mode`, `LineSearchKind`.
+fn one_of<T, const N: usize>(
+    names: [&'static str; N],
+) -> impl clap::builder::TypedValueParser<Value = T>
+where
+    T: std::str::FromStr + Clone + Send + Sync + 'static,
+    T::Err: std::fmt::Debug,
+{
     use clap::builder::TypedValueParser;
-    clap::builder::PossibleValuesParser::new(Mode::ALL.map(|m| m.as_str()))
-        .map(|s| s.parse::<Mode>().expect("one of the possible values"))
+    clap::builder::PossibleValuesParser::new(names)
+        .map(|s| s.parse::<T>().expect("one of the possible values"))
+}
+
+fn mode_parser() -> impl clap::builder::TypedValueParser<Value = Mode> {
+    one_of(Mode::ALL.map(|m| m.as_str()))
+}
+
+fn line_search_parser() -> impl clap::builder::TypedValueParser<Value = LineSearchKind> {
+    one_of(LineSearchKind::ALL.map(|k| k.as_str()))
 }
 
 /// The commands.
@@ -57,6 +74,10 @@ pub enum Command {
         /// Also time K cold solves and report median and p99.
         #[arg(long)]
         repeat: Option<usize>,
+        /// The Newton iterations' line search, overriding the scenario's
+        /// `[controller] line_search`.
+        #[arg(long, value_parser = line_search_parser())]
+        line_search: Option<LineSearchKind>,
         /// Machine-readable JSON on stdout.
         #[arg(long)]
         json: bool,
@@ -188,6 +209,10 @@ pub enum Command {
         /// Take every n-th grid point per axis (1: the full 201 × 601 grid of Table 4.2).
         #[arg(long, default_value_t = 1)]
         coarsen: usize,
+        /// The Newton iterations' line search, overriding the scenario's
+        /// `[controller] line_search`.
+        #[arg(long, value_parser = line_search_parser())]
+        line_search: Option<LineSearchKind>,
         /// Output directory.
         #[arg(long, default_value = "runs/torque-map")]
         out: PathBuf,

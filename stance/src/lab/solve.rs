@@ -5,7 +5,7 @@ use crate::core::sizes::{describe, describe_states, rows, with_sizes};
 use nalgebra::SVector;
 use serde_json::{Value, json};
 use stance_common::Scenario;
-use stance_common::scenario::MAX_HORIZON;
+use stance_common::scenario::{LineSearchKind, MAX_HORIZON};
 use stance_controller::solver::SolveInfo;
 use stance_controller::{Solver, WarmStart, from_scenario};
 use std::path::Path;
@@ -16,9 +16,13 @@ pub fn run(
     x0: Option<Vec<f64>>,
     horizon: Option<usize>,
     repeat: Option<usize>,
+    line_search: Option<LineSearchKind>,
     as_json: bool,
 ) -> Result<(), Failure> {
-    let scenario = Scenario::load(path)?;
+    let mut scenario = Scenario::load(path)?;
+    if let Some(l) = line_search {
+        scenario.controller.line_search = l;
+    }
     let model = scenario.model();
     let file = path.display();
     let x0 = x0.unwrap_or_else(|| scenario.initial_state());
@@ -95,6 +99,7 @@ fn solve<const NX: usize, const NU: usize>(
         "objective": info.objective,
         "iterations": info.iterations,
         "status": info.status.as_str(),
+        "line_search": scenario.controller.line_search.as_str(),
         "decrement": info.decrement,
         "solve_ns": info.solve_ns,
     });
@@ -121,9 +126,10 @@ fn print_summary(scenario: &Scenario, out: &Value) {
     );
     println!("x0         {}", out["x0"]);
     println!(
-        "status     {} after {} iterations (decrement {:.3e})",
+        "status     {} after {} iterations, {} line search (decrement {:.3e})",
         out["status"].as_str().unwrap_or("?"),
         out["iterations"],
+        out["line_search"].as_str().unwrap_or("?"),
         out["decrement"].as_f64().unwrap_or(f64::NAN)
     );
     println!(

@@ -15,8 +15,36 @@ pub struct MapInfo {
     pub not_converged: usize,
     /// Wall time, s.
     pub seconds: f64,
-    /// Newton iterations per cold solve: median and maximum.
-    pub iterations_median_max: (u32, u32),
+    /// Newton iterations per cold solve.
+    pub iterations: Iterations,
+}
+
+/// The distribution of Newton iterations over a map's cold solves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Iterations {
+    /// Median.
+    pub median: u32,
+    /// 99th percentile (nearest rank).
+    pub p99: u32,
+    /// Maximum.
+    pub max: u32,
+}
+
+impl Iterations {
+    /// The distribution of `counts` (all zero when empty).
+    pub fn of(counts: &[u32]) -> Self {
+        let mut it = counts.to_vec();
+        it.sort_unstable();
+        let rank = |q: f64| match it.len() {
+            0 => 0,
+            n => it[((q * n as f64).ceil() as usize).clamp(1, n) - 1],
+        };
+        Iterations {
+            median: rank(0.5),
+            p99: rank(0.99),
+            max: it.last().copied().unwrap_or(0),
+        }
+    }
 }
 
 /// Solves the map of a SIP scenario on the grid and writes `<stem>.csv` and `<stem>.svg` into
@@ -90,15 +118,10 @@ pub fn torque_map(
         &[("u0".into(), slice)],
         false,
     )?;
-    let mut it = map.iterations.clone();
-    it.sort_unstable();
     Ok(MapInfo {
         solves: z.len(),
         not_converged,
         seconds,
-        iterations_median_max: (
-            it.get(it.len() / 2).copied().unwrap_or(0),
-            it.last().copied().unwrap_or(0),
-        ),
+        iterations: Iterations::of(&map.iterations),
     })
 }

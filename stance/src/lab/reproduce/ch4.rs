@@ -38,11 +38,14 @@ pub(super) fn fig_4_4_torque_maps(lab: &mut Lab<'_>) -> Result<(), Failure> {
         }
         let _ = writeln!(
             map_note,
-            "| [{}, {}] | {} | {} | {:.1} |",
+            "| [{}, {}] | {} | {} | {} / {} / {} | {:.1} |",
             &m[..1],
             &m[1..],
             info.solves,
             info.not_converged,
+            info.iterations.median,
+            info.iterations.p99,
+            info.iterations.max,
             info.seconds
         );
         lab.figures.push((

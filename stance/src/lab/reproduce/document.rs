@@ -85,7 +85,7 @@ qualitative claims are judged.\n",
     );
     let _ = writeln!(
         md,
-        "## Fig. 4.4 — torque maps\n\n| [m, n] | solves | not converged | seconds |\n| --- | --- | --- | --- |\n{map_note}\nThe closed-loop runs above use the live solver at every sample, not the interpolated map the thesis used; the map is drawn to compare its shape. CSVs: `{}/torque-map-<mn>.csv`.\n",
+        "## Fig. 4.4 — torque maps\n\n| [m, n] | solves | not converged | Newton iterations median / p99 / max | seconds |\n| --- | --- | --- | --- | --- |\n{map_note}\nThe closed-loop runs above use the live solver at every sample, not the interpolated map the thesis used; the map is drawn to compare its shape. CSVs: `{}/torque-map-<mn>.csv`.\n",
         lab.o.out.display()
     );
     let _ = writeln!(md, "## Figures\n\n| figure | file |\n| --- | --- |");

@@ -1,0 +1,377 @@
+//! The cost in the form the solver evaluates it.
+//!
+//! [`Problem`] keeps the cost as a list of terms and evaluates it term by term (the
+//! reference: the dense KKT step, the SOCP and the tests use it). The solver evaluates the
+//! cost, its derivatives and the line-search polynomial once per stage and iteration, so
+//! [`Costs`] gathers the thesis's terms, a weight times the square or the fourth power of one
+//! state or input, into per-coordinate weights: each of those evaluations is then
+//! straight-line code over the coordinates, with no dispatch per term. Every other term
+//! (linear forms such as the COP, powers other than 2 and 4) stays in a list, evaluated as
+//! [`Problem`] does. Both forms agree to rounding (tests below, against [`Problem`]'s).
+
+use crate::problem::{
+    MAX_POWER, Problem, StageDerivatives, StageTerm, StageTermKind, add_power_polynomial,
+    add_terminal_matrix,
+};
+use nalgebra::{SMatrix, SVector};
+
+/// A problem's cost, gathered for evaluation (built once, by [`Costs::new`]).
+#[derive(Clone, Debug)]
+pub struct Costs<const NX: usize, const NU: usize> {
+    /// Sum of the weights of the `x_i²` terms, per state.
+    x2: [f64; NX],
+    /// Sum of the weights of the `x_i⁴` terms, per state.
+    x4: [f64; NX],
+    /// The same for the inputs.
+    u2: [f64; NU],
+    u4: [f64; NU],
+    /// Every other term, as the problem states it.
+    other: Vec<StageTerm<NX, NU>>,
+    /// The terminal `P`.
+    terminal: Option<SMatrix<f64, NX, NX>>,
+}
+
+impl<const NX: usize, const NU: usize> Costs<NX, NU> {
+    /// Gathers `pb`'s terms (allocates the list of the other terms).
+    pub fn new(pb: &Problem<NX, NU>) -> Self {
+        let mut c = Costs {
+            x2: [0.0; NX],
+            x4: [0.0; NX],
+            u2: [0.0; NU],
+            u4: [0.0; NU],
+            other: Vec::new(),
+            terminal: pb.terminal,
+        };
+        for t in &pb.terms {
+            match (&t.kind, t.power) {
+                (StageTermKind::State(i), 2) => c.x2[*i] += t.weight,
+                (StageTermKind::State(i), 4) => c.x4[*i] += t.weight,
+                (StageTermKind::Input(i), 2) => c.u2[*i] += t.weight,
+                (StageTermKind::Input(i), 4) => c.u4[*i] += t.weight,
+                _ => c.other.push(t.clone()),
+            }
+        }
+        c
+    }
+
+    /// Stage cost `ℓ(x, u)`.
+    #[inline]
+    pub fn stage_cost(&self, x: &SVector<f64, NX>, u: &SVector<f64, NU>) -> f64 {
+        let mut j = diagonal_cost(&self.x2, &self.x4, x) + diagonal_cost(&self.u2, &self.u4, u);
+        for t in &self.other {
+            j += t.cost_at(x, Some(u));
+        }
+        j
+    }
+
+    /// Terminal cost `ℓ_N(x)` (the state terms, input-free linear forms and `x' P x`).
+    pub fn terminal_cost(&self, x: &SVector<f64, NX>) -> f64 {
+        let mut j = diagonal_cost(&self.x2, &self.x4, x);
+        for t in &self.other {
+            j += t.cost_at(x, None);
+        }
+        j + self.terminal.map_or(0.0, |p| (x.transpose() * p * x)[0])
+    }
+
+    /// Total cost of a trajectory (`x` has N+1 entries, `u` N).
+    pub fn objective(&self, x: &[SVector<f64, NX>], u: &[SVector<f64, NU>]) -> f64 {
+        let n = u.len();
+        let mut j = 0.0;
+        for k in 0..n {
+            j += self.stage_cost(&x[k], &u[k]);
+        }
+        j + self.terminal_cost(&x[n])
+    }
+
+    /// Gradient and Hessian of the stage cost, as [`Problem::stage_derivatives`].
+    #[inline(always)]
+    pub fn stage_derivatives(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        d: &mut StageDerivatives<NX, NU>,
+    ) {
+        d.S.fill(0.0);
+        diagonal_derivatives(&self.x2, &self.x4, x, &mut d.q, &mut d.Q);
+        diagonal_derivatives(&self.u2, &self.u4, u, &mut d.r, &mut d.R);
+        for t in &self.other {
+            t.add_derivatives(x, u, d);
+        }
+    }
+
+    /// Gradient and Hessian of the terminal cost, as [`Problem::terminal_derivatives`].
+    pub fn terminal_derivatives(
+        &self,
+        x: &SVector<f64, NX>,
+        q: &mut SVector<f64, NX>,
+        Q: &mut SMatrix<f64, NX, NX>,
+    ) {
+        diagonal_derivatives(&self.x2, &self.x4, x, q, Q);
+        for t in &self.other {
+            t.add_terminal_derivatives(x, q, Q);
+        }
+        add_terminal_matrix(self.terminal.as_ref(), x, q, Q);
+    }
+
+    /// Adds the stage cost along `(x + α dx, u + α du)` to the polynomial in `α`.
+    #[inline(always)]
+    pub fn add_stage_polynomial(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        dx: &SVector<f64, NX>,
+        du: &SVector<f64, NU>,
+        c: &mut Polynomial<NX, NU>,
+    ) {
+        diagonal_polynomial(&self.x2, &self.x4, x, dx, &mut c.x);
+        diagonal_polynomial(&self.u2, &self.u4, u, du, &mut c.u);
+        for t in &self.other {
+            if let (Some(v), Some(d)) = (t.value_of(x, Some(u)), t.value_of(dx, Some(du))) {
+                add_power_polynomial(&mut c.c, t.weight, v, d, t.power);
+            }
+        }
+    }
+
+    /// Adds the terminal cost along `x + α dx` to the polynomial.
+    pub fn add_terminal_polynomial(
+        &self,
+        x: &SVector<f64, NX>,
+        dx: &SVector<f64, NX>,
+        c: &mut Polynomial<NX, NU>,
+    ) {
+        diagonal_polynomial(&self.x2, &self.x4, x, dx, &mut c.x);
+        for t in &self.other {
+            if let (Some(v), Some(d)) = (t.value_of(x, None), t.value_of(dx, None)) {
+                add_power_polynomial(&mut c.c, t.weight, v, d, t.power);
+            }
+        }
+        if let Some(p) = &self.terminal {
+            c.c[0] += (x.transpose() * p * x)[0];
+            c.c[1] += 2.0 * (dx.transpose() * p * x)[0];
+            c.c[2] += (dx.transpose() * p * dx)[0];
+        }
+    }
+}
+
+/// The cost along a direction as a polynomial in the step, being summed over the stages: the
+/// diagonal terms' coefficients per coordinate (so the additions over the stages are
+/// `5 (NX + NU)` independent chains, not five), the other terms' directly.
+#[derive(Clone, Debug)]
+pub struct Polynomial<const NX: usize, const NU: usize> {
+    x: [[f64; NX]; 5],
+    u: [[f64; NU]; 5],
+    c: [f64; MAX_POWER + 1],
+}
+
+impl<const NX: usize, const NU: usize> Default for Polynomial<NX, NU> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<const NX: usize, const NU: usize> Polynomial<NX, NU> {
+    /// Zero.
+    pub fn new() -> Self {
+        Polynomial {
+            x: [[0.0; NX]; 5],
+            u: [[0.0; NU]; 5],
+            c: [0.0; MAX_POWER + 1],
+        }
+    }
+
+    /// The coefficients, lowest first.
+    pub fn finish(&self) -> [f64; MAX_POWER + 1] {
+        let mut c = self.c;
+        for (i, ci) in c.iter_mut().take(5).enumerate() {
+            *ci += self.x[i].iter().sum::<f64>() + self.u[i].iter().sum::<f64>();
+        }
+        c
+    }
+}
+
+/// `Σ_i w2_i v_i² + w4_i v_i⁴`.
+#[inline(always)]
+fn diagonal_cost<const D: usize>(w2: &[f64; D], w4: &[f64; D], v: &SVector<f64, D>) -> f64 {
+    let mut j = 0.0;
+    for i in 0..D {
+        let v2 = v[i] * v[i];
+        j += v2 * (w2[i] + w4[i] * v2);
+    }
+    j
+}
+
+/// Sets `g` to the gradient of [`diagonal_cost`] and `h` to its (diagonal) Hessian.
+///
+/// Both are formed as whole values and stored whole: the stage kernel loads `h` by columns
+/// right after, and a column load that spans several scalar stores into the same matrix
+/// cannot be forwarded from them (it waits for the stores to retire).
+#[inline(always)]
+fn diagonal_derivatives<const D: usize>(
+    w2: &[f64; D],
+    w4: &[f64; D],
+    v: &SVector<f64, D>,
+    g: &mut SVector<f64, D>,
+    h: &mut SMatrix<f64, D, D>,
+) {
+    let mut gv = [0.0; D];
+    let mut hv = [[0.0; D]; D];
+    for i in 0..D {
+        let v2 = v[i] * v[i];
+        gv[i] = v[i] * (2.0 * w2[i] + 4.0 * w4[i] * v2);
+        hv[i][i] = 2.0 * w2[i] + 12.0 * w4[i] * v2;
+    }
+    *g = SVector::from(gv);
+    *h = SMatrix::from_data(nalgebra::ArrayStorage(hv));
+}
+
+/// Adds `w2_i (v_i + α d_i)² + w4_i (v_i + α d_i)⁴` to coordinate `i`'s coefficients `c[·][i]`.
+#[inline(always)]
+fn diagonal_polynomial<const D: usize>(
+    w2: &[f64; D],
+    w4: &[f64; D],
+    v: &SVector<f64, D>,
+    d: &SVector<f64, D>,
+    c: &mut [[f64; D]; 5],
+) {
+    for i in 0..D {
+        let (v1, d1) = (v[i], d[i]);
+        let (v2, d2, vd) = (v1 * v1, d1 * d1, v1 * d1);
+        let (a, b) = (w2[i], w4[i]);
+        c[0][i] += v2 * (a + b * v2);
+        c[1][i] += vd * (2.0 * a + 4.0 * b * v2);
+        c[2][i] += d2 * (a + 6.0 * b * v2);
+        c[3][i] += 4.0 * b * vd * d2;
+        c[4][i] += b * d2 * d2;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::DMatrix;
+    use stance_common::cost::{CostSpec, Term, TermKind};
+
+    /// A cost with every kind of term: diagonal squares and fourth powers (two on one state),
+    /// a sixth power, a COP-like linear form with inputs, an input-free linear form, and a
+    /// terminal `P`.
+    fn problem() -> Problem<4, 2> {
+        let t = |kind, weight, power| Term {
+            kind,
+            weight,
+            power,
+        };
+        let cost = CostSpec {
+            terms: vec![
+                t(TermKind::State { index: 0 }, 80.0, 4),
+                t(TermKind::State { index: 0 }, 3.0, 2),
+                t(TermKind::State { index: 1 }, 350.0, 4),
+                t(TermKind::State { index: 2 }, 2.5, 2),
+                t(TermKind::State { index: 3 }, 0.7, 6),
+                t(TermKind::Input { index: 0 }, 1e-3, 2),
+                t(TermKind::Input { index: 1 }, 2e-3, 4),
+                t(
+                    TermKind::Linear {
+                        c: vec![0.3, -0.2, 0.1, 0.05],
+                        e: vec![1e-3, -2e-3],
+                    },
+                    100.0,
+                    4,
+                ),
+                t(
+                    TermKind::Linear {
+                        c: vec![1.0, 1.0, 0.0, 0.0],
+                        e: vec![0.0, 0.0],
+                    },
+                    5.0,
+                    2,
+                ),
+            ],
+            terminal: Some(DMatrix::from_fn(4, 4, |i, j| {
+                if i == j { 2.0 + i as f64 } else { 0.1 }
+            })),
+        };
+        let a = DMatrix::<f64>::identity(4, 4);
+        let b = DMatrix::<f64>::from_element(4, 2, 0.1);
+        Problem::from_spec(&a, &b, &cost, 3).unwrap()
+    }
+
+    #[test]
+    fn the_problem_refuses_the_powers_the_polynomial_cannot_hold() {
+        let a = DMatrix::<f64>::identity(4, 4);
+        let b = DMatrix::<f64>::from_element(4, 2, 0.1);
+        let with = |power| CostSpec {
+            terms: vec![Term {
+                kind: TermKind::State { index: 0 },
+                weight: 1.0,
+                power,
+            }],
+            terminal: None,
+        };
+        for bad in [0, 1, 3, MAX_POWER as u32 + 2] {
+            let e = Problem::<4, 2>::from_spec(&a, &b, &with(bad), 3).unwrap_err();
+            assert!(
+                matches!(e, crate::problem::ProblemError::Term { index: 0, .. }),
+                "power {bad}: {e}"
+            );
+        }
+        assert!(Problem::<4, 2>::from_spec(&a, &b, &with(MAX_POWER as u32), 3).is_ok());
+    }
+
+    fn close(a: f64, b: f64, scale: f64) -> bool {
+        (a - b).abs() <= 1e-14 * scale.max(1.0)
+    }
+
+    #[test]
+    fn the_gathered_cost_equals_the_term_by_term_cost() {
+        let pb = problem();
+        let costs = Costs::new(&pb);
+        assert_eq!(
+            costs.other.len(),
+            3,
+            "x⁶ and the two linear forms stay terms"
+        );
+        for s in 0..20 {
+            let f = |i: usize| ((s * 7 + i * 13) % 17) as f64 / 17.0 - 0.45;
+            let x = SVector::<f64, 4>::from_fn(|i, _| f(i));
+            let u = SVector::<f64, 2>::from_fn(|i, _| 30.0 * f(i + 4));
+            let dx = SVector::<f64, 4>::from_fn(|i, _| f(i + 6));
+            let du = SVector::<f64, 2>::from_fn(|i, _| 10.0 * f(i + 10));
+            let j = pb.stage_cost(&x, &u);
+            assert!(close(costs.stage_cost(&x, &u), j, j));
+            let jn = pb.terminal_cost(&x);
+            assert!(close(costs.terminal_cost(&x), jn, jn));
+
+            let (mut want, mut got) = (StageDerivatives::default(), StageDerivatives::default());
+            pb.stage_derivatives(&x, &u, &mut want);
+            costs.stage_derivatives(&x, &u, &mut got);
+            let sc = want.Q.amax() + want.R.amax() + want.q.amax();
+            assert!((got.q - want.q).amax() <= 1e-14 * sc);
+            assert!((got.r - want.r).amax() <= 1e-14 * sc);
+            assert!((got.Q - want.Q).amax() <= 1e-14 * sc);
+            assert!((got.S - want.S).amax() <= 1e-14 * sc);
+            assert!((got.R - want.R).amax() <= 1e-14 * sc);
+            let (mut qn, mut Qn) = (SVector::zeros(), SMatrix::zeros());
+            let (mut gq, mut gQ) = (SVector::zeros(), SMatrix::zeros());
+            pb.terminal_derivatives(&x, &mut qn, &mut Qn);
+            costs.terminal_derivatives(&x, &mut gq, &mut gQ);
+            assert!((gq - qn).amax() <= 1e-14 * qn.amax().max(1.0));
+            assert!((gQ - Qn).amax() <= 1e-14 * Qn.amax().max(1.0));
+
+            // The polynomial along (dx, du) against the cost at five steps.
+            let mut c = Polynomial::new();
+            costs.add_stage_polynomial(&x, &u, &dx, &du, &mut c);
+            let c = c.finish();
+            let mut cn = Polynomial::new();
+            costs.add_terminal_polynomial(&x, &dx, &mut cn);
+            let cn = cn.finish();
+            for alpha in [-1.0, 0.0, 0.5, 1.0, 3.0] {
+                let (p, _) = crate::solver::line_search::eval(&c, alpha);
+                let want = pb.stage_cost(&(x + dx * alpha), &(u + du * alpha));
+                assert!((p - want).abs() <= 1e-12 * want.max(1.0), "{p} vs {want}");
+                let (p, _) = crate::solver::line_search::eval(&cn, alpha);
+                let want = pb.terminal_cost(&(x + dx * alpha));
+                assert!((p - want).abs() <= 1e-12 * want.max(1.0), "{p} vs {want}");
+            }
+        }
+    }
+}
