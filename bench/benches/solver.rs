@@ -136,9 +136,21 @@ fn bench_case<const NX: usize, const NU: usize>(
     g.finish();
 }
 
+/// Where criterion wrote its estimates: its own order of preference (`$CRITERION_HOME`, then
+/// `$CARGO_TARGET_DIR/criterion`, then the workspace's `target/criterion`), so the summary table
+/// finds them however the build directory is set (`.ci/run` sets `CARGO_TARGET_DIR`).
+fn criterion_dir() -> PathBuf {
+    if let Some(home) = std::env::var_os("CRITERION_HOME") {
+        PathBuf::from(home)
+    } else if let Some(target) = std::env::var_os("CARGO_TARGET_DIR") {
+        PathBuf::from(target).join("criterion")
+    } else {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/criterion")
+    }
+}
+
 fn median_ns(group: &str, id: &str) -> Option<f64> {
-    let path: PathBuf = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../target/criterion")
+    let path: PathBuf = criterion_dir()
         .join(group)
         .join(id)
         .join("new/estimates.json");

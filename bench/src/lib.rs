@@ -16,6 +16,17 @@ pub fn root() -> PathBuf {
         .to_path_buf()
 }
 
+/// The `stance` executable beside the running benchmark binary (`cargo build --release -p stance
+/// -p stance-bench` puts both in one directory, wherever `CARGO_TARGET_DIR` points), or the
+/// workspace's `target/release/stance` when the binary runs from elsewhere.
+pub fn stance_beside() -> PathBuf {
+    std::env::current_exe()
+        .ok()
+        .and_then(|exe| exe.parent().map(|dir| dir.join("stance")))
+        .filter(|p| p.exists())
+        .unwrap_or_else(|| root().join("target/release/stance"))
+}
+
 /// A benchmark binary's exit: the error on stderr as `<name>: error: …`.
 pub fn exit(name: &str, r: Result<(), String>) -> ExitCode {
     match r {

@@ -16,7 +16,7 @@
 use hdrhistogram::Histogram;
 use serde_json::{Value, json};
 use stance_bench::hogs::{Hog, Load};
-use stance_bench::{Interval, root, rotation};
+use stance_bench::{Interval, root, rotation, stance_beside};
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitCode};
 
@@ -134,7 +134,7 @@ struct Args {
     #[arg(long, default_value_os_t = root().join("runs/loop-bench"))]
     out: PathBuf,
     /// The stance executable (a release build).
-    #[arg(long, default_value_os_t = root().join("target/release/stance"))]
+    #[arg(long, default_value_os_t = stance_beside())]
     stance: PathBuf,
 }
 

@@ -11,7 +11,7 @@
 #![allow(missing_docs)]
 
 use serde_json::{Value, json};
-use stance_bench::root;
+use stance_bench::{root, stance_beside};
 use std::path::PathBuf;
 use std::process::{Command, ExitCode, Stdio};
 use std::time::{Duration, Instant};
@@ -38,7 +38,7 @@ struct Args {
     #[arg(long, default_value_os_t = root().join("runs/soak"))]
     out: PathBuf,
     /// The stance executable (a release build).
-    #[arg(long, default_value_os_t = root().join("target/release/stance"))]
+    #[arg(long, default_value_os_t = stance_beside())]
     stance: PathBuf,
 }
 
