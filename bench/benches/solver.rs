@@ -11,7 +11,8 @@
 #[path = "../socp/mod.rs"]
 mod socp;
 
-use criterion::{BenchmarkId, Criterion};
+use criterion::measurement::WallTime;
+use criterion::{BenchmarkGroup, BenchmarkId, Criterion};
 use nalgebra::SVector;
 use stance_common::Scenario;
 use stance_controller::solver::LineSearch;
@@ -49,7 +50,6 @@ fn bench_case<const NX: usize, const NU: usize>(
         "{label}: cold solve {:?} in {} iterations, J = {:.6e}",
         info.status, info.iterations, info.objective
     );
-    let u_opt: Vec<_> = solver.inputs().to_vec();
     let x1 = solver.states()[1];
 
     // A non-optimal starting plan for the one-iteration benchmarks: the LQ seed.
@@ -85,46 +85,37 @@ fn bench_case<const NX: usize, const NU: usize>(
     g.bench_function("dense_kkt_step", |b| {
         b.iter(|| black_box(dense::newton_step(&pb, &seed_x, &seed_u)))
     });
-    g.bench_function("solve_cold", |b| {
-        b.iter(|| black_box(solver.solve(black_box(&x0), WarmStart::Cold)))
-    });
-    g.bench_function("solve_warm_shifted", |b| {
-        b.iter(|| {
-            solver.set_plan(&x0, &u_opt);
-            black_box(solver.solve(black_box(&x1), WarmStart::Shifted))
-        })
-    });
-    // The exact line search (opt-in, `line_search = "exact"`), cold and warm as above, and cold
-    // from a small lean (0.02 rad at the ankle, 0.01 rad at the hip).
-    let exact = Settings {
-        line_search: LineSearch::Exact,
-        ..settings.clone()
-    };
-    let mut sx = Solver::new(pb.clone(), exact).unwrap();
-    let ix = sx.solve(&x0, WarmStart::Cold);
+    // Cold and shifted-warm solves from Table 6.2's state and a cold solve from a small lean
+    // (0.02 rad at the ankle, 0.01 rad at the hip), with Armijo (the default) and with the exact
+    // line search (opt-in, `line_search = "exact"`).
     let lean = SVector::<f64, NX>::from_fn(|i, _| [0.02, 0.01].get(i).copied().unwrap_or(0.0));
+    let mut sx = Solver::new(
+        pb.clone(),
+        Settings {
+            line_search: LineSearch::Exact,
+            ..settings.clone()
+        },
+    )
+    .unwrap();
+    let ix = sx.solve(&x0, WarmStart::Cold);
     let il = sx.solve(&lean, WarmStart::Cold);
     eprintln!(
         "{label}: exact line search: cold {} iterations, from the lean {} iterations",
         ix.iterations, il.iterations
     );
-    sx.solve(&x0, WarmStart::Cold);
-    let ux: Vec<_> = sx.inputs().to_vec();
-    g.bench_function("solve_cold_exact", |b| {
-        b.iter(|| black_box(sx.solve(black_box(&x0), WarmStart::Cold)))
-    });
-    g.bench_function("solve_warm_exact", |b| {
-        b.iter(|| {
-            sx.set_plan(&x0, &ux);
-            black_box(sx.solve(black_box(&x1), WarmStart::Shifted))
-        })
-    });
-    g.bench_function("solve_lean_exact", |b| {
-        b.iter(|| black_box(sx.solve(black_box(&lean), WarmStart::Cold)))
-    });
-    g.bench_function("solve_lean", |b| {
-        b.iter(|| black_box(solver.solve(black_box(&lean), WarmStart::Cold)))
-    });
+    let cases = (&x0, &x1, &lean);
+    solves(
+        &mut g,
+        ["solve_cold", "solve_warm_shifted", "solve_lean"],
+        &mut solver,
+        cases,
+    );
+    solves(
+        &mut g,
+        ["solve_cold_exact", "solve_warm_exact", "solve_lean_exact"],
+        &mut sx,
+        cases,
+    );
     let socp = socp::Socp::new(&pb, &x0, false).unwrap();
     g.bench_function(BenchmarkId::new("clarabel_socp", "setup+solve"), |b| {
         b.iter(|| black_box(socp.solve::<NU>()))
@@ -134,6 +125,30 @@ fn bench_case<const NX: usize, const NU: usize>(
         b.iter(|| black_box(socp_lean.solve::<NU>()))
     });
     g.finish();
+}
+
+/// Benchmarks `solver`'s cold solve from `x0`, its warm solve from `x1` shifted from the plan
+/// it reaches from `x0`, and its cold solve from `lean`, under `names`.
+fn solves<const NX: usize, const NU: usize>(
+    g: &mut BenchmarkGroup<'_, WallTime>,
+    names: [&str; 3],
+    solver: &mut Solver<NX, NU>,
+    (x0, x1, lean): (&SVector<f64, NX>, &SVector<f64, NX>, &SVector<f64, NX>),
+) {
+    solver.solve(x0, WarmStart::Cold);
+    let plan: Vec<_> = solver.inputs().to_vec();
+    g.bench_function(names[0], |b| {
+        b.iter(|| black_box(solver.solve(black_box(x0), WarmStart::Cold)))
+    });
+    g.bench_function(names[1], |b| {
+        b.iter(|| {
+            solver.set_plan(x0, &plan);
+            black_box(solver.solve(black_box(x1), WarmStart::Shifted))
+        })
+    });
+    g.bench_function(names[2], |b| {
+        b.iter(|| black_box(solver.solve(black_box(lean), WarmStart::Cold)))
+    });
 }
 
 /// Where criterion wrote its estimates: its own order of preference (`$CRITERION_HOME`, then
