@@ -288,16 +288,6 @@ impl LineSearchKind {
     }
 }
 
-impl std::str::FromStr for LineSearchKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        Self::ALL
-            .into_iter()
-            .find(|k| k.as_str() == s)
-            .ok_or_else(|| format!("line search {s:?}: expected \"armijo\" or \"exact\""))
-    }
-}
-
 /// Controller and solver settings.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -605,6 +595,16 @@ impl Scenario {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_line_searchs_name_is_its_spelling_in_the_scenario_files() {
+        // The CLI's `--line-search` takes `as_str`; the files are read by serde.
+        for k in LineSearchKind::ALL {
+            assert_eq!(serde_json::to_value(k).unwrap(), k.as_str());
+            let back: LineSearchKind = serde_json::from_value(k.as_str().into()).unwrap();
+            assert_eq!(back, k);
+        }
+    }
 
     const SIP: &str = r#"
 name = "t"

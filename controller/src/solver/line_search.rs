@@ -37,7 +37,6 @@ fn trial<const NX: usize, const NU: usize>(
 /// Backtracks along `du`; on success the trial buffers hold the accepted plan and its cost is
 /// returned. `None` when no step length gives sufficient decrease (or the slope is not a
 /// descent direction).
-#[allow(clippy::too_many_arguments)]
 pub fn armijo<const NX: usize, const NU: usize>(
     pb: &Problem<NX, NU>,
     costs: &Costs<NX, NU>,
@@ -150,7 +149,6 @@ pub fn minimise_on(c: &[f64], hi: f64) -> f64 {
 /// direction does not descend, when the polynomial's slope at 0 disagrees with the slope it was
 /// built for (numerically doubtful), or when the cost at `α` misses Armijo's sufficient
 /// decrease.
-#[allow(clippy::too_many_arguments)]
 pub fn exact<const NX: usize, const NU: usize>(
     costs: &Costs<NX, NU>,
     settings: &Settings,

@@ -27,27 +27,31 @@ pub struct Cli {
     pub command: Command,
 }
 
-/// `--mode realtime|lockstep`.
-/// A value parser for one of `names` (clap lists them in help and errors), parsed by the
-/// type's `FromStr` (the scenario files' spelling): `Mode`, `LineSearchKind`.
+/// A value parser for one of `all`, spelled by `name` (the scenario files' spelling; clap lists
+/// the names in help and errors): `Mode`, `LineSearchKind`.
 fn one_of<T, const N: usize>(
-    names: [&'static str; N],
+    all: [T; N],
+    name: fn(T) -> &'static str,
 ) -> impl clap::builder::TypedValueParser<Value = T>
 where
-    T: std::str::FromStr + Clone + Send + Sync + 'static,
-    T::Err: std::fmt::Debug,
+    T: Copy + Send + Sync + 'static,
 {
     use clap::builder::TypedValueParser;
-    clap::builder::PossibleValuesParser::new(names)
-        .map(|s| s.parse::<T>().expect("one of the possible values"))
+    clap::builder::PossibleValuesParser::new(all.map(name)).map(move |s| {
+        *all.iter()
+            .find(|v| name(**v) == s)
+            .expect("one of the possible values")
+    })
 }
 
+/// `--mode realtime|lockstep`.
 fn mode_parser() -> impl clap::builder::TypedValueParser<Value = Mode> {
-    one_of(Mode::ALL.map(|m| m.as_str()))
+    one_of(Mode::ALL, Mode::as_str)
 }
 
+/// `--line-search armijo|exact`.
 fn line_search_parser() -> impl clap::builder::TypedValueParser<Value = LineSearchKind> {
-    one_of(LineSearchKind::ALL.map(|k| k.as_str()))
+    one_of(LineSearchKind::ALL, LineSearchKind::as_str)
 }
 
 /// The commands.
