@@ -156,3 +156,42 @@ fn stance_solve_agrees_with_clarabel_on_every_shipped_scenario() {
         "expected the three shipped scenarios, found {seen}"
     );
 }
+
+/// Long horizons on the unstable bodies (N = 120 and 160 stages, 3-4× the thesis's 40; the
+/// ankle-hip body's open-loop growth over 16 s is about 1e28), cold, with both line searches:
+/// converged, and Clarabel's optimum to 1e-8. Before the closed-loop trials and the proximal
+/// safeguard (`stance_controller::solver` docs) the ankle-hip ones stalled at the LQ seed's cost
+/// (3302 against 9.011) or, with the exact line search, stopped at 10.79 (N = 120).
+#[test]
+fn long_horizons_on_the_unstable_body_reach_clarabels_optimum() {
+    let dir = workspace().join("scenarios");
+    for (file, horizon) in [
+        ("ankle-hip-ankle-strategy.toml", 120),
+        ("ankle-hip-ankle-strategy.toml", 160),
+        ("ankle-hip-cop-transient.toml", 160),
+        ("sip-2-2-transient.toml", 160),
+    ] {
+        for line_search in ["armijo", "exact"] {
+            let out = Command::new(stance_bin())
+                .arg("solve")
+                .arg(dir.join(file))
+                .args(["--horizon", &horizon.to_string()])
+                .args(["--line-search", line_search])
+                .arg("--json")
+                .output()
+                .unwrap();
+            assert!(
+                out.status.success(),
+                "{file}: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+            let name = format!("{file} N = {horizon} {line_search}");
+            assert_eq!(v["status"], "converged", "{name}: {}", v["status"]);
+            match v["model"].as_str().unwrap() {
+                "sip" => agree::<2, 1>(&name, &v),
+                _ => agree::<4, 2>(&name, &v),
+            }
+        }
+    }
+}

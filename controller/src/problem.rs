@@ -429,7 +429,14 @@ impl<const NX: usize, const NU: usize> Problem<NX, NU> {
         );
         x[0] = *x0;
         for k in 0..self.horizon {
-            x[k + 1] = self.a * x[k] + self.b * u[k];
+            x[k + 1] = self.next_state(&x[k], &u[k]);
         }
+    }
+
+    /// One step of the dynamics, `A x + B u`: the arithmetic of every rollout (the solver's
+    /// closed-loop trials too), so a plan rolled out either way is the same bit for bit.
+    #[inline(always)]
+    pub fn next_state(&self, x: &SVector<f64, NX>, u: &SVector<f64, NU>) -> SVector<f64, NX> {
+        self.a * x + self.b * u
     }
 }

@@ -270,8 +270,8 @@ fn analytic_gradients_and_hessians_match_finite_differences() {
 #[test]
 fn cost_never_increases_across_iterations_and_iterates_stay_feasible() {
     let mut r = rng(41);
-    // Both line searches; the exact one moves the states as x + α dx and rolls the plan out
-    // at the end of each solve, so this checks that closing rollout and its guard too.
+    // Both line searches; every trial of either is the step's closed-loop rollout, so each
+    // iterate must be the rollout of its inputs bit for bit.
     for (seed, line_search) in (0..10).map(|s| {
         let ls = [LineSearch::Armijo, LineSearch::Exact][s % 2];
         (s, ls)
@@ -356,4 +356,54 @@ fn a_non_finite_initial_state_is_refused_with_a_status() {
     let info = solver.solve(&SVector::from([f64::NAN, 0.0]), WarmStart::Cold);
     assert_eq!(info.status, Status::InvalidInput);
     assert!(solver.inputs().iter().all(|u| u[0] == 0.0));
+}
+
+/// The unstable ankle-hip body (Table 6.2's weights and state) over N = 160 stages of 0.1 s, 4×
+/// the thesis's horizon: its open-loop growth over the horizon is about 1e28, and along the LQ
+/// seed the quartic terms' Hessians vanish in the tail (the plain Newton step there has
+/// |dx_N| ≈ 1e10). From the cold start (the seed) and from zero inputs (a rollout with states
+/// near 1e28), both line searches converge to one optimum (relative 1e-10; Clarabel's value,
+/// 9.0113864699249, is checked by `stance-bench`'s clarabel_agreement test), and the plan is a
+/// rollout of its inputs bit for bit. Before the closed-loop trials and the proximal safeguard
+/// these stalled at the seed (J = 3302), or ended "converged" at 1.8e17 from zero inputs.
+#[test]
+fn a_long_horizon_on_the_unstable_body_converges_from_any_start() {
+    let path = format!(
+        "{}/../scenarios/ankle-hip-ankle-strategy.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let sc = stance_common::Scenario::load(&path).unwrap();
+    let n = 160;
+    let pb = stance_controller::from_scenario::problem::<4, 2>(&sc, sc.dt_s, n).unwrap();
+    let x0 = SVector::<f64, 4>::from_column_slice(&sc.initial_state());
+    let mut objectives = Vec::new();
+    for line_search in [LineSearch::Armijo, LineSearch::Exact] {
+        for (name, warm) in [("cold", WarmStart::Cold), ("zero", WarmStart::Zero)] {
+            let settings = Settings {
+                max_iterations: 300,
+                line_search,
+                ..Settings::default()
+            };
+            let mut solver = Solver::new(pb.clone(), settings).unwrap();
+            let info = solver.solve(&x0, warm);
+            assert_eq!(
+                info.status,
+                Status::Converged,
+                "{line_search:?} {name}: {info:?}"
+            );
+            let (x, u) = (solver.states(), solver.inputs());
+            for k in 0..n {
+                assert_eq!(x[k + 1], pb.a * x[k] + pb.b * u[k], "{name}: stage {k}");
+            }
+            objectives.push((format!("{line_search:?} {name}"), info.objective));
+        }
+    }
+    let best = objectives.iter().map(|o| o.1).fold(f64::INFINITY, f64::min);
+    for (name, j) in &objectives {
+        assert!(
+            (j - best).abs() <= 1e-10 * best,
+            "{name}: J = {j} against {best} ({objectives:?})"
+        );
+    }
+    assert!((best - 9.011386469925).abs() < 1e-8, "{best}");
 }

@@ -7,45 +7,63 @@
 //!   far from the optimum a quartic term makes the full Newton step too short (for `x⁴` alone
 //!   it moves `x` to `2x/3`), which the exact step corrects.
 //!
-//! Armijo's trial plans are rollouts of `u + ρ du`; the exact step moves the plan to
-//! `x + α dx`, that rollout to rounding, and the solver rolls its final plan out once, so every
-//! plan a solve returns is dynamically feasible.
+//! Every trial plan, Armijo's and the exact step's, is the step's closed-loop rollout
+//! ([`closed_loop_trial`]): a rollout of its inputs bit for bit, so every plan a solve returns is
+//! dynamically feasible, and one that stays the intended plan on an unstable body over a long
+//! horizon, whatever the start.
 
 use super::costs::Polynomial;
 use super::{Costs, Settings};
 use crate::problem::{MAX_POWER, Problem};
-use nalgebra::SVector;
+use nalgebra::{SMatrix, SVector};
 
-/// The trial plan `u + step·du`, rolled out into the trial buffers; returns its true cost.
-fn trial<const NX: usize, const NU: usize>(
+/// The plan `step` along the Newton direction, rolled out in closed loop with the step's gains
+/// (`riccati::Workspace::gains`): `ũ_k = u_k + step·k_k + K_k (x̃_k − x_k)`, `x̃_{k+1} = A x̃_k +
+/// B ũ_k`, into the trial buffers; returns its true cost (summed in the same pass, beside the
+/// rollout's dependent chain).
+///
+/// With linear dynamics this is the plan `(x + step·dx, u + step·du)` (the step's
+/// `du_k = K_k dx_k + k_k`, its `dx` the rollout of `du`), and it is a rollout of its inputs bit
+/// for bit ([`Problem::next_state`]). The feedback is what keeps it that plan in floating point,
+/// from any start: an open-loop rollout of `u + step·du`, or the sum `x + step·dx` where the
+/// start's states are huge (an open-loop warm start), carries the rounding of the inputs
+/// amplified by the unstable body's growth over the horizon (about 1e28 for the ankle-hip
+/// model over N = 160 stages of 0.1 s); the closed loop damps it.
+#[allow(clippy::too_many_arguments)]
+pub fn closed_loop_trial<const NX: usize, const NU: usize>(
     pb: &Problem<NX, NU>,
     costs: &Costs<NX, NU>,
-    x0: &SVector<f64, NX>,
-    u: &[SVector<f64, NU>],
-    du: &[SVector<f64, NU>],
+    (gain, feedforward): (&[SMatrix<f64, NU, NX>], &[SVector<f64, NU>]),
+    (x, u): (&[SVector<f64, NX>], &[SVector<f64, NU>]),
     step: f64,
     u_trial: &mut [SVector<f64, NU>],
     x_trial: &mut [SVector<f64, NX>],
 ) -> f64 {
-    for ((t, u), d) in u_trial.iter_mut().zip(u).zip(du) {
-        *t = u + d * step;
+    let n = u.len();
+    let mut j = 0.0;
+    x_trial[0] = x[0];
+    for k in 0..n {
+        let uk = u[k] + feedforward[k] * step + gain[k] * (x_trial[k] - x[k]);
+        let xk = x_trial[k];
+        x_trial[k + 1] = pb.next_state(&xk, &uk);
+        u_trial[k] = uk;
+        j += costs.stage_cost(&xk, &uk);
     }
-    pb.rollout(x0, u_trial, x_trial);
-    costs.objective(x_trial, u_trial)
+    j + costs.terminal_cost(&x_trial[n])
 }
 
-/// Backtracks along `du`; on success the trial buffers hold the accepted plan and its cost is
+/// Backtracks along the Newton direction; on success the trial buffers hold the accepted plan and its cost is
 /// returned. `None` when no step length gives sufficient decrease (or the slope is not a
 /// descent direction).
+#[allow(clippy::too_many_arguments)]
 pub fn armijo<const NX: usize, const NU: usize>(
     pb: &Problem<NX, NU>,
     costs: &Costs<NX, NU>,
+    gains: (&[SMatrix<f64, NU, NX>], &[SVector<f64, NU>]),
     settings: &Settings,
-    x0: &SVector<f64, NX>,
     j0: f64,
     slope: f64,
-    u: &[SVector<f64, NU>],
-    du: &[SVector<f64, NU>],
+    plan: (&[SVector<f64, NX>], &[SVector<f64, NU>]),
     u_trial: &mut [SVector<f64, NU>],
     x_trial: &mut [SVector<f64, NX>],
 ) -> Option<f64> {
@@ -54,7 +72,7 @@ pub fn armijo<const NX: usize, const NU: usize>(
     }
     let mut rho = 1.0;
     for _ in 0..=settings.max_backtracks {
-        let j = trial(pb, costs, x0, u, du, rho, u_trial, x_trial);
+        let j = closed_loop_trial(pb, costs, gains, plan, rho, u_trial, x_trial);
         if j <= j0 + settings.armijo * rho * slope {
             return Some(j);
         }
@@ -141,24 +159,23 @@ pub fn minimise_on(c: &[f64], hi: f64) -> f64 {
 
 /// The exact line search: the step `α` minimising the cost along the Newton direction, whose
 /// polynomial `c` is given ([`cost_polynomial`], or
-/// [`super::riccati::newton_step_unless_converged`]'s), exactly (steps up to `settings.max_step`, so
-/// longer than 1 where a quartic term slows Newton). The plan moves to `(x + α dx, u + α du)`
-/// in the trial buffers: with linear dynamics that is the rollout of `u + α du` to rounding, so
-/// no rollout is made (the solver rolls the final plan out once, [`super::Solver`]); its cost
-/// is evaluated once. Safeguards: `None` (the caller falls back to [`armijo`]) when the
-/// direction does not descend, when the polynomial's slope at 0 disagrees with the slope it was
-/// built for (numerically doubtful), or when the cost at `α` misses Armijo's sufficient
-/// decrease.
+/// [`super::riccati::newton_step_unless_converged`]'s), exactly (steps up to `settings.max_step`,
+/// so longer than 1 where a quartic term slows Newton). The plan `α` along the direction is
+/// rolled out into the trial buffers ([`closed_loop_trial`], as Armijo's trials) and its cost
+/// evaluated once.
+/// Safeguards: `None` (the caller falls back to [`armijo`]) when the direction does not descend,
+/// when the polynomial's slope at 0 disagrees with the slope it was built for (numerically
+/// doubtful), or when the cost at `α` misses Armijo's sufficient decrease.
+#[allow(clippy::too_many_arguments)]
 pub fn exact<const NX: usize, const NU: usize>(
+    pb: &Problem<NX, NU>,
     costs: &Costs<NX, NU>,
+    gains: (&[SMatrix<f64, NU, NX>], &[SVector<f64, NU>]),
     settings: &Settings,
     j0: f64,
     slope: f64,
     c: &[f64; MAX_POWER + 1],
-    x: &[SVector<f64, NX>],
-    u: &[SVector<f64, NU>],
-    dx: &[SVector<f64, NX>],
-    du: &[SVector<f64, NU>],
+    plan: (&[SVector<f64, NX>], &[SVector<f64, NU>]),
     u_trial: &mut [SVector<f64, NU>],
     x_trial: &mut [SVector<f64, NX>],
 ) -> Option<f64> {
@@ -170,14 +187,8 @@ pub fn exact<const NX: usize, const NU: usize>(
         return None;
     }
     let alpha = minimise_on(c, settings.max_step);
-    for ((t, u), d) in u_trial.iter_mut().zip(u).zip(du) {
-        *t = u + d * alpha;
-    }
-    for ((t, x), d) in x_trial.iter_mut().zip(x).zip(dx) {
-        *t = x + d * alpha;
-    }
     // Accepted on the cost itself: the polynomial only chooses the step, so rounding in its
     // coefficients cannot accept a worse plan.
-    let j = costs.objective(x_trial, u_trial);
+    let j = closed_loop_trial(pb, costs, gains, plan, alpha, u_trial, x_trial);
     (j <= j0 + settings.armijo * alpha * slope).then_some(j)
 }

@@ -9,8 +9,9 @@
 //! * [`budget`]: the deadline gate consulted between iterations.
 //!
 //! Every plan a solve returns is a rollout of its inputs, bit for bit, so it is dynamically
-//! feasible (Armijo's iterates are rollouts; the exact line search moves the states as
-//! `x + α dx`, the rollout to rounding, and the solve rolls its final plan out once).
+//! feasible: every trial of either line search is the step's closed-loop rollout
+//! ([`line_search::closed_loop_trial`]), which also keeps it the intended plan where an
+//! open-loop rollout of an unstable body would amplify rounding beyond use (long horizons).
 
 pub mod budget;
 mod costs;
@@ -57,8 +58,6 @@ pub struct Solver<const NX: usize, const NU: usize> {
     u: Vec<SVector<f64, NU>>,
     /// Line-search trial plan.
     x_trial: Vec<SVector<f64, NX>>,
-    /// The inputs a solve's iterations start from.
-    u_start: Vec<SVector<f64, NU>>,
     u_trial: Vec<SVector<f64, NU>>,
     /// Newton step.
     dx: Vec<SVector<f64, NX>>,
@@ -77,7 +76,6 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
             x: vec![SVector::zeros(); n + 1],
             u: vec![SVector::zeros(); n],
             x_trial: vec![SVector::zeros(); n + 1],
-            u_start: vec![SVector::zeros(); n],
             u_trial: vec![SVector::zeros(); n],
             dx: vec![SVector::zeros(); n + 1],
             du: vec![SVector::zeros(); n],
@@ -151,8 +149,8 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
     /// Solves from `x0`, asking `budget` before each iteration whether one more fits.
     ///
     /// The returned plan is never worse than the warm start's rollout: each accepted step
-    /// decreases the true cost (Armijo's test), a stopped solve keeps its last accepted iterate,
-    /// and after exact steps the final rollout's cost is checked against the start's.
+    /// decreases the true cost (Armijo's test) and a stopped solve keeps its last accepted
+    /// iterate.
     pub fn solve_with_budget(
         &mut self,
         x0: &SVector<f64, NX>,
@@ -205,13 +203,14 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
                 objective = seeded;
             }
         }
-        // The plan the iterations start from, kept for the closing check below.
-        self.u_start.copy_from_slice(&self.u);
-        let start_objective = objective;
-        // Whether an exact step moved the plan as x + α dx (not rolled out).
-        let mut moved_along = false;
         let mut decrement = f64::INFINITY;
         let mut iterations = 0;
+        // The Levenberg-Marquardt weight of the proximal term (relative to the plan's state
+        // Hessian scale, `riccati::Workspace::set_state_ridge`): 0, the plain Newton step,
+        // unless a line search failed; then it grows tenfold per failure from RIDGE_MIN at the
+        // same iterate, and shrinks tenfold per accepted step back to 0.
+        let mut ridge = 0.0;
+        self.ws.set_state_ridge([0.0; NX]);
         budget.start();
         let status = loop {
             if iterations >= self.settings.max_iterations {
@@ -226,7 +225,12 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
             }
             // Converged when λ²/2 is within the tolerance, by the backward pass's λ² (then the
             // forward pass is not made) or the forward pass's.
-            let stop = self.settings.tolerance * objective.abs().max(self.settings.tolerance_floor);
+            // A ridged step's decrement is not Newton's: no convergence is judged on it.
+            let stop = if ridge > 0.0 {
+                f64::NEG_INFINITY
+            } else {
+                self.settings.tolerance * objective.abs().max(self.settings.tolerance_floor)
+            };
             let lambda2 = match self.step_unless_converged(stop) {
                 Ok(l) if 0.5 * l > stop => l,
                 Ok(l) | Err(l) => {
@@ -239,31 +243,28 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
             iterations += 1;
             let exact = match self.settings.line_search {
                 LineSearch::Exact => line_search::exact(
+                    &self.problem,
                     &self.ws.costs,
+                    self.ws.gains(),
                     &self.settings,
                     objective,
                     -lambda2,
                     &self.polynomial,
-                    &self.x,
-                    &self.u,
-                    &self.dx,
-                    &self.du,
+                    (&self.x, &self.u),
                     &mut self.u_trial,
                     &mut self.x_trial,
                 ),
                 LineSearch::Armijo => None,
             };
-            moved_along |= exact.is_some();
             let accepted = exact.or_else(|| {
                 line_search::armijo(
                     &self.problem,
                     &self.ws.costs,
+                    self.ws.gains(),
                     &self.settings,
-                    x0,
                     objective,
                     -lambda2,
-                    &self.u,
-                    &self.du,
+                    (&self.x, &self.u),
                     &mut self.u_trial,
                     &mut self.x_trial,
                 )
@@ -274,24 +275,23 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
                     std::mem::swap(&mut self.u, &mut self.u_trial);
                     std::mem::swap(&mut self.x, &mut self.x_trial);
                     objective = j;
+                    if ridge > 0.0 {
+                        ridge = if ridge > RIDGE_MIN { ridge / 10.0 } else { 0.0 };
+                        self.set_ridge(ridge);
+                    }
                 }
-                None => break Status::LineSearchStalled,
+                None => {
+                    ridge = if ridge == 0.0 {
+                        RIDGE_MIN
+                    } else {
+                        ridge * 10.0
+                    };
+                    if ridge > RIDGE_MAX || !self.set_ridge(ridge) {
+                        break Status::LineSearchStalled;
+                    }
+                }
             }
         };
-        if moved_along {
-            // Exact steps moved the states as x + α dx: the plan is rolled out once, so it is
-            // a rollout of its inputs bit for bit, and its cost is that rollout's. Should the
-            // rounding of those steps have cost more than the start (only possible where the
-            // last decrease is at rounding level), the start is returned instead: a plan is
-            // never worse than its warm start.
-            self.problem.rollout(x0, &self.u, &mut self.x);
-            objective = self.ws.costs.objective(&self.x, &self.u);
-            if objective > start_objective {
-                self.u.copy_from_slice(&self.u_start);
-                self.problem.rollout(x0, &self.u, &mut self.x);
-                objective = start_objective;
-            }
-        }
         SolveInfo {
             status,
             iterations,
@@ -299,6 +299,26 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
             objective,
             solve_ns: elapsed_ns(t0),
         }
+    }
+}
+
+/// The smallest and largest Levenberg-Marquardt weights, relative to the plan's state Hessian
+/// scale ([`riccati::Workspace::state_hessian_scale`]): a line search that fails at
+/// `RIDGE_MAX` (the step then about 1e-2 of a gradient step's length) ends the solve stalled.
+const RIDGE_MIN: f64 = 1e-8;
+const RIDGE_MAX: f64 = 1e2;
+
+impl<const NX: usize, const NU: usize> Solver<NX, NU> {
+    /// Sets the workspace's state ridge to `weight` times the current plan's state Hessian
+    /// scale; `false` when that scale is zero (a ridge cannot change the step).
+    fn set_ridge(&mut self, weight: f64) -> bool {
+        if weight == 0.0 {
+            self.ws.set_state_ridge([0.0; NX]);
+            return true;
+        }
+        let scale = self.ws.state_hessian_scale(&self.x, &self.u);
+        self.ws.set_state_ridge(scale.map(|s| weight * s));
+        scale.iter().any(|s| *s > 0.0)
     }
 }
 

@@ -35,6 +35,10 @@ pub struct Workspace<const NX: usize, const NU: usize> {
     /// Feedback gains `K_k` of the last step.
     pub K: Vec<SMatrix<f64, NU, NX>>,
     k: Vec<SVector<f64, NU>>,
+    /// The proximal weights added to every stage's state Hessian (`ridged` when any is not 0):
+    /// the solver's Levenberg-Marquardt safeguard ([`Workspace::set_state_ridge`]).
+    ridge: [f64; NX],
+    ridged: bool,
 }
 
 impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
@@ -49,7 +53,56 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             QN: SMatrix::zeros(),
             K: vec![SMatrix::zeros(); n],
             k: vec![SVector::zeros(); n],
+            ridge: [0.0; NX],
+            ridged: false,
         }
+    }
+
+    /// The last step's feedback gains `K_k` and feedforward terms `k_k` (`du_k = K_k dx_k +
+    /// k_k`).
+    pub fn gains(&self) -> (&[SMatrix<f64, NU, NX>], &[SVector<f64, NU>]) {
+        (&self.K, &self.k)
+    }
+
+    /// Adds `ridge_i dx_i²/2` to every stage's quadratic model (state Hessians `Q_k + diag
+    /// ridge`, the terminal one too) in the steps that follow; all zeros is the plain Newton
+    /// step. A proximal (Levenberg-Marquardt) term: the step stays a descent direction and
+    /// shortens as the ridge grows. It is what makes a step where the quartic terms' Hessians
+    /// vanish: along a plan whose states are near zero over the horizon's tail, those stages'
+    /// model is flat, the step leaves them without feedback, and an unstable body's rollout of
+    /// it grows like `e^{λ t}` (the ankle-hip model from its LQ seed at N ≥ 120: `|dx_N|` ≈ 1e10).
+    pub fn set_state_ridge(&mut self, ridge: [f64; NX]) {
+        self.ridge = ridge;
+        self.ridged = ridge.iter().any(|r| *r != 0.0);
+    }
+
+    /// Per state, the largest diagonal entry of the cost's Hessian over the stages of the plan
+    /// `(x, u)` (the terminal one included): the scale of the ridge ([`Self::set_state_ridge`]).
+    /// A state that no term weighs anywhere on the plan takes the largest over the states.
+    pub fn state_hessian_scale(&self, x: &[SVector<f64, NX>], u: &[SVector<f64, NU>]) -> [f64; NX] {
+        let mut scale = [0.0f64; NX];
+        let mut d = StageDerivatives::default();
+        for (xk, uk) in x.iter().zip(u) {
+            self.costs.stage_derivatives(xk, uk, &mut d);
+            for (i, s) in scale.iter_mut().enumerate() {
+                *s = s.max(d.Q[(i, i)]);
+            }
+        }
+        let (mut q, mut Q) = (SVector::zeros(), SMatrix::zeros());
+        if let Some(xn) = x.get(u.len()) {
+            self.costs.terminal_derivatives(xn, &mut q, &mut Q);
+            for (i, s) in scale.iter_mut().enumerate() {
+                *s = s.max(Q[(i, i)]);
+            }
+        }
+        let top = scale.iter().fold(0.0f64, |a, b| a.max(*b));
+        for s in &mut scale {
+            // Not positive (or NaN): no term weighs this state on the plan.
+            if (*s).partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
+                *s = top;
+            }
+        }
+        scale
     }
 }
 
@@ -125,6 +178,11 @@ fn step<const NX: usize, const NU: usize, const POLY: bool>(
     assert_eq!(ws.K.len(), n, "workspace made for another horizon");
     ws.costs
         .terminal_derivatives(&x[n], &mut ws.q[n], &mut ws.QN);
+    if ws.ridged {
+        for i in 0..NX {
+            ws.QN[(i, i)] += ws.ridge[i];
+        }
+    }
 
     let (A, B) = (&pb.a, &pb.b);
     let mut P = ws.QN;
@@ -137,6 +195,11 @@ fn step<const NX: usize, const NU: usize, const POLY: bool>(
         // ridged by a trace-relative amount when it is singular (only reachable without an
         // r·u² term).
         ws.costs.stage_derivatives(&x[k], &u[k], &mut d);
+        if ws.ridged {
+            for i in 0..NX {
+                d.Q[(i, i)] += ws.ridge[i];
+            }
+        }
         let (st, _) = super::kernels::stage(A, B, &P, &p, &d, 0.0);
         lambda2 += st.decrement;
         ws.q[k] = d.q;
