@@ -434,9 +434,12 @@ impl<const NX: usize, const NU: usize> Problem<NX, NU> {
     }
 
     /// One step of the dynamics, `A x + B u`: the arithmetic of every rollout (the solver's
-    /// closed-loop trials too), so a plan rolled out either way is the same bit for bit.
+    /// closed-loop trials too), so a plan rolled out either way is the same bit for bit. On the
+    /// solver's fixed-size kernel (`B u`, then each row of `A x` added in two interleaved
+    /// halves: the rollout's dependent chain is `A x`'s).
     #[inline(always)]
     pub fn next_state(&self, x: &SVector<f64, NX>, u: &SVector<f64, NU>) -> SVector<f64, NX> {
-        self.a * x + self.b * u
+        use crate::solver::kernels::affine;
+        affine(&self.a, x, &affine(&self.b, u, &SVector::zeros()))
     }
 }

@@ -296,14 +296,21 @@ fn cost_never_increases_across_iterations_and_iterates_stay_feasible() {
                 info.objective
             );
             last = info.objective;
-            // Dynamically feasible to rounding.
+            // Dynamically feasible: the rollout of its inputs, bit for bit, and `A x + B u` to
+            // rounding (nalgebra's products, another order of the sums).
             let (x, u) = (solver.states(), solver.inputs());
-            assert_eq!(x[0], x0);
+            let mut rolled = vec![SVector::<f64, 4>::zeros(); 41];
+            pb.rollout(&x0, u, &mut rolled);
+            assert_eq!(
+                x,
+                &rolled[..],
+                "seed {seed} ({line_search:?}): not the rollout"
+            );
             for k in 0..40 {
-                assert_eq!(
-                    x[k + 1],
-                    pb.a * x[k] + pb.b * u[k],
-                    "seed {seed} ({line_search:?}): stage {k} is not the rollout"
+                let want = pb.a * x[k] + pb.b * u[k];
+                assert!(
+                    (x[k + 1] - want).amax() <= 1e-13 * want.amax().max(1.0),
+                    "seed {seed} ({line_search:?}): stage {k} is not A x + B u"
                 );
             }
             if info.status == Status::Converged {
@@ -392,9 +399,9 @@ fn a_long_horizon_on_the_unstable_body_converges_from_any_start() {
                 "{line_search:?} {name}: {info:?}"
             );
             let (x, u) = (solver.states(), solver.inputs());
-            for k in 0..n {
-                assert_eq!(x[k + 1], pb.a * x[k] + pb.b * u[k], "{name}: stage {k}");
-            }
+            let mut rolled = vec![SVector::<f64, 4>::zeros(); n + 1];
+            pb.rollout(&x0, u, &mut rolled);
+            assert_eq!(x, &rolled[..], "{line_search:?} {name}: not the rollout");
             objectives.push((format!("{line_search:?} {name}"), info.objective));
         }
     }

@@ -55,7 +55,7 @@ impl<const NX: usize, const NU: usize> Costs<NX, NU> {
     }
 
     /// Stage cost `ℓ(x, u)`.
-    #[inline]
+    #[inline(always)]
     pub fn stage_cost(&self, x: &SVector<f64, NX>, u: &SVector<f64, NU>) -> f64 {
         let mut j = diagonal_cost(&self.x2, &self.x4, x) + diagonal_cost(&self.u2, &self.u4, u);
         for t in &self.other {

@@ -13,6 +13,7 @@
 //! horizon, whatever the start.
 
 use super::costs::Polynomial;
+use super::kernels::affine;
 use super::{Costs, Settings};
 use crate::problem::{MAX_POWER, Problem};
 use nalgebra::{SMatrix, SVector};
@@ -43,7 +44,11 @@ pub fn closed_loop_trial<const NX: usize, const NU: usize>(
     let mut j = 0.0;
     x_trial[0] = x[0];
     for k in 0..n {
-        let uk = u[k] + feedforward[k] * step + gain[k] * (x_trial[k] - x[k]);
+        let uk = affine(
+            &gain[k],
+            &(x_trial[k] - x[k]),
+            &(u[k] + feedforward[k] * step),
+        );
         let xk = x_trial[k];
         x_trial[k + 1] = pb.next_state(&xk, &uk);
         u_trial[k] = uk;

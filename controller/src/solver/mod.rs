@@ -15,7 +15,7 @@
 
 pub mod budget;
 mod costs;
-mod kernels;
+pub(crate) mod kernels;
 pub mod line_search;
 pub mod riccati;
 mod settings;
@@ -38,9 +38,10 @@ pub enum WarmStart<'a, const NU: usize> {
     Cold,
     /// All inputs zero.
     Zero,
-    /// The previous plan shifted by one stage, its last input repeated.
+    /// The previous plan shifted by one stage, its last input repeated, rolled out in closed
+    /// loop with the last step's gains (`Solver::warm_in_closed_loop`).
     Shifted,
-    /// The previous plan as it is (re-solve from a new state).
+    /// The previous plan as it is (re-solve from a new state), rolled out the same way.
     Previous,
     /// These inputs (N of them).
     Given(&'a [SVector<f64, NU>]),
@@ -159,22 +160,6 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
     ) -> SolveInfo {
         let t0 = Instant::now();
         let n = self.problem.horizon;
-        match warm {
-            WarmStart::Cold | WarmStart::Zero => self.u.iter_mut().for_each(|u| u.fill(0.0)),
-            WarmStart::Shifted => {
-                self.u.copy_within(1..n, 0);
-            }
-            WarmStart::Previous => {}
-            WarmStart::Given(u) => {
-                assert_eq!(
-                    u.len(),
-                    n,
-                    "warm start has {} inputs, horizon is {n}",
-                    u.len()
-                );
-                self.u.copy_from_slice(u);
-            }
-        }
         if !x0.iter().all(|v| v.is_finite()) {
             self.u.iter_mut().for_each(|u| u.fill(0.0));
             self.x.iter_mut().for_each(|x| x.fill(0.0));
@@ -186,7 +171,24 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
                 solve_ns: elapsed_ns(t0),
             };
         }
-        self.problem.rollout(x0, &self.u, &mut self.x);
+        match warm {
+            WarmStart::Cold | WarmStart::Zero => {
+                self.u.iter_mut().for_each(|u| u.fill(0.0));
+                self.problem.rollout(x0, &self.u, &mut self.x);
+            }
+            WarmStart::Shifted => self.warm_in_closed_loop(x0, 1),
+            WarmStart::Previous => self.warm_in_closed_loop(x0, 0),
+            WarmStart::Given(u) => {
+                assert_eq!(
+                    u.len(),
+                    n,
+                    "warm start has {} inputs, horizon is {n}",
+                    u.len()
+                );
+                self.u.copy_from_slice(u);
+                self.problem.rollout(x0, &self.u, &mut self.x);
+            }
+        }
         let mut objective = self.ws.costs.objective(&self.x, &self.u);
         if let WarmStart::Cold = warm {
             riccati::lq_seed(
@@ -309,6 +311,28 @@ const RIDGE_MIN: f64 = 1e-8;
 const RIDGE_MAX: f64 = 1e2;
 
 impl<const NX: usize, const NU: usize> Solver<NX, NU> {
+    /// The previous plan shifted by `shift` stages (0 or 1; the last input repeated), rolled out
+    /// from `x0` in closed loop with the last step's gains: `ũ_k = u_{k+s} + K_{k+s} (x̃_k −
+    /// x_{k+s})` (index capped at the last stage, the reference state at `x_N`). Where `x0`
+    /// is the plan's own state this is the plan, bit for bit; where it is not (the next
+    /// sample's estimate), the gains steer the rollout back to the plan instead of letting the
+    /// difference grow with the unstable body over the horizon, as an open-loop rollout of the
+    /// shifted inputs does (at N = 160 with the COP model: planned torques of 1e43 N·m).
+    fn warm_in_closed_loop(&mut self, x0: &SVector<f64, NX>, shift: usize) {
+        let n = self.problem.horizon;
+        let (gain, _) = self.ws.gains();
+        self.x_trial[0] = *x0;
+        for k in 0..n {
+            let r = (k + shift).min(n - 1);
+            let reference = &self.x[(k + shift).min(n)];
+            let uk = kernels::affine(&gain[r], &(self.x_trial[k] - reference), &self.u[r]);
+            self.x_trial[k + 1] = self.problem.next_state(&self.x_trial[k], &uk);
+            self.u_trial[k] = uk;
+        }
+        std::mem::swap(&mut self.u, &mut self.u_trial);
+        std::mem::swap(&mut self.x, &mut self.x_trial);
+    }
+
     /// Sets the workspace's state ridge to `weight` times the current plan's state Hessian
     /// scale; `false` when that scale is zero (a ridge cannot change the step).
     fn set_ridge(&mut self, weight: f64) -> bool {
