@@ -10,7 +10,7 @@ use nalgebra::{DMatrix, SVector};
 use serde_json::Value;
 use stance_common::cost::{CostSpec, Term, TermKind};
 use stance_controller::Problem;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn workspace() -> PathBuf {
@@ -31,6 +31,24 @@ fn stance_bin() -> PathBuf {
         bin.display()
     );
     bin
+}
+
+/// `stance solve SCENARIO ARGS --json`, parsed; panics with its stderr if it fails.
+fn solve_json(scenario: &Path, args: &[&str]) -> Value {
+    let out = Command::new(stance_bin())
+        .arg("solve")
+        .arg(scenario)
+        .args(args)
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}: {}",
+        scenario.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
 }
 
 fn matrix(v: &Value) -> DMatrix<f64> {
@@ -124,19 +142,7 @@ fn stance_solve_agrees_with_clarabel_on_every_shipped_scenario() {
         .collect();
     paths.sort();
     for path in paths {
-        let out = Command::new(stance_bin())
-            .arg("solve")
-            .arg(&path)
-            .arg("--json")
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}: {}",
-            path.display(),
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+        let v = solve_json(&path, &[]);
         let name = path.file_name().unwrap().to_string_lossy().to_string();
         // A scenario closed by an LQ law (quiet-standing: LQG on `[controller.lqr]`) has no
         // MPC stage cost: its printed problem is empty, with nothing to compare.
@@ -172,20 +178,9 @@ fn long_horizons_on_the_unstable_body_reach_clarabels_optimum() {
         ("sip-2-2-transient.toml", 160),
     ] {
         for line_search in ["armijo", "exact"] {
-            let out = Command::new(stance_bin())
-                .arg("solve")
-                .arg(dir.join(file))
-                .args(["--horizon", &horizon.to_string()])
-                .args(["--line-search", line_search])
-                .arg("--json")
-                .output()
-                .unwrap();
-            assert!(
-                out.status.success(),
-                "{file}: {}",
-                String::from_utf8_lossy(&out.stderr)
-            );
-            let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+            let n = horizon.to_string();
+            let args = ["--horizon", &n, "--line-search", line_search];
+            let v = solve_json(&dir.join(file), &args);
             let name = format!("{file} N = {horizon} {line_search}");
             assert_eq!(v["status"], "converged", "{name}: {}", v["status"]);
             match v["model"].as_str().unwrap() {

@@ -115,14 +115,17 @@ fn every_chain_is_stamped_in_order_and_the_stamps_agree_across_processes() {
 
 #[test]
 fn a_solve_longer_than_the_period_is_named_as_the_cause_of_its_misses() {
-    // 100 Hz with 4 ms of busy work per Newton iteration and no budget: a solve of three or
-    // more iterations outlasts the 10 ms period.
+    // 100 Hz with 6 ms of busy work per Newton iteration and no budget: a solve of two or more
+    // iterations (the warm solves here take 2, a median of 8.06 ms at 4 ms per iteration)
+    // outlasts the 10 ms period, so the solve's misses outnumber by far the few a loaded test
+    // machine adds (at 4 ms only the 3-iteration solves missed, and 6 late plant ticks of 27
+    // misses failed the share below in one run of four beside the other timing tests).
     let dir = tmp("timing-cause");
     let s = std::fs::read_to_string(scenario("ankle-hip-benchmark.toml"))
         .unwrap()
         .replace(
             "profile = \"two-core\"",
-            "budget = false\nsynthetic_iteration_load_us = 4000.0",
+            "budget = false\nsynthetic_iteration_load_us = 6000.0",
         );
     let sc = dir.join("slow.toml");
     std::fs::write(&sc, s).unwrap();
