@@ -433,6 +433,31 @@ impl<const NX: usize, const NU: usize> Problem<NX, NU> {
         }
     }
 
+    /// Rolls the dynamics out from `x0` under the feedback law `u_k = law(k, x_k)`, writing
+    /// the inputs into `u` (N entries) and the states into `x` (N+1): the same arithmetic as
+    /// [`Problem::rollout`] ([`Problem::next_state`]), so the plan is the rollout of its inputs
+    /// bit for bit. The solver's closed-loop plans (line-search trials, warm starts, the LQ
+    /// seed) are all made here.
+    #[inline(always)]
+    pub fn rollout_closed_loop(
+        &self,
+        x0: &SVector<f64, NX>,
+        mut law: impl FnMut(usize, &SVector<f64, NX>) -> SVector<f64, NU>,
+        u: &mut [SVector<f64, NU>],
+        x: &mut [SVector<f64, NX>],
+    ) {
+        let n = self.horizon;
+        let (u, x) = (&mut u[..n], &mut x[..=n]);
+        let mut xk = *x0;
+        for k in 0..n {
+            let uk = law(k, &xk);
+            x[k] = xk;
+            u[k] = uk;
+            xk = self.next_state(&xk, &uk);
+        }
+        x[n] = xk;
+    }
+
     /// One step of the dynamics, `A x + B u`: the arithmetic of every rollout (the solver's
     /// closed-loop trials too), so a plan rolled out either way is the same bit for bit. On the
     /// solver's fixed-size kernel (`B u`, then each row of `A x` added in two interleaved

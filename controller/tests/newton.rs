@@ -414,3 +414,28 @@ fn a_long_horizon_on_the_unstable_body_converges_from_any_start() {
     }
     assert!((best - 9.011386469925).abs() < 1e-8, "{best}");
 }
+
+/// A solve that makes no iteration returns its start: from a cold start on the ankle-hip body
+/// that is the LQ seed (it costs less than zero inputs from Table 6.2's state), and the seed is a
+/// rollout of its inputs bit for bit, as every plan (`Problem::rollout_closed_loop`).
+#[test]
+fn the_cold_start_is_a_rollout_of_its_inputs() {
+    use stance_controller::solver::budget::IterationCap;
+    let path = format!(
+        "{}/../scenarios/ankle-hip-ankle-strategy.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let sc = stance_common::Scenario::load(&path).unwrap();
+    let pb = stance_controller::from_scenario::problem::<4, 2>(&sc, sc.dt_s, 40).unwrap();
+    let x0 = SVector::<f64, 4>::from_column_slice(&sc.initial_state());
+    let mut solver = Solver::new(pb.clone(), Settings::default()).unwrap();
+    let info = solver.solve_with_budget(&x0, WarmStart::Cold, &mut IterationCap(0));
+    assert_eq!(info.status, Status::Fallback);
+    assert!(
+        solver.inputs().iter().any(|u| u.amax() > 0.0),
+        "the seed, not zeros"
+    );
+    let mut rolled = vec![SVector::<f64, 4>::zeros(); 41];
+    pb.rollout(&x0, solver.inputs(), &mut rolled);
+    assert_eq!(solver.states(), &rolled[..]);
+}

@@ -30,7 +30,6 @@ use nalgebra::{SMatrix, SVector};
 /// start's states are huge (an open-loop warm start), carries the rounding of the inputs
 /// amplified by the unstable body's growth over the horizon (about 1e28 for the ankle-hip
 /// model over N = 160 stages of 0.1 s); the closed loop damps it.
-#[allow(clippy::too_many_arguments)]
 pub fn closed_loop_trial<const NX: usize, const NU: usize>(
     pb: &Problem<NX, NU>,
     costs: &Costs<NX, NU>,
@@ -40,27 +39,25 @@ pub fn closed_loop_trial<const NX: usize, const NU: usize>(
     u_trial: &mut [SVector<f64, NU>],
     x_trial: &mut [SVector<f64, NX>],
 ) -> f64 {
-    let n = u.len();
+    // The stage cost is summed as each input is made (its state is known then), beside the
+    // rollout's dependent chain.
     let mut j = 0.0;
-    x_trial[0] = x[0];
-    for k in 0..n {
-        let uk = affine(
-            &gain[k],
-            &(x_trial[k] - x[k]),
-            &(u[k] + feedforward[k] * step),
-        );
-        let xk = x_trial[k];
-        x_trial[k + 1] = pb.next_state(&xk, &uk);
-        u_trial[k] = uk;
-        j += costs.stage_cost(&xk, &uk);
-    }
-    j + costs.terminal_cost(&x_trial[n])
+    pb.rollout_closed_loop(
+        &x[0],
+        |k, xk| {
+            let uk = affine(&gain[k], &(xk - x[k]), &(u[k] + feedforward[k] * step));
+            j += costs.stage_cost(xk, &uk);
+            uk
+        },
+        u_trial,
+        x_trial,
+    );
+    j + costs.terminal_cost(&x_trial[u.len()])
 }
 
 /// Backtracks along the Newton direction; on success the trial buffers hold the accepted plan and its cost is
 /// returned. `None` when no step length gives sufficient decrease (or the slope is not a
 /// descent direction).
-#[allow(clippy::too_many_arguments)]
 pub fn armijo<const NX: usize, const NU: usize>(
     pb: &Problem<NX, NU>,
     costs: &Costs<NX, NU>,
@@ -171,7 +168,6 @@ pub fn minimise_on(c: &[f64], hi: f64) -> f64 {
 /// Safeguards: `None` (the caller falls back to [`armijo`]) when the direction does not descend,
 /// when the polynomial's slope at 0 disagrees with the slope it was built for (numerically
 /// doubtful), or when the cost at `α` misses Armijo's sufficient decrease.
-#[allow(clippy::too_many_arguments)]
 pub fn exact<const NX: usize, const NU: usize>(
     pb: &Problem<NX, NU>,
     costs: &Costs<NX, NU>,

@@ -212,7 +212,7 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
         // unless a line search failed; then it grows tenfold per failure from RIDGE_MIN at the
         // same iterate, and shrinks tenfold per accepted step back to 0.
         let mut ridge = 0.0;
-        self.ws.set_state_ridge([0.0; NX]);
+        self.set_ridge(ridge);
         budget.start();
         let status = loop {
             if iterations >= self.settings.max_iterations {
@@ -317,18 +317,20 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
     /// is the plan's own state this is the plan, bit for bit; where it is not (the next
     /// sample's estimate), the gains steer the rollout back to the plan instead of letting the
     /// difference grow with the unstable body over the horizon, as an open-loop rollout of the
-    /// shifted inputs does (at N = 160 with the COP model: planned torques of 1e43 N·m).
+    /// shifted inputs does (at N = 160 with the COP model: planned rms torques of 6e20-1e48 N·m).
     fn warm_in_closed_loop(&mut self, x0: &SVector<f64, NX>, shift: usize) {
         let n = self.problem.horizon;
         let (gain, _) = self.ws.gains();
-        self.x_trial[0] = *x0;
-        for k in 0..n {
-            let r = (k + shift).min(n - 1);
-            let reference = &self.x[(k + shift).min(n)];
-            let uk = kernels::affine(&gain[r], &(self.x_trial[k] - reference), &self.u[r]);
-            self.x_trial[k + 1] = self.problem.next_state(&self.x_trial[k], &uk);
-            self.u_trial[k] = uk;
-        }
+        let (x, u) = (&self.x, &self.u);
+        self.problem.rollout_closed_loop(
+            x0,
+            |k, xk| {
+                let r = (k + shift).min(n - 1);
+                kernels::affine(&gain[r], &(xk - x[(k + shift).min(n)]), &u[r])
+            },
+            &mut self.u_trial,
+            &mut self.x_trial,
+        );
         std::mem::swap(&mut self.u, &mut self.u_trial);
         std::mem::swap(&mut self.x, &mut self.x_trial);
     }
@@ -337,11 +339,11 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
     /// scale; `false` when that scale is zero (a ridge cannot change the step).
     fn set_ridge(&mut self, weight: f64) -> bool {
         if weight == 0.0 {
-            self.ws.set_state_ridge([0.0; NX]);
+            self.ws.set_state_ridge(None);
             return true;
         }
         let scale = self.ws.state_hessian_scale(&self.x, &self.u);
-        self.ws.set_state_ridge(scale.map(|s| weight * s));
+        self.ws.set_state_ridge(Some(scale.map(|s| weight * s)));
         scale.iter().any(|s| *s > 0.0)
     }
 }

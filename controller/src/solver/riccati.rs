@@ -35,10 +35,9 @@ pub struct Workspace<const NX: usize, const NU: usize> {
     /// Feedback gains `K_k` of the last step.
     pub K: Vec<SMatrix<f64, NU, NX>>,
     k: Vec<SVector<f64, NU>>,
-    /// The proximal weights added to every stage's state Hessian (`ridged` when any is not 0):
-    /// the solver's Levenberg-Marquardt safeguard ([`Workspace::set_state_ridge`]).
-    ridge: [f64; NX],
-    ridged: bool,
+    /// The proximal weights added to every stage's state Hessian, if any: the solver's
+    /// Levenberg-Marquardt safeguard ([`Workspace::set_state_ridge`]).
+    ridge: Option<[f64; NX]>,
 }
 
 impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
@@ -53,8 +52,7 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             QN: SMatrix::zeros(),
             K: vec![SMatrix::zeros(); n],
             k: vec![SVector::zeros(); n],
-            ridge: [0.0; NX],
-            ridged: false,
+            ridge: None,
         }
     }
 
@@ -65,15 +63,14 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
     }
 
     /// Adds `ridge_i dx_i²/2` to every stage's quadratic model (state Hessians `Q_k + diag
-    /// ridge`, the terminal one too) in the steps that follow; all zeros is the plain Newton
+    /// ridge`, the terminal one too) in the steps that follow; `None` is the plain Newton
     /// step. A proximal (Levenberg-Marquardt) term: the step stays a descent direction and
     /// shortens as the ridge grows. It is what makes a step where the quartic terms' Hessians
     /// vanish: along a plan whose states are near zero over the horizon's tail, those stages'
     /// model is flat, the step leaves them without feedback, and an unstable body's rollout of
     /// it grows like `e^{λ t}` (the ankle-hip model from its LQ seed at N ≥ 120: `|dx_N|` ≈ 1e10).
-    pub fn set_state_ridge(&mut self, ridge: [f64; NX]) {
+    pub fn set_state_ridge(&mut self, ridge: Option<[f64; NX]>) {
         self.ridge = ridge;
-        self.ridged = ridge.iter().any(|r| *r != 0.0);
     }
 
     /// Per state, the largest diagonal entry of the cost's Hessian over the stages of the plan
@@ -178,9 +175,9 @@ fn step<const NX: usize, const NU: usize, const POLY: bool>(
     assert_eq!(ws.K.len(), n, "workspace made for another horizon");
     ws.costs
         .terminal_derivatives(&x[n], &mut ws.q[n], &mut ws.QN);
-    if ws.ridged {
+    if let Some(ridge) = &ws.ridge {
         for i in 0..NX {
-            ws.QN[(i, i)] += ws.ridge[i];
+            ws.QN[(i, i)] += ridge[i];
         }
     }
 
@@ -195,9 +192,9 @@ fn step<const NX: usize, const NU: usize, const POLY: bool>(
         // ridged by a trace-relative amount when it is singular (only reachable without an
         // r·u² term).
         ws.costs.stage_derivatives(&x[k], &u[k], &mut d);
-        if ws.ridged {
+        if let Some(ridge) = &ws.ridge {
             for i in 0..NX {
-                d.Q[(i, i)] += ws.ridge[i];
+                d.Q[(i, i)] += ridge[i];
             }
         }
         let (st, _) = super::kernels::stage(A, B, &P, &p, &d, 0.0);
@@ -295,9 +292,5 @@ pub fn lq_seed<const NX: usize, const NU: usize>(
             break;
         }
     }
-    x[0] = *x0;
-    for k in 0..n {
-        u[k] = ws.K[k] * x[k];
-        x[k + 1] = A * x[k] + B * u[k];
-    }
+    pb.rollout_closed_loop(x0, |k, xk| ws.K[k] * xk, u, x);
 }
