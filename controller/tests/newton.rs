@@ -375,14 +375,8 @@ fn a_non_finite_initial_state_is_refused_with_a_status() {
 /// these stalled at the seed (J = 3302), or ended "converged" at 1.8e17 from zero inputs.
 #[test]
 fn a_long_horizon_on_the_unstable_body_converges_from_any_start() {
-    let path = format!(
-        "{}/../scenarios/ankle-hip-ankle-strategy.toml",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let sc = stance_common::Scenario::load(&path).unwrap();
     let n = 160;
-    let pb = stance_controller::from_scenario::problem::<4, 2>(&sc, sc.dt_s, n).unwrap();
-    let x0 = SVector::<f64, 4>::from_column_slice(&sc.initial_state());
+    let (pb, x0) = ankle_hip_from_table_6_2(n);
     let mut objectives = Vec::new();
     for line_search in [LineSearch::Armijo, LineSearch::Exact] {
         for (name, warm) in [("cold", WarmStart::Cold), ("zero", WarmStart::Zero)] {
@@ -421,13 +415,7 @@ fn a_long_horizon_on_the_unstable_body_converges_from_any_start() {
 #[test]
 fn the_cold_start_is_a_rollout_of_its_inputs() {
     use stance_controller::solver::budget::IterationCap;
-    let path = format!(
-        "{}/../scenarios/ankle-hip-ankle-strategy.toml",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let sc = stance_common::Scenario::load(&path).unwrap();
-    let pb = stance_controller::from_scenario::problem::<4, 2>(&sc, sc.dt_s, 40).unwrap();
-    let x0 = SVector::<f64, 4>::from_column_slice(&sc.initial_state());
+    let (pb, x0) = ankle_hip_from_table_6_2(40);
     let mut solver = Solver::new(pb.clone(), Settings::default()).unwrap();
     let info = solver.solve_with_budget(&x0, WarmStart::Cold, &mut IterationCap(0));
     assert_eq!(info.status, Status::Fallback);
@@ -438,4 +426,15 @@ fn the_cold_start_is_a_rollout_of_its_inputs() {
     let mut rolled = vec![SVector::<f64, 4>::zeros(); 41];
     pb.rollout(&x0, solver.inputs(), &mut rolled);
     assert_eq!(solver.states(), &rolled[..]);
+}
+
+/// The shipped ankle-hip scenario's problem over `n` stages, and Table 6.2's initial state.
+fn ankle_hip_from_table_6_2(n: usize) -> (Problem<4, 2>, SVector<f64, 4>) {
+    let path = format!(
+        "{}/../scenarios/ankle-hip-ankle-strategy.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let sc = stance_common::Scenario::load(&path).unwrap();
+    let pb = stance_controller::from_scenario::problem::<4, 2>(&sc, sc.dt_s, n).unwrap();
+    (pb, SVector::from_column_slice(&sc.initial_state()))
 }
