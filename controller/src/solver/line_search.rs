@@ -126,10 +126,16 @@ fn eval2(c: &[f64], a: f64) -> (f64, f64, f64) {
 
 /// The minimiser of the convex polynomial `c` on `[0, hi]`: `hi` if it still descends there,
 /// else the root of its derivative (increasing: every term is an even power of a linear
-/// function of `α` with weight ≥ 0), by Newton's method from `α = 1` kept inside a shrinking
-/// bracket (a bisection step whenever Newton would leave it), until the step is below
+/// function of `α` with weight ≥ 0), by Newton's method kept inside a shrinking bracket (a
+/// bisection step whenever Newton would leave it), until the step is below
 /// `1e-12 max(α, 1)`: the cost there is within `~f''·1e-24` of the minimum, far below its
 /// rounding.
+///
+/// Newton starts at the root itself where the derivative is a cubic or less (the thesis's
+/// powers, 2 and 4; [`quartic_minimiser`]), so it only polishes it (one or two steps); from
+/// `α = 1` otherwise. From `α = 1` a dominant quartic term makes Newton on the derivative
+/// contract by only 2/3 per step (22 steps where the minimiser is 1e-3, as along the first
+/// step from an LQ seed on an unstable body).
 pub fn minimise_on(c: &[f64], hi: f64) -> f64 {
     let deg = c.iter().rposition(|v| *v != 0.0).unwrap_or(0);
     let c = &c[..=deg];
@@ -137,7 +143,11 @@ pub fn minimise_on(c: &[f64], hi: f64) -> f64 {
         return hi;
     }
     let (mut lo, mut up) = (0.0, hi);
-    let mut a = 1.0f64.min(hi);
+    let start = match quartic_minimiser(c) {
+        Some(a) if a > 0.0 && a < hi => a,
+        _ => 1.0,
+    };
+    let mut a = start.min(hi);
     for _ in 0..100 {
         let (_, d1, d2) = eval2(c, a);
         if d1 > 0.0 {
@@ -157,6 +167,34 @@ pub fn minimise_on(c: &[f64], hi: f64) -> f64 {
         a = next;
     }
     a
+}
+
+/// The real root of the derivative of a convex polynomial of degree 2 to 4 (`c`, lowest
+/// first, trimmed), in closed form: `−c1 / 2c2` for a quadratic; for a quartic the one real
+/// root of the increasing cubic `4c4 α³ + 3c3 α² + 2c2 α + c1` (Cardano's formula on the
+/// depressed cubic `s³ + P s + Q`, `P ≥ 0` for an increasing cubic, in the form without
+/// cancellation: `s = w − P/(3w)`, `w = −sign(Q) ∛(|Q|/2 + √((Q/2)² + (P/3)³))`). `None` for
+/// other degrees or where the formula is not finite; a starting point only (its rounding is
+/// polished by [`minimise_on`]'s Newton steps).
+fn quartic_minimiser(c: &[f64]) -> Option<f64> {
+    let root = match c.len() {
+        3 => -c[1] / (2.0 * c[2]),
+        5 => {
+            let (a, b, cc, d) = (4.0 * c[4], 3.0 * c[3], 2.0 * c[2], c[1]);
+            let shift = b / (3.0 * a);
+            let p = (3.0 * a * cc - b * b) / (3.0 * a * a);
+            let q = (2.0 * b * b * b - 9.0 * a * b * cc + 27.0 * a * a * d) / (27.0 * a * a * a);
+            let disc = (0.5 * q) * (0.5 * q) + (p / 3.0) * (p / 3.0) * (p / 3.0);
+            if !(disc >= 0.0) {
+                return None;
+            }
+            let w = -(0.5 * q.abs() + disc.sqrt()).cbrt() * q.signum();
+            let s = if w == 0.0 { 0.0 } else { w - p / (3.0 * w) };
+            s - shift
+        }
+        _ => return None,
+    };
+    root.is_finite().then_some(root)
 }
 
 /// The exact line search: the step `α` minimising the cost along the Newton direction, whose
@@ -192,4 +230,95 @@ pub fn exact<const NX: usize, const NU: usize>(
     // coefficients cannot accept a worse plan.
     let j = closed_loop_trial(pb, costs, gains, plan, alpha, u_trial, x_trial);
     (j <= j0 + settings.armijo * alpha * slope).then_some(j)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `Σ_t w_t (v_t + α d_t)^p_t`, lowest coefficient first.
+    fn convex(terms: &[(f64, f64, f64, u32)]) -> [f64; 5] {
+        let mut c = [0.0; 5];
+        for &(w, v, d, p) in terms {
+            let binom: &[f64] = if p == 2 {
+                &[1.0, 2.0, 1.0]
+            } else {
+                &[1.0, 4.0, 6.0, 4.0, 1.0]
+            };
+            for (i, b) in binom.iter().enumerate() {
+                c[i] += w * b * v.powi(p as i32 - i as i32) * d.powi(i as i32);
+            }
+        }
+        c
+    }
+
+    /// The root of the increasing derivative on `[0, hi]` by bisection to the last bit.
+    fn bisect(c: &[f64], hi: f64) -> f64 {
+        let (mut lo, mut up) = (0.0f64, hi);
+        for _ in 0..200 {
+            let mid = 0.5 * (lo + up);
+            if eval(c, mid).1 > 0.0 {
+                up = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        0.5 * (lo + up)
+    }
+
+    #[test]
+    fn the_closed_form_start_is_the_root_and_the_minimiser_matches_bisection() {
+        let mut s = 7u64;
+        let mut next = move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        let mut cases: Vec<[f64; 5]> = (0..200)
+            .map(|_| {
+                let terms: Vec<_> = (0..6)
+                    .map(|i| {
+                        let scale = 10f64.powf(3.0 * next());
+                        (
+                            scale * next().abs(),
+                            next().abs(),
+                            -next().abs() * 2.0,
+                            if i % 2 == 0 { 4 } else { 2 },
+                        )
+                    })
+                    .collect();
+                convex(&terms)
+            })
+            .collect();
+        // Along the first step from an LQ seed on the unstable ankle-hip body (a quartic
+        // term dominating: from α = 1 Newton needed 22 steps).
+        cases.push([
+            0.004818832608708711,
+            -0.00185505320158943,
+            0.0009275266007947151,
+            -9.717099908926503,
+            327114.67108235235,
+        ]);
+        // Descent directions only (the exact line search is not made otherwise).
+        assert!(cases.iter().all(|c| c[1] < 0.0));
+        // A pure quadratic.
+        cases.push([1.0, -3.0, 2.0, 0.0, 0.0]);
+        for c in &cases {
+            let want = bisect(c, 8.0);
+            let got = minimise_on(c, 8.0);
+            assert!(
+                (got - want).abs() <= 1e-12 * want.max(1.0),
+                "{c:?}: {got} vs bisection {want}"
+            );
+            if want < 8.0 {
+                let deg = c.iter().rposition(|v| *v != 0.0).unwrap();
+                let start = quartic_minimiser(&c[..=deg]).expect("degree 2 or 4");
+                assert!(
+                    (start - want).abs() <= 1e-6 * want.max(1e-3),
+                    "{c:?}: closed form {start} vs {want}"
+                );
+            }
+        }
+    }
 }
