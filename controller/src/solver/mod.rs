@@ -111,7 +111,8 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
         self.problem.rollout(x0, &self.u, &mut self.x);
     }
 
-    /// The last Newton direction `(dx, du)` ([`Solver::newton_step`] computes it).
+    /// The last Newton direction `(dx, du)` ([`Solver::newton_step`] computes it; a solve only
+    /// with the exact line search: backtracking needs the step's gains alone).
     pub fn direction(&self) -> (&[SVector<f64, NX>], &[SVector<f64, NU>]) {
         (&self.dx, &self.du)
     }
@@ -126,10 +127,6 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
     /// [`Solver::newton_step`] unless the plan has converged (`λ²/2 ≤ stop` after the backward
     /// pass: [`riccati::newton_step_unless_converged`]).
     fn step_unless_converged(&mut self, stop: f64) -> Result<f64, f64> {
-        let poly = match self.settings.line_search {
-            LineSearch::Exact => Some(&mut self.polynomial),
-            LineSearch::Armijo => None,
-        };
         riccati::newton_step_unless_converged(
             &self.problem,
             &self.x,
@@ -137,7 +134,7 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
             &mut self.ws,
             &mut self.dx,
             &mut self.du,
-            poly,
+            Some(&mut self.polynomial).filter(|_| self.settings.line_search == LineSearch::Exact),
             stop,
         )
     }
@@ -233,7 +230,20 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
             } else {
                 self.settings.tolerance * objective.abs().max(self.settings.tolerance_floor)
             };
-            let lambda2 = match self.step_unless_converged(stop) {
+            // Backtracking needs the step's gains and slope only (its trials are the gains'
+            // closed-loop rollouts), so it skips the forward pass; the exact line search needs
+            // the direction's polynomial, formed there.
+            let step = match self.settings.line_search {
+                LineSearch::Exact => self.step_unless_converged(stop),
+                LineSearch::Armijo => riccati::newton_gains_unless_converged(
+                    &self.problem,
+                    &self.x,
+                    &self.u,
+                    &mut self.ws,
+                    stop,
+                ),
+            };
+            let lambda2 = match step {
                 Ok(l) if 0.5 * l > stop => l,
                 Ok(l) | Err(l) => {
                     decrement = 0.5 * l;

@@ -139,16 +139,42 @@ pub fn newton_step_unless_converged<const NX: usize, const NU: usize>(
     stop: f64,
 ) -> Result<f64, f64> {
     match polynomial {
-        Some(c) => step::<NX, NU, true>(pb, x, u, ws, dx, du, c, stop),
-        None => step::<NX, NU, false>(pb, x, u, ws, dx, du, &mut [0.0; MAX_POWER + 1], stop),
+        Some(c) => step::<NX, NU, true, true>(pb, x, u, ws, dx, du, c, stop),
+        None => step::<NX, NU, false, true>(pb, x, u, ws, dx, du, &mut [0.0; MAX_POWER + 1], stop),
     }
+}
+
+/// The backward pass only: the step's gains into `ws` ([`Workspace::gains`]) and `Ok(λ²)`, the
+/// squared decrement it sums (`Err(λ²)` when `λ²/2 ≤ stop`, as
+/// [`newton_step_unless_converged`]). What backtracking needs: its trials are the gains'
+/// closed-loop rollouts ([`super::line_search::closed_loop_trial`]) and its slope is `−λ²`
+/// (equal to the forward pass's `∇J'Δ` to rounding: `controller/tests/newton.rs`), so the
+/// forward pass that forms `(dx, du)` is not made.
+#[track_caller]
+pub fn newton_gains_unless_converged<const NX: usize, const NU: usize>(
+    pb: &Problem<NX, NU>,
+    x: &[SVector<f64, NX>],
+    u: &[SVector<f64, NU>],
+    ws: &mut Workspace<NX, NU>,
+    stop: f64,
+) -> Result<f64, f64> {
+    step::<NX, NU, false, false>(
+        pb,
+        x,
+        u,
+        ws,
+        &mut [],
+        &mut [],
+        &mut [0.0; MAX_POWER + 1],
+        stop,
+    )
 }
 
 /// The step's two passes, compiled twice: for the baseline x86-64 and for AVX2, picked at run
 /// time by the CPU (`multiversion`). Both do the same operations in the same order (no
 /// fused multiply-add is allowed to form), so they give the same numbers, bit for bit.
 #[multiversion::multiversion(targets("x86_64+avx2+avx"))]
-fn step<const NX: usize, const NU: usize, const POLY: bool>(
+fn step<const NX: usize, const NU: usize, const POLY: bool, const FORWARD: bool>(
     pb: &Problem<NX, NU>,
     x: &[SVector<f64, NX>],
     u: &[SVector<f64, NU>],
@@ -160,14 +186,14 @@ fn step<const NX: usize, const NU: usize, const POLY: bool>(
 ) -> Result<f64, f64> {
     let n = pb.horizon;
     assert!(
-        x.len() == n + 1 && dx.len() == n + 1,
+        x.len() == n + 1 && (!FORWARD || dx.len() == n + 1),
         "states: {} and {} entries, expected {}",
         x.len(),
         dx.len(),
         n + 1
     );
     assert!(
-        u.len() == n && du.len() == n,
+        u.len() == n && (!FORWARD || du.len() == n),
         "inputs: {} and {} entries, expected {n}",
         u.len(),
         du.len()
@@ -209,6 +235,9 @@ fn step<const NX: usize, const NU: usize, const POLY: bool>(
 
     if 0.5 * lambda2 <= stop {
         return Err(lambda2);
+    }
+    if !FORWARD {
+        return Ok(lambda2);
     }
 
     // Forward: dx is the linear rollout of du (as the rollout of u + α du will be), so the slope
