@@ -7,7 +7,9 @@ use common::*;
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use stance_common::lqr;
 use stance_controller::solver::LineSearch;
-use stance_controller::solver::riccati::{Workspace, newton_step, newton_step_unless_converged};
+use stance_controller::solver::riccati::{
+    Workspace, newton_gains_unless_converged, newton_step, newton_step_unless_converged,
+};
 use stance_controller::{
     Problem, Settings, Solver, StageDerivatives, StageTerm, StageTermKind, Status, WarmStart, dense,
 };
@@ -91,6 +93,42 @@ fn the_backward_pass_decrement_is_the_forward_pass_slope() {
             dx.iter().all(|v| v.iter().all(|e| *e == 7.0))
                 && du.iter().all(|v| v.iter().all(|e| *e == 7.0)),
             "N {n}: the skipped forward pass wrote into the direction"
+        );
+    }
+}
+
+/// The backward pass alone (what backtracking makes) leaves the same gains as the whole step,
+/// bit for bit, and returns the step's backward `λ²`.
+#[test]
+fn the_gains_only_pass_is_the_steps_backward_pass() {
+    let mut r = rng(13);
+    for n in [1usize, 7, 40] {
+        let pb: Problem<4, 2> = random_problem(&mut r, n, &[2, 4, 6]);
+        let (x, u) = random_plan::<4, 2>(&mut r, n, false);
+        let mut dx = vec![SVector::zeros(); n + 1];
+        let mut du = vec![SVector::zeros(); n];
+        let mut whole = Workspace::new(&pb);
+        let back = newton_step_unless_converged(
+            &pb,
+            &x,
+            &u,
+            &mut whole,
+            &mut dx,
+            &mut du,
+            None,
+            f64::INFINITY,
+        )
+        .expect_err("stop at infinity: the backward pass's λ²");
+        let mut alone = Workspace::new(&pb);
+        let l = newton_gains_unless_converged(&pb, &x, &u, &mut alone, f64::NEG_INFINITY)
+            .expect("no stop");
+        assert_eq!(l, back, "N {n}");
+        assert_eq!(alone.gains().0, whole.gains().0, "N {n}: K");
+        assert_eq!(alone.gains().1, whole.gains().1, "N {n}: k");
+        assert_eq!(
+            newton_gains_unless_converged(&pb, &x, &u, &mut alone, f64::INFINITY),
+            Err(back),
+            "N {n}: a stop above it"
         );
     }
 }

@@ -185,7 +185,8 @@ fn quartic_minimiser(c: &[f64]) -> Option<f64> {
             let p = (3.0 * a * cc - b * b) / (3.0 * a * a);
             let q = (2.0 * b * b * b - 9.0 * a * b * cc + 27.0 * a * a * d) / (27.0 * a * a * a);
             let disc = (0.5 * q) * (0.5 * q) + (p / 3.0) * (p / 3.0) * (p / 3.0);
-            if !(disc >= 0.0) {
+            // Negative (rounding in a nearly double root) or NaN: no closed form.
+            if disc.is_nan() || disc < 0.0 {
                 return None;
             }
             let w = -(0.5 * q.abs() + disc.sqrt()).cbrt() * q.signum();
