@@ -99,6 +99,52 @@ impl<const NX: usize, const NU: usize> Costs<NX, NU> {
         }
     }
 
+    /// The Hessian blocks, at `(x0, 0)`, of the quadratic that matches every term's value
+    /// there: `w v^p` replaced by `w |v0|^{p−2} v²`, whose Hessian is `2/(p(p−1))` of the
+    /// term's own (tangent) Hessian at `v0` (a sixth of it for the thesis's fourth powers; the
+    /// squares are their own match), the terminal block likewise into `QN`. The weights of the
+    /// LQ seed ([`super::riccati::lq_seed`]): the tangent curvature at `x0` is the largest along
+    /// a plan whose states decay from `x0`, where a power's curvature falls as `v^{p−2}`, and
+    /// over-weights the states; the matched quadratic costs what the term costs at `x0`. The
+    /// gradients are left zero.
+    pub fn matched_quadratic(
+        &self,
+        x0: &SVector<f64, NX>,
+        d: &mut StageDerivatives<NX, NU>,
+        QN: &mut SMatrix<f64, NX, NX>,
+    ) {
+        let u0 = SVector::<f64, NU>::zeros();
+        // The gathered squares and fourth powers: 2 w2 + 2 w4 v0².
+        // Scratch for the gradients the term derivatives add (not used).
+        let mut q = SVector::<f64, NX>::zeros();
+        let matched =
+            |w2: &[f64], w4: &[f64], v: &[f64], i: usize| 2.0 * w2[i] + 2.0 * w4[i] * v[i] * v[i];
+        d.Q.fill(0.0);
+        d.S.fill(0.0);
+        d.R.fill(0.0);
+        QN.fill(0.0);
+        for i in 0..NX {
+            d.Q[(i, i)] = matched(&self.x2, &self.x4, x0.as_slice(), i);
+            QN[(i, i)] = d.Q[(i, i)];
+        }
+        for i in 0..NU {
+            d.R[(i, i)] = matched(&self.u2, &self.u4, u0.as_slice(), i);
+        }
+        for t in &self.other {
+            let f = 2.0 / (t.power * (t.power - 1)) as f64;
+            let mut one = StageDerivatives::default();
+            t.add_derivatives(x0, &u0, &mut one);
+            d.Q += one.Q * f;
+            d.S += one.S * f;
+            d.R += one.R * f;
+            let mut qn = SMatrix::zeros();
+            t.add_terminal_derivatives(x0, &mut q, &mut qn);
+            *QN += qn * f;
+        }
+        add_terminal_matrix(self.terminal.as_ref(), x0, &mut q, QN);
+        (d.q, d.r) = (SVector::zeros(), SVector::zeros());
+    }
+
     /// Gradient and Hessian of the terminal cost, as [`Problem::terminal_derivatives`].
     pub fn terminal_derivatives(
         &self,
@@ -373,5 +419,69 @@ mod tests {
                 assert!((p - want).abs() <= 1e-12 * want.max(1.0), "{p} vs {want}");
             }
         }
+    }
+
+    /// The seed's weights are the Hessian of the quadratic matching each term at `(x0, 0)`: its
+    /// value along any direction `z = (dx, du)` is `Σ_t w |v_t(x0, 0)|^{p−2} v_t(z)²`, formed
+    /// here term by term from the problem's list (the terminal block the same, with `x' P x`
+    /// its own match), and at `z = (x0, 0)` it is the cost itself.
+    #[test]
+    fn the_matched_quadratic_is_each_terms_quadratic_through_its_value() {
+        let pb = problem();
+        let costs = Costs::new(&pb);
+        let x0 = SVector::<f64, 4>::new(0.3, -0.2, 0.5, 0.1);
+        let u0 = SVector::<f64, 2>::zeros();
+        let mut d = StageDerivatives::<4, 2>::default();
+        let mut qn = SMatrix::<f64, 4, 4>::zeros();
+        costs.matched_quadratic(&x0, &mut d, &mut qn);
+        assert_eq!(d.q, SVector::<f64, 4>::zeros());
+        assert_eq!(d.r, SVector::<f64, 2>::zeros());
+        let dirs = [
+            (x0, u0),
+            (
+                SVector::<f64, 4>::new(1.0, 0.0, 0.0, 0.0),
+                SVector::<f64, 2>::new(0.0, 0.0),
+            ),
+            (
+                SVector::<f64, 4>::new(0.2, -0.7, 0.4, 1.1),
+                SVector::<f64, 2>::new(3.0, -5.0),
+            ),
+            (
+                SVector::<f64, 4>::new(0.0, 0.0, 0.0, 0.0),
+                SVector::<f64, 2>::new(1.0, 2.0),
+            ),
+        ];
+        for (dx, du) in dirs {
+            let model = 0.5
+                * ((dx.transpose() * d.Q * dx)[0]
+                    + 2.0 * (du.transpose() * d.S * dx)[0]
+                    + (du.transpose() * d.R * du)[0]);
+            let mut want = 0.0;
+            let mut want_n = 0.0;
+            for t in &pb.terms {
+                let (v0, v) = (
+                    t.value_of(&x0, Some(&u0)).unwrap(),
+                    t.value_of(&dx, Some(&du)).unwrap(),
+                );
+                want += t.weight * v0.abs().powi(t.power as i32 - 2) * v * v;
+                if let (Some(v0), Some(v)) = (t.value_of(&x0, None), t.value_of(&dx, None)) {
+                    want_n += t.weight * v0.abs().powi(t.power as i32 - 2) * v * v;
+                }
+            }
+            want_n += (dx.transpose() * pb.terminal.unwrap() * dx)[0];
+            let model_n = 0.5 * (dx.transpose() * qn * dx)[0];
+            assert!(
+                (model - want).abs() <= 1e-12 * want.abs().max(1.0),
+                "{model} vs {want}"
+            );
+            assert!(
+                (model_n - want_n).abs() <= 1e-12 * want_n.abs().max(1.0),
+                "terminal {model_n} vs {want_n}"
+            );
+        }
+        // Through the cost's value at x0.
+        let at = 0.5 * (x0.transpose() * d.Q * x0)[0];
+        let cost = costs.stage_cost(&x0, &u0);
+        assert!((at - cost).abs() <= 1e-12 * cost, "{at} vs the cost {cost}");
     }
 }

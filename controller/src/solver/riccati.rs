@@ -265,12 +265,18 @@ fn step<const NX: usize, const NU: usize, const POLY: bool, const FORWARD: bool>
 
 /// Relative change of the LQ seed's gain from one stage to the next below which the seed's
 /// recursion stops (`lq_seed`). Measured here (`stance solve`, ankle-hip, from Table 6.2's
-/// state and from a small lean; the COP model): the Newton iterations are the same with the
-/// whole recursion, and the recursion stops 13 stages early of 40.
+/// state, four other starts and the COP model, with the matched-quadratic weights): the Newton
+/// iterations are the same with the whole recursion (tolerance 0), and it stops early.
 const SEED_GAIN_TOL: f64 = 1e-4;
 
 /// Seeds a cold start: the closed-loop rollout, from `x0`, of the time-invariant LQ regulator
-/// whose weights are the cost's Hessian blocks at `(x0, 0)` (terminal block at `x0`).
+/// whose weights are the Hessian blocks of the quadratic matching the cost at `(x0, 0)`
+/// (`Costs::matched_quadratic`: `w v^p` → `w |v0|^{p−2} v²`, terminal block likewise). The
+/// tangent Hessian there, `p (p−1) w v0^{p−2}` (six times the matched one for a fourth power),
+/// over-weights a plan whose states decay from `x0`;
+/// with the matched one the Newton iterations from a cold start fall (`stance solve`, ankle-hip,
+/// five starts: Armijo 15/6/9/9/8 → 15/4/7/8/7, exact 9/4/8/8/7 → 9/4/5/6/6; at N = 160 from
+/// Table 6.2's state 21 → 10 and 14 → 6; `ch6-hip-strategy` 12 → 8 and 10 → 9).
 ///
 /// Starting Newton from zero inputs on an unstable body lets the rollout grow like `e^{λT}`,
 /// where a quartic term makes Newton contract the error by only 1/3 per step; this seed is
@@ -287,14 +293,12 @@ pub fn lq_seed<const NX: usize, const NU: usize>(
     x: &mut [SVector<f64, NX>],
 ) {
     let n = pb.horizon;
-    // The frozen weights: the Hessian blocks at (x0, 0), with zero gradients (only the gains
-    // and P of the kernels' stage are used).
+    // The frozen weights: the Hessian blocks of the quadratic matching the cost at (x0, 0)
+    // (`Costs::matched_quadratic`), with zero gradients (only the gains and P of the kernels'
+    // stage are used).
     let mut d = StageDerivatives::default();
-    ws.costs.stage_derivatives(x0, &SVector::zeros(), &mut d);
-    (d.q, d.r) = (SVector::zeros(), SVector::zeros());
-    let mut q = SVector::<f64, NX>::zeros();
     let mut P = SMatrix::<f64, NX, NX>::zeros();
-    ws.costs.terminal_derivatives(x0, &mut q, &mut P);
+    ws.costs.matched_quadratic(x0, &mut d, &mut P);
     let (A, B) = (&pb.a, &pb.b);
     let zx = SVector::<f64, NX>::zeros();
     // The weights do not change over the stages, so the gains converge (backwards) to the
