@@ -114,9 +114,9 @@ impl<const NX: usize, const NU: usize> Costs<NX, NU> {
         QN: &mut SMatrix<f64, NX, NX>,
     ) {
         let u0 = SVector::<f64, NU>::zeros();
-        // The gathered squares and fourth powers: 2 w2 + 2 w4 v0².
         // Scratch for the gradients the term derivatives add (not used).
         let mut q = SVector::<f64, NX>::zeros();
+        // The gathered squares and fourth powers: 2 w2 + 2 w4 v0².
         let matched =
             |w2: &[f64], w4: &[f64], v: &[f64], i: usize| 2.0 * w2[i] + 2.0 * w4[i] * v[i] * v[i];
         d.Q.fill(0.0);
