@@ -116,19 +116,18 @@ impl<const NX: usize, const NU: usize> Costs<NX, NU> {
         let u0 = SVector::<f64, NU>::zeros();
         // Scratch for the gradients the term derivatives add (not used).
         let mut q = SVector::<f64, NX>::zeros();
-        // The gathered squares and fourth powers: 2 w2 + 2 w4 v0².
-        let matched =
-            |w2: &[f64], w4: &[f64], v: &[f64], i: usize| 2.0 * w2[i] + 2.0 * w4[i] * v[i] * v[i];
+        // The gathered squares and fourth powers: 2 w2 + 2 w4 v0² on the states (the stage's
+        // and the terminal block), 2 w2 on the inputs (at u = 0 a fourth power has no match).
         d.Q.fill(0.0);
         d.S.fill(0.0);
         d.R.fill(0.0);
         QN.fill(0.0);
         for i in 0..NX {
-            d.Q[(i, i)] = matched(&self.x2, &self.x4, x0.as_slice(), i);
+            d.Q[(i, i)] = 2.0 * self.x2[i] + 2.0 * self.x4[i] * x0[i] * x0[i];
             QN[(i, i)] = d.Q[(i, i)];
         }
         for i in 0..NU {
-            d.R[(i, i)] = matched(&self.u2, &self.u4, u0.as_slice(), i);
+            d.R[(i, i)] = 2.0 * self.u2[i];
         }
         for t in &self.other {
             let f = 2.0 / (t.power * (t.power - 1)) as f64;

@@ -225,8 +225,11 @@ fn step<const NX: usize, const NU: usize, const POLY: bool, const FORWARD: bool>
         }
         let (st, _) = super::kernels::stage(A, B, &P, &p, &d, 0.0);
         lambda2 += st.decrement;
-        ws.q[k] = d.q;
-        ws.r[k] = d.r;
+        if FORWARD {
+            // The gradient, for the forward pass's slope.
+            ws.q[k] = d.q;
+            ws.r[k] = d.r;
+        }
         ws.K[k] = st.K;
         ws.k[k] = st.k;
         P = st.P;
