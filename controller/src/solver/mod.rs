@@ -120,13 +120,26 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
     /// Computes the Newton step at the current plan; returns `λ²` (the squared Newton
     /// decrement, `-∇J'Δ`). With the exact line search, the cost along it too.
     pub fn newton_step(&mut self) -> f64 {
-        self.step_unless_converged(f64::NEG_INFINITY)
+        self.step_unless_converged(f64::NEG_INFINITY, true)
             .unwrap_or_else(|l| l)
     }
 
     /// [`Solver::newton_step`] unless the plan has converged (`λ²/2 ≤ stop` after the backward
-    /// pass: [`riccati::newton_step_unless_converged`]).
-    fn step_unless_converged(&mut self, stop: f64) -> Result<f64, f64> {
+    /// pass: [`riccati::newton_step_unless_converged`]). Without `direction`, and with
+    /// backtracking, the backward pass alone ([`riccati::newton_gains_unless_converged`]): its
+    /// trials are the gains' closed-loop rollouts and its slope `−λ²`, so `(dx, du)` are not
+    /// formed; the exact line search needs the direction's polynomial, formed with it.
+    fn step_unless_converged(&mut self, stop: f64, direction: bool) -> Result<f64, f64> {
+        let exact = self.settings.line_search == LineSearch::Exact;
+        if !(direction || exact) {
+            return riccati::newton_gains_unless_converged(
+                &self.problem,
+                &self.x,
+                &self.u,
+                &mut self.ws,
+                stop,
+            );
+        }
         riccati::newton_step_unless_converged(
             &self.problem,
             &self.x,
@@ -134,7 +147,7 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
             &mut self.ws,
             &mut self.dx,
             &mut self.du,
-            Some(&mut self.polynomial).filter(|_| self.settings.line_search == LineSearch::Exact),
+            Some(&mut self.polynomial).filter(|_| exact),
             stop,
         )
     }
@@ -230,20 +243,7 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
             } else {
                 self.settings.tolerance * objective.abs().max(self.settings.tolerance_floor)
             };
-            // Backtracking needs the step's gains and slope only (its trials are the gains'
-            // closed-loop rollouts), so it skips the forward pass; the exact line search needs
-            // the direction's polynomial, formed there.
-            let step = match self.settings.line_search {
-                LineSearch::Exact => self.step_unless_converged(stop),
-                LineSearch::Armijo => riccati::newton_gains_unless_converged(
-                    &self.problem,
-                    &self.x,
-                    &self.u,
-                    &mut self.ws,
-                    stop,
-                ),
-            };
-            let lambda2 = match step {
+            let lambda2 = match self.step_unless_converged(stop, false) {
                 Ok(l) if 0.5 * l > stop => l,
                 Ok(l) | Err(l) => {
                     decrement = 0.5 * l;
