@@ -199,6 +199,7 @@ fn values(path: &Path) -> (Vec<String>, Vec<Vec<String>>) {
 
 #[test]
 fn lockstep_across_the_tunnel_equals_stance_simulate_bit_for_bit() {
+    let _one = serial();
     let x = Split::new("ls");
     let sc = scenario("sip-2-2-transient.toml");
     let sim = x.dir.join("sim");
@@ -239,6 +240,7 @@ fn lockstep_across_the_tunnel_equals_stance_simulate_bit_for_bit() {
 
 #[test]
 fn a_realtime_loop_across_the_tunnel_runs_and_ends_with_the_plant() {
+    let _one = serial();
     let x = Split::new("rt");
     let sc = scenario("sip-2-2-transient.toml");
     let mut b = x.run_b(&sc, &["--duration", "4"]);
@@ -284,6 +286,7 @@ fn a_realtime_loop_across_the_tunnel_runs_and_ends_with_the_plant() {
 
 #[test]
 fn a_killed_tunnel_is_an_outage_on_the_fallback_and_the_loop_resumes_on_its_restart() {
+    let _one = serial();
     let mut x = Split::new("kill");
     // The plant balances on its own LQR fallback while the link is down (docs/scenarios.md).
     let base = std::fs::read_to_string(scenario("sip-2-2-transient.toml")).unwrap();

@@ -13,12 +13,6 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// One real-time loop at a time: two on two cores would measure the harness.
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    LOCK.lock().unwrap_or_else(|e| e.into_inner())
-}
-
 fn top_json(instance: &str) -> Value {
     let out = stance(&["top", "--once", "--json", "--instance", instance]);
     ok(&out);

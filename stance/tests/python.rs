@@ -18,13 +18,6 @@ fn example(script: &str, args: &[&str]) -> Command {
     c
 }
 
-/// The real-time tests run one at a time: two real-time loops plus their Python processes on
-/// two cores would measure the test harness, not the protocol.
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    LOCK.lock().unwrap_or_else(|e| e.into_inner())
-}
-
 #[test]
 fn a_python_plant_closes_the_loop_in_real_time_at_50_hz() {
     let _one_at_a_time = serial();
