@@ -22,8 +22,14 @@ type Cm<const R: usize, const C: usize> = [[f64; R]; C];
 /// dependent chain of additions is half as long as a running sum's.
 #[inline(always)]
 fn sum<const K: usize>(f: impl Fn(usize) -> f64) -> f64 {
-    let (mut even, mut odd) = (0.0, 0.0);
-    let mut k = 0;
+    // Each partial sum starts at its first term (not at 0.0 + it), as the AVX2 kernel does.
+    match K {
+        0 => return 0.0,
+        1 => return f(0),
+        _ => {}
+    }
+    let (mut even, mut odd) = (f(0), f(1));
+    let mut k = 2;
     while k + 1 < K {
         even += f(k);
         odd += f(k + 1);
@@ -36,12 +42,15 @@ fn sum<const K: usize>(f: impl Fn(usize) -> f64) -> f64 {
 }
 
 /// `a b`, column by column (each column of the result a combination of `a`'s columns: the
-/// form that vectorises over the rows).
+/// form that vectorises over the rows), each sum in the order of `k` from its first term.
 #[inline(always)]
 fn mul<const R: usize, const K: usize, const C: usize>(a: &Cm<R, K>, b: &Cm<K, C>) -> Cm<R, C> {
     let mut out = [[0.0; R]; C];
     for c in 0..C {
-        for k in 0..K {
+        for r in 0..R {
+            out[c][r] = a[0][r] * b[c][0];
+        }
+        for k in 1..K {
             let bkc = b[c][k];
             for r in 0..R {
                 out[c][r] += a[k][r] * bkc;
@@ -135,6 +144,9 @@ fn backward<const N: usize, const C: usize>(l: &Cm<N, N>, b: &Cm<N, C>) -> Cm<N,
     x
 }
 
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod avx2;
+
 /// What one backward stage produces.
 pub struct Stage<const NX: usize, const NU: usize> {
     /// Feedback gain `K`.
@@ -151,7 +163,7 @@ pub struct Stage<const NX: usize, const NU: usize> {
 }
 
 /// One backward Riccati stage from the next stage's `(P, p)` (`P` symmetric) and this
-/// stage's derivatives. When `Quu` is not positive definite (only possible without an `r u²`
+/// stage's derivatives (the Newton step's ridges are in them). When `Quu` is not positive definite (only possible without an `r u²`
 /// term) it is ridged by `1e-12 |tr Quu|`; when that fails too the stage has no control
 /// (`K = 0`, `k = 0`, `P = Qxx`, `p = qx`) and the flag is `false`.
 #[inline(always)]
@@ -161,7 +173,6 @@ pub fn stage<const NX: usize, const NU: usize>(
     P: &SMatrix<f64, NX, NX>,
     p: &SVector<f64, NX>,
     d: &StageDerivatives<NX, NU>,
-    ridge: f64,
 ) -> (Stage<NX, NU>, bool) {
     let (q, r) = (&d.q, &d.r);
     let (Qk, Sk, Rk) = (&d.Q.data.0, &d.S.data.0, &d.R.data.0);
@@ -193,7 +204,6 @@ pub fn stage<const NX: usize, const NU: usize>(
         for j in 0..NU {
             quu[j][i] += Rk[j][i];
         }
-        quu[i][i] += ridge;
         for j in 0..NX {
             quxt[i][j] += Sk[j][i];
         }
@@ -342,7 +352,7 @@ mod tests {
         let S = SMatrix::<f64, NU, NX>::from_fn(|_, _| 0.1 * next());
         let R = SMatrix::<f64, NU, NU>::identity() * 2.0;
         let d = StageDerivatives { q, r, Q, S, R };
-        let (got, ok) = stage(&a, &b, &P, &p, &d, 0.0);
+        let (got, ok) = stage(&a, &b, &P, &p, &d);
         assert!(ok);
         let want = reference(&a, &b, &P, &p, &d);
         let scale = want.P.amax().max(1.0);
@@ -374,6 +384,142 @@ mod tests {
         }
     }
 
+    /// `A`, `B`, the terminal `(P, p)` and the stages' derivatives.
+    #[cfg(target_arch = "x86_64")]
+    type RandomPass = (
+        SMatrix<f64, 4, 4>,
+        SMatrix<f64, 4, 2>,
+        SMatrix<f64, 4, 4>,
+        SVector<f64, 4>,
+        Vec<StageDerivatives<4, 2>>,
+    );
+
+    /// A random problem of 4 states and 2 inputs over `n` stages: a mildly unstable `A`, every
+    /// block of the derivatives filled (`Q`, `R` positive definite, `S` small), a positive
+    /// definite terminal `P`.
+    #[cfg(target_arch = "x86_64")]
+    fn random_pass(seed: u64, n: usize) -> RandomPass {
+        let mut s = seed.wrapping_add(0x9e3779b97f4a7c15);
+        let mut next = move || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        let a = SMatrix::<f64, 4, 4>::from_fn(|_, _| 0.2 * next()) + SMatrix::identity();
+        let b = SMatrix::<f64, 4, 2>::from_fn(|_, _| next());
+        let m = SMatrix::<f64, 4, 4>::from_fn(|_, _| next());
+        let P = m * m.transpose() + SMatrix::identity();
+        let p = SVector::<f64, 4>::from_fn(|_, _| next());
+        let d = (0..n)
+            .map(|_| {
+                let mq = SMatrix::<f64, 4, 4>::from_fn(|_, _| next());
+                let mr = SMatrix::<f64, 2, 2>::from_fn(|_, _| next());
+                StageDerivatives {
+                    q: SVector::from_fn(|_, _| next()),
+                    r: SVector::from_fn(|_, _| next()),
+                    Q: mq * mq.transpose(),
+                    S: SMatrix::from_fn(|_, _| 0.1 * next()),
+                    R: mr * mr.transpose() + SMatrix::identity() * 0.1,
+                }
+            })
+            .collect();
+        (a, b, P, p, d)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx2_pass_is_the_generic_pass_bit_for_bit() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            eprintln!("this CPU has no AVX2: nothing to compare");
+            return;
+        }
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for seed in 0..50 {
+            let n = 40;
+            let (a, b, P0, p0, d) = random_pass(seed, n);
+            // The generic stage, stage by stage.
+            let (mut P, mut p, mut lambda2) = (P0, p0, 0.0);
+            let mut gains = vec![(SMatrix::<f64, 2, 4>::zeros(), SVector::<f64, 2>::zeros()); n];
+            for k in (0..n).rev() {
+                let (st, ok) = stage(&a, &b, &P, &p, &d[k]);
+                assert!(ok, "seed {seed}: stage {k} not positive definite");
+                gains[k] = (st.K, st.k);
+                (P, p) = (st.P, st.p);
+                lambda2 += st.decrement;
+            }
+            let (mut Pv, mut pv) = (P0, p0);
+            let (mut K, mut kf) = (vec![SMatrix::zeros(); n], vec![SVector::zeros(); n]);
+            let mut asked = Vec::new();
+            // SAFETY: the CPU has AVX2 (checked above); NX = 4, NU = 2; n gains.
+            let got = unsafe {
+                avx2::backward_4x2(
+                    &a,
+                    &b,
+                    &mut Pv,
+                    &mut pv,
+                    n,
+                    |k, out| {
+                        asked.push(k);
+                        *out = d[k];
+                    },
+                    &mut K,
+                    &mut kf,
+                )
+            };
+            assert_eq!(
+                asked,
+                (0..n).rev().collect::<Vec<_>>(),
+                "stages in backward order"
+            );
+            let got = got.expect("every stage positive definite");
+            assert_eq!(got.to_bits(), lambda2.to_bits(), "seed {seed}: decrement");
+            assert_eq!(bits(Pv.as_slice()), bits(P.as_slice()), "seed {seed}: P_0");
+            assert_eq!(bits(pv.as_slice()), bits(p.as_slice()), "seed {seed}: p_0");
+            for k in 0..n {
+                assert_eq!(
+                    bits(K[k].as_slice()),
+                    bits(gains[k].0.as_slice()),
+                    "seed {seed}: K_{k}"
+                );
+                assert_eq!(
+                    bits(kf[k].as_slice()),
+                    bits(gains[k].1.as_slice()),
+                    "seed {seed}: k_{k}"
+                );
+            }
+            // Not one stage's gain copied over the pass: they vary over the stages.
+            assert!(K[0] != K[n - 1]);
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx2_pass_gives_way_where_the_input_block_is_not_positive_definite() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            eprintln!("this CPU has no AVX2: nothing to test");
+            return;
+        }
+        let (a, b, mut P, mut p, mut d) = random_pass(7, 5);
+        // Stage 2 (the third asked for) with an indefinite R that B'P B cannot make positive.
+        d[2].R = SMatrix::<f64, 2, 2>::identity() * -1e9;
+        let (mut K, mut kf) = (vec![SMatrix::zeros(); 5], vec![SVector::zeros(); 5]);
+        // SAFETY: the CPU has AVX2 (checked above); NX = 4, NU = 2; 5 gains.
+        let got = unsafe {
+            avx2::backward_4x2(
+                &a,
+                &b,
+                &mut P,
+                &mut p,
+                5,
+                |k, out| *out = d[k],
+                &mut K,
+                &mut kf,
+            )
+        };
+        assert_eq!(got, None);
+    }
+
     #[test]
     fn a_singular_input_block_leaves_the_stage_without_control() {
         let a = SMatrix::<f64, 2, 2>::identity() * 2.0;
@@ -388,13 +534,17 @@ mod tests {
         );
         let Q = SMatrix::<f64, 2, 2>::identity();
         let d = StageDerivatives { q, r, Q, S, R };
-        let (st, ok) = stage(&a, &b, &P, &q, &d, 0.0);
+        let (st, ok) = stage(&a, &b, &P, &q, &d);
         assert!(!ok);
         assert_eq!(st.K, SMatrix::<f64, 1, 2>::zeros());
         // P = Q + A'PA = 5 I, p = q + A'p = 3 q.
         assert_eq!(st.P, SMatrix::<f64, 2, 2>::identity() * 5.0);
         assert_eq!(st.p, q * 3.0);
-        // A ridge that makes it positive lets it factorise.
-        assert!(stage(&a, &b, &P, &q, &d, 1.5).1);
+        // A positive input block (R = 0.5) factorises.
+        let positive = StageDerivatives {
+            R: SMatrix::<f64, 1, 1>::new(0.5),
+            ..d
+        };
+        assert!(stage(&a, &b, &P, &q, &positive).1);
     }
 }

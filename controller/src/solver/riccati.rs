@@ -210,6 +210,43 @@ fn step<const NX: usize, const NU: usize, const POLY: bool, const FORWARD: bool>
     let (A, B) = (&pb.a, &pb.b);
     let mut P = ws.QN;
     let mut p = ws.q[n];
+    // The ankle-hip sizes on AVX2: the pass in registers (`kernels::avx2`, the same numbers bit
+    // for bit), unless a stage's input block is not positive definite (then the pass below).
+    #[cfg(target_arch = "x86_64")]
+    if NX == 4 && NU == 2 && multiversion::target::target_cfg_f!(target_feature = "avx2") {
+        let (costs, ridge, q, r) = (&ws.costs, &ws.ridge, &mut ws.q, &mut ws.r);
+        let (mut P, mut p) = (P, p);
+        // SAFETY: this is the clone compiled for AVX2, which the dispatch runs only on a CPU
+        // that has it; NX = 4, NU = 2; the gains have n entries (asserted above).
+        let pass = unsafe {
+            super::kernels::avx2::backward_4x2(
+                A,
+                B,
+                &mut P,
+                &mut p,
+                n,
+                |k, d| {
+                    costs.stage_derivatives(&x[k], &u[k], d);
+                    if let Some(ridge) = ridge {
+                        for i in 0..NX {
+                            d.Q[(i, i)] += ridge[i];
+                        }
+                    }
+                    if FORWARD {
+                        q[k] = d.q;
+                        r[k] = d.r;
+                    }
+                },
+                &mut ws.K,
+                &mut ws.k,
+            )
+        };
+        if let Some(lambda2) = pass {
+            return forward::<NX, NU, POLY, FORWARD>(
+                pb, x, u, ws, dx, du, polynomial, stop, lambda2,
+            );
+        }
+    }
     let mut d = StageDerivatives::default();
     let mut lambda2 = 0.0;
     for k in (0..n).rev() {
@@ -223,7 +260,7 @@ fn step<const NX: usize, const NU: usize, const POLY: bool, const FORWARD: bool>
                 d.Q[(i, i)] += ridge[i];
             }
         }
-        let (st, _) = super::kernels::stage(A, B, &P, &p, &d, 0.0);
+        let (st, _) = super::kernels::stage(A, B, &P, &p, &d);
         lambda2 += st.decrement;
         if FORWARD {
             // The gradient, for the forward pass's slope.
@@ -235,7 +272,24 @@ fn step<const NX: usize, const NU: usize, const POLY: bool, const FORWARD: bool>
         P = st.P;
         p = st.p;
     }
+    forward::<NX, NU, POLY, FORWARD>(pb, x, u, ws, dx, du, polynomial, stop, lambda2)
+}
 
+/// The rest of [`step`] after its backward pass: the stop, then the forward pass.
+#[inline(always)]
+fn forward<const NX: usize, const NU: usize, const POLY: bool, const FORWARD: bool>(
+    pb: &Problem<NX, NU>,
+    x: &[SVector<f64, NX>],
+    u: &[SVector<f64, NU>],
+    ws: &mut Workspace<NX, NU>,
+    dx: &mut [SVector<f64, NX>],
+    du: &mut [SVector<f64, NU>],
+    polynomial: &mut [f64; MAX_POWER + 1],
+    stop: f64,
+    lambda2: f64,
+) -> Result<f64, f64> {
+    let n = pb.horizon;
+    let (A, B) = (&pb.a, &pb.b);
     if 0.5 * lambda2 <= stop {
         return Err(lambda2);
     }
@@ -311,7 +365,7 @@ pub fn lq_seed<const NX: usize, const NU: usize>(
     let mut k = n;
     while k > 0 {
         k -= 1;
-        let (st, _) = super::kernels::stage(A, B, &P, &zx, &d, 0.0);
+        let (st, _) = super::kernels::stage(A, B, &P, &zx, &d);
         let stationary = k + 1 < n && {
             let (mut change, mut size) = (0.0f64, 0.0f64);
             for (a, b) in st.K.iter().zip(ws.K[k + 1].iter()) {
