@@ -90,10 +90,25 @@ pub fn affine<const R: usize, const C: usize>(
 /// The factors `L D L'` of a symmetric `N × N` matrix: `L` unit lower-triangular (its
 /// strictly lower part returned; the diagonal is 1) and the reciprocals of `D`; `None` unless
 /// positive definite (every `D_j > 0` and finite).
+///
+/// For `N = 2` the second pivot is `det / m_00` and its reciprocal `m_00 / det`: the two
+/// reciprocals are independent, where the recursion's second waits for the first (the
+/// stage's dependent chain is the Riccati pass's; `kernels/avx2.rs` does the same).
 #[inline(always)]
 fn ldl<const N: usize>(m: &Cm<N, N>) -> Option<(Cm<N, N>, [f64; N])> {
     let mut l = [[0.0; N]; N];
     let (mut d, mut dinv) = ([0.0; N], [0.0; N]);
+    if N == 2 {
+        let (a, b, c) = (m[0][0], m[0][1], m[1][1]);
+        let det = a * c - b * b;
+        if a <= 0.0 || !a.is_finite() || det <= 0.0 || !det.is_finite() {
+            return None;
+        }
+        dinv[0] = 1.0 / a;
+        l[0][1] = b * dinv[0];
+        dinv[1] = a * (1.0 / det);
+        return Some((l, dinv));
+    }
     for j in 0..N {
         // d_j = m_jj − Σ_k l_jk² d_k, l_ij = (m_ij − Σ_k l_ik l_jk d_k) / d_j.
         let mut dj = m[j][j];

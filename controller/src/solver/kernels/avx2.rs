@@ -179,24 +179,20 @@ pub(crate) unsafe fn backward_4x2<const NX: usize, const NU: usize>(
         let qm = &d.Q.data.0;
         let qxx = [0, 1, 2, 3].map(|c| _mm256_add_pd(comb(&atp, &am[c]), load(&qm[c])));
 
-        // Quu = L D L' (unit L: l10), as the generic `ldl`.
+        // Quu = L D L' (unit L: l10; D_1 = det / q00), as the generic `ldl`.
         let (lo, hi) = (_mm256_castpd256_pd128(quu), _mm256_extractf128_pd::<1>(quu));
         let (q00, q10, q11) = (
             _mm_cvtsd_f64(lo),
             _mm_cvtsd_f64(_mm_unpackhi_pd(lo, lo)),
             _mm_cvtsd_f64(_mm_unpackhi_pd(hi, hi)),
         );
-        let d0 = q00;
-        if d0 <= 0.0 || !d0.is_finite() {
+        let det = q00 * q11 - q10 * q10;
+        if q00 <= 0.0 || !q00.is_finite() || det <= 0.0 || !det.is_finite() {
             return None;
         }
-        let dinv0 = 1.0 / d0;
+        let dinv0 = 1.0 / q00;
         let l10 = q10 * dinv0;
-        let d1 = q11 - l10 * l10 * d0;
-        if d1 <= 0.0 || !d1.is_finite() {
-            return None;
-        }
-        let dinv1 = 1.0 / d1;
+        let dinv1 = q00 * (1.0 / det);
         let vl10 = _mm256_set1_pd(l10);
         // Y' = Qux' L'⁻¹, y = L⁻¹ qu; Z' = Y' D⁻¹, z = D⁻¹ y.
         let yt0 = quxt0;
