@@ -384,3 +384,66 @@ pub fn lq_seed<const NX: usize, const NU: usize>(
     }
     pb.rollout_closed_loop(x0, |k, xk| ws.K[k] * xk, u, x);
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::solver::kernels;
+
+    /// The LQ seed's gains as its docs state them, stage by stage with the generic kernel: the
+    /// matched-quadratic weights, zero gradients, back from the terminal block until a gain is
+    /// within `SEED_GAIN_TOL` of the next stage's, which the earlier stages then take.
+    fn seed_gains(pb: &Problem<4, 2>, x0: &SVector<f64, 4>) -> Vec<SMatrix<f64, 2, 4>> {
+        let costs = Costs::new(pb);
+        let mut d = StageDerivatives::default();
+        let mut P = SMatrix::zeros();
+        costs.matched_quadratic(x0, &mut d, &mut P);
+        let n = pb.horizon;
+        let mut gains = vec![SMatrix::<f64, 2, 4>::zeros(); n];
+        for k in (0..n).rev() {
+            let (st, ok) = kernels::stage(&pb.a, &pb.b, &P, &SVector::zeros(), &d);
+            assert!(ok);
+            let stationary = k + 1 < n && {
+                let change = (st.K - gains[k + 1]).amax();
+                change <= SEED_GAIN_TOL * st.K.amax()
+            };
+            gains[k] = st.K;
+            P = st.P;
+            if stationary {
+                let g = gains[k];
+                gains[..k].fill(g);
+                break;
+            }
+        }
+        gains
+    }
+
+    #[test]
+    fn the_lq_seed_is_its_stated_recursion_bit_for_bit() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../scenarios/ankle-hip-ankle-strategy.toml");
+        let sc = stance_common::Scenario::load(&path).unwrap();
+        let pb = crate::from_scenario::problem::<4, 2>(&sc, sc.dt_s, 40).unwrap();
+        let mut ws = Workspace::new(&pb);
+        let (mut u, mut x) = (vec![SVector::zeros(); 40], vec![SVector::zeros(); 41]);
+        for x0 in [
+            SVector::<f64, 4>::from_column_slice(&sc.initial_state()),
+            SVector::<f64, 4>::new(0.02, 0.01, 0.0, 0.0),
+            SVector::<f64, 4>::new(-0.2, 0.1, 0.0, 0.3),
+        ] {
+            lq_seed(&pb, &x0, &mut ws, &mut u, &mut x);
+            let want = seed_gains(&pb, &x0);
+            for k in 0..40 {
+                let bits = |m: &SMatrix<f64, 2, 4>| m.map(f64::to_bits);
+                assert_eq!(bits(&ws.K[k]), bits(&want[k]), "x0 {x0:?}: K_{k}");
+            }
+            // The recursion stopped early (the stationary gain copied) and the gains vary.
+            assert_eq!(want[0], want[1]);
+            assert_ne!(want[0], want[39]);
+            // The seed is the closed-loop rollout of those gains.
+            let mut xr = vec![SVector::zeros(); 41];
+            pb.rollout_closed_loop(&x0, |k, xk| want[k] * xk, &mut u.clone(), &mut xr);
+            assert_eq!(xr, x);
+        }
+    }
+}
