@@ -206,6 +206,14 @@ fn step<const NX: usize, const NU: usize, const POLY: bool, const FORWARD: bool>
             ws.QN[(i, i)] += ridge[i];
         }
     }
+    // The passes take `P` exactly symmetric (`kernels::stage`; the AVX2 pass forms `A'P` as
+    // `(P A)'`): the terminal block's upper triangle from its lower (a linear form's outer
+    // product rounds the two triangles apart).
+    for c in 0..NX {
+        for r in c + 1..NX {
+            ws.QN[(c, r)] = ws.QN[(r, c)];
+        }
+    }
 
     let (A, B) = (&pb.a, &pb.b);
     let mut P = ws.QN;
@@ -416,6 +424,72 @@ mod tests {
             }
         }
         gains
+    }
+
+    /// The Newton step's gains and decrement stage by stage with the generic kernel, as the
+    /// module docs state the recursion (terminal block mirrored from its lower triangle).
+    fn generic_gains(
+        pb: &Problem<4, 2>,
+        x: &[SVector<f64, 4>],
+        u: &[SVector<f64, 2>],
+    ) -> (Vec<SMatrix<f64, 2, 4>>, f64) {
+        let costs = Costs::new(pb);
+        let n = pb.horizon;
+        let (mut p, mut P) = (SVector::zeros(), SMatrix::zeros());
+        costs.terminal_derivatives(&x[n], &mut p, &mut P);
+        for c in 0..4 {
+            for r in c + 1..4 {
+                P[(c, r)] = P[(r, c)];
+            }
+        }
+        let mut d = StageDerivatives::default();
+        let (mut gains, mut lambda2) = (vec![SMatrix::zeros(); n], 0.0);
+        for k in (0..n).rev() {
+            costs.stage_derivatives(&x[k], &u[k], &mut d);
+            let (st, ok) = kernels::stage(&pb.a, &pb.b, &P, &p, &d);
+            assert!(ok);
+            gains[k] = st.K;
+            (P, p) = (st.P, st.p);
+            lambda2 += st.decrement;
+        }
+        (gains, lambda2)
+    }
+
+    #[test]
+    fn the_steps_gains_are_the_stated_recursion_bit_for_bit_with_an_unsymmetric_terminal_block() {
+        // The COP model (its COP term a linear form of states and inputs: Hessian blocks from
+        // outer products) with a terminal P whose triangles differ (a numerically computed P
+        // differs in its last bits; here by 1e-6, so that it shows in the gains): the passes
+        // take the terminal block's lower triangle.
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../scenarios/thesis/ch7-cop-transient-0.1.toml");
+        let sc = stance_common::Scenario::load(&path).unwrap();
+        let mut pb = crate::from_scenario::problem::<4, 2>(&sc, sc.dt_s, 40).unwrap();
+        let m = SMatrix::<f64, 4, 4>::from_fn(|r, c| 0.3 + 0.1 * (r * 4 + c) as f64 / 7.0);
+        let mut PN = m * m.transpose();
+        PN[(0, 1)] *= 1.0 + 1e-6;
+        PN[(2, 3)] *= 1.0 - 1e-6;
+        pb.terminal = Some(PN);
+        let mut ws = Workspace::new(&pb);
+        let x0 = SVector::<f64, 4>::from_column_slice(&sc.initial_state());
+        let (mut u, mut x) = (vec![SVector::zeros(); 40], vec![SVector::zeros(); 41]);
+        lq_seed(&pb, &x0, &mut ws, &mut u, &mut x);
+        let lambda2 = newton_gains_unless_converged(&pb, &x, &u, &mut ws, f64::NEG_INFINITY)
+            .expect("no stop asked");
+        // What the test is about: a terminal block whose triangles differ in rounding.
+        let (mut q, mut QN) = (SVector::zeros(), SMatrix::zeros());
+        Costs::new(&pb).terminal_derivatives(&x[40], &mut q, &mut QN);
+        assert_ne!(
+            QN,
+            QN.transpose(),
+            "the terminal block is exactly symmetric"
+        );
+        let (want, want_l2) = generic_gains(&pb, &x, &u);
+        assert_eq!(lambda2.to_bits(), want_l2.to_bits(), "decrement");
+        for k in 0..40 {
+            let bits = |m: &SMatrix<f64, 2, 4>| m.map(f64::to_bits);
+            assert_eq!(bits(&ws.K[k]), bits(&want[k]), "K_{k}");
+        }
     }
 
     #[test]
