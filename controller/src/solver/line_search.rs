@@ -39,6 +39,47 @@ pub fn closed_loop_trial<const NX: usize, const NU: usize>(
     u_trial: &mut [SVector<f64, NU>],
     x_trial: &mut [SVector<f64, NX>],
 ) -> f64 {
+    // The ankle-hip sizes on AVX2: the chain in registers (`kernels::avx2::trial_4x2`, the
+    // same plan and cost bit for bit), the cost summed as each input is made.
+    #[cfg(target_arch = "x86_64")]
+    if NX == 4 && NU == 2 && std::arch::is_x86_feature_detected!("avx2") {
+        let mut j = 0.0;
+        // SAFETY: the CPU has AVX2 (detected); NX = 4, NU = 2; the lengths are asserted there.
+        unsafe {
+            super::kernels::avx2::trial_4x2(
+                &pb.a,
+                &pb.b,
+                (gain, feedforward),
+                (x, u),
+                step,
+                u_trial,
+                x_trial,
+                |xk, uk| j += costs.stage_cost(xk, uk),
+            )
+        };
+        return j + costs.terminal_cost(&x_trial[u.len()]);
+    }
+    generic_trial(
+        pb,
+        costs,
+        (gain, feedforward),
+        (x, u),
+        step,
+        u_trial,
+        x_trial,
+    )
+}
+
+/// [`closed_loop_trial`] on the generic kernels.
+fn generic_trial<const NX: usize, const NU: usize>(
+    pb: &Problem<NX, NU>,
+    costs: &Costs<NX, NU>,
+    (gain, feedforward): (&[SMatrix<f64, NU, NX>], &[SVector<f64, NU>]),
+    (x, u): (&[SVector<f64, NX>], &[SVector<f64, NU>]),
+    step: f64,
+    u_trial: &mut [SVector<f64, NU>],
+    x_trial: &mut [SVector<f64, NX>],
+) -> f64 {
     // The stage cost is summed as each input is made (its state is known then), beside the
     // rollout's dependent chain.
     let mut j = 0.0;
@@ -236,6 +277,60 @@ pub fn exact<const NX: usize, const NU: usize>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx2_trial_is_the_generic_trial_bit_for_bit() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            eprintln!("this CPU has no AVX2: nothing to compare");
+            return;
+        }
+        // The ankle-hip problem, its LQ seed and the first Newton step's gains from there.
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../scenarios/ankle-hip-ankle-strategy.toml");
+        let sc = stance_common::Scenario::load(&path).unwrap();
+        let pb = crate::from_scenario::problem::<4, 2>(&sc, sc.dt_s, 40).unwrap();
+        let costs = Costs::new(&pb);
+        let mut ws = super::super::riccati::Workspace::new(&pb);
+        let (mut u, mut x) = (vec![SVector::zeros(); 40], vec![SVector::zeros(); 41]);
+        let x0 = SVector::<f64, 4>::from_column_slice(&sc.initial_state());
+        super::super::riccati::lq_seed(&pb, &x0, &mut ws, &mut u, &mut x);
+        super::super::riccati::newton_gains_unless_converged(
+            &pb,
+            &x,
+            &u,
+            &mut ws,
+            f64::NEG_INFINITY,
+        )
+        .unwrap();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for step in [0.0, 0.25, 1.0, 2.7] {
+            let (mut ut, mut xt) = (u.clone(), x.clone());
+            let (mut ug, mut xg) = (u.clone(), x.clone());
+            let j = closed_loop_trial(&pb, &costs, ws.gains(), (&x, &u), step, &mut ut, &mut xt);
+            let jg = generic_trial(&pb, &costs, ws.gains(), (&x, &u), step, &mut ug, &mut xg);
+            assert_eq!(j.to_bits(), jg.to_bits(), "step {step}: cost");
+            for k in 0..40 {
+                assert_eq!(
+                    bits(ut[k].as_slice()),
+                    bits(ug[k].as_slice()),
+                    "step {step}: u_{k}"
+                );
+            }
+            for k in 0..=40 {
+                assert_eq!(
+                    bits(xt[k].as_slice()),
+                    bits(xg[k].as_slice()),
+                    "step {step}: x_{k}"
+                );
+            }
+            // A rollout of its inputs, and not the plan it started from (but at step 0).
+            let mut xr = vec![SVector::zeros(); 41];
+            pb.rollout(&x0, &ut, &mut xr);
+            assert_eq!(xr, xt, "step {step}: the rollout of its inputs");
+            assert_eq!(step == 0.0, ut == u, "step {step}");
+        }
+    }
 
     /// `Σ_t w_t (v_t + α d_t)^p_t`, lowest coefficient first.
     fn convex(terms: &[(f64, f64, f64, u32)]) -> [f64; 5] {

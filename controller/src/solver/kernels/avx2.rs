@@ -251,3 +251,93 @@ pub(crate) unsafe fn backward_4x2<const NX: usize, const NU: usize>(
     store(&mut p.data.0[0], pv);
     Some(lambda2)
 }
+
+/// The closed-loop trial of the line searches (`line_search::closed_loop_trial`) for 4 states
+/// and 2 inputs, its dependent chain `x̃_k → ũ_k → x̃_{k+1}` in registers: `ũ_k = (u_k + step
+/// k_k) + K_k (x̃_k − x_k)`, `x̃_{k+1} = A x̃_k + B ũ_k` from `x̃_0 = x_0`, each in the order of
+/// the generic kernels (`affine`: each row's sum in its two partial sums, `B u` first, then
+/// `A x` added), so the plan is the generic trial's and the rollout of its inputs
+/// ([`crate::problem::Problem::next_state`]) bit for bit. `stage(x̃_k, ũ_k)` is called for
+/// each stage in order (the cost, summed beside the chain).
+///
+/// # Safety
+/// The CPU has AVX2. `NX = 4`, `NU = 2` (asserted); the slices are a horizon's (asserted).
+#[target_feature(enable = "avx2")]
+pub(crate) unsafe fn trial_4x2<const NX: usize, const NU: usize>(
+    a: &SMatrix<f64, NX, NX>,
+    b: &SMatrix<f64, NX, NU>,
+    (gain, feedforward): (&[SMatrix<f64, NU, NX>], &[SVector<f64, NU>]),
+    (x, u): (&[SVector<f64, NX>], &[SVector<f64, NU>]),
+    step: f64,
+    u_trial: &mut [SVector<f64, NU>],
+    x_trial: &mut [SVector<f64, NX>],
+    mut stage: impl FnMut(&SVector<f64, NX>, &SVector<f64, NU>),
+) {
+    let n = u.len();
+    assert!(NX == 4 && NU == 2);
+    assert!(gain.len() >= n && feedforward.len() >= n && x.len() > n);
+    assert!(u_trial.len() >= n && x_trial.len() > n);
+    // SAFETY: with NX = 4 and NU = 2 these are the types they are cast to.
+    let (a, b): (&SMatrix<f64, 4, 4>, &SMatrix<f64, 4, 2>) = unsafe {
+        (
+            &*(a as *const SMatrix<f64, NX, NX>).cast(),
+            &*(b as *const SMatrix<f64, NX, NU>).cast(),
+        )
+    };
+    let (am, bm) = (&a.data.0, &b.data.0);
+    let acol = [load(&am[0]), load(&am[1]), load(&am[2]), load(&am[3])];
+    let bcol = [load(&bm[0]), load(&bm[1])];
+    let vstep = _mm_set1_pd(step);
+    let zero = _mm256_setzero_pd();
+    // SAFETY (every pointer below): x, x_trial are NX = 4 contiguous f64s per entry, u,
+    // u_trial, feedforward 2, gain 2 × 4 (column-major); every index is below n (or n for
+    // the states), within the asserted lengths.
+    let ld = |v: &SVector<f64, NX>| unsafe { _mm256_loadu_pd(v.data.0[0].as_ptr()) };
+    let mut xt = ld(&x[0]);
+    for k in 0..n {
+        let xk = ld(&x[k]);
+        let v = lanes(_mm256_sub_pd(xt, xk));
+        // K's columns as 2-lane registers.
+        let (k01, k23) = unsafe {
+            let kp = gain[k].data.0.as_ptr().cast::<f64>();
+            (_mm256_loadu_pd(kp), _mm256_loadu_pd(kp.add(4)))
+        };
+        let kc = [
+            _mm256_castpd256_pd128(k01),
+            _mm256_extractf128_pd::<1>(k01),
+            _mm256_castpd256_pd128(k23),
+            _mm256_extractf128_pd::<1>(k23),
+        ];
+        let v2 = v.map(|l| _mm256_castpd256_pd128(l));
+        let even = _mm_add_pd(_mm_mul_pd(kc[0], v2[0]), _mm_mul_pd(kc[2], v2[2]));
+        let odd = _mm_add_pd(_mm_mul_pd(kc[1], v2[1]), _mm_mul_pd(kc[3], v2[3]));
+        let (uk, fk) = unsafe {
+            (
+                _mm_loadu_pd(u[k].data.0[0].as_ptr()),
+                _mm_loadu_pd(feedforward[k].data.0[0].as_ptr()),
+            )
+        };
+        let c = _mm_add_pd(uk, _mm_mul_pd(fk, vstep));
+        let ut = _mm_add_pd(c, _mm_add_pd(even, odd));
+        // B ũ (0 + its two terms, as `affine` with a zero offset), then + A x̃.
+        let ub = _mm256_broadcastsd_pd(ut);
+        let ub1 = _mm256_permute4x64_pd::<0x55>(_mm256_castpd128_pd256(ut));
+        let bu = _mm256_add_pd(
+            zero,
+            _mm256_add_pd(_mm256_mul_pd(bcol[0], ub), _mm256_mul_pd(bcol[1], ub1)),
+        );
+        let xl = lanes(xt);
+        let ax = _mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(acol[0], xl[0]), _mm256_mul_pd(acol[2], xl[2])),
+            _mm256_add_pd(_mm256_mul_pd(acol[1], xl[1]), _mm256_mul_pd(acol[3], xl[3])),
+        );
+        unsafe {
+            _mm256_storeu_pd(x_trial[k].data.0[0].as_mut_ptr(), xt);
+            _mm_storeu_pd(u_trial[k].data.0[0].as_mut_ptr(), ut);
+        }
+        // SAFETY: as above (NX = 4, NU = 2).
+        stage(&x_trial[k], &u_trial[k]);
+        xt = _mm256_add_pd(bu, ax);
+    }
+    unsafe { _mm256_storeu_pd(x_trial[n].data.0[0].as_mut_ptr(), xt) };
+}
