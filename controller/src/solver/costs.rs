@@ -144,7 +144,10 @@ impl<const NX: usize, const NU: usize> Costs<NX, NU> {
         (d.q, d.r) = (SVector::zeros(), SVector::zeros());
     }
 
-    /// Gradient and Hessian of the terminal cost, as [`Problem::terminal_derivatives`].
+    /// Gradient and Hessian of the terminal cost, as [`Problem::terminal_derivatives`], the
+    /// Hessian exactly symmetric (its upper triangle taken from its lower: a linear form's
+    /// outer product, or a terminal `P` computed numerically, can round the two apart), as the
+    /// backward passes take it (`kernels::stage`; the AVX2 pass forms `A'P` as `(P A)'`).
     pub fn terminal_derivatives(
         &self,
         x: &SVector<f64, NX>,
@@ -156,6 +159,11 @@ impl<const NX: usize, const NU: usize> Costs<NX, NU> {
             t.add_terminal_derivatives(x, q, Q);
         }
         add_terminal_matrix(self.terminal.as_ref(), x, q, Q);
+        for c in 0..NX {
+            for r in c + 1..NX {
+                Q[(c, r)] = Q[(r, c)];
+            }
+        }
     }
 
     /// Adds the stage cost along `(x + α dx, u + α du)` to the polynomial in `α`.

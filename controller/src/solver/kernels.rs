@@ -445,8 +445,7 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn the_avx2_pass_is_the_generic_pass_bit_for_bit() {
-        if !std::arch::is_x86_feature_detected!("avx2") {
-            eprintln!("this CPU has no AVX2: nothing to compare");
+        if !avx2::cpu_has_avx2() {
             return;
         }
         let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
@@ -511,11 +510,11 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn the_avx2_pass_gives_way_where_the_input_block_is_not_positive_definite() {
-        if !std::arch::is_x86_feature_detected!("avx2") {
-            eprintln!("this CPU has no AVX2: nothing to test");
+        if !avx2::cpu_has_avx2() {
             return;
         }
-        let (a, b, mut P, mut p, mut d) = random_pass(7, 5);
+        let (a, b, P0, p0, mut d) = random_pass(7, 5);
+        let (mut P, mut p) = (P0, p0);
         // Stage 2 (the third asked for) with an indefinite R that B'P B cannot make positive.
         d[2].R = SMatrix::<f64, 2, 2>::identity() * -1e9;
         let (mut K, mut kf) = (vec![SMatrix::zeros(); 5], vec![SVector::zeros(); 5]);
@@ -533,6 +532,7 @@ mod tests {
             )
         };
         assert_eq!(got, None);
+        assert_eq!((P, p), (P0, p0), "(P, p) untouched");
     }
 
     #[test]

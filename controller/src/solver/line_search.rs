@@ -281,8 +281,7 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn the_avx2_trial_is_the_generic_trial_bit_for_bit() {
-        if !std::arch::is_x86_feature_detected!("avx2") {
-            eprintln!("this CPU has no AVX2: nothing to compare");
+        if !super::super::kernels::avx2::cpu_has_avx2() {
             return;
         }
         // The ankle-hip problem, its LQ seed and the first Newton step's gains from there.

@@ -206,14 +206,6 @@ fn step<const NX: usize, const NU: usize, const POLY: bool, const FORWARD: bool>
             ws.QN[(i, i)] += ridge[i];
         }
     }
-    // The passes take `P` exactly symmetric (`kernels::stage`; the AVX2 pass forms `A'P` as
-    // `(P A)'`): the terminal block's upper triangle from its lower (a linear form's outer
-    // product rounds the two triangles apart).
-    for c in 0..NX {
-        for r in c + 1..NX {
-            ws.QN[(c, r)] = ws.QN[(r, c)];
-        }
-    }
 
     let (A, B) = (&pb.a, &pb.b);
     let mut P = ws.QN;
@@ -427,7 +419,8 @@ mod tests {
     }
 
     /// The Newton step's gains and decrement stage by stage with the generic kernel, as the
-    /// module docs state the recursion (terminal block mirrored from its lower triangle).
+    /// module docs state the recursion (the terminal block as `Costs` gives it, mirrored from
+    /// its lower triangle).
     fn generic_gains(
         pb: &Problem<4, 2>,
         x: &[SVector<f64, 4>],
@@ -437,11 +430,7 @@ mod tests {
         let n = pb.horizon;
         let (mut p, mut P) = (SVector::zeros(), SMatrix::zeros());
         costs.terminal_derivatives(&x[n], &mut p, &mut P);
-        for c in 0..4 {
-            for r in c + 1..4 {
-                P[(c, r)] = P[(r, c)];
-            }
-        }
+        assert_eq!(P, P.transpose(), "Costs gives the terminal block symmetric");
         let mut d = StageDerivatives::default();
         let (mut gains, mut lambda2) = (vec![SMatrix::zeros(); n], 0.0);
         for k in (0..n).rev() {
@@ -476,9 +465,10 @@ mod tests {
         lq_seed(&pb, &x0, &mut ws, &mut u, &mut x);
         let lambda2 = newton_gains_unless_converged(&pb, &x, &u, &mut ws, f64::NEG_INFINITY)
             .expect("no stop asked");
-        // What the test is about: a terminal block whose triangles differ in rounding.
+        // What the test is about: a terminal block whose triangles differ (the problem's own,
+        // term by term).
         let (mut q, mut QN) = (SVector::zeros(), SMatrix::zeros());
-        Costs::new(&pb).terminal_derivatives(&x[40], &mut q, &mut QN);
+        pb.terminal_derivatives(&x[40], &mut q, &mut QN);
         assert_ne!(
             QN,
             QN.transpose(),

@@ -17,6 +17,36 @@ use crate::problem::StageDerivatives;
 use core::arch::x86_64::*;
 use nalgebra::{SMatrix, SVector};
 
+/// Whether this CPU has AVX2, for the tests that compare these passes with the generic ones
+/// (they say so and have nothing to compare where it has not).
+#[cfg(test)]
+pub(crate) fn cpu_has_avx2() -> bool {
+    let has = std::arch::is_x86_feature_detected!("avx2");
+    if !has {
+        eprintln!("this CPU has no AVX2: nothing to compare");
+    }
+    has
+}
+
+/// `(A, B)` at their sizes for 4 states and 2 inputs.
+///
+/// # Panics
+/// Unless `NX = 4` and `NU = 2`.
+#[inline(always)]
+fn dynamics_4x2<'a, const NX: usize, const NU: usize>(
+    a: &'a SMatrix<f64, NX, NX>,
+    b: &'a SMatrix<f64, NX, NU>,
+) -> (&'a SMatrix<f64, 4, 4>, &'a SMatrix<f64, 4, 2>) {
+    assert!(NX == 4 && NU == 2);
+    // SAFETY: with NX = 4 and NU = 2 these are the types they are cast to.
+    unsafe {
+        (
+            &*(a as *const SMatrix<f64, NX, NX>).cast(),
+            &*(b as *const SMatrix<f64, NX, NU>).cast(),
+        )
+    }
+}
+
 /// A column of 4 (`m.data.0[c]`).
 #[inline]
 #[target_feature(enable = "avx2")]
@@ -86,7 +116,8 @@ fn transpose(c: &[__m256d; 4]) -> [__m256d; 4] {
 /// derivatives, then the stage as [`super::stage`] into `gain[k]`, `feedforward[k]`; returns
 /// `Σ_k` of the stages' decrements, summed in the order of the stages.
 /// `None` as soon as a stage's `Quu` is not positive definite (only possible without an `r u²`
-/// term): the caller then makes the generic pass, which handles it.
+/// term), `(P, p)` then untouched: the caller makes the generic pass (`riccati::step`'s loop),
+/// which handles it.
 ///
 /// # Safety
 /// The CPU has AVX2. `NX = 4`, `NU = 2` (asserted) and `gain`, `feedforward` have `n` entries.
@@ -102,13 +133,7 @@ pub(crate) unsafe fn backward_4x2<const NX: usize, const NU: usize>(
     feedforward: &mut [SVector<f64, NU>],
 ) -> Option<f64> {
     assert!(NX == 4 && NU == 2 && gain.len() == n && feedforward.len() == n);
-    // SAFETY: with NX = 4 and NU = 2 these are the types they are cast to.
-    let (a, b): (&SMatrix<f64, 4, 4>, &SMatrix<f64, 4, 2>) = unsafe {
-        (
-            &*(a as *const SMatrix<f64, NX, NX>).cast(),
-            &*(b as *const SMatrix<f64, NX, NU>).cast(),
-        )
-    };
+    let (a, b) = dynamics_4x2(a, b);
     // SAFETY: as above.
     let (P, p): (&mut SMatrix<f64, 4, 4>, &mut SVector<f64, 4>) = unsafe {
         (
@@ -277,13 +302,7 @@ pub(crate) unsafe fn trial_4x2<const NX: usize, const NU: usize>(
     assert!(NX == 4 && NU == 2);
     assert!(gain.len() >= n && feedforward.len() >= n && x.len() > n);
     assert!(u_trial.len() >= n && x_trial.len() > n);
-    // SAFETY: with NX = 4 and NU = 2 these are the types they are cast to.
-    let (a, b): (&SMatrix<f64, 4, 4>, &SMatrix<f64, 4, 2>) = unsafe {
-        (
-            &*(a as *const SMatrix<f64, NX, NX>).cast(),
-            &*(b as *const SMatrix<f64, NX, NU>).cast(),
-        )
-    };
+    let (a, b) = dynamics_4x2(a, b);
     let (am, bm) = (&a.data.0, &b.data.0);
     let acol = [load(&am[0]), load(&am[1]), load(&am[2]), load(&am[3])];
     let bcol = [load(&bm[0]), load(&bm[1])];
