@@ -157,6 +157,28 @@ impl<const NX: usize, const NU: usize> StageTerm<NX, NU> {
         }
     }
 
+    /// Adds this term's gradient at `(x, u)` to `(q, r)` ([`Self::add_derivatives`]'s, the
+    /// same numbers, without the Hessian).
+    #[inline]
+    pub(crate) fn add_gradient(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        q: &mut SVector<f64, NX>,
+        r: &mut SVector<f64, NU>,
+    ) {
+        let w = self.weight;
+        match &self.kind {
+            StageTermKind::State(i) => q[*i] += w * power_parts(x[*i], self.power).1,
+            StageTermKind::Input(i) => r[*i] += w * power_parts(u[*i], self.power).1,
+            StageTermKind::Linear(c, e) => {
+                let g = w * power_parts(c.dot(x) + e.dot(u), self.power).1;
+                q.axpy(g, c, 1.0);
+                r.axpy(g, e, 1.0);
+            }
+        }
+    }
+
     /// Adds this term's gradient and Hessian at `x_N` to `(q, Q)` (nothing for a term that
     /// needs an input).
     pub(crate) fn add_terminal_derivatives(

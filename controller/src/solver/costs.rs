@@ -166,6 +166,52 @@ impl<const NX: usize, const NU: usize> Costs<NX, NU> {
         }
     }
 
+    /// The gradient `(∂ℓ/∂x, ∂ℓ/∂u)` of the stage cost ([`Costs::stage_derivatives`]'s `q`,
+    /// `r`, the same numbers, without the Hessian).
+    #[inline(always)]
+    pub fn stage_gradient(
+        &self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+    ) -> (SVector<f64, NX>, SVector<f64, NU>) {
+        let (mut q, mut r) = (
+            diagonal_gradient(&self.x2, &self.x4, x),
+            diagonal_gradient(&self.u2, &self.u4, u),
+        );
+        for t in &self.other {
+            t.add_gradient(x, u, &mut q, &mut r);
+        }
+        (q, r)
+    }
+
+    /// The largest `c ≤ 1` for which every term of the cost gives `∇²(term)(x, u) ⪰
+    /// c ∇²(term)(xp, up)` at every stage of the plans `(x, u)`, `(xp, up)` (the terminal cost
+    /// at `x_N`, `xp_N` too): a term `w v^p` has the Hessian `p (p−1) w v^{p−2} a a'` (`a` the
+    /// term's direction in `(x, u)`, `v = a'(x, u)`), which is `(v / v_p)^{p−2}` times its
+    /// Hessian at `(xp, up)`, so `c` is the least of `min(1, (v / v_p)^{p−2})` over the terms
+    /// and stages (1 for a square, and for a term whose value at `(xp, up)` is 0: its Hessian
+    /// there is 0). NaN if a value is not finite. Every term is convex (even powers,
+    /// weights ≥ 0), so the cost's Hessian obeys the same bound; what
+    /// [`super::riccati::decrement_bound`] uses.
+    pub fn curvature_ratio(
+        &self,
+        (x, u): (&[SVector<f64, NX>], &[SVector<f64, NU>]),
+        (xp, up): (&[SVector<f64, NX>], &[SVector<f64, NU>]),
+    ) -> f64 {
+        let mut c = diagonal_curvature_ratio(&self.x4, x, xp);
+        c = lower(c, diagonal_curvature_ratio(&self.u4, u, up));
+        let n = u.len();
+        for t in &self.other {
+            for k in 0..=n {
+                let (ui, upi) = (u.get(k), up.get(k));
+                if let (Some(v), Some(vp)) = (t.value_of(&x[k], ui), t.value_of(&xp[k], upi)) {
+                    c = lower(c, curvature_ratio(v, vp, t.power));
+                }
+            }
+        }
+        c
+    }
+
     /// Adds the stage cost along `(x + α dx, u + α du)` to the polynomial in `α`.
     #[inline(always)]
     pub fn add_stage_polynomial(
@@ -275,6 +321,75 @@ fn diagonal_derivatives<const D: usize>(
     }
     *g = SVector::from(gv);
     *h = SMatrix::from_data(nalgebra::ArrayStorage(hv));
+}
+
+/// `min(1, (v / vp)^{p−2})`, the ratio of `v^p`'s curvature at `v` to that at `vp` capped at 1
+/// (1 where `vp = 0` or `p = 2`); NaN unless `v` and `vp` are finite.
+#[inline(always)]
+fn curvature_ratio(v: f64, vp: f64, p: u32) -> f64 {
+    if !(v.is_finite() && vp.is_finite()) {
+        return f64::NAN;
+    }
+    if p == 2 || vp == 0.0 {
+        return 1.0;
+    }
+    let s = (v / vp) * (v / vp);
+    let r = if p == 4 { s } else { s.powi(p as i32 / 2 - 1) };
+    r.min(1.0)
+}
+
+/// The least of [`curvature_ratio`] over the coordinates that a fourth power weighs and the
+/// stages, without branches (so it vectorises over the coordinates): each ratio is `v²/vp²`,
+/// or 1 where `vp = 0` or no fourth power weighs the coordinate, capped at 1; a value that is
+/// not finite makes the sum of squares checked at the end NaN or infinite.
+#[inline(always)]
+fn diagonal_curvature_ratio<const D: usize>(
+    w4: &[f64; D],
+    v: &[SVector<f64, D>],
+    vp: &[SVector<f64, D>],
+) -> f64 {
+    if w4.iter().all(|w| *w == 0.0) {
+        return 1.0;
+    }
+    let (mut c, mut size) = ([1.0f64; D], [0.0f64; D]);
+    for (v, vp) in v.iter().zip(vp) {
+        for i in 0..D {
+            let (v2, vp2) = (v[i] * v[i], vp[i] * vp[i]);
+            size[i] += v2 + vp2;
+            let r = if w4[i] != 0.0 && vp2 > 0.0 {
+                v2 / vp2
+            } else {
+                1.0
+            };
+            c[i] = c[i].min(r);
+        }
+    }
+    if size.iter().all(|s| s.is_finite()) {
+        c.iter().fold(1.0, |a, b| a.min(*b))
+    } else {
+        f64::NAN
+    }
+}
+
+/// The lesser of `c` and `r`, NaN if either is.
+#[inline(always)]
+fn lower(c: f64, r: f64) -> f64 {
+    if r < c || r.is_nan() { r } else { c }
+}
+
+/// The gradient of [`diagonal_cost`], as [`diagonal_derivatives`] forms it.
+#[inline(always)]
+fn diagonal_gradient<const D: usize>(
+    w2: &[f64; D],
+    w4: &[f64; D],
+    v: &SVector<f64, D>,
+) -> SVector<f64, D> {
+    let mut gv = [0.0; D];
+    for i in 0..D {
+        let v2 = v[i] * v[i];
+        gv[i] = v[i] * (2.0 * w2[i] + 4.0 * w4[i] * v2);
+    }
+    SVector::from(gv)
 }
 
 /// Adds `w2_i (v_i + α d_i)² + w4_i (v_i + α d_i)⁴` to coordinate `i`'s coefficients `c[·][i]`.

@@ -175,6 +175,11 @@ pub struct Stage<const NX: usize, const NU: usize> {
     /// This stage's share of the squared Newton decrement, `qu' Quu⁻¹ qu = y'D⁻¹y ≥ 0` (the
     /// quadratic model's minimum is `−½ Σ_k` of these).
     pub decrement: f64,
+    /// `Quu = L D L'` in one matrix: `L`'s strictly lower part below the diagonal, `D⁻¹` on
+    /// it (the upper part zero); what [`super::riccati::decrement_bound`] solves with.
+    pub factor: SMatrix<f64, NU, NU>,
+    /// Whether `factor` is of the stage's own `Quu` (not ridged: see [`stage`]).
+    pub plain: bool,
 }
 
 /// One backward Riccati stage from the next stage's `(P, p)` (`P` symmetric) and this
@@ -235,10 +240,13 @@ pub fn stage<const NX: usize, const NU: usize>(
         P: SMatrix::zeros(),
         p: SVector::zeros(),
         decrement: 0.0,
+        factor: SMatrix::zeros(),
+        plain: true,
     };
     let (l, dinv) = match ldl(&quu) {
         Some(f) => f,
         None => {
+            out.plain = false;
             let tr: f64 = (0..NU).map(|i| quu[i][i]).sum();
             let bump = 1e-12 * tr.abs().max(1e-300);
             for i in 0..NU {
@@ -315,6 +323,12 @@ pub fn stage<const NX: usize, const NU: usize>(
         out.k[i] = -kf[i];
     }
     out.decrement = sum::<NU>(|i| yv[i] * zv[i]);
+    for c in 0..NU {
+        out.factor[(c, c)] = dinv[c];
+        for r in c + 1..NU {
+            out.factor[(r, c)] = l[c][r];
+        }
+    }
     (out, true)
 }
 
@@ -343,6 +357,8 @@ mod tests {
             P: qxx + qux.transpose() * K,
             p: q + a.transpose() * p + qux.transpose() * k,
             decrement: -(r + b.transpose() * p).dot(&k),
+            factor: SMatrix::zeros(),
+            plain: true,
         }
     }
 
@@ -389,6 +405,24 @@ mod tests {
             "decrement"
         );
         assert_eq!(got.P, got.P.transpose(), "P is exactly symmetric");
+        // The factor: L D L' = Quu.
+        let quu = d.R + b.transpose() * P * b;
+        let (mut l, mut dm) = (
+            SMatrix::<f64, NU, NU>::identity(),
+            SMatrix::<f64, NU, NU>::zeros(),
+        );
+        for c in 0..NU {
+            dm[(c, c)] = 1.0 / got.factor[(c, c)];
+            for r in c + 1..NU {
+                l[(r, c)] = got.factor[(r, c)];
+                assert_eq!(got.factor[(c, r)], 0.0, "upper part zero");
+            }
+        }
+        assert!(got.plain);
+        assert!(
+            (l * dm * l.transpose() - quu).amax() < 1e-12 * quu.amax(),
+            "L D L' = Quu"
+        );
     }
 
     #[test]
@@ -455,15 +489,21 @@ mod tests {
             // The generic stage, stage by stage.
             let (mut P, mut p, mut lambda2) = (P0, p0, 0.0);
             let mut gains = vec![(SMatrix::<f64, 2, 4>::zeros(), SVector::<f64, 2>::zeros()); n];
+            let mut factors = vec![SMatrix::<f64, 2, 2>::zeros(); n];
             for k in (0..n).rev() {
                 let (st, ok) = stage(&a, &b, &P, &p, &d[k]);
-                assert!(ok, "seed {seed}: stage {k} not positive definite");
+                assert!(
+                    ok && st.plain,
+                    "seed {seed}: stage {k} not positive definite"
+                );
                 gains[k] = (st.K, st.k);
+                factors[k] = st.factor;
                 (P, p) = (st.P, st.p);
                 lambda2 += st.decrement;
             }
             let (mut Pv, mut pv) = (P0, p0);
             let (mut K, mut kf) = (vec![SMatrix::zeros(); n], vec![SVector::zeros(); n]);
+            let mut factor = vec![SMatrix::zeros(); n];
             let mut asked = Vec::new();
             // SAFETY: the CPU has AVX2 (checked above); NX = 4, NU = 2; n gains.
             let got = unsafe {
@@ -479,6 +519,7 @@ mod tests {
                     },
                     &mut K,
                     &mut kf,
+                    &mut factor,
                 )
             };
             assert_eq!(
@@ -501,6 +542,11 @@ mod tests {
                     bits(gains[k].1.as_slice()),
                     "seed {seed}: k_{k}"
                 );
+                assert_eq!(
+                    bits(factor[k].as_slice()),
+                    bits(factors[k].as_slice()),
+                    "seed {seed}: L D L' of stage {k}"
+                );
             }
             // Not one stage's gain copied over the pass: they vary over the stages.
             assert!(K[0] != K[n - 1]);
@@ -518,6 +564,7 @@ mod tests {
         // Stage 2 (the third asked for) with an indefinite R that B'P B cannot make positive.
         d[2].R = SMatrix::<f64, 2, 2>::identity() * -1e9;
         let (mut K, mut kf) = (vec![SMatrix::zeros(); 5], vec![SVector::zeros(); 5]);
+        let mut factor = vec![SMatrix::zeros(); 5];
         // SAFETY: the CPU has AVX2 (checked above); NX = 4, NU = 2; 5 gains.
         let got = unsafe {
             avx2::backward_4x2(
@@ -529,6 +576,7 @@ mod tests {
                 |k, out| *out = d[k],
                 &mut K,
                 &mut kf,
+                &mut factor,
             )
         };
         assert_eq!(got, None);
@@ -550,7 +598,7 @@ mod tests {
         let Q = SMatrix::<f64, 2, 2>::identity();
         let d = StageDerivatives { q, r, Q, S, R };
         let (st, ok) = stage(&a, &b, &P, &q, &d);
-        assert!(!ok);
+        assert!(!ok && !st.plain);
         assert_eq!(st.K, SMatrix::<f64, 1, 2>::zeros());
         // P = Q + A'PA = 5 I, p = q + A'p = 3 q.
         assert_eq!(st.P, SMatrix::<f64, 2, 2>::identity() * 5.0);

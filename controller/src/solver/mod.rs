@@ -8,6 +8,10 @@
 //!   (erratum 6), or the exact minimiser along the direction (a polynomial in the step).
 //! * [`budget`]: the deadline gate consulted between iterations.
 //!
+//! Convergence is judged on the Newton decrement `λ²/2`, from the backward pass at the plan, or,
+//! after a step that nearly met the tolerance, from a bound on it by the last pass's factors
+//! ([`riccati::decrement_bound`]), which saves the pass that would only have confirmed it.
+//!
 //! Every plan a solve returns is a rollout of its inputs, bit for bit, so it is dynamically
 //! feasible: every trial of either line search is the step's closed-loop rollout
 //! ([`line_search::closed_loop_trial`]), which also keeps it the intended plan where an
@@ -223,6 +227,9 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
         // same iterate, and shrinks tenfold per accepted step back to 0.
         let mut ridge = 0.0;
         self.set_ridge(ridge);
+        // Whether the plan is a plain Newton step's result whose decrement the last pass's
+        // factors may bound within the tolerance (`riccati::decrement_bound`).
+        let mut bound_due = false;
         budget.start();
         let status = loop {
             if iterations >= self.settings.max_iterations {
@@ -243,6 +250,23 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
             } else {
                 self.settings.tolerance * objective.abs().max(self.settings.tolerance_floor)
             };
+            // Converged, too, when the bound on the new plan's decrement meets the tolerance:
+            // the pass below would have found it converged (its λ² is at most the bound), so
+            // it is not made. It is tried only where the last step's decrement was within
+            // BOUND_WITHIN of the tolerance (it costs a third of a pass: 0.7 against 2.2 µs,
+            // ankle-hip N = 40, `bench/examples/solve_min.rs`'s host).
+            if bound_due && ridge == 0.0 {
+                let bound = riccati::decrement_bound(
+                    &self.problem,
+                    (&self.x, &self.u),
+                    (&self.x_trial, &self.u_trial),
+                    &self.ws,
+                );
+                if let Some(b) = bound.filter(|b| 0.5 * b <= stop) {
+                    decrement = 0.5 * b;
+                    break Status::Converged;
+                }
+            }
             let lambda2 = match self.step_unless_converged(stop, false) {
                 Ok(l) if 0.5 * l > stop => l,
                 Ok(l) | Err(l) => {
@@ -284,15 +308,20 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
             budget.iteration_done(iterations - 1);
             match accepted {
                 Some(j) => {
+                    // The plan the pass was made at is now (x_trial, u_trial).
                     std::mem::swap(&mut self.u, &mut self.u_trial);
                     std::mem::swap(&mut self.x, &mut self.x_trial);
                     objective = j;
+                    bound_due = self.settings.stop_by_bound
+                        && ridge == 0.0
+                        && decrement <= BOUND_WITHIN * stop;
                     if ridge > 0.0 {
                         ridge = if ridge > RIDGE_MIN { ridge / 10.0 } else { 0.0 };
                         self.set_ridge(ridge);
                     }
                 }
                 None => {
+                    bound_due = false;
                     ridge = if ridge == 0.0 {
                         RIDGE_MIN
                     } else {
@@ -318,6 +347,13 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
 /// scale ([`riccati::Workspace::state_hessian_scale`]): a line search that fails at
 /// `RIDGE_MAX` (the step then about 1e-2 of a gradient step's length) ends the solve stalled.
 const RIDGE_MIN: f64 = 1e-8;
+/// How far above the tolerance a step's `λ²/2` may be for the next plan's decrement bound to
+/// be tried: Newton's convergence being quadratic near the optimum, a step that starts within
+/// it usually ends within the tolerance. Measured (ankle-hip N = 40, cold from Table 6.2's
+/// state and from the small lean, both line searches): the bound is tried once per solve, after
+/// the last step, and stops it every time; the earlier steps' decrements are 6e4 times the
+/// tolerance and more.
+const BOUND_WITHIN: f64 = 1e4;
 const RIDGE_MAX: f64 = 1e2;
 
 impl<const NX: usize, const NU: usize> Solver<NX, NU> {

@@ -35,6 +35,11 @@ pub struct Workspace<const NX: usize, const NU: usize> {
     /// Feedback gains `K_k` of the last step.
     pub K: Vec<SMatrix<f64, NU, NX>>,
     k: Vec<SVector<f64, NU>>,
+    /// Each stage's `Quu = L D L'` of the last backward pass ([`super::kernels::Stage::factor`]).
+    factor: Vec<SMatrix<f64, NU, NU>>,
+    /// Whether the last backward pass factored the cost's own Hessian at its plan: no state
+    /// ridge, every stage's `Quu` positive definite as it is (what [`decrement_bound`] needs).
+    plain: bool,
     /// The proximal weights added to every stage's state Hessian, if any: the solver's
     /// Levenberg-Marquardt safeguard ([`Workspace::set_state_ridge`]).
     ridge: Option<[f64; NX]>,
@@ -52,6 +57,8 @@ impl<const NX: usize, const NU: usize> Workspace<NX, NU> {
             QN: SMatrix::zeros(),
             K: vec![SMatrix::zeros(); n],
             k: vec![SVector::zeros(); n],
+            factor: vec![SMatrix::zeros(); n],
+            plain: false,
             ridge: None,
         }
     }
@@ -170,6 +177,69 @@ pub fn newton_gains_unless_converged<const NX: usize, const NU: usize>(
     )
 }
 
+/// An upper bound on the squared Newton decrement `λ²(x, u) = g'H⁻¹g` at the plan `(x, u)`
+/// (`g`, `H` the reduced gradient and Hessian of the cost over the inputs), from the factors of
+/// the last backward pass, made at the plan `(xp, up)`, without another factorisation.
+///
+/// With the pass's `H_p = H(xp, up)` (unridged: [`Workspace`] records whether it was), every
+/// term convex and each term's Hessian at `(x, u)` at least `c` times its Hessian at
+/// `(xp, up)` ([`Costs::curvature_ratio`], `0 < c ≤ 1`), the dynamics being linear,
+/// `H ⪰ c H_p`, so `λ² ≤ g'H_p⁻¹g / c`. `g'H_p⁻¹g` is the pass's recursion on vectors only,
+/// with its stored gains and `L D L'` factors and the gradient at `(x, u)`: for `k = N−1 … 0`,
+/// `h = r_k + B'p`, `λ² += h'Quu_k⁻¹h`, `p ← q_k + A'p + K_k'h` (`p_N = q_N`), which is
+/// `qx + Qux'k_k` of the full stage (module docs) with `Qux'k_k = K_k'h`.
+///
+/// `None` where the last pass was ridged (its factors are not of `H_p`) or `c` is 0 or NaN.
+/// After an accepted Newton step near the optimum, `c` is near 1 and the bound near the
+/// decrement a new pass would find: where it meets the tolerance the plan has converged, and
+/// the pass that would only have said so is not made (`Solver::solve_with_budget`).
+///
+/// Compiled for AVX2 as well, as [`newton_step`].
+#[multiversion::multiversion(targets("x86_64+avx2+avx"))]
+pub fn decrement_bound<const NX: usize, const NU: usize>(
+    pb: &Problem<NX, NU>,
+    (x, u): (&[SVector<f64, NX>], &[SVector<f64, NU>]),
+    (xp, up): (&[SVector<f64, NX>], &[SVector<f64, NU>]),
+    ws: &Workspace<NX, NU>,
+) -> Option<f64> {
+    let n = pb.horizon;
+    assert!(
+        x.len() == n + 1 && xp.len() == n + 1 && u.len() == n && up.len() == n,
+        "plans of {}/{} states and {}/{} inputs for a horizon of {n}",
+        x.len(),
+        xp.len(),
+        u.len(),
+        up.len()
+    );
+    if !ws.plain {
+        return None;
+    }
+    let c = ws.costs.curvature_ratio((x, u), (xp, up));
+    // 0 or NaN: no bound.
+    if c.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
+        return None;
+    }
+    let (At, Bt) = (pb.a.transpose(), pb.b.transpose());
+    let (mut p, mut QN) = (SVector::<f64, NX>::zeros(), SMatrix::<f64, NX, NX>::zeros());
+    ws.costs.terminal_derivatives(&x[n], &mut p, &mut QN);
+    let mut lambda2 = 0.0;
+    for k in (0..n).rev() {
+        let (q, r) = ws.costs.stage_gradient(&x[k], &u[k]);
+        let h = r + Bt * p;
+        // y = L⁻¹ h; h'Quu⁻¹h = Σ_i D⁻¹_i y_i².
+        let f = &ws.factor[k];
+        let mut y = h;
+        for i in 0..NU {
+            for j in 0..i {
+                y[i] -= f[(i, j)] * y[j];
+            }
+            lambda2 += f[(i, i)] * y[i] * y[i];
+        }
+        p = q + At * p + ws.K[k].transpose() * h;
+    }
+    lambda2.is_finite().then(|| lambda2 / c)
+}
+
 /// The step's two passes, compiled twice: for the baseline x86-64 and for AVX2, picked at run
 /// time by the CPU (`multiversion`). Both do the same operations in the same order (no
 /// fused multiply-add is allowed to form), so they give the same numbers, bit for bit.
@@ -199,6 +269,7 @@ fn step<const NX: usize, const NU: usize, const POLY: bool, const FORWARD: bool>
         du.len()
     );
     assert_eq!(ws.K.len(), n, "workspace made for another horizon");
+    ws.plain = ws.ridge.is_none();
     ws.costs
         .terminal_derivatives(&x[n], &mut ws.q[n], &mut ws.QN);
     if let Some(ridge) = &ws.ridge {
@@ -239,6 +310,7 @@ fn step<const NX: usize, const NU: usize, const POLY: bool, const FORWARD: bool>
                 },
                 &mut ws.K,
                 &mut ws.k,
+                &mut ws.factor,
             )
         };
         if let Some(lambda2) = pass {
@@ -262,6 +334,8 @@ fn step<const NX: usize, const NU: usize, const POLY: bool, const FORWARD: bool>
         }
         let (st, _) = super::kernels::stage(A, B, &P, &p, &d);
         lambda2 += st.decrement;
+        ws.plain &= st.plain;
+        ws.factor[k] = st.factor;
         if FORWARD {
             // The gradient, for the forward pass's slope.
             ws.q[k] = d.q;
@@ -350,6 +424,8 @@ pub fn lq_seed<const NX: usize, const NU: usize>(
     x: &mut [SVector<f64, NX>],
 ) {
     let n = pb.horizon;
+    // The gains below are the seed's: the workspace holds no Newton pass's factors.
+    ws.plain = false;
     // The frozen weights: the Hessian blocks of the quadratic matching the cost at (x0, 0)
     // (`Costs::matched_quadratic`), with zero gradients (only the gains and P of the kernels'
     // stage are used).

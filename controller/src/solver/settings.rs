@@ -19,6 +19,11 @@ pub struct Settings {
     pub line_search: LineSearch,
     /// Longest step the exact line search may take (> 0; 1 is the Newton step).
     pub max_step: f64,
+    /// Judge convergence after a step by a bound on the new plan's decrement from the last
+    /// pass's factors where that bound can meet the tolerance
+    /// ([`super::riccati::decrement_bound`]): the same plans and iterations, one backward
+    /// pass fewer per converged solve where it does. `false`: always a pass.
+    pub stop_by_bound: bool,
 }
 
 /// The line search of each Newton iteration: the scenario's `[controller] line_search`, one
@@ -39,6 +44,7 @@ impl Default for Settings {
             max_backtracks: 40,
             line_search: LineSearch::Armijo,
             max_step: 8.0,
+            stop_by_bound: true,
         }
     }
 }

@@ -58,7 +58,9 @@ pub struct SolveInfo {
     pub status: Status,
     /// Newton iterations taken (steps accepted or tried).
     pub iterations: usize,
-    /// `λ²/2` at the last computed Newton step (an estimate of `J - J*`).
+    /// `λ²/2` at the last computed Newton step (an estimate of `J - J*`), or, for a solve that
+    /// converged by the decrement bound (`Settings::stop_by_bound`), that bound on the returned
+    /// plan's `λ²/2`.
     pub decrement: f64,
     /// Objective of the returned plan.
     pub objective: f64,

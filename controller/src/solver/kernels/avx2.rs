@@ -113,14 +113,16 @@ fn transpose(c: &[__m256d; 4]) -> [__m256d; 4] {
 
 /// The backward pass for 4 states and 2 inputs from the terminal `(P, p)` (`P` symmetric),
 /// which it leaves as stage 0's: for `k = n−1 … 0`, `derivatives(k, d)` fills stage `k`'s
-/// derivatives, then the stage as [`super::stage`] into `gain[k]`, `feedforward[k]`; returns
+/// derivatives, then the stage as [`super::stage`] into `gain[k]`, `feedforward[k]` and
+/// `factor[k]` (its `Quu`'s `L D L'` as [`super::Stage::factor`]); returns
 /// `Σ_k` of the stages' decrements, summed in the order of the stages.
 /// `None` as soon as a stage's `Quu` is not positive definite (only possible without an `r u²`
 /// term), `(P, p)` then untouched: the caller makes the generic pass (`riccati::step`'s loop),
 /// which handles it.
 ///
 /// # Safety
-/// The CPU has AVX2. `NX = 4`, `NU = 2` (asserted) and `gain`, `feedforward` have `n` entries.
+/// The CPU has AVX2. `NX = 4`, `NU = 2` (asserted) and `gain`, `feedforward`, `factor` have `n`
+/// entries (asserted).
 #[target_feature(enable = "avx2")]
 pub(crate) unsafe fn backward_4x2<const NX: usize, const NU: usize>(
     a: &SMatrix<f64, NX, NX>,
@@ -131,8 +133,9 @@ pub(crate) unsafe fn backward_4x2<const NX: usize, const NU: usize>(
     mut derivatives: impl FnMut(usize, &mut StageDerivatives<NX, NU>),
     gain: &mut [SMatrix<f64, NU, NX>],
     feedforward: &mut [SVector<f64, NU>],
+    factor: &mut [SMatrix<f64, NU, NU>],
 ) -> Option<f64> {
-    assert!(NX == 4 && NU == 2 && gain.len() == n && feedforward.len() == n);
+    assert!(NX == 4 && NU == 2 && gain.len() == n && feedforward.len() == n && factor.len() == n);
     let (a, b) = dynamics_4x2(a, b);
     // SAFETY: as above.
     let (P, p): (&mut SMatrix<f64, 4, 4>, &mut SVector<f64, 4>) = unsafe {
@@ -267,6 +270,9 @@ pub(crate) unsafe fn backward_4x2<const NX: usize, const NU: usize>(
             let fp = feedforward[k].data.0.as_mut_ptr().cast::<f64>();
             *fp = -kf0;
             *fp.add(1) = -kf1;
+            // [D⁻¹_0, l10 | 0, D⁻¹_1], column-major.
+            let lp = factor[k].data.0.as_mut_ptr().cast::<f64>();
+            _mm256_storeu_pd(lp, _mm256_set_pd(dinv1, 0.0, l10, dinv0));
         }
         lambda2 += yv0 * zv0 + yv1 * zv1;
     }
