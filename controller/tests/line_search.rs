@@ -213,3 +213,40 @@ fn over_the_torque_maps_exact_needs_fewer_iterations_and_converges_everywhere() 
         }
     }
 }
+
+/// An exact step shorter than Armijo's shortest trial is refused, so the solve turns to the
+/// ridged step instead of stalling: ankle-hip at N = 160 from (0.2, 0.1, 0.1, −0.1), where the
+/// first direction's tail states are about 1e12 and the polynomial's minimiser 8e-18, took that
+/// step again and again until the iteration cap (60 iterations with a cap of 200, 3 % above the
+/// optimum at the default 50); now it converges in 9, to Armijo's optimum.
+#[test]
+fn the_exact_line_search_does_not_stall_on_a_step_of_nothing() {
+    use stance_common::Scenario;
+    use stance_controller::from_scenario;
+    let path = format!(
+        "{}/../scenarios/ankle-hip-ankle-strategy.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let sc = Scenario::load(&path).unwrap();
+    let pb = from_scenario::problem::<4, 2>(&sc, sc.dt_s, 160).unwrap();
+    let x0 = SVector::<f64, 4>::new(0.2, 0.1, 0.1, -0.1);
+    let solve = |line_search| {
+        let settings = Settings {
+            line_search,
+            ..Settings::default()
+        };
+        Solver::new(pb.clone(), settings)
+            .unwrap()
+            .solve(&x0, WarmStart::Cold)
+    };
+    let (a, e) = (solve(LineSearch::Armijo), solve(LineSearch::Exact));
+    assert_eq!(a.status, Status::Converged, "Armijo {a:?}");
+    assert_eq!(e.status, Status::Converged, "exact {e:?}");
+    assert!(e.iterations <= 20, "exact: {e:?}");
+    assert!(
+        (e.objective - a.objective).abs() <= 1e-10 * a.objective,
+        "exact {} against Armijo {}",
+        e.objective,
+        a.objective
+    );
+}

@@ -247,7 +247,8 @@ fn quartic_minimiser(c: &[f64]) -> Option<f64> {
 /// evaluated once.
 /// Safeguards: `None` (the caller falls back to [`armijo`]) when the direction does not descend,
 /// when the polynomial's slope at 0 disagrees with the slope it was built for (numerically
-/// doubtful), or when the cost at `α` misses Armijo's sufficient decrease.
+/// doubtful), when `α` is shorter than Armijo's shortest trial (`backtrack^max_backtracks`),
+/// or when the cost at `α` misses Armijo's sufficient decrease.
 pub fn exact<const NX: usize, const NU: usize>(
     pb: &Problem<NX, NU>,
     costs: &Costs<NX, NU>,
@@ -268,6 +269,15 @@ pub fn exact<const NX: usize, const NU: usize>(
         return None;
     }
     let alpha = minimise_on(c, settings.max_step);
+    // A step shorter than Armijo's shortest trial is no step: accepted, it would leave the plan
+    // where it is, the next iteration would find the same direction, and the solve would stall
+    // there until its iteration cap instead of turning to the ridged step that a failed line
+    // search brings (`Solver::solve_with_budget`). Seen where the direction's tail states are
+    // huge (ankle-hip, N = 160, from (0.2, 0.1, 0.1, −0.1): |dx_N| ≈ 1e12, the polynomial's
+    // fourth coefficient 4.5e49 and its minimiser 8e-18).
+    if alpha < settings.backtrack.powi(settings.max_backtracks as i32) {
+        return None;
+    }
     // Accepted on the cost itself: the polynomial only chooses the step, so rounding in its
     // coefficients cannot accept a worse plan.
     let j = closed_loop_trial(pb, costs, gains, plan, alpha, u_trial, x_trial);
