@@ -250,3 +250,42 @@ fn the_exact_line_search_does_not_stall_on_a_step_of_nothing() {
         a.objective
     );
 }
+
+/// Both line searches converge from every start of a grid (72 starts: the two angles from −0.3
+/// to 0.3 rad, the velocities 0 and ±0.3 rad/s) at N = 160 on the ankle-hip and coordination
+/// scenarios. Before the exact search refused steps shorter than Armijo's shortest trial, 16 and
+/// 28 of these exact solves stopped at the iteration cap (50) above the optimum.
+#[test]
+fn both_line_searches_converge_from_a_grid_of_starts_at_a_long_horizon() {
+    use stance_common::Scenario;
+    use stance_controller::from_scenario;
+    for f in [
+        "ankle-hip-ankle-strategy.toml",
+        "thesis/ch6-coordination.toml",
+    ] {
+        let path = format!("{}/../scenarios/{f}", env!("CARGO_MANIFEST_DIR"));
+        let sc = Scenario::load(&path).unwrap();
+        let pb = from_scenario::problem::<4, 2>(&sc, sc.dt_s, 160).unwrap();
+        for line_search in [LineSearch::Armijo, LineSearch::Exact] {
+            let settings = Settings {
+                line_search,
+                ..Settings::default()
+            };
+            let mut s = Solver::new(pb.clone(), settings).unwrap();
+            for a in [-0.3, -0.1, -0.02, 0.02, 0.1, 0.3] {
+                for b in [-0.3, -0.05, 0.05, 0.3] {
+                    for v in [-0.3, 0.0, 0.3] {
+                        let x0 = SVector::<f64, 4>::new(a, b, v, -0.5 * v);
+                        let info = s.solve(&x0, WarmStart::Cold);
+                        assert_eq!(
+                            info.status,
+                            Status::Converged,
+                            "{f} {line_search:?} from {:?}: {info:?}",
+                            x0.as_slice()
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
