@@ -232,3 +232,57 @@ fn solves_that_stop_by_the_bound_return_the_plans_of_solves_that_make_the_pass()
         compare(&format!("random problem {seed}"), &pb, &starts);
     }
 }
+
+/// The bound is no iteration: a solve capped at exactly the iterations it needs (by
+/// `max_iterations` or by a budget) is reported converged when the bound proves it, where the
+/// final pass would have needed one iteration more than allowed; the plan is the same.
+#[test]
+fn a_plan_the_bound_proves_converged_is_reported_so_at_the_iteration_cap() {
+    use stance_controller::solver::budget::IterationCap;
+    let sc = Scenario::load(format!(
+        "{}/../scenarios/ankle-hip-ankle-strategy.toml",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap();
+    let pb = from_scenario::problem::<4, 2>(&sc, sc.dt_s, 40).unwrap();
+    let x0 = SVector::<f64, 4>::new(0.02, 0.01, 0.0, 0.0);
+    for ls in [LineSearch::Armijo, LineSearch::Exact] {
+        let free = Settings {
+            line_search: ls,
+            ..Settings::default()
+        };
+        let k = Solver::new(pb.clone(), free.clone())
+            .unwrap()
+            .solve(&x0, WarmStart::Cold)
+            .iterations;
+        let capped = |stop_by_bound, by_budget: bool| {
+            let settings = Settings {
+                stop_by_bound,
+                max_iterations: if by_budget { 50 } else { k },
+                ..free.clone()
+            };
+            let mut s = Solver::new(pb.clone(), settings).unwrap();
+            let info = if by_budget {
+                s.solve_with_budget(&x0, WarmStart::Cold, &mut IterationCap(k))
+            } else {
+                s.solve(&x0, WarmStart::Cold)
+            };
+            (info.status, info.iterations, s.inputs().to_vec())
+        };
+        for by_budget in [false, true] {
+            let (with, without) = (capped(true, by_budget), capped(false, by_budget));
+            assert_eq!(
+                (with.0, with.1),
+                (Status::Converged, k),
+                "{ls:?} {by_budget}"
+            );
+            let cut = if by_budget {
+                Status::BudgetExhausted
+            } else {
+                Status::IterationLimit
+            };
+            assert_eq!((without.0, without.1), (cut, k), "{ls:?} {by_budget}");
+            assert_eq!(with.2, without.2, "{ls:?} {by_budget}: plans");
+        }
+    }
+}

@@ -232,16 +232,6 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
         let mut bound_due = false;
         budget.start();
         let status = loop {
-            if iterations >= self.settings.max_iterations {
-                break Status::IterationLimit;
-            }
-            if !budget.allows_iteration(iterations) {
-                break if iterations == 0 {
-                    Status::Fallback
-                } else {
-                    Status::BudgetExhausted
-                };
-            }
             // Converged when λ²/2 is within the tolerance, by the backward pass's λ² (then the
             // forward pass is not made) or the forward pass's.
             // A ridged step's decrement is not Newton's: no convergence is judged on it.
@@ -254,7 +244,9 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
             // the pass below would have found it converged (its λ² is at most the bound), so
             // it is not made. It is tried only where the last step's decrement was within
             // BOUND_WITHIN of the tolerance (it costs a third of a pass: 0.7 against 2.2 µs,
-            // ankle-hip N = 40, `bench/examples/solve_min.rs`'s host).
+            // ankle-hip N = 40, `bench/examples/solve_min.rs`'s host). It comes before the
+            // iteration cap and the budget: it is no iteration, and a plan it proves converged
+            // is reported so after the last iteration they allowed.
             if bound_due && ridge == 0.0 {
                 let bound = riccati::decrement_bound(
                     &self.problem,
@@ -266,6 +258,16 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
                     decrement = 0.5 * b;
                     break Status::Converged;
                 }
+            }
+            if iterations >= self.settings.max_iterations {
+                break Status::IterationLimit;
+            }
+            if !budget.allows_iteration(iterations) {
+                break if iterations == 0 {
+                    Status::Fallback
+                } else {
+                    Status::BudgetExhausted
+                };
             }
             let lambda2 = match self.step_unless_converged(stop, false) {
                 Ok(l) if 0.5 * l > stop => l,

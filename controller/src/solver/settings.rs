@@ -22,7 +22,9 @@ pub struct Settings {
     /// Judge convergence after a step by a bound on the new plan's decrement from the last
     /// pass's factors where that bound can meet the tolerance
     /// ([`super::riccati::decrement_bound`]): the same plans and iterations, one backward
-    /// pass fewer per converged solve where it does. `false`: always a pass.
+    /// pass fewer per converged solve where it does; being no iteration, it is made before the
+    /// iteration cap and the budget are asked, so a plan it proves converged after the last
+    /// iteration they allow is reported converged. `false`: always a pass.
     pub stop_by_bound: bool,
 }
 
