@@ -243,8 +243,8 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
             // Converged, too, when the bound on the new plan's decrement meets the tolerance:
             // the pass below would have found it converged (its λ² is at most the bound), so
             // it is not made. It is tried only where the last step's decrement was within
-            // BOUND_WITHIN of the tolerance (it costs a third of a pass: 0.7 against 2.2 µs,
-            // ankle-hip N = 40, `bench/examples/solve_min.rs`'s host). It comes before the
+            // BOUND_WITHIN of the tolerance (it costs about a third of a pass: ankle-hip N = 40,
+            // `bench/examples/bound_cost.rs`). It comes before the
             // iteration cap and the budget: it is no iteration, and a plan it proves converged
             // is reported so after the last iteration they allowed.
             if bound_due && ridge == 0.0 {
