@@ -312,14 +312,11 @@ fn diagonal_derivatives<const D: usize>(
     g: &mut SVector<f64, D>,
     h: &mut SMatrix<f64, D, D>,
 ) {
-    let mut gv = [0.0; D];
+    *g = diagonal_gradient(w2, w4, v);
     let mut hv = [[0.0; D]; D];
     for i in 0..D {
-        let v2 = v[i] * v[i];
-        gv[i] = v[i] * (2.0 * w2[i] + 4.0 * w4[i] * v2);
-        hv[i][i] = 2.0 * w2[i] + 12.0 * w4[i] * v2;
+        hv[i][i] = 2.0 * w2[i] + 12.0 * w4[i] * (v[i] * v[i]);
     }
-    *g = SVector::from(gv);
     *h = SMatrix::from_data(nalgebra::ArrayStorage(hv));
 }
 
@@ -377,7 +374,7 @@ fn lower(c: f64, r: f64) -> f64 {
     if r < c || r.is_nan() { r } else { c }
 }
 
-/// The gradient of [`diagonal_cost`], as [`diagonal_derivatives`] forms it.
+/// The gradient of [`diagonal_cost`] (also [`diagonal_derivatives`]'s).
 #[inline(always)]
 fn diagonal_gradient<const D: usize>(
     w2: &[f64; D],

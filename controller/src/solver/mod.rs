@@ -246,8 +246,9 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
             // BOUND_WITHIN of the tolerance (it costs about a third of a pass: ankle-hip N = 40,
             // `bench/examples/bound_cost.rs`). It comes before the
             // iteration cap and the budget: it is no iteration, and a plan it proves converged
-            // is reported so after the last iteration they allowed.
-            if bound_due && ridge == 0.0 {
+            // is reported so after the last iteration they allowed. (Due only after a step
+            // made with no ridge, so the ridge is 0 here.)
+            if bound_due {
                 let bound = riccati::decrement_bound(
                     &self.problem,
                     (&self.x, &self.u),
