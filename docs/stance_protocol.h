@@ -1,10 +1,10 @@
-/* stance loop protocol, version 2: the payloads of the three iceoryx2 services.
+/* stance loop protocol, version 3: the payloads of the three iceoryx2 services.
  *
  * Services (iceoryx2 publish-subscribe, each with an event service of the same name):
  *   stance/<instance>/measurement   plant -> estimator           payload stance_measurement_t
  *   stance/<instance>/estimate      estimator -> controller      payload stance_estimate_t
  *   stance/<instance>/torque        controller -> plant, estimator  payload stance_torque_t
- * iceoryx2 type names: "stance.v2.Measurement", "stance.v2.Estimate", "stance.v2.Torque".
+ * iceoryx2 type names: "stance.v3.Measurement", "stance.v3.Estimate", "stance.v3.Torque".
  * Event id 1 follows every published sample; event id 2 is the service's dead-notifier event.
  * Units are SI unless the field name says otherwise; times are CLOCK_MONOTONIC nanoseconds.
  * See docs/protocol.md. A test checks size, alignment and every offset against the Rust types.
@@ -15,7 +15,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#define STANCE_PROTOCOL_VERSION 2
+#define STANCE_PROTOCOL_VERSION 3
 #define STANCE_MAX_STATES 8
 #define STANCE_MAX_INPUTS 4
 #define STANCE_SAMPLE_EVENT 1
@@ -23,6 +23,8 @@
 #define STANCE_END_EVENT 3 /* a plant's end of run, on the measurement event service */
 /* answered_seq of a tick no torque answered in time (a deadline miss), and of tick 0 */
 #define STANCE_NO_ANSWER UINT64_MAX
+/* command_seq of an estimate made before any command was taken */
+#define STANCE_NO_COMMAND UINT64_MAX
 
 typedef struct {
     uint64_t seq;            /* tick k */
@@ -41,10 +43,15 @@ typedef struct {
     uint64_t t_sample_ns;
     uint64_t t_publish_ns;
     uint32_t n_states;
-    uint32_t updates;        /* measurements taken since the previous estimate (1; 0 = not counted) */
+    uint32_t updates;        /* measurements taken since the previous estimate (1; 0 = not counted);
+                                which ones: update_mask */
     double x_control[STANCE_MAX_STATES]; /* predicted state where the answering torque acts */
     double x_now[STANCE_MAX_STATES];     /* estimate of the current state */
     uint64_t compute_ns;
+    uint64_t command_seq;    /* tick answered by the newest torque taken (efference copy) when
+                                this estimate was made; STANCE_NO_COMMAND before any (v3) */
+    uint64_t update_mask;    /* bit i set: measurement seq - i was one of the updates (bit 0
+                                always); 0 = not told (v3) */
 } stance_estimate_t;
 
 typedef struct {
@@ -62,7 +69,7 @@ typedef struct {
 } stance_torque_t;
 
 _Static_assert(sizeof(stance_measurement_t) == 136, "stance_measurement_t layout");
-_Static_assert(sizeof(stance_estimate_t) == 168, "stance_estimate_t layout");
+_Static_assert(sizeof(stance_estimate_t) == 184, "stance_estimate_t layout");
 _Static_assert(sizeof(stance_torque_t) == 88, "stance_torque_t layout");
 
 #endif

@@ -35,11 +35,11 @@ pub const CHANNELS: [Channel; 4] = [
 /// A plant's channels: its measurements out, the torques in (what must cross for it to run).
 pub const PLANT: u32 = bit(Channel::Measurement) | bit(Channel::Torque);
 
-/// A tunnel's state (protocol v2, `stance.v2.Link`), published when it changes and every
+/// A tunnel's state (protocol v3, `stance.v3.Link`), published when it changes and every
 /// [`HEARTBEAT_MS`] ms.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
-#[type_name("stance.v2.Link")]
+#[type_name("stance.v3.Link")]
 pub struct LinkState {
     /// Sample number, from 0.
     pub seq: u64,
@@ -172,7 +172,7 @@ mod tests {
 
     #[test]
     fn the_layout_is_the_documented_one() {
-        // docs/protocol.md, `stance.v2.Link`: 2 u64 then 6 u32, 40 bytes, 8-aligned.
+        // docs/protocol.md, `stance.v3.Link`: 2 u64 then 6 u32, 40 bytes, 8-aligned.
         assert_eq!(std::mem::size_of::<LinkState>(), 40);
         assert_eq!(std::mem::align_of::<LinkState>(), 8);
         assert_eq!(std::mem::offset_of!(LinkState, pid), 16);

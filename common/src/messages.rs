@@ -10,7 +10,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Protocol version carried in every type name.
-pub const PROTOCOL_VERSION: u32 = 2;
+pub const PROTOCOL_VERSION: u32 = 3;
 /// Largest state dimension a message holds.
 pub const MAX_STATES: usize = 8;
 /// Largest input dimension a message holds.
@@ -19,7 +19,7 @@ pub const MAX_INPUTS: usize = 4;
 /// Plant → estimator, once per tick `seq = k` at `t_k`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("stance.v2.Measurement")]
+#[type_name("stance.v3.Measurement")]
 pub struct Measurement {
     /// Tick index k.
     pub seq: u64,
@@ -37,7 +37,7 @@ pub struct Measurement {
     pub applied_torque_nm: [f64; MAX_INPUTS],
     /// The `seq` of the torque that answered tick `k-1` in time (it is `k-1`), or
     /// [`NO_ANSWER`] when none did: tick `k > 0` was a deadline miss (the plant held its last
-    /// torque or applied its fallback). [`NO_ANSWER`] at tick 0. Protocol v2: receivers
+    /// torque or applied its fallback). [`NO_ANSWER`] at tick 0. Since protocol v2: receivers
     /// count misses from this without the plant's own table.
     pub answered_seq: u64,
 }
@@ -55,7 +55,7 @@ impl Measurement {
 /// Estimator → controller, answering measurement `seq`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("stance.v2.Estimate")]
+#[type_name("stance.v3.Estimate")]
 pub struct Estimate {
     /// Tick index k of the measurement this answers.
     pub seq: u64,
@@ -66,9 +66,8 @@ pub struct Estimate {
     /// Number of valid entries in the state arrays.
     pub n_states: u32,
     /// Measurements the filter took since the previous published estimate, this one's
-    /// included: 1, or more when several were waiting (they are consecutive: a full receive
-    /// buffer drops its oldest). 0 = not told (a program that does not count). What `stance
-    /// replay` needs to feed a fresh estimator exactly the measurements the live one saw.
+    /// included: 1, or more when several were waiting (which ones: `update_mask`). 0 = not
+    /// told (a program that does not count).
     pub updates: u32,
     /// Predicted state at the tick where the answering torque takes effect,
     /// `x̂_{k+1+n_m | k}`, SI.
@@ -77,12 +76,29 @@ pub struct Estimate {
     pub x_now: [f64; MAX_STATES],
     /// Estimator compute time for this sample, ns.
     pub compute_ns: u64,
+    /// The tick answered by the newest command (torque) the filter had taken, as its
+    /// efference copy, when it made this estimate; [`NO_COMMAND`] when it had taken none (or
+    /// does not say). Which torques reached the estimator before its wake is a matter of
+    /// timing; this says it exactly, so `stance replay` gives a fresh estimator the same
+    /// commands. New in protocol v3.
+    pub command_seq: u64,
+    /// Which measurements the `updates` were: bit `i` set when the filter took measurement
+    /// `seq − i` since the previous published estimate (bit 0, this one, always). Usually
+    /// the low `updates` bits, but a receive buffer that overflows while the estimator drains
+    /// it leaves a gap. 0 = not told (a program that does not say, or updates spanning more
+    /// than 64 ticks). What `stance replay` needs to feed a fresh estimator exactly the
+    /// measurements the live one took. New in protocol v3.
+    pub update_mask: u64,
 }
+
+/// `command_seq` of an estimate made before any command was taken (or by a program that
+/// does not say).
+pub const NO_COMMAND: u64 = u64::MAX;
 
 /// Controller → plant (and estimator, as efference copy), answering tick `seq`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("stance.v2.Torque")]
+#[type_name("stance.v3.Torque")]
 pub struct Torque {
     /// Tick index k this torque answers; the plant applies it from `t_{k+1}` (plus motor delay).
     pub seq: u64,
@@ -284,6 +300,52 @@ impl Measurement {
     }
 }
 
+/// Builds an estimate's `update_mask` from the measurements a wake takes, in increasing
+/// `seq`. No allocation.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct UpdateMask {
+    newest: Option<u64>,
+    mask: u64,
+    spans_more: bool,
+}
+
+impl UpdateMask {
+    /// Measurement `seq` was taken (after every earlier one of this wake).
+    pub fn took(&mut self, seq: u64) {
+        match self.newest {
+            Some(p) if seq > p => {
+                let d = seq - p;
+                if d >= 64 || self.mask.leading_zeros() < d as u32 {
+                    self.spans_more = true;
+                    self.mask = 0;
+                } else {
+                    self.mask <<= d;
+                }
+            }
+            Some(_) => self.spans_more = true,
+            None => {}
+        }
+        self.mask |= 1;
+        self.newest = Some(seq);
+    }
+    /// The mask so far (0 when the takes span more than 64 ticks or went backwards).
+    pub fn mask(&self) -> u64 {
+        if self.spans_more { 0 } else { self.mask }
+    }
+    /// Starts the next estimate's mask.
+    pub fn clear(&mut self) {
+        *self = Self::default();
+    }
+}
+
+/// The measurement `seq`s an `update_mask` names for an estimate of `seq`, oldest first.
+pub fn masked_seqs(seq: u64, mask: u64) -> impl Iterator<Item = u64> {
+    (0..64u64)
+        .rev()
+        .filter(move |i| mask >> i & 1 == 1 && *i <= seq)
+        .map(move |i| seq - i)
+}
+
 impl Estimate {
     /// Checks a received estimate.
     pub fn check(&self, nx: usize, last: Option<u64>, now_ns: u64) -> Result<(), Reject> {
@@ -424,20 +486,53 @@ mod tests {
     }
 
     #[test]
+    fn an_update_mask_names_the_measurements_taken() {
+        let mask_of = |seqs: &[u64]| {
+            let mut m = UpdateMask::default();
+            for &s in seqs {
+                m.took(s);
+            }
+            m.mask()
+        };
+        assert_eq!(mask_of(&[7]), 1);
+        assert_eq!(mask_of(&[5, 6, 7]), 0b111);
+        // A gap (the buffer overflowed while it was drained).
+        assert_eq!(mask_of(&[7295, 7297, 7298]), 0b1011);
+        for seqs in [&[3u64, 9, 10, 40][..], &[100, 163], &[0, 1, 2], &[64, 127]] {
+            let m = mask_of(seqs);
+            let last = *seqs.last().unwrap();
+            assert_eq!(masked_seqs(last, m).collect::<Vec<_>>(), seqs, "{m:b}");
+            assert_eq!(m.count_ones() as usize, seqs.len());
+        }
+        // More than 64 ticks: not told.
+        assert_eq!(mask_of(&[100, 164]), 0);
+        assert_eq!(mask_of(&[0, 40, 70]), 0);
+        // Backwards: not told.
+        assert_eq!(mask_of(&[5, 5]), 0);
+        let mut m = UpdateMask::default();
+        m.took(1);
+        m.took(90);
+        m.clear();
+        m.took(91);
+        assert_eq!(m.mask(), 1);
+        assert_eq!(masked_seqs(2, 0b1111).collect::<Vec<_>>(), [0, 1, 2]);
+    }
+
+    #[test]
     fn type_names_carry_the_protocol_version() {
         // SAFETY: type_name only returns the literal given in #[type_name].
         unsafe {
             assert_eq!(
                 <Measurement as ZeroCopySend>::type_name(),
-                "stance.v2.Measurement"
+                "stance.v3.Measurement"
             );
             assert_eq!(
                 <Estimate as ZeroCopySend>::type_name(),
-                "stance.v2.Estimate"
+                "stance.v3.Estimate"
             );
-            assert_eq!(<Torque as ZeroCopySend>::type_name(), "stance.v2.Torque");
+            assert_eq!(<Torque as ZeroCopySend>::type_name(), "stance.v3.Torque");
         }
-        assert_eq!(PROTOCOL_VERSION, 2);
+        assert_eq!(PROTOCOL_VERSION, 3);
     }
 
     #[test]
@@ -448,7 +543,7 @@ mod tests {
         );
         assert_eq!(
             std::mem::size_of::<Estimate>(),
-            8 * 3 + 4 * 2 + 8 * 2 * MAX_STATES + 8
+            8 * 3 + 4 * 2 + 8 * 2 * MAX_STATES + 8 * 3
         );
         assert_eq!(
             std::mem::size_of::<Torque>(),

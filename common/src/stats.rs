@@ -91,10 +91,10 @@ impl HopWindow {
     }
 }
 
-/// A process's live statistics (protocol v2, `stance.v2.Stats`).
+/// A process's live statistics (protocol v3, `stance.v3.Stats`).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("stance.v2.Stats")]
+#[type_name("stance.v3.Stats")]
 pub struct Stats {
     /// Sample number of this process's stats, from 0.
     pub seq: u64,
@@ -357,7 +357,7 @@ mod tests {
 
     #[test]
     fn the_layout_is_the_documented_one() {
-        // docs/protocol.md, `stance.v2.Stats`.
+        // docs/protocol.md, `stance.v3.Stats`.
         use std::mem::{offset_of, size_of};
         assert_eq!(size_of::<Stats>(), 376);
         assert_eq!(size_of::<HopWindow>(), 56);

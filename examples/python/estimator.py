@@ -3,7 +3,7 @@
 (x_control = x_now = y, no filter, no delay prediction), replacing the Rust estimator. Good
 for a scenario with exact, undelayed measurements (chapter 4's SIP). Answers every
 measurement with an estimate of the same seq, counts the deadline misses the measurements
-report (protocol v2 `answered_seq`). Talks only docs/protocol.md. Stops on SIGINT / SIGTERM.
+report (`answered_seq`, since protocol v2). Talks only docs/protocol.md. Stops on SIGINT / SIGTERM.
 
     python estimator.py --instance lab [--out DIR]
 """
@@ -72,6 +72,8 @@ def main() -> int:
                 msg.x_control[i] = m.y[i]
                 msg.x_now[i] = m.y[i]
             msg.compute_ns = time.monotonic_ns() - t0
+            msg.command_seq = sp.NO_COMMAND  # takes no torques: no efference copy
+            msg.updates, msg.update_mask = 1, 1  # answers every measurement it takes
             msg.t_publish_ns = time.monotonic_ns()
             sample = publisher.loan_uninit()
             sample = sample.write_payload(msg)

@@ -1,4 +1,4 @@
-"""The stance loop protocol, version 2, as ctypes structures (see docs/protocol.md).
+"""The stance loop protocol, version 3, as ctypes structures (see docs/protocol.md).
 
 Only what docs/protocol.md says: service names, payload layouts and type names, event ids.
 """
@@ -11,6 +11,8 @@ SAMPLE_EVENT = 1
 DEAD_EVENT = 2
 # answered_seq of a tick no torque answered in time (a deadline miss), and of tick 0.
 NO_ANSWER = 2**64 - 1
+# command_seq of an estimate made before any command was taken (v3).
+NO_COMMAND = 2**64 - 1
 
 
 def value(v):
@@ -24,7 +26,7 @@ def service_name(instance: str, channel: str) -> str:
 
 
 class Measurement(ctypes.Structure):
-    """stance.v2.Measurement, 136 bytes."""
+    """stance.v3.Measurement, 136 bytes."""
 
     _fields_ = [
         ("seq", ctypes.c_uint64),
@@ -40,11 +42,11 @@ class Measurement(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "stance.v2.Measurement"
+        return "stance.v3.Measurement"
 
 
 class Estimate(ctypes.Structure):
-    """stance.v2.Estimate, 168 bytes."""
+    """stance.v3.Estimate, 184 bytes."""
 
     _fields_ = [
         ("seq", ctypes.c_uint64),
@@ -55,15 +57,19 @@ class Estimate(ctypes.Structure):
         ("x_control", ctypes.c_double * MAX_STATES),
         ("x_now", ctypes.c_double * MAX_STATES),
         ("compute_ns", ctypes.c_uint64),
+        # The tick answered by the newest torque taken (efference copy), NO_COMMAND before any (v3).
+        ("command_seq", ctypes.c_uint64),
+        # Bit i set: measurement seq - i was one of the updates (bit 0 always); 0 = not told (v3).
+        ("update_mask", ctypes.c_uint64),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "stance.v2.Estimate"
+        return "stance.v3.Estimate"
 
 
 class Torque(ctypes.Structure):
-    """stance.v2.Torque, 88 bytes."""
+    """stance.v3.Torque, 88 bytes."""
 
     _fields_ = [
         ("seq", ctypes.c_uint64),
@@ -80,11 +86,11 @@ class Torque(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "stance.v2.Torque"
+        return "stance.v3.Torque"
 
 
 assert ctypes.sizeof(Measurement) == 136
-assert ctypes.sizeof(Estimate) == 168
+assert ctypes.sizeof(Estimate) == 184
 assert ctypes.sizeof(Torque) == 88
 
 

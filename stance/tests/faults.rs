@@ -365,6 +365,8 @@ fn samples_of_a_second_publisher_are_dropped_as_foreign_and_the_loop_goes_on() {
         x_control: [0.0; MAX_STATES],
         x_now: [0.0; MAX_STATES],
         compute_ns: 0,
+        command_seq: stance_common::messages::NO_COMMAND,
+        update_mask: 1,
     };
     let far = u64::MAX / 2;
     // One at a time: the subscriber buffer is small (latest-value QoS drops the oldest), so a

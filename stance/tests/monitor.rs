@@ -160,14 +160,22 @@ fn top_shows_an_external_plant_as_its_neighbours_see_it() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    // Until the estimator's stats show measurements arriving.
+    // Until the estimator's stats show a window that began after measurements were arriving
+    // (its total at the window's start, `samples` less the window's measurement hops, is not
+    // zero): the first window also holds the wait for the plant, so its rate is lower.
     let t0 = Instant::now();
     let v = loop {
         let v = top_json(&inst);
-        if v["instances"][0]["processes"].as_array().is_some_and(|ps| {
-            ps.iter()
-                .any(|p| p["role"] == "plant" && p["rate_hz"].is_f64())
-        }) {
+        let full_window = v["instances"][0]["processes"]
+            .as_array()
+            .and_then(|ps| ps.iter().find(|p| p["role"] == "estimator"))
+            .and_then(|e| {
+                let at_start =
+                    e["samples"].as_u64()? - e["hops"]["measurement_hop"]["count"].as_u64()?;
+                Some(at_start > 0)
+            })
+            .unwrap_or(false);
+        if full_window && process(&v, "plant")["rate_hz"].is_f64() {
             break v;
         }
         assert!(t0.elapsed() < Duration::from_secs(20), "{v:#}");
@@ -327,7 +335,7 @@ fn stance_record_follows_a_loop_started_elsewhere_and_stops_with_it() {
         (
             format!("stance/{inst}/{c}"),
             "json".to_string(),
-            format!("stance.v2.{t}"),
+            format!("stance.v3.{t}"),
         )
     })
     .collect();

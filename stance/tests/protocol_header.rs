@@ -36,6 +36,8 @@ fn the_c_header_matches_the_rust_layout() {
                 "x_control",
                 "x_now",
                 "compute_ns",
+                "command_seq",
+                "update_mask",
             ],
         ),
         (
@@ -113,7 +115,9 @@ fn the_c_header_matches_the_rust_layout() {
             updates,
             x_control,
             x_now,
-            compute_ns
+            compute_ns,
+            command_seq,
+            update_mask
         ]
     );
     layout!(

@@ -95,7 +95,7 @@ fn a_python_plant_closes_the_loop_in_real_time_at_50_hz() {
     assert_eq!(s["processes"]["external"]["role"], "plant");
     assert_eq!(s["processes"]["external"]["connected"], true);
     // The misses the plant counted itself (at least the 9 it was told to make, every 25th
-    // tick) are the summary's, read from the measurements (protocol v2 `answered_seq`).
+    // tick) are the summary's, read from the measurements (`answered_seq`, since protocol v2).
     let plant_misses = p["deadline_misses"].as_u64().unwrap();
     assert!(plant_misses >= 9, "{p}");
     assert_eq!(
@@ -193,7 +193,7 @@ fn a_payload_of_another_layout_is_refused_with_what_differs_and_the_loop_goes_on
     assert!(
         err.contains(&format!("stance/{inst}/measurement refused our payload"))
             && err.contains("ours is stance.v1.Measurement, size 128, alignment 8")
-            && err.contains("the service has stance.v2.Measurement, size 136, alignment 8"),
+            && err.contains("the service has stance.v3.Measurement, size 136, alignment 8"),
         "{err}"
     );
     // The Rust side is untouched: a correct plant then runs the loop to the end.

@@ -86,6 +86,8 @@ fn rogue(inst: &str, stop: Arc<AtomicBool>, sent: Arc<Sent>) {
             x_control: [value; MAX_STATES],
             x_now: [value; MAX_STATES],
             compute_ns: 0,
+            command_seq: stance_common::messages::NO_COMMAND,
+            update_mask: 1,
         })
         .unwrap();
         sent.estimate.fetch_add(1, Ordering::Relaxed);

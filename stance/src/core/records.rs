@@ -55,7 +55,7 @@ pub fn estimator_header(model: &Model) -> Vec<String> {
         h.push(format!("pred_{}_{}", s.name, unit_suffix(s.unit)));
     }
     h.push("estimator_ns".into());
-    // The miss the measurement reported (protocol v2 `answered_seq`): how misses are counted
+    // The miss the measurement reported (`answered_seq`, since protocol v2): how misses are counted
     // when the plant is an external program and there is no plant table.
     h.push("reported_miss".into());
     h

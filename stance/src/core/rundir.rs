@@ -162,7 +162,7 @@ pub fn merge(dir: &Path) -> std::io::Result<(Table, Vec<Value>)> {
 }
 
 /// Where a run's deadline misses are read: the plant's own `deadline_miss` column, else the
-/// misses the measurements reported (`reported_miss`, protocol v2 `answered_seq`: an external
+/// misses the measurements reported (`reported_miss`, `answered_seq`, since protocol v2: an external
 /// plant); the column and its source, or `None` when neither was recorded.
 pub fn miss_column(traj: &Table) -> Option<(usize, &'static str)> {
     traj.column("deadline_miss")

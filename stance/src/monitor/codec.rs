@@ -1,6 +1,6 @@
 //! The loop's payloads as JSON messages of an MCAP file: one JSON object per sample, the
 //! arrays cut to their valid length (`n_states`, `n_inputs`), a JSON Schema per payload whose
-//! title is the payload's versioned type name (`stance.v2.Measurement`, ...). Foxglove and the
+//! title is the payload's versioned type name (`stance.v3.Measurement`, ...). Foxglove and the
 //! `mcap` tools read JSON channels with a `jsonschema` schema as they are.
 //!
 //! Floats are written shortest-round-trip and read back with serde_json's `float_roundtrip`,
@@ -10,7 +10,7 @@
 
 use serde_json::{Map, Value, json};
 use stance_common::messages::{
-    Estimate, MAX_INPUTS, MAX_STATES, Measurement, PROTOCOL_VERSION, Torque,
+    Estimate, MAX_INPUTS, MAX_STATES, Measurement, NO_COMMAND, PROTOCOL_VERSION, Torque,
 };
 use stance_common::stats::{HOP_NAME_LEN, HopWindow, MAX_HOPS, MAX_STATUSES, Stats};
 
@@ -109,7 +109,7 @@ fn arr() -> Value {
 }
 
 impl Codec for Measurement {
-    const TYPE_NAME: &'static str = "stance.v2.Measurement";
+    const TYPE_NAME: &'static str = "stance.v3.Measurement";
     fn to_json(&self) -> Value {
         let (nx, nu) = (
             (self.n_states as usize).min(MAX_STATES),
@@ -151,7 +151,7 @@ impl Codec for Measurement {
 }
 
 impl Codec for Estimate {
-    const TYPE_NAME: &'static str = "stance.v2.Estimate";
+    const TYPE_NAME: &'static str = "stance.v3.Estimate";
     fn to_json(&self) -> Value {
         let nx = (self.n_states as usize).min(MAX_STATES);
         json!({
@@ -163,6 +163,8 @@ impl Codec for Estimate {
             "x_control": floats(&self.x_control[..nx]),
             "x_now": floats(&self.x_now[..nx]),
             "compute_ns": self.compute_ns,
+            "command_seq": self.command_seq,
+            "update_mask": self.update_mask,
         })
     }
     fn from_json(v: &Value) -> Result<Self, String> {
@@ -175,6 +177,12 @@ impl Codec for Estimate {
             x_control: [0.0; MAX_STATES],
             x_now: [0.0; MAX_STATES],
             compute_ns: u64_of(v, "compute_ns")?,
+            // A v2 recording's estimates do not say.
+            command_seq: v
+                .get("command_seq")
+                .and_then(Value::as_u64)
+                .unwrap_or(NO_COMMAND),
+            update_mask: v.get("update_mask").and_then(Value::as_u64).unwrap_or(0),
         };
         floats_into(v, "x_control", &mut e.x_control)?;
         floats_into(v, "x_now", &mut e.x_now)?;
@@ -184,13 +192,13 @@ impl Codec for Estimate {
         schema(
             Self::TYPE_NAME,
             "Estimator to controller, answering measurement seq: the state predicted to where the answering torque takes effect (x_control) and the current estimate (x_now).",
-            json!({"seq": int(), "t_sample_ns": int(), "t_publish_ns": int(), "n_states": int(), "updates": int(), "x_control": arr(), "x_now": arr(), "compute_ns": int()}),
+            json!({"seq": int(), "t_sample_ns": int(), "t_publish_ns": int(), "n_states": int(), "updates": int(), "x_control": arr(), "x_now": arr(), "compute_ns": int(), "command_seq": int(), "update_mask": int()}),
         )
     }
 }
 
 impl Codec for Torque {
-    const TYPE_NAME: &'static str = "stance.v2.Torque";
+    const TYPE_NAME: &'static str = "stance.v3.Torque";
     fn to_json(&self) -> Value {
         let nu = (self.n_inputs as usize).min(MAX_INPUTS);
         json!({
@@ -231,7 +239,7 @@ impl Codec for Torque {
 }
 
 impl Codec for Stats {
-    const TYPE_NAME: &'static str = "stance.v2.Stats";
+    const TYPE_NAME: &'static str = "stance.v3.Stats";
     fn to_json(&self) -> Value {
         let mut hops = Map::new();
         for h in self.hops() {

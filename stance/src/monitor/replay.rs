@@ -5,8 +5,11 @@
 //!
 //! * estimator: the recorded measurements it took and, as its efference copy, the torques it
 //!   had taken by then. Each estimate says how many measurements its wake took (`updates`:
-//!   the newest ones; a full receive buffer drops the oldest, and the recorder's buffer is
-//!   larger than the loop's), and the torques taken are those published before that wake.
+//!   which ones in `update_mask`: a full receive buffer drops the oldest, also while it is
+//!   being drained, and the recorder's buffer is larger than the loop's) and the newest
+//!   command it had taken (`command_seq`). Both are protocol v3; a v2 recording's
+//!   measurements are taken to be the newest `updates` and its torques are placed by their
+//!   publish times, which a buffer overflowing mid-drain or a late torque defeats.
 //!   Every estimate recorded is compared (the live estimator updates on every measurement it
 //!   takes but publishes only the newest when several wait).
 //! * controller: the recorded estimates it answered (the torques say which: a skipped
@@ -23,7 +26,9 @@ use crate::core::{Failure, Role};
 use crate::launcher::children::{Spawner, reap, terminate};
 use serde_json::{Value, json};
 use stance_common::Mode;
-use stance_common::messages::{Estimate, MAX_SAMPLE_AGE_NS, Measurement, Torque, monotonic_ns};
+use stance_common::messages::{
+    Estimate, MAX_SAMPLE_AGE_NS, Measurement, NO_COMMAND, Torque, masked_seqs, monotonic_ns,
+};
 use stance_common::services::{self, ChannelPayload, Receiver, Sender};
 use stance_controller::Status;
 use std::path::{Path, PathBuf};
@@ -79,16 +84,24 @@ pub fn read(file: &Path) -> Result<Recording, Failure> {
             .as_ref()
             .map(|s| s.name.clone())
             .unwrap_or_default();
-        match schema.as_str() {
+        // A v2 recording reads as v3: its JSON lacks only the estimates' `command_seq`.
+        let name = schema
+            .strip_prefix("stance.v2.")
+            .map(|n| format!("stance.v3.{n}"));
+        match name.as_deref().unwrap_or(&schema) {
             Measurement::TYPE_NAME => r.measurements.push(decode(&m.data, file, k)?),
             Estimate::TYPE_NAME => r.estimates.push(decode(&m.data, file, k)?),
             Torque::TYPE_NAME => r.torques.push(decode(&m.data, file, k)?),
             <stance_common::stats::Stats as Codec>::TYPE_NAME => r.stats += 1,
-            other => {
+            _ => {
                 return Err(Failure::usage(format!(
-                    "{}: channel `{}` has schema `{other}`: expected one of stance.v2.Measurement, stance.v2.Estimate, stance.v2.Torque, stance.v2.Stats (a recording of another protocol version?)",
+                    "{}: channel `{}` has schema `{schema}`: expected one of {}, {}, {}, {} (or their v2 names; a recording of another protocol version?)",
                     file.display(),
-                    m.channel.topic
+                    m.channel.topic,
+                    Measurement::TYPE_NAME,
+                    Estimate::TYPE_NAME,
+                    Torque::TYPE_NAME,
+                    <stance_common::stats::Stats as Codec>::TYPE_NAME,
                 )));
             }
         }
@@ -307,11 +320,21 @@ fn feed_estimator(
     wait_until("the estimator subscribed", || {
         tx_m.subscribers() >= 1 && tx_t.subscribers() >= 1 && rx.publishers() >= 1
     })?;
+    // Each estimate says which commands the live filter had taken (`command_seq`, protocol
+    // v3): those, in tick order. A v2 recording does not say: then the torques published
+    // before the estimator's wake, estimated as its publish time less the updates' compute
+    // time (a torque published between the wake's take and that instant is fed early; the
+    // answers then differ).
+    let exact = rec.estimates.iter().any(|e| e.command_seq != NO_COMMAND);
     let mut torques: Vec<&Torque> = rec.torques.iter().collect();
-    torques.sort_by_key(|t| t.t_publish_ns);
+    if exact {
+        torques.sort_by_key(|t| (t.seq, t.t_publish_ns));
+    } else {
+        torques.sort_by_key(|t| t.t_publish_ns);
+    }
     let mut next_torque = 0;
-    let mut send_torques_before = |t_ns: u64| -> Result<(), Failure> {
-        while let Some(t) = torques.get(next_torque).filter(|t| t.t_publish_ns < t_ns) {
+    let mut send_torques_while = |taken: &dyn Fn(&Torque) -> bool| -> Result<(), Failure> {
+        while let Some(t) = torques.get(next_torque).filter(|t| taken(t)) {
             let mut t = **t;
             (t.t_sample_ns, t.t_publish_ns) = restamp(t.t_sample_ns, t.t_publish_ns);
             tx_t.send(t)?;
@@ -338,20 +361,30 @@ fn feed_estimator(
         );
     };
     if !rec.estimates.is_empty() && rec.estimates.iter().all(|e| e.updates > 0) {
-        // As the live estimator saw them: each estimate says how many measurements its wake
-        // took (the newest ones: a full buffer drops its oldest), and the torques it had
-        // taken by then are those published before its wake (its publish time less the
-        // updates' compute time).
+        // As the live estimator saw them: each estimate says which measurements its wake
+        // took and which commands it had taken by then.
         let by_seq: std::collections::HashMap<u64, &Measurement> =
             rec.measurements.iter().map(|m| (m.seq, m)).collect();
         for want in &rec.estimates {
             let u = u64::from(want.updates);
-            send_torques_before(
-                want.t_publish_ns
-                    .saturating_sub(want.compute_ns.saturating_mul(u)),
-            )?;
+            if exact {
+                let through = want.command_seq;
+                send_torques_while(&|t| through != NO_COMMAND && t.seq <= through)?;
+            } else {
+                let wake = want
+                    .t_publish_ns
+                    .saturating_sub(want.compute_ns.saturating_mul(u));
+                send_torques_while(&|t| t.t_publish_ns < wake)?;
+            }
+            // Which ones (protocol v3); a v2 recording's are taken to be the newest `u`
+            // (wrong when the buffer overflowed while the live estimator drained it).
+            let mask = match want.update_mask {
+                0 if u >= 64 => u64::MAX,
+                0 => (1u64 << u) - 1,
+                m => m,
+            };
             let mut last = None;
-            for seq in want.seq.saturating_sub(u - 1)..=want.seq {
+            for seq in masked_seqs(want.seq, mask) {
                 match by_seq.get(&seq) {
                     Some(m) => last = Some(feed(m, v)?),
                     None => v.missing_inputs += 1,
@@ -370,7 +403,7 @@ fn feed_estimator(
     let mut ms: Vec<&Measurement> = rec.measurements.iter().collect();
     ms.sort_by_key(|m| m.t_publish_ns);
     for m in ms {
-        send_torques_before(m.t_publish_ns)?;
+        send_torques_while(&|t| t.t_publish_ns < m.t_publish_ns)?;
         let got = feed(m, v)?;
         if let Some(want) = recorded.get(&m.seq) {
             compare(v, want, &got);

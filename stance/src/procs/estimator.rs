@@ -11,7 +11,7 @@ use stance_common::Scenario;
 use stance_common::clock::PlantClock;
 use stance_common::histograms::Recorder;
 use stance_common::messages::{
-    Estimate, MAX_STATES, Measurement, RejectCounts, SeqTracker, Torque,
+    Estimate, MAX_STATES, Measurement, NO_COMMAND, RejectCounts, SeqTracker, Torque, UpdateMask,
 };
 use stance_common::services::{self, Receiver, Sender};
 use stance_common::signals::stop_requested;
@@ -67,6 +67,9 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
     let mut timing = files.timing_table(&ESTIMATOR_TIMING, scenario.samples())?;
     let (mut rejects, mut torque_rejects) = (RejectCounts::default(), RejectCounts::default());
     let (mut seq, mut torque_seq) = (SeqTracker::default(), SeqTracker::default());
+    // The newest command taken (its tick), what each estimate reports as `command_seq`.
+    let mut command_seq = NO_COMMAND;
+    let mut taken = UpdateMask::default();
     let (mut updates, mut published, mut peer_deaths, mut late_wakeups) = (0u64, 0u64, 0u64, 0u64);
     // The plant's clock (another host's with --remote-plant): every time on the wire is on it.
     let mut clock = PlantClock::new(args.remote_plant);
@@ -102,10 +105,13 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             &mut est,
             &mut torque_seq,
             &mut torque_rejects,
+            &mut command_seq,
         )?;
         let mut newest: Option<((Measurement, u64), EstimateOut<NX>, u64)> = None;
-        // Measurements taken in this wake (consecutive: a full buffer drops its oldest).
+        // Measurements taken in this wake: how many, and which (a buffer that overflows
+        // while it is drained leaves a gap).
         let mut batch = 0u32;
+        taken.clear();
         while let Some(m) = rx.take()? {
             let arrival = clock.arrived(m.t_publish_ns);
             let received = arrival.at;
@@ -127,6 +133,7 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             push_estimate(&mut table, m.seq, &out.now, &out.control, ns, m.missed());
             updates += 1;
             batch += 1;
+            taken.took(m.seq);
             reported_misses += u64::from(m.missed());
             if fell_at_tick.is_none() && stance_common::body::fallen(y.as_slice(), NU) {
                 fell_at_tick = Some(m.seq);
@@ -140,7 +147,7 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             late_wakeups += 1;
         }
         if let Some((m, out, ns)) = newest {
-            let e = estimate(&m.0, &out, ns, batch, &clock);
+            let e = estimate(&m.0, &out, ns, (batch, taken.mask()), command_seq, &clock);
             tx.send(e)?;
             timing.push(&timeline(&m, Some(&e)));
             published += 1;
@@ -158,13 +165,15 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
 }
 
 /// Takes every buffered torque into the estimator's record of the commands in the motor
-/// pathway (the efference copy), refusing bad ones.
+/// pathway (the efference copy), refusing bad ones; `newest` becomes the tick the newest
+/// taken one answers.
 fn record_commands<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
     torque: &Receiver<Torque>,
     clock: &PlantClock,
     est: &mut E,
     seq: &mut SeqTracker,
     rejects: &mut RejectCounts,
+    newest: &mut u64,
 ) -> Result<(), Failure> {
     while let Some(t) = torque.take()? {
         match t.check(NU, seq.last(), clock.now_ns()) {
@@ -175,6 +184,7 @@ fn record_commands<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             Ok(()) => {
                 seq.accepted(t.seq);
                 est.record_command(t.seq, SVector::from_fn(|i, _| t.torque_nm[i]));
+                *newest = t.seq;
             }
         }
     }
@@ -186,7 +196,8 @@ fn estimate<const NX: usize>(
     m: &Measurement,
     out: &EstimateOut<NX>,
     compute_ns: u64,
-    updates: u32,
+    (updates, update_mask): (u32, u64),
+    command_seq: u64,
     clock: &PlantClock,
 ) -> Estimate {
     let mut e = Estimate {
@@ -198,6 +209,8 @@ fn estimate<const NX: usize>(
         x_control: [0.0; MAX_STATES],
         x_now: [0.0; MAX_STATES],
         compute_ns,
+        command_seq,
+        update_mask,
     };
     e.x_control[..NX].copy_from_slice(out.control.as_slice());
     e.x_now[..NX].copy_from_slice(out.now.as_slice());

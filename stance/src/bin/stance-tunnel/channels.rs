@@ -167,7 +167,7 @@ impl Channels {
         std::array::from_fn(|i| self.all[i].hash())
     }
 
-    /// The payload type names (`stance.v2.Measurement`, ...), by [`CARRIED`].
+    /// The payload type names (`stance.v3.Measurement`, ...), by [`CARRIED`].
     pub fn payloads(&self) -> Vec<String> {
         self.all.iter().map(|p| p.payload()).collect()
     }

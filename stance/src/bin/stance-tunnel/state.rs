@@ -171,14 +171,14 @@ mod tests {
             .collect();
         let payloads: Vec<String> = ["Measurement", "Estimate", "Torque", "Stats"]
             .iter()
-            .map(|n| format!("stance.v2.{n}"))
+            .map(|n| format!("stance.v3.{n}"))
             .collect();
         let m = link::bit(stance_common::services::Channel::Measurement);
-        let same = offer(&names[0], "stance.v2.Measurement", &ps);
+        let same = offer(&names[0], "stance.v3.Measurement", &ps);
         assert_eq!(classify(&same, &names, &payloads), (m, 0));
         let older = offer(&names[0], "stance.v1.Measurement", &ps);
         assert_eq!(classify(&older, &names, &payloads), (0, m));
-        let other = offer("stance/elsewhere/measurement", "stance.v2.Measurement", &ps);
+        let other = offer("stance/elsewhere/measurement", "stance.v3.Measurement", &ps);
         assert_eq!(classify(&other, &names, &payloads), (0, 0));
     }
 }
