@@ -178,10 +178,15 @@ fn eval2(c: &[f64], a: f64) -> (f64, f64, f64) {
 /// contract by only 2/3 per step (22 steps where the minimiser is 1e-3, as along the first
 /// step from an LQ seed on an unstable body).
 pub fn minimise_on(c: &[f64], hi: f64) -> f64 {
+    minimise_counting(c, hi).0
+}
+
+/// [`minimise_on`] and the Newton or bisection steps it took.
+fn minimise_counting(c: &[f64], hi: f64) -> (f64, usize) {
     let deg = c.iter().rposition(|v| *v != 0.0).unwrap_or(0);
     let c = &c[..=deg];
     if eval(c, hi).1 <= 0.0 {
-        return hi;
+        return (hi, 0);
     }
     let (mut lo, mut up) = (0.0, hi);
     let start = match quartic_minimiser(c) {
@@ -189,7 +194,7 @@ pub fn minimise_on(c: &[f64], hi: f64) -> f64 {
         _ => 1.0,
     };
     let mut a = start.min(hi);
-    for _ in 0..100 {
+    for steps in 1..=100 {
         let (_, d1, d2) = eval2(c, a);
         if d1 > 0.0 {
             up = a;
@@ -197,17 +202,24 @@ pub fn minimise_on(c: &[f64], hi: f64) -> f64 {
             lo = a;
         }
         let newton = a - d1 / d2;
+        // Converged: checked before the bracket, which a Newton step of a rounding's size can
+        // leave (`a` itself is the bracket's end when `d1` is a tiny positive rounding), and
+        // the bisection taken then would throw the closed-form root away (33 steps back to it,
+        // seen along the first step from a small lean).
+        if d2 > 0.0 && (newton - a).abs() <= 1e-12 * a.abs().max(1.0) {
+            return (newton.clamp(0.0, hi), steps);
+        }
         let next = if d2 > 0.0 && newton > lo && newton < up {
             newton
         } else {
             0.5 * (lo + up)
         };
         if (next - a).abs() <= 1e-12 * a.abs().max(1.0) || up - lo <= 1e-12 * up.max(1.0) {
-            return next;
+            return (next, steps);
         }
         a = next;
     }
-    a
+    (a, 100)
 }
 
 /// The real root of the derivative of a convex polynomial of degree 2 to 4 (`c`, lowest
@@ -409,9 +421,23 @@ mod tests {
         assert!(cases.iter().all(|c| c[1] < 0.0));
         // A pure quadratic.
         cases.push([1.0, -3.0, 2.0, 0.0, 0.0]);
+        // Along the first step from a small lean (ankle-hip, (0.02, 0.01, 0, 0)): at the
+        // closed-form root the derivative rounds to +6.8e-21; a bracket checked before
+        // convergence bisected away from it and took 33 steps back.
+        cases.push([
+            0.004803982769797857,
+            -3.463213762642177e-5,
+            1.7316068813210906e-5,
+            0.0009357531007432572,
+            0.020671978007192546,
+        ]);
+        let mut most_steps = 0;
         for c in &cases {
             let want = bisect(c, 8.0);
-            let got = minimise_on(c, 8.0);
+            let (got, steps) = minimise_counting(c, 8.0);
+            if want < 8.0 {
+                most_steps = most_steps.max(steps);
+            }
             assert!(
                 (got - want).abs() <= 1e-12 * want.max(1.0),
                 "{c:?}: {got} vs bisection {want}"
@@ -425,5 +451,7 @@ mod tests {
                 );
             }
         }
+        // From the closed-form root Newton only polishes.
+        assert!(most_steps <= 3, "{most_steps} steps from the closed form");
     }
 }
