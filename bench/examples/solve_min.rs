@@ -1,7 +1,7 @@
 //! Whole solves of the ankle-hip problem (N = 40, Table 6.2's weights), the fastest of 200
 //! batches each, µs per solve: cold from Table 6.2's state, cold from a small lean
-//! (0.02, 0.01 rad), and a shifted warm solve from the cold plan to its next state; with Armijo
-//! and with the exact line search. The fastest batch is robust against a shared host's
+//! (0.02, 0.01 rad), and a shifted warm solve from the cold plan to its next state; with each
+//! line search (Armijo and exact). The fastest batch is robust against a shared host's
 //! interference, where criterion's mean moves by 20-40 % between identical runs; for an A/B,
 //! build this file at both commits and run the two binaries in turn, several rounds
 //! (`cargo run --release -p stance-bench --example solve_min`, from the repository's root).
@@ -34,7 +34,7 @@ fn main() {
     let x0 = SVector::<f64, 4>::from_column_slice(&sc.initial_state());
     let lean = SVector::<f64, 4>::from_column_slice(&[0.02, 0.01, 0.0, 0.0]);
     let mut line = String::new();
-    for ls in [LineSearch::Armijo, LineSearch::Exact] {
+    for ls in LineSearch::ALL {
         let settings = Settings {
             max_iterations: 100,
             line_search: ls,

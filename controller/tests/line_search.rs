@@ -256,7 +256,7 @@ fn the_exact_line_search_does_not_stall_on_a_step_of_nothing() {
 /// scenarios. Before the exact search refused steps shorter than Armijo's shortest trial, 16 and
 /// 28 of these exact solves stopped at the iteration cap (50) above the optimum.
 #[test]
-fn both_line_searches_converge_from_a_grid_of_starts_at_a_long_horizon() {
+fn every_line_search_converges_to_the_same_optimum_from_a_grid_of_starts_at_a_long_horizon() {
     use stance_common::Scenario;
     use stance_controller::from_scenario;
     for f in [
@@ -266,12 +266,16 @@ fn both_line_searches_converge_from_a_grid_of_starts_at_a_long_horizon() {
         let path = format!("{}/../scenarios/{f}", env!("CARGO_MANIFEST_DIR"));
         let sc = Scenario::load(&path).unwrap();
         let pb = from_scenario::problem::<4, 2>(&sc, sc.dt_s, 160).unwrap();
-        for line_search in [LineSearch::Armijo, LineSearch::Exact] {
+        // The optimum each line search reaches from each start: the same one (the problem is
+        // strictly convex), to 1e-9 of the objective.
+        let mut optima: Vec<Vec<f64>> = Vec::new();
+        for line_search in LineSearch::ALL {
             let settings = Settings {
                 line_search,
                 ..Settings::default()
             };
             let mut s = Solver::new(pb.clone(), settings).unwrap();
+            let mut objectives = Vec::new();
             for a in [-0.3, -0.1, -0.02, 0.02, 0.1, 0.3] {
                 for b in [-0.3, -0.05, 0.05, 0.3] {
                     for v in [-0.3, 0.0, 0.3] {
@@ -283,8 +287,15 @@ fn both_line_searches_converge_from_a_grid_of_starts_at_a_long_horizon() {
                             "{f} {line_search:?} from {:?}: {info:?}",
                             x0.as_slice()
                         );
+                        objectives.push(info.objective);
                     }
                 }
+            }
+            optima.push(objectives);
+        }
+        for other in &optima[1..] {
+            for (k, (a, o)) in optima[0].iter().zip(other).enumerate() {
+                assert!((a - o).abs() <= 1e-9 * a.abs(), "{f} start {k}: {a} vs {o}");
             }
         }
     }

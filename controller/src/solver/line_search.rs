@@ -124,6 +124,13 @@ pub fn armijo<const NX: usize, const NU: usize>(
     None
 }
 
+/// Armijo's shortest trial, `backtrack^max_backtracks` (its loop's last, by repeated
+/// multiplication: exact for the default factor 0.5): a shorter step is no step, and the exact
+/// search refuses one.
+fn shortest_step(settings: &Settings) -> f64 {
+    settings.backtrack.powi(settings.max_backtracks as i32)
+}
+
 /// The cost along the Newton direction as a polynomial in the step `α`: with linear dynamics
 /// the plan `u + α du` rolls out to `x + α dx`, so every term `w (v + α d)^p` and the
 /// terminal `(x + α dx)' P (x + α dx)` is a polynomial in `α`. Coefficients, lowest first,
@@ -287,7 +294,7 @@ pub fn exact<const NX: usize, const NU: usize>(
     // search brings (`Solver::solve_with_budget`). Seen where the direction's tail states are
     // huge (ankle-hip, N = 160, from (0.2, 0.1, 0.1, −0.1): |dx_N| ≈ 1e12, the polynomial's
     // fourth coefficient 4.5e49 and its minimiser 8e-18).
-    if alpha < settings.backtrack.powi(settings.max_backtracks as i32) {
+    if alpha < shortest_step(settings) {
         return None;
     }
     // Accepted on the cost itself: the polynomial only chooses the step, so rounding in its
