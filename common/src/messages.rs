@@ -300,12 +300,13 @@ impl Measurement {
     }
 }
 
-/// Builds an estimate's `update_mask` from the measurements a wake takes, in increasing
-/// `seq`. No allocation.
+/// Builds an estimate's `updates` and `update_mask` from the measurements a wake takes, in
+/// increasing `seq`. No allocation.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct UpdateMask {
     newest: Option<u64>,
     mask: u64,
+    count: u32,
     spans_more: bool,
 }
 
@@ -327,6 +328,11 @@ impl UpdateMask {
         }
         self.mask |= 1;
         self.newest = Some(seq);
+        self.count += 1;
+    }
+    /// The measurements taken so far (`updates`).
+    pub fn count(&self) -> u32 {
+        self.count
     }
     /// The mask so far (0 when the takes span more than 64 ticks or went backwards).
     pub fn mask(&self) -> u64 {
@@ -492,6 +498,7 @@ mod tests {
             for &s in seqs {
                 m.took(s);
             }
+            assert_eq!(m.count() as usize, seqs.len());
             m.mask()
         };
         assert_eq!(mask_of(&[7]), 1);

@@ -206,20 +206,11 @@ fn a_10_s_1_khz_recording_is_small_and_replays_bit_for_bit() {
     let dir = tmp("record-1khz");
     let inst = format!("rec1k{}", std::process::id());
     let sc = scenario("ankle-hip-ankle-strategy.toml");
-    let out = stance(&[
-        "run",
-        sc.to_str().unwrap(),
-        "--duration",
-        "10",
-        "--rate-hz",
-        "1000",
-        "--record",
-        "--instance",
-        &inst,
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
-    ok(&out);
+    ok(
+        &run_bg(&sc, "10", &inst, &dir, &["--rate-hz", "1000", "--record"])
+            .wait_with_output()
+            .unwrap(),
+    );
     let file = dir.join("recording.mcap");
     let r = recording_summary(&dir);
     let bytes = std::fs::metadata(&file).unwrap().len();

@@ -73,25 +73,17 @@ fn replay_feeds_the_measurements_and_commands_the_estimates_name() {
     let inst = format!("rpirr{}", std::process::id());
     // A delayed body (sensory 60 ms, motor 40 ms): the prediction uses the commands.
     let sc = scenario("quiet-standing.toml");
-    let out = stance(&[
-        "run",
-        sc.to_str().unwrap(),
-        "--duration",
-        "1",
-        "--record",
-        "--instance",
-        &inst,
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
-    ok(&out);
+    ok(&run_bg(&sc, "1", &inst, &dir, &["--record"])
+        .wait_with_output()
+        .unwrap());
     let bytes = std::fs::read(dir.join("recording.mcap")).unwrap();
     let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
-    let mut metadata = None;
-    for idx in &summary.metadata_indexes {
-        metadata = Some(mcap::read::metadata(&bytes, idx).unwrap());
-    }
-    let metadata = metadata.expect("the stance metadata record");
+    let idx = summary
+        .metadata_indexes
+        .iter()
+        .find(|i| i.name == "stance")
+        .expect("the stance metadata record");
+    let metadata = mcap::read::metadata(&bytes, idx).unwrap();
     let toml = &metadata.metadata["scenario_toml"];
     let scenario = Scenario::from_toml_str(toml, "recording").unwrap();
     assert_eq!(scenario.delay_samples(), (6, 4), "quiet-standing's delays");

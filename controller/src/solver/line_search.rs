@@ -209,11 +209,12 @@ fn minimise_counting(c: &[f64], hi: f64) -> (f64, usize) {
             lo = a;
         }
         let newton = a - d1 / d2;
+        let tol = 1e-12 * a.abs().max(1.0);
         // Converged: checked before the bracket, which a Newton step of a rounding's size can
         // leave (`a` itself is the bracket's end when `d1` is a tiny positive rounding), and
         // the bisection taken then would throw the closed-form root away (33 steps back to it,
         // seen along the first step from a small lean).
-        if d2 > 0.0 && (newton - a).abs() <= 1e-12 * a.abs().max(1.0) {
+        if d2 > 0.0 && (newton - a).abs() <= tol {
             return (newton.clamp(0.0, hi), steps);
         }
         let next = if d2 > 0.0 && newton > lo && newton < up {
@@ -221,7 +222,7 @@ fn minimise_counting(c: &[f64], hi: f64) -> (f64, usize) {
         } else {
             0.5 * (lo + up)
         };
-        if (next - a).abs() <= 1e-12 * a.abs().max(1.0) || up - lo <= 1e-12 * up.max(1.0) {
+        if (next - a).abs() <= tol || up - lo <= 1e-12 * up.max(1.0) {
             return (next, steps);
         }
         a = next;

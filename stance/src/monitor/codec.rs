@@ -52,6 +52,15 @@ fn u64_of(v: &Value, key: &str) -> Result<u64, String> {
         .ok_or_else(|| format!("field `{key}`: expected an unsigned integer"))
 }
 
+/// `key` as [`u64_of`], or `default` where the object has no `key` (a field of a later
+/// protocol version, read from an earlier version's recording).
+fn u64_or(v: &Value, key: &str, default: u64) -> Result<u64, String> {
+    match v.get(key) {
+        None => Ok(default),
+        Some(_) => u64_of(v, key),
+    }
+}
+
 fn u32_of(v: &Value, key: &str) -> Result<u32, String> {
     u32::try_from(u64_of(v, key)?).map_err(|_| format!("field `{key}`: expected a u32"))
 }
@@ -173,16 +182,14 @@ impl Codec for Estimate {
             t_sample_ns: u64_of(v, "t_sample_ns")?,
             t_publish_ns: u64_of(v, "t_publish_ns")?,
             n_states: u32_of(v, "n_states")?,
-            updates: v.get("updates").and_then(Value::as_u64).unwrap_or(0) as u32,
+            updates: u32::try_from(u64_or(v, "updates", 0)?)
+                .map_err(|_| "field `updates`: expected a u32".to_string())?,
             x_control: [0.0; MAX_STATES],
             x_now: [0.0; MAX_STATES],
             compute_ns: u64_of(v, "compute_ns")?,
             // A v2 recording's estimates do not say.
-            command_seq: v
-                .get("command_seq")
-                .and_then(Value::as_u64)
-                .unwrap_or(NO_COMMAND),
-            update_mask: v.get("update_mask").and_then(Value::as_u64).unwrap_or(0),
+            command_seq: u64_or(v, "command_seq", NO_COMMAND)?,
+            update_mask: u64_or(v, "update_mask", 0)?,
         };
         floats_into(v, "x_control", &mut e.x_control)?;
         floats_into(v, "x_now", &mut e.x_now)?;
@@ -387,6 +394,32 @@ mod tests {
         assert_eq!(
             Estimate::from_json(&v).unwrap_err(),
             "field `x_now`: expected an array"
+        );
+    }
+
+    #[test]
+    fn a_v2_estimate_reads_with_v3_fields_not_told_and_a_bad_one_is_named() {
+        let mut v = json!({"seq": 5, "t_sample_ns": 0, "t_publish_ns": 1, "n_states": 1, "updates": 2, "x_control": [1.0], "x_now": [2.0], "compute_ns": 3});
+        let e = Estimate::from_json(&v).unwrap();
+        assert_eq!(
+            (e.updates, e.command_seq, e.update_mask),
+            (2, NO_COMMAND, 0)
+        );
+        v["command_seq"] = json!(4);
+        v["update_mask"] = json!(0b101);
+        let e = Estimate::from_json(&v).unwrap();
+        assert_eq!((e.command_seq, e.update_mask), (4, 0b101));
+        assert_eq!(Estimate::from_json(&e.to_json()).unwrap(), e);
+        v["update_mask"] = json!("all");
+        assert_eq!(
+            Estimate::from_json(&v).unwrap_err(),
+            "field `update_mask`: expected an unsigned integer"
+        );
+        v["update_mask"] = json!(1);
+        v["updates"] = json!(1u64 << 40);
+        assert_eq!(
+            Estimate::from_json(&v).unwrap_err(),
+            "field `updates`: expected a u32"
         );
     }
 }

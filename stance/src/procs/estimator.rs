@@ -67,7 +67,8 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
     let mut timing = files.timing_table(&ESTIMATOR_TIMING, scenario.samples())?;
     let (mut rejects, mut torque_rejects) = (RejectCounts::default(), RejectCounts::default());
     let (mut seq, mut torque_seq) = (SeqTracker::default(), SeqTracker::default());
-    // The newest command taken (its tick), what each estimate reports as `command_seq`.
+    // The newest command taken (its tick), what each estimate reports as `command_seq`
+    // (not `torque_seq.last()`, which a resynchronisation clears).
     let mut command_seq = NO_COMMAND;
     let mut taken = UpdateMask::default();
     let (mut updates, mut published, mut peer_deaths, mut late_wakeups) = (0u64, 0u64, 0u64, 0u64);
@@ -110,7 +111,6 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
         let mut newest: Option<((Measurement, u64), EstimateOut<NX>, u64)> = None;
         // Measurements taken in this wake: how many, and which (a buffer that overflows
         // while it is drained leaves a gap).
-        let mut batch = 0u32;
         taken.clear();
         while let Some(m) = rx.take()? {
             let arrival = clock.arrived(m.t_publish_ns);
@@ -132,7 +132,6 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             miss_events.tick(m.missed());
             push_estimate(&mut table, m.seq, &out.now, &out.control, ns, m.missed());
             updates += 1;
-            batch += 1;
             taken.took(m.seq);
             reported_misses += u64::from(m.missed());
             if fell_at_tick.is_none() && stance_common::body::fallen(y.as_slice(), NU) {
@@ -147,7 +146,7 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             late_wakeups += 1;
         }
         if let Some((m, out, ns)) = newest {
-            let e = estimate(&m.0, &out, ns, (batch, taken.mask()), command_seq, &clock);
+            let e = estimate(&m.0, &out, ns, &taken, command_seq, &clock);
             tx.send(e)?;
             timing.push(&timeline(&m, Some(&e)));
             published += 1;
@@ -196,7 +195,7 @@ fn estimate<const NX: usize>(
     m: &Measurement,
     out: &EstimateOut<NX>,
     compute_ns: u64,
-    (updates, update_mask): (u32, u64),
+    taken: &UpdateMask,
     command_seq: u64,
     clock: &PlantClock,
 ) -> Estimate {
@@ -205,12 +204,12 @@ fn estimate<const NX: usize>(
         t_sample_ns: m.t_sample_ns,
         t_publish_ns: 0,
         n_states: NX as u32,
-        updates,
+        updates: taken.count(),
         x_control: [0.0; MAX_STATES],
         x_now: [0.0; MAX_STATES],
         compute_ns,
         command_seq,
-        update_mask,
+        update_mask: taken.mask(),
     };
     e.x_control[..NX].copy_from_slice(out.control.as_slice());
     e.x_now[..NX].copy_from_slice(out.now.as_slice());
