@@ -185,22 +185,10 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
                 solve_ns: elapsed_ns(t0),
             };
         }
-        // The start's cost is summed beside its rollout (as `Costs::objective` sums it).
-        let mut objective = match warm {
+        match warm {
             WarmStart::Cold | WarmStart::Zero => {
-                let costs = &self.ws.costs;
-                let mut j = 0.0;
-                self.problem.rollout_closed_loop(
-                    x0,
-                    |_, xk| {
-                        let uk = SVector::zeros();
-                        j += costs.stage_cost(xk, &uk);
-                        uk
-                    },
-                    &mut self.u,
-                    &mut self.x,
-                );
-                j + costs.terminal_cost(&self.x[n])
+                self.u.iter_mut().for_each(|u| u.fill(0.0));
+                self.problem.rollout(x0, &self.u, &mut self.x);
             }
             WarmStart::Shifted => self.warm_in_closed_loop(x0, 1),
             WarmStart::Previous => self.warm_in_closed_loop(x0, 0),
@@ -213,17 +201,18 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
                 );
                 self.u.copy_from_slice(u);
                 self.problem.rollout(x0, &self.u, &mut self.x);
-                self.ws.costs.objective(&self.x, &self.u)
             }
-        };
+        }
+        let mut objective = self.ws.costs.objective(&self.x, &self.u);
         if let WarmStart::Cold = warm {
-            let seeded = riccati::lq_seed(
+            riccati::lq_seed(
                 &self.problem,
                 x0,
                 &mut self.ws,
                 &mut self.u_trial,
                 &mut self.x_trial,
             );
+            let seeded = self.ws.costs.objective(&self.x_trial, &self.u_trial);
             if seeded < objective {
                 std::mem::swap(&mut self.u, &mut self.u_trial);
                 std::mem::swap(&mut self.x, &mut self.x_trial);
@@ -378,27 +367,21 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
     /// sample's estimate), the gains steer the rollout back to the plan instead of letting the
     /// difference grow with the unstable body over the horizon, as an open-loop rollout of the
     /// shifted inputs does (at N = 160 with the COP model: planned rms torques of 6e20-1e48 N·m).
-    /// Returns its cost, summed beside the rollout (as `Costs::objective` sums it).
-    fn warm_in_closed_loop(&mut self, x0: &SVector<f64, NX>, shift: usize) -> f64 {
+    fn warm_in_closed_loop(&mut self, x0: &SVector<f64, NX>, shift: usize) {
         let n = self.problem.horizon;
         let (gain, _) = self.ws.gains();
         let (x, u) = (&self.x, &self.u);
-        let costs = &self.ws.costs;
-        let mut j = 0.0;
         self.problem.rollout_closed_loop(
             x0,
             |k, xk| {
                 let r = (k + shift).min(n - 1);
-                let uk = kernels::affine(&gain[r], &(xk - x[(k + shift).min(n)]), &u[r]);
-                j += costs.stage_cost(xk, &uk);
-                uk
+                kernels::affine(&gain[r], &(xk - x[(k + shift).min(n)]), &u[r])
             },
             &mut self.u_trial,
             &mut self.x_trial,
         );
         std::mem::swap(&mut self.u, &mut self.u_trial);
         std::mem::swap(&mut self.x, &mut self.x_trial);
-        j + costs.terminal_cost(&self.x[n])
     }
 
     /// Sets the workspace's state ridge to `weight` times the current plan's state Hessian

@@ -414,9 +414,6 @@ const SEED_GAIN_TOL: f64 = 1e-4;
 /// stabilising whenever the frozen weights detect the unstable modes. The caller keeps
 /// whichever of the seed and the zero plan costs less, so the seed never makes a start worse.
 ///
-/// Returns the seed's cost (summed beside its rollout, as [`Costs::objective`] sums it: the
-/// same number bit for bit).
-///
 /// Compiled for AVX2 as well, as [`newton_step`].
 #[multiversion::multiversion(targets("x86_64+avx2+avx"))]
 pub fn lq_seed<const NX: usize, const NU: usize>(
@@ -425,7 +422,7 @@ pub fn lq_seed<const NX: usize, const NU: usize>(
     ws: &mut Workspace<NX, NU>,
     u: &mut [SVector<f64, NU>],
     x: &mut [SVector<f64, NX>],
-) -> f64 {
+) {
     let n = pb.horizon;
     // The gains below are the seed's: the workspace holds no Newton pass's factors.
     ws.plain = false;
@@ -461,19 +458,7 @@ pub fn lq_seed<const NX: usize, const NU: usize>(
             break;
         }
     }
-    let costs = &ws.costs;
-    let mut j = 0.0;
-    pb.rollout_closed_loop(
-        x0,
-        |k, xk| {
-            let uk = ws.K[k] * xk;
-            j += costs.stage_cost(xk, &uk);
-            uk
-        },
-        u,
-        x,
-    );
-    j + costs.terminal_cost(&x[n])
+    pb.rollout_closed_loop(x0, |k, xk| ws.K[k] * xk, u, x);
 }
 
 #[cfg(test)]
@@ -586,7 +571,7 @@ mod tests {
             SVector::<f64, 4>::new(0.02, 0.01, 0.0, 0.0),
             SVector::<f64, 4>::new(-0.2, 0.1, 0.0, 0.3),
         ] {
-            let cost = lq_seed(&pb, &x0, &mut ws, &mut u, &mut x);
+            lq_seed(&pb, &x0, &mut ws, &mut u, &mut x);
             let want = seed_gains(&pb, &x0);
             for k in 0..40 {
                 let bits = |m: &SMatrix<f64, 2, 4>| m.map(f64::to_bits);
@@ -599,9 +584,6 @@ mod tests {
             let mut xr = vec![SVector::zeros(); 41];
             pb.rollout_closed_loop(&x0, |k, xk| want[k] * xk, &mut u.clone(), &mut xr);
             assert_eq!(xr, x);
-            // Its cost, the objective's number.
-            let j = ws.costs.objective(&x, &u);
-            assert_eq!(cost.to_bits(), j.to_bits(), "x0 {x0:?}: seed cost");
         }
     }
 }
