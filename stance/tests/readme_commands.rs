@@ -1,0 +1,77 @@
+//! The README's `cargo run … -p <package> -- …` commands run what they say: a package with more
+//! than one binary (`stance` has the tunnel's too) needs its `default-run`, or cargo stops with
+//! "could not determine which binary to run" (the quick start's first command did, from
+//! 2026-12-15 to 2026-12-18).
+
+use std::path::Path;
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap()
+}
+
+/// The package each `cargo run` command of `text` names with `-p`, and the line; `None` for the
+/// package where the command names none (the workspace's default member).
+fn cargo_runs(text: &str) -> Vec<(Option<String>, String)> {
+    text.lines()
+        .filter_map(|l| {
+            let at = l.find("cargo run")?;
+            let cmd = &l[at..];
+            let words: Vec<&str> = cmd.split_whitespace().collect();
+            let pkg = words
+                .windows(2)
+                .find(|w| w[0] == "-p" || w[0] == "--package")
+                .map(|w| w[1].to_string());
+            // A prose mention ("`cargo run`") is no command.
+            (words.len() > 2).then(|| (pkg, cmd.to_string()))
+        })
+        .collect()
+}
+
+#[test]
+fn every_readme_cargo_run_names_one_binary() {
+    let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
+    let runs = cargo_runs(&readme);
+    assert!(
+        runs.len() >= 10,
+        "{} cargo run commands found in README.md",
+        runs.len()
+    );
+    for (pkg, cmd) in &runs {
+        if cmd.contains("--bin") || cmd.contains("--example") {
+            continue;
+        }
+        let pkg = pkg
+            .as_deref()
+            .unwrap_or_else(|| panic!("README.md: `{cmd}` names no package (-p)"));
+        let dir = match pkg {
+            "stance-bench" => "bench".to_string(),
+            p => p.trim_start_matches("stance-").to_string(),
+        };
+        let manifest = root().join(&dir).join("Cargo.toml");
+        let text = std::fs::read_to_string(&manifest)
+            .unwrap_or_else(|e| panic!("README.md: `{cmd}`: {}: {e}", manifest.display()));
+        let doc: toml::Table = text.parse().unwrap();
+        let bins = doc
+            .get("bin")
+            .and_then(|b| b.as_array())
+            .map_or(1, |b| b.len());
+        let default_run = doc["package"].get("default-run").and_then(|v| v.as_str());
+        assert!(
+            bins <= 1 || default_run.is_some(),
+            "README.md: `{cmd}`: {} has {bins} binaries and no package.default-run",
+            manifest.display()
+        );
+        if pkg == "stance" {
+            assert_eq!(default_run, Some("stance"), "{}", manifest.display());
+        }
+    }
+}
+
+#[test]
+fn the_command_finder_sees_packages_and_skips_prose() {
+    let text = "x\n  cargo run --release -p stance -- run a.toml\n`cargo run`\ncargo run -p stance-bench --example y\n";
+    let runs = cargo_runs(text);
+    assert_eq!(runs.len(), 2);
+    assert_eq!(runs[0].0.as_deref(), Some("stance"));
+    assert_eq!(runs[1].0.as_deref(), Some("stance-bench"));
+}
