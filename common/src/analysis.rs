@@ -25,6 +25,20 @@ pub fn energy(u: &[f64], rate: &[f64], dt_s: f64, window_s: (f64, f64)) -> f64 {
         .sum()
 }
 
+/// The median of `v` (sorted in place, `f64::total_cmp`'s order): the middle value, or the
+/// mean of the two middle values when there are evenly many; `None` when `v` is empty. The one
+/// definition every summary of stance uses (the fit's targets, the lab's figures, the
+/// timeline's stage medians, the recordings' and peers' time steps).
+pub fn median(v: &mut [f64]) -> Option<f64> {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    match n {
+        0 => None,
+        _ if n % 2 == 1 => Some(v[n / 2]),
+        _ => Some(0.5 * (v[n / 2 - 1] + v[n / 2])),
+    }
+}
+
 /// Sway statistics of one signal.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Sway {
@@ -407,6 +421,19 @@ mod tests {
     use super::*;
     use rand::SeedableRng;
     use rand_distr::{Distribution, StandardNormal};
+
+    #[test]
+    fn the_median_is_the_middle_value_or_the_middle_pairs_mean() {
+        assert_eq!(median(&mut []), None);
+        assert_eq!(median(&mut [4.0]), Some(4.0));
+        assert_eq!(median(&mut [3.0, 1.0, 2.0]), Some(2.0));
+        // Evenly many: the mean of the middle two (not the upper one, 3).
+        assert_eq!(median(&mut [4.0, 1.0, 3.0, 2.0]), Some(2.5));
+        // Unsorted with repeats and a negative zero; the slice is left sorted.
+        let mut v = [0.5, -1.0, 0.5, -0.0, 7.0];
+        assert_eq!(median(&mut v), Some(0.5));
+        assert_eq!(v, [-1.0, -0.0, 0.5, 0.5, 7.0]);
+    }
 
     #[test]
     fn energy_sums_over_the_window_only() {

@@ -430,10 +430,9 @@ fn bench(a: &Args) -> Result<(), String> {
     Ok(())
 }
 
-/// The median of the segments' values (NaN for none).
+/// The median of the segments' values ([`stance_common::analysis::median`]; NaN for none).
 fn med(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    stance_common::analysis::median(&mut v).unwrap_or(f64::NAN)
 }
 
 fn col(segs: &[Seg], f: fn(&Seg) -> f64) -> Vec<f64> {

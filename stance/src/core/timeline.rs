@@ -104,12 +104,9 @@ pub fn cause(c: &Chain, medians: &[f64; 5], stalled: bool, period_ns: f64) -> us
     1 + stage
 }
 
+/// [`stance_common::analysis::median`], 0 where a stage has no samples.
 fn median(mut v: Vec<f64>) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+    stance_common::analysis::median(&mut v).unwrap_or(0.0)
 }
 
 /// The tables a run directory's timeline is read from.

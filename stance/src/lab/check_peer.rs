@@ -171,8 +171,7 @@ fn findings(role: Role, s: &Scenario, obs: &[Obs]) -> Vec<String> {
             steps.push(b.t_sample_ns.wrapping_sub(a.t_sample_ns) as f64 / (b.seq - a.seq) as f64);
         }
     }
-    steps.sort_by(f64::total_cmp);
-    if let Some(median) = steps.get(steps.len() / 2)
+    if let Some(median) = stance_common::analysis::median(&mut steps)
         && (median / dt_ns - 1.0).abs() > 0.05
     {
         p.push(format!(

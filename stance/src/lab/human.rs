@@ -15,7 +15,7 @@ use super::recording;
 use crate::core::Failure;
 use serde::Serialize;
 use stance_common::Scenario;
-use stance_common::analysis::SwayMeasures;
+use stance_common::analysis::{self, SwayMeasures};
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -258,14 +258,9 @@ pub(crate) fn range(recs: &[SwayMeasures], i: usize) -> (f64, f64) {
     )
 }
 
+/// [`analysis::median`] of values gathered for it (NaN where there are none).
 fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
-    }
+    analysis::median(&mut v).unwrap_or(f64::NAN)
 }
 
 fn overlay_quiet(path: &Path, recs: &[Target], qs: &Target) -> Result<(), Failure> {

@@ -225,8 +225,8 @@ fn check_time(path: &Path, t: &[(f64, usize)]) -> Result<f64, Failure> {
         }
     }
     let mut steps: Vec<f64> = t.windows(2).map(|w| w[1].0 - w[0].0).collect();
-    steps.sort_by(f64::total_cmp);
-    let dt = steps[steps.len() / 2];
+    // At least one step (two samples, checked above).
+    let dt = stance_common::analysis::median(&mut steps).expect("two samples or more");
     for w in t.windows(2) {
         let step = w[1].0 - w[0].0;
         if (step - dt).abs() > STEP_TOLERANCE * dt {

@@ -243,8 +243,8 @@ pub(super) fn fig_7_9_recordings(lab: &mut Lab<'_>) -> Result<(), Failure> {
             .step_by(5)
             .map(|j| {
                 let mut v: Vec<f64> = curves.iter().map(|c| c[j].1).collect();
-                v.sort_by(f64::total_cmp);
-                let med = v[v.len() / 2];
+                // Sorted by the median.
+                let med = analysis::median(&mut v).unwrap_or(f64::NAN);
                 (curves[0][j].0, [v[0], med, v[v.len() - 1]][pick])
             })
             .collect();
