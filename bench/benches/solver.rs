@@ -254,9 +254,11 @@ fn main() {
         );
     }
     println!(
-        "(warm = set_plan rollout + shifted-warm solve from the next planned state; ex = the exact \
-         line search; lean = cold from x0 = (0.02, 0.01, 0, ...) rad, against Clarabel from that \
-         state (cl/leanex); dense/riccati below)"
+        "(iteration = one Newton iteration from the LQ seed's plan, its rollout, backward pass and \
+         Armijo trials: at N = 80 and 160 that first step backtracks many times, so the column is \
+         then mostly trials; warm = set_plan rollout + shifted-warm solve from the next planned \
+         state; ex = the exact line search; lean = cold from x0 = (0.02, 0.01, 0, ...) rad, \
+         against Clarabel from that state (cl/leanex); dense/riccati below)"
     );
 
     println!("\nscaling: ns per stage (median / N), all measured in this run:");
