@@ -300,3 +300,136 @@ fn every_line_search_converges_to_the_same_optimum_from_a_grid_of_starts_at_a_lo
         }
     }
 }
+
+/// The exact search's unit step (`line_search::unit_step`, `Settings::unit_step`): taken where
+/// the quadratic model predicts the Newton step's cost, refused where the fourth powers move the
+/// minimiser from 1; and solves with it reach the optimum solves without it reach.
+#[test]
+fn the_unit_step_is_taken_where_newton_converges_quadratically_and_changes_no_optimum() {
+    use stance_common::Scenario;
+    use stance_controller::from_scenario;
+    use stance_controller::solver::budget::IterationCap;
+    use stance_controller::solver::line_search::unit_step;
+    use stance_controller::solver::riccati::newton_step;
+    let load = |f: &str| {
+        let path = format!("{}/../scenarios/{f}", env!("CARGO_MANIFEST_DIR"));
+        Scenario::load(&path).unwrap()
+    };
+    let sc = load("ankle-hip-ankle-strategy.toml");
+    let pb = from_scenario::problem::<4, 2>(&sc, sc.dt_s, 40).unwrap();
+    let costs = Costs::new(&pb);
+    let lean = SVector::<f64, 4>::new(0.02, 0.01, 0.0, 0.0);
+    let exact = Settings {
+        line_search: LineSearch::Exact,
+        ..Settings::default()
+    };
+    // At the plan after `k` exact iterations from the lean: the unit step's verdict and the
+    // exact minimiser along the direction there.
+    let at_from = |x0: &SVector<f64, 4>, k: usize| {
+        let mut s = Solver::new(pb.clone(), exact.clone()).unwrap();
+        s.solve_with_budget(x0, WarmStart::Cold, &mut IterationCap(k));
+        let (x, u) = (s.states().to_vec(), s.inputs().to_vec());
+        let mut ws = Workspace::new(&pb);
+        let (mut dx, mut du) = (vec![SVector::zeros(); 41], vec![SVector::zeros(); 40]);
+        let lambda2 = newton_step(&pb, &x, &u, &mut ws, &mut dx, &mut du);
+        let alpha = minimise_on(&cost_polynomial(&costs, &x, &u, &dx, &du), 8.0);
+        let j0 = costs.objective(&x, &u);
+        let (mut ut, mut xt) = (u.clone(), x.clone());
+        let taken = unit_step(
+            &pb,
+            &costs,
+            ws.gains(),
+            &exact,
+            j0,
+            lambda2,
+            (&x, &u),
+            &mut ut,
+            &mut xt,
+        );
+        // Armijo's verdict on the same trial at 1, for comparison.
+        let armijo = costs.objective(&xt, &ut) <= j0 - exact.armijo * lambda2;
+        (lambda2, alpha, taken.map(|j| (j, ut)), armijo)
+    };
+    let at = |k: usize| {
+        let (l, a, t, _) = at_from(&lean, k);
+        (l, a, t)
+    };
+    // After the first step from Table 6.2's state the fourth powers want a step of 2.45: the
+    // unit step passes Armijo's test there but not the model's, so it is refused.
+    let (_, a, t, armijo) = at_from(&SVector::from_column_slice(&sc.initial_state()), 1);
+    assert!(a > 2.0 && armijo, "α* {a}, Armijo's test {armijo}");
+    assert!(t.is_none(), "unit step taken where α* is {a}");
+    // From the LQ seed the minimiser is far from 1 (0.063): refused.
+    let (l0, a0, t0) = at(0);
+    assert!((a0 - 1.0).abs() > 0.5, "α* {a0} at the seed");
+    assert!(t0.is_none(), "unit step taken at the seed (α* {a0})");
+    // Two steps on, the decrement has fallen by more than a hundredfold in the last step and
+    // the minimiser is 1 to within 5 % (1.020): taken, its plan the trial at 1 and its cost the
+    // objective's there.
+    let (l1, _, _) = at(1);
+    let (l2, a2, t2) = at(2);
+    assert!(
+        l1 < l0 && l2 <= 1e-2 * l1,
+        "decrements {l0:e} {l1:e} {l2:e}"
+    );
+    assert!((a2 - 1.0).abs() < 0.05, "α* {a2} after two steps");
+    let (j2, u2) = t2.expect("unit step refused in the quadratic phase");
+    let mut x2 = vec![SVector::zeros(); 41];
+    pb.rollout(&lean, &u2, &mut x2);
+    assert_eq!(j2.to_bits(), costs.objective(&x2, &u2).to_bits());
+
+    // Whole solves with and without it: the same optimum (1e-10 of the objective) and status,
+    // cold and shifted warm, on three models and five starts; no more iterations in all.
+    let (mut with, mut without) = (0, 0);
+    for f in [
+        "ankle-hip-ankle-strategy.toml",
+        "thesis/ch6-coordination.toml",
+        "ankle-hip-cop-transient.toml",
+    ] {
+        let sc = load(f);
+        let pb = from_scenario::problem::<4, 2>(&sc, sc.dt_s, 40).unwrap();
+        let off = Settings {
+            unit_step: false,
+            ..exact.clone()
+        };
+        let (mut a, mut b) = (
+            Solver::new(pb.clone(), exact.clone()).unwrap(),
+            Solver::new(pb.clone(), off).unwrap(),
+        );
+        for x0 in [
+            SVector::<f64, 4>::from_column_slice(&sc.initial_state()),
+            lean,
+            SVector::<f64, 4>::new(-0.2, 0.1, 0.0, 0.3),
+            SVector::<f64, 4>::new(0.1, -0.1, 0.2, 0.0),
+            SVector::<f64, 4>::new(0.05, 0.05, -0.1, 0.1),
+        ] {
+            for warm in [false, true] {
+                let (sa, sb) = if warm {
+                    let x1 = b.states()[1];
+                    a.solve(&x0, WarmStart::Cold);
+                    (
+                        a.solve(&x1, WarmStart::Shifted),
+                        b.solve(&x1, WarmStart::Shifted),
+                    )
+                } else {
+                    (a.solve(&x0, WarmStart::Cold), b.solve(&x0, WarmStart::Cold))
+                };
+                assert_eq!(sa.status, Status::Converged, "{f} {x0:?}: {sa:?}");
+                assert_eq!(sb.status, Status::Converged, "{f} {x0:?}: {sb:?}");
+                assert!(
+                    (sa.objective - sb.objective).abs() <= 1e-10 * sb.objective.abs(),
+                    "{f} {x0:?} warm {warm}: {} with, {} without",
+                    sa.objective,
+                    sb.objective
+                );
+                with += sa.iterations;
+                without += sb.iterations;
+            }
+        }
+    }
+    eprintln!("Newton iterations: {with} with the unit step, {without} without");
+    assert!(
+        with <= without,
+        "{with} with the unit step, {without} without"
+    );
+}

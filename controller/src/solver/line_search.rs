@@ -5,7 +5,9 @@
 //! * [`exact`]: with linear dynamics the cost along the direction is a polynomial in the step
 //!   ([`cost_polynomial`]), convex, minimised exactly on `[0, max_step]` ([`minimise_on`]);
 //!   far from the optimum a quartic term makes the full Newton step too short (for `x⁴` alone
-//!   it moves `x` to `2x/3`), which the exact step corrects.
+//!   it moves `x` to `2x/3`), which the exact step corrects. Where Newton converges
+//!   quadratically the exact search first tries the unit step ([`unit_step`]), taken where the
+//!   quadratic model predicts its cost, without the direction's polynomial.
 //!
 //! Every trial plan, Armijo's and the exact step's, is the step's closed-loop rollout
 //! ([`closed_loop_trial`]): a rollout of its inputs bit for bit, so every plan a solve returns is
@@ -123,6 +125,38 @@ pub fn armijo<const NX: usize, const NU: usize>(
     }
     None
 }
+
+/// The Newton step itself (`α = 1`), for the exact search where Newton converges quadratically
+/// (`Solver::solve_with_budget`): the closed-loop trial at 1, its cost returned if it meets
+/// Armijo's test and the quadratic model's prediction. Along the Newton direction the model is
+/// `J0 − λ² α + λ² α²/2` (the direction's curvature is `λ²`, the reduced Hessian being exact
+/// with linear dynamics and no ridge), so it predicts a decrease of `λ²/2` at the unit step; the
+/// terms of third and fourth order are what it leaves out, and they are what moves the
+/// minimiser away from the unit step. Accepted when the actual decrease is within
+/// `UNIT_MODEL_TOL` of `λ²/2`; `None` (the caller makes the exact search) otherwise.
+pub fn unit_step<const NX: usize, const NU: usize>(
+    pb: &Problem<NX, NU>,
+    costs: &Costs<NX, NU>,
+    gains: (&[SMatrix<f64, NU, NX>], &[SVector<f64, NU>]),
+    settings: &Settings,
+    j0: f64,
+    lambda2: f64,
+    plan: (&[SVector<f64, NX>], &[SVector<f64, NU>]),
+    u_trial: &mut [SVector<f64, NU>],
+    x_trial: &mut [SVector<f64, NX>],
+) -> Option<f64> {
+    if lambda2.is_nan() || lambda2 <= 0.0 {
+        return None;
+    }
+    let j = closed_loop_trial(pb, costs, gains, plan, 1.0, u_trial, x_trial);
+    let predicted = 0.5 * lambda2;
+    let sufficient = j <= j0 - settings.armijo * lambda2;
+    (sufficient && ((j0 - j) - predicted).abs() <= UNIT_MODEL_TOL * predicted).then_some(j)
+}
+
+/// How far the unit step's decrease may be from the quadratic model's for [`unit_step`] to take
+/// it (relative).
+const UNIT_MODEL_TOL: f64 = 0.1;
 
 /// Armijo's shortest trial, `backtrack^max_backtracks` (its loop's last, by repeated
 /// multiplication: exact for the default factor 0.5): a shorter step is no step, and the exact

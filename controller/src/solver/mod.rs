@@ -230,6 +230,8 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
         // Whether the plan is a plain Newton step's result whose decrement the last pass's
         // factors may bound within the tolerance (`riccati::decrement_bound`).
         let mut bound_due = false;
+        // The last iteration's λ² (for the exact search's unit step; none before the first).
+        let mut last_lambda2: Option<f64> = None;
         budget.start();
         let status = loop {
             // Converged when λ²/2 is within the tolerance, by the backward pass's λ² (then the
@@ -270,7 +272,21 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
                     Status::BudgetExhausted
                 };
             }
-            let lambda2 = match self.step_unless_converged(stop, false) {
+            let exact_search = self.settings.line_search == LineSearch::Exact;
+            // The exact search's direction and polynomial come after the backward pass (and
+            // not at all where the unit step below is taken).
+            let pass = if exact_search {
+                riccati::newton_gains_keeping_gradient_unless_converged(
+                    &self.problem,
+                    &self.x,
+                    &self.u,
+                    &mut self.ws,
+                    stop,
+                )
+            } else {
+                self.step_unless_converged(stop, false)
+            };
+            let lambda2 = match pass {
                 Ok(l) if 0.5 * l > stop => l,
                 Ok(l) | Err(l) => {
                     decrement = 0.5 * l;
@@ -278,10 +294,56 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
                     break Status::Converged;
                 }
             };
+            // Where Newton converges quadratically (the decrement fell at least QUADRATIC_FALL
+            // in the last step) the unit step is the minimiser along the direction to within
+            // its own smallness: the exact search takes it without forming the direction and
+            // its polynomial, if the quadratic model predicts its cost
+            // (`line_search::unit_step`); otherwise, as everywhere else, the exact minimiser.
+            let unit = (exact_search
+                && self.settings.unit_step
+                && ridge == 0.0
+                && last_lambda2.is_some_and(|l| lambda2 <= QUADRATIC_FALL * l))
+            .then(|| {
+                line_search::unit_step(
+                    &self.problem,
+                    &self.ws.costs,
+                    self.ws.gains(),
+                    &self.settings,
+                    objective,
+                    lambda2,
+                    (&self.x, &self.u),
+                    &mut self.u_trial,
+                    &mut self.x_trial,
+                )
+            })
+            .flatten();
+            let lambda2 = if exact_search && unit.is_none() {
+                // The forward pass's slope, as `newton_step_unless_converged` returns it.
+                let l = riccati::direction(
+                    &self.problem,
+                    &self.x,
+                    &self.u,
+                    &mut self.ws,
+                    &mut self.dx,
+                    &mut self.du,
+                    Some(&mut self.polynomial),
+                );
+                // As the pass's `Ok(l)` is judged above (a NaN slope ends the solve too).
+                if l.is_nan() || 0.5 * l <= stop {
+                    decrement = 0.5 * l;
+                    budget.iteration_done(iterations);
+                    break Status::Converged;
+                }
+                l
+            } else {
+                lambda2
+            };
+            last_lambda2 = Some(lambda2);
             decrement = 0.5 * lambda2;
             iterations += 1;
-            let exact = match self.settings.line_search {
-                LineSearch::Exact => line_search::exact(
+            let exact = match (self.settings.line_search, unit) {
+                (_, Some(j)) => Some(j),
+                (LineSearch::Exact, None) => line_search::exact(
                     &self.problem,
                     &self.ws.costs,
                     self.ws.gains(),
@@ -293,7 +355,7 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
                     &mut self.u_trial,
                     &mut self.x_trial,
                 ),
-                LineSearch::Armijo => None,
+                (LineSearch::Armijo, None) => None,
             };
             let accepted = exact.or_else(|| {
                 line_search::armijo(
@@ -358,6 +420,11 @@ const RIDGE_MIN: f64 = 1e-8;
 /// tolerance and more.
 const BOUND_WITHIN: f64 = 1e4;
 const RIDGE_MAX: f64 = 1e2;
+/// The fall of the decrement in one step (`λ²_k ≤ QUADRATIC_FALL λ²_{k−1}`) from which the
+/// exact search tries the unit step first (`line_search::unit_step`): a hundredfold, where the
+/// linear phase of a fourth power's tail falls by 0.05-0.1 per step (ankle-hip from Table 6.2's
+/// state) and Newton's quadratic phase by its own decrement's order.
+const QUADRATIC_FALL: f64 = 1e-2;
 
 impl<const NX: usize, const NU: usize> Solver<NX, NU> {
     /// The previous plan shifted by `shift` stages (0 or 1; the last input repeated), rolled out

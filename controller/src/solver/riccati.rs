@@ -146,8 +146,10 @@ pub fn newton_step_unless_converged<const NX: usize, const NU: usize>(
     stop: f64,
 ) -> Result<f64, f64> {
     match polynomial {
-        Some(c) => step::<NX, NU, true, true>(pb, x, u, ws, dx, du, c, stop),
-        None => step::<NX, NU, false, true>(pb, x, u, ws, dx, du, &mut [0.0; MAX_POWER + 1], stop),
+        Some(c) => step::<NX, NU, true, true, true>(pb, x, u, ws, dx, du, c, stop),
+        None => {
+            step::<NX, NU, false, true, true>(pb, x, u, ws, dx, du, &mut [0.0; MAX_POWER + 1], stop)
+        }
     }
 }
 
@@ -165,7 +167,7 @@ pub fn newton_gains_unless_converged<const NX: usize, const NU: usize>(
     ws: &mut Workspace<NX, NU>,
     stop: f64,
 ) -> Result<f64, f64> {
-    step::<NX, NU, false, false>(
+    step::<NX, NU, false, false, false>(
         pb,
         x,
         u,
@@ -175,6 +177,64 @@ pub fn newton_gains_unless_converged<const NX: usize, const NU: usize>(
         &mut [0.0; MAX_POWER + 1],
         stop,
     )
+}
+
+/// [`newton_gains_unless_converged`], keeping the stages' gradients for a forward pass that may
+/// follow ([`direction`]).
+#[track_caller]
+pub fn newton_gains_keeping_gradient_unless_converged<const NX: usize, const NU: usize>(
+    pb: &Problem<NX, NU>,
+    x: &[SVector<f64, NX>],
+    u: &[SVector<f64, NU>],
+    ws: &mut Workspace<NX, NU>,
+    stop: f64,
+) -> Result<f64, f64> {
+    step::<NX, NU, false, true, false>(
+        pb,
+        x,
+        u,
+        ws,
+        &mut [],
+        &mut [],
+        &mut [0.0; MAX_POWER + 1],
+        stop,
+    )
+}
+
+/// The forward pass after [`newton_gains_keeping_gradient_unless_converged`] at the same plan:
+/// the step `(dx, du)`, with `polynomial` the cost along it; returns `λ²` from the forward
+/// pass's slope. Together the two are [`newton_step_unless_converged`], the same numbers bit
+/// for bit.
+///
+/// Compiled for AVX2 as well, as [`newton_step`].
+#[multiversion::multiversion(targets("x86_64+avx2+avx"))]
+pub fn direction<const NX: usize, const NU: usize>(
+    pb: &Problem<NX, NU>,
+    x: &[SVector<f64, NX>],
+    u: &[SVector<f64, NU>],
+    ws: &mut Workspace<NX, NU>,
+    dx: &mut [SVector<f64, NX>],
+    du: &mut [SVector<f64, NU>],
+    polynomial: Option<&mut [f64; MAX_POWER + 1]>,
+) -> f64 {
+    let n = pb.horizon;
+    assert!(x.len() == n + 1 && dx.len() == n + 1 && u.len() == n && du.len() == n);
+    let stop = f64::NEG_INFINITY;
+    let done = match polynomial {
+        Some(c) => forward::<NX, NU, true, true>(pb, x, u, ws, dx, du, c, stop, 0.0),
+        None => forward::<NX, NU, false, true>(
+            pb,
+            x,
+            u,
+            ws,
+            dx,
+            du,
+            &mut [0.0; MAX_POWER + 1],
+            stop,
+            0.0,
+        ),
+    };
+    done.unwrap_or_else(|l| l)
 }
 
 /// An upper bound on the squared Newton decrement `λ²(x, u) = g'H⁻¹g` at the plan `(x, u)`
@@ -244,7 +304,13 @@ pub fn decrement_bound<const NX: usize, const NU: usize>(
 /// time by the CPU (`multiversion`). Both do the same operations in the same order (no
 /// fused multiply-add is allowed to form), so they give the same numbers, bit for bit.
 #[multiversion::multiversion(targets("x86_64+avx2+avx"))]
-fn step<const NX: usize, const NU: usize, const POLY: bool, const FORWARD: bool>(
+fn step<
+    const NX: usize,
+    const NU: usize,
+    const POLY: bool,
+    const STORE: bool,
+    const FORWARD: bool,
+>(
     pb: &Problem<NX, NU>,
     x: &[SVector<f64, NX>],
     u: &[SVector<f64, NU>],
@@ -303,7 +369,7 @@ fn step<const NX: usize, const NU: usize, const POLY: bool, const FORWARD: bool>
                             d.Q[(i, i)] += ridge[i];
                         }
                     }
-                    if FORWARD {
+                    if STORE {
                         q[k] = d.q;
                         r[k] = d.r;
                     }
@@ -336,7 +402,7 @@ fn step<const NX: usize, const NU: usize, const POLY: bool, const FORWARD: bool>
         lambda2 += st.decrement;
         ws.plain &= st.plain;
         ws.factor[k] = st.factor;
-        if FORWARD {
+        if STORE {
             // The gradient, for the forward pass's slope.
             ws.q[k] = d.q;
             ws.r[k] = d.r;

@@ -26,6 +26,12 @@ pub struct Settings {
     /// iteration cap and the budget are asked, so a plan it proves converged after the last
     /// iteration they allow is reported converged. `false`: always a pass.
     pub stop_by_bound: bool,
+    /// With the exact line search: where Newton converges quadratically (the decrement fell a
+    /// hundredfold in the last step), take the unit step without forming the direction and its
+    /// polynomial if the quadratic model predicts its cost to 10 %
+    /// ([`super::line_search::unit_step`]), else the exact minimiser. The same optimum; about
+    /// 0.6 µs less per such step (ankle-hip N = 40). `false`: the polynomial at every step.
+    pub unit_step: bool,
 }
 
 /// The line search of each Newton iteration: the scenario's `[controller] line_search`, one
@@ -47,6 +53,7 @@ impl Default for Settings {
             line_search: LineSearch::Armijo,
             max_step: 8.0,
             stop_by_bound: true,
+            unit_step: true,
         }
     }
 }
