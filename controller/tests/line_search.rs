@@ -98,6 +98,57 @@ fn the_forward_pass_forms_the_same_polynomial() {
     }
 }
 
+/// The backward pass that keeps the gradients and the forward pass after it (`direction`, as
+/// the solver's exact search makes them) are the one-call Newton step, bit for bit: the gains,
+/// the direction, its polynomial and `λ²`.
+#[test]
+fn the_split_newton_step_is_the_one_call_step_bit_for_bit() {
+    use stance_controller::solver::riccati::{
+        direction, newton_gains_keeping_gradient_unless_converged,
+    };
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    for seed in 0..20 {
+        let (pb, _, x, u, _, _) = at_a_plan(300 + seed);
+        let n = pb.horizon;
+        let (mut one, mut two) = (Workspace::new(&pb), Workspace::new(&pb));
+        let (mut dx1, mut du1) = (vec![SVector::zeros(); n + 1], vec![SVector::zeros(); n]);
+        let (mut dx2, mut du2) = (dx1.clone(), du1.clone());
+        let (mut c1, mut c2) = ([0.0; 17], [0.0; 17]);
+        let stop = f64::NEG_INFINITY;
+        let l1 = newton_step_unless_converged(
+            &pb,
+            &x,
+            &u,
+            &mut one,
+            &mut dx1,
+            &mut du1,
+            Some(&mut c1),
+            stop,
+        )
+        .expect("no stop");
+        newton_gains_keeping_gradient_unless_converged(&pb, &x, &u, &mut two, stop)
+            .expect("no stop");
+        let l2 = direction(&pb, &x, &u, &mut two, &mut dx2, &mut du2, Some(&mut c2));
+        assert_eq!(l1.to_bits(), l2.to_bits(), "seed {seed}: λ²");
+        assert_eq!(bits(&c1), bits(&c2), "seed {seed}: polynomial");
+        for k in 0..n {
+            assert_eq!(one.gains().0[k], two.gains().0[k], "seed {seed}: K_{k}");
+            assert_eq!(
+                bits(du1[k].as_slice()),
+                bits(du2[k].as_slice()),
+                "seed {seed}: du_{k}"
+            );
+        }
+        for k in 0..=n {
+            assert_eq!(
+                bits(dx1[k].as_slice()),
+                bits(dx2[k].as_slice()),
+                "seed {seed}: dx_{k}"
+            );
+        }
+    }
+}
+
 /// The exact step's cost equals a golden-section minimisation of the rolled-out cost on
 /// [0, 8] (to an interval of 1e-12) within 1e-10 relative.
 #[test]
@@ -404,9 +455,9 @@ fn the_unit_step_is_taken_where_newton_converges_quadratically_and_changes_no_op
             SVector::<f64, 4>::new(0.05, 0.05, -0.1, 0.1),
         ] {
             for warm in [false, true] {
+                // The warm case follows the cold one: both solvers hold their cold plans.
                 let (sa, sb) = if warm {
                     let x1 = b.states()[1];
-                    a.solve(&x0, WarmStart::Cold);
                     (
                         a.solve(&x1, WarmStart::Shifted),
                         b.solve(&x1, WarmStart::Shifted),

@@ -36,6 +36,21 @@ fn every_readme_cargo_run_names_one_binary() {
         "{} cargo run commands found in README.md",
         runs.len()
     );
+    // The workspace members' manifests, with their package names.
+    let workspace: toml::Table = std::fs::read_to_string(root().join("Cargo.toml"))
+        .unwrap()
+        .parse()
+        .unwrap();
+    let manifests: Vec<(std::path::PathBuf, toml::Table)> = workspace["workspace"]["members"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| {
+            let manifest = root().join(m.as_str().unwrap()).join("Cargo.toml");
+            let doc = std::fs::read_to_string(&manifest).unwrap().parse().unwrap();
+            (manifest, doc)
+        })
+        .collect();
     for (pkg, cmd) in &runs {
         if cmd.contains("--bin") || cmd.contains("--example") {
             continue;
@@ -43,14 +58,10 @@ fn every_readme_cargo_run_names_one_binary() {
         let pkg = pkg
             .as_deref()
             .unwrap_or_else(|| panic!("README.md: `{cmd}` names no package (-p)"));
-        let dir = match pkg {
-            "stance-bench" => "bench".to_string(),
-            p => p.trim_start_matches("stance-").to_string(),
-        };
-        let manifest = root().join(&dir).join("Cargo.toml");
-        let text = std::fs::read_to_string(&manifest)
-            .unwrap_or_else(|e| panic!("README.md: `{cmd}`: {}: {e}", manifest.display()));
-        let doc: toml::Table = text.parse().unwrap();
+        let (manifest, doc) = manifests
+            .iter()
+            .find(|(_, doc)| doc["package"]["name"].as_str() == Some(pkg))
+            .unwrap_or_else(|| panic!("README.md: `{cmd}`: no workspace member is `{pkg}`"));
         let bins = doc
             .get("bin")
             .and_then(|b| b.as_array())

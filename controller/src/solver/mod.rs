@@ -124,26 +124,7 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
     /// Computes the Newton step at the current plan; returns `λ²` (the squared Newton
     /// decrement, `-∇J'Δ`). With the exact line search, the cost along it too.
     pub fn newton_step(&mut self) -> f64 {
-        self.step_unless_converged(f64::NEG_INFINITY, true)
-            .unwrap_or_else(|l| l)
-    }
-
-    /// [`Solver::newton_step`] unless the plan has converged (`λ²/2 ≤ stop` after the backward
-    /// pass: [`riccati::newton_step_unless_converged`]). Without `direction`, and with
-    /// backtracking, the backward pass alone ([`riccati::newton_gains_unless_converged`]): its
-    /// trials are the gains' closed-loop rollouts and its slope `−λ²`, so `(dx, du)` are not
-    /// formed; the exact line search needs the direction's polynomial, formed with it.
-    fn step_unless_converged(&mut self, stop: f64, direction: bool) -> Result<f64, f64> {
         let exact = self.settings.line_search == LineSearch::Exact;
-        if !(direction || exact) {
-            return riccati::newton_gains_unless_converged(
-                &self.problem,
-                &self.x,
-                &self.u,
-                &mut self.ws,
-                stop,
-            );
-        }
         riccati::newton_step_unless_converged(
             &self.problem,
             &self.x,
@@ -152,8 +133,9 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
             &mut self.dx,
             &mut self.du,
             Some(&mut self.polynomial).filter(|_| exact),
-            stop,
+            f64::NEG_INFINITY,
         )
+        .unwrap_or_else(|l| l)
     }
 
     /// Solves from `x0` with no deadline.
@@ -273,18 +255,21 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
                 };
             }
             let exact_search = self.settings.line_search == LineSearch::Exact;
-            // The exact search's direction and polynomial come after the backward pass (and
-            // not at all where the unit step below is taken).
+            // The backward pass alone: backtracking needs only the step's gains (its trials are
+            // their closed-loop rollouts, its slope the pass's `−λ²`); the exact search keeps
+            // the gradients for the direction and its polynomial, formed below (and not at all
+            // where the unit step is taken).
+            let (pb, x, u) = (&self.problem, &self.x, &self.u);
             let pass = if exact_search {
                 riccati::newton_gains_keeping_gradient_unless_converged(
-                    &self.problem,
-                    &self.x,
-                    &self.u,
+                    pb,
+                    x,
+                    u,
                     &mut self.ws,
                     stop,
                 )
             } else {
-                self.step_unless_converged(stop, false)
+                riccati::newton_gains_unless_converged(pb, x, u, &mut self.ws, stop)
             };
             let lambda2 = match pass {
                 Ok(l) if 0.5 * l > stop => l,
@@ -318,7 +303,8 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
             })
             .flatten();
             let lambda2 = if exact_search && unit.is_none() {
-                // The forward pass's slope, as `newton_step_unless_converged` returns it.
+                // The forward pass's slope, as `riccati::newton_step_unless_converged` returns
+                // it.
                 let l = riccati::direction(
                     &self.problem,
                     &self.x,
@@ -341,22 +327,24 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
             last_lambda2 = Some(lambda2);
             decrement = 0.5 * lambda2;
             iterations += 1;
-            let exact = match (self.settings.line_search, unit) {
-                (_, Some(j)) => Some(j),
-                (LineSearch::Exact, None) => line_search::exact(
-                    &self.problem,
-                    &self.ws.costs,
-                    self.ws.gains(),
-                    &self.settings,
-                    objective,
-                    -lambda2,
-                    &self.polynomial,
-                    (&self.x, &self.u),
-                    &mut self.u_trial,
-                    &mut self.x_trial,
-                ),
-                (LineSearch::Armijo, None) => None,
-            };
+            let exact = unit.or_else(|| {
+                exact_search
+                    .then(|| {
+                        line_search::exact(
+                            &self.problem,
+                            &self.ws.costs,
+                            self.ws.gains(),
+                            &self.settings,
+                            objective,
+                            -lambda2,
+                            &self.polynomial,
+                            (&self.x, &self.u),
+                            &mut self.u_trial,
+                            &mut self.x_trial,
+                        )
+                    })
+                    .flatten()
+            });
             let accepted = exact.or_else(|| {
                 line_search::armijo(
                     &self.problem,

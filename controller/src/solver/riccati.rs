@@ -167,16 +167,7 @@ pub fn newton_gains_unless_converged<const NX: usize, const NU: usize>(
     ws: &mut Workspace<NX, NU>,
     stop: f64,
 ) -> Result<f64, f64> {
-    step::<NX, NU, false, false, false>(
-        pb,
-        x,
-        u,
-        ws,
-        &mut [],
-        &mut [],
-        &mut [0.0; MAX_POWER + 1],
-        stop,
-    )
+    gains_pass::<NX, NU, false>(pb, x, u, ws, stop)
 }
 
 /// [`newton_gains_unless_converged`], keeping the stages' gradients for a forward pass that may
@@ -189,16 +180,20 @@ pub fn newton_gains_keeping_gradient_unless_converged<const NX: usize, const NU:
     ws: &mut Workspace<NX, NU>,
     stop: f64,
 ) -> Result<f64, f64> {
-    step::<NX, NU, false, true, false>(
-        pb,
-        x,
-        u,
-        ws,
-        &mut [],
-        &mut [],
-        &mut [0.0; MAX_POWER + 1],
-        stop,
-    )
+    gains_pass::<NX, NU, true>(pb, x, u, ws, stop)
+}
+
+/// [`step`]'s backward pass alone, the gradients kept with `KEEP`.
+#[track_caller]
+fn gains_pass<const NX: usize, const NU: usize, const KEEP: bool>(
+    pb: &Problem<NX, NU>,
+    x: &[SVector<f64, NX>],
+    u: &[SVector<f64, NU>],
+    ws: &mut Workspace<NX, NU>,
+    stop: f64,
+) -> Result<f64, f64> {
+    let no_polynomial = &mut [0.0; MAX_POWER + 1];
+    step::<NX, NU, false, KEEP, false>(pb, x, u, ws, &mut [], &mut [], no_polynomial, stop)
 }
 
 /// The forward pass after [`newton_gains_keeping_gradient_unless_converged`] at the same plan:
