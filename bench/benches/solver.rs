@@ -20,7 +20,7 @@ use stance_controller::solver::riccati::{self, Workspace};
 use stance_controller::{Settings, Solver, WarmStart, dense, from_scenario};
 use std::hint::black_box;
 use std::path::{Path, PathBuf};
-use std::time::Duration;
+use std::time::{Duration, SystemTime};
 
 fn scenario(name: &str) -> Scenario {
     Scenario::load(
@@ -164,11 +164,17 @@ fn criterion_dir() -> PathBuf {
     }
 }
 
-fn median_ns(group: &str, id: &str) -> Option<f64> {
+/// The median criterion estimated for `group/id` in this run: `None` where the case was not
+/// measured since `started` (a filter on the command line skips cases, and their estimates
+/// from an earlier run are still on disk; the table must not mix them with this run's).
+fn median_ns(group: &str, id: &str, started: SystemTime) -> Option<f64> {
     let path: PathBuf = criterion_dir()
         .join(group)
         .join(id)
         .join("new/estimates.json");
+    if std::fs::metadata(&path).ok()?.modified().ok()? < started {
+        return None;
+    }
     let text = std::fs::read_to_string(path).ok()?;
     let v: serde_json::Value = serde_json::from_str(&text).ok()?;
     v["median"]["point_estimate"].as_f64()
@@ -178,6 +184,13 @@ fn median_ns(group: &str, id: &str) -> Option<f64> {
 const HORIZONS: [usize; 5] = [10, 20, 40, 80, 160];
 
 fn main() {
+    // Truncated to whole seconds: some filesystems store modification times that coarsely.
+    let started = SystemTime::UNIX_EPOCH
+        + Duration::from_secs(
+            SystemTime::now()
+                .duration_since(SystemTime::UNIX_EPOCH)
+                .map_or(0, |d| d.as_secs()),
+        );
     let mut c = Criterion::default().configure_from_args();
     let mut groups = Vec::new();
     for n in HORIZONS {
@@ -218,8 +231,27 @@ fn main() {
         "cl/warmex",
         "cl/leanex"
     );
+    // A case a filter skipped is left out (its group wholly) or shown as NaN (some of its ids).
+    let measured = |g: &str| {
+        [
+            "newton_iteration",
+            "riccati_step",
+            "dense_kkt_step",
+            "solve_cold",
+            "solve_warm_shifted",
+            "solve_cold_exact",
+            "solve_warm_exact",
+            "solve_lean",
+            "solve_lean_exact",
+            "clarabel_socp/setup+solve",
+            "clarabel_socp_lean/setup+solve",
+        ]
+        .iter()
+        .any(|id| median_ns(g, id, started).is_some())
+    };
+    groups.retain(|(g, _)| measured(g));
     for (g, _) in &groups {
-        let m = |id: &str| median_ns(g, id).unwrap_or(f64::NAN);
+        let m = |id: &str| median_ns(g, id, started).unwrap_or(f64::NAN);
         let (it, ri, de, co, wa, cl) = (
             m("newton_iteration"),
             m("riccati_step"),
@@ -267,7 +299,7 @@ fn main() {
         "case", "N", "riccati/N", "cold/N", "dense/N", "clarabel/N", "dense/ric"
     );
     for (g, n) in &groups {
-        let m = |id: &str| median_ns(g, id).unwrap_or(f64::NAN) / *n as f64;
+        let m = |id: &str| median_ns(g, id, started).unwrap_or(f64::NAN) / *n as f64;
         let (ri, co, de, cl) = (
             m("riccati_step"),
             m("solve_cold"),
