@@ -14,12 +14,13 @@ mod socp;
 use criterion::measurement::WallTime;
 use criterion::{BenchmarkGroup, BenchmarkId, Criterion};
 use nalgebra::SVector;
+use stance_bench::estimates::{self, median_ns};
 use stance_common::Scenario;
 use stance_controller::solver::LineSearch;
 use stance_controller::solver::riccati::{self, Workspace};
 use stance_controller::{Settings, Solver, WarmStart, dense, from_scenario};
 use std::hint::black_box;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::{Duration, SystemTime};
 
 fn scenario(name: &str) -> Scenario {
@@ -151,46 +152,12 @@ fn solves<const NX: usize, const NU: usize>(
     });
 }
 
-/// Where criterion wrote its estimates: its own order of preference (`$CRITERION_HOME`, then
-/// `$CARGO_TARGET_DIR/criterion`, then the workspace's `target/criterion`), so the summary table
-/// finds them however the build directory is set (`.ci/run` sets `CARGO_TARGET_DIR`).
-fn criterion_dir() -> PathBuf {
-    if let Some(home) = std::env::var_os("CRITERION_HOME") {
-        PathBuf::from(home)
-    } else if let Some(target) = std::env::var_os("CARGO_TARGET_DIR") {
-        PathBuf::from(target).join("criterion")
-    } else {
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../target/criterion")
-    }
-}
-
-/// The median criterion estimated for `group/id` in this run: `None` where the case was not
-/// measured since `started` (a filter on the command line skips cases, and their estimates
-/// from an earlier run are still on disk; the table must not mix them with this run's).
-fn median_ns(group: &str, id: &str, started: SystemTime) -> Option<f64> {
-    let path: PathBuf = criterion_dir()
-        .join(group)
-        .join(id)
-        .join("new/estimates.json");
-    if std::fs::metadata(&path).ok()?.modified().ok()? < started {
-        return None;
-    }
-    let text = std::fs::read_to_string(path).ok()?;
-    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
-    v["median"]["point_estimate"].as_f64()
-}
-
 /// The horizons of the scaling table.
 const HORIZONS: [usize; 5] = [10, 20, 40, 80, 160];
 
 fn main() {
-    // Truncated to whole seconds: some filesystems store modification times that coarsely.
-    let started = SystemTime::UNIX_EPOCH
-        + Duration::from_secs(
-            SystemTime::now()
-                .duration_since(SystemTime::UNIX_EPOCH)
-                .map_or(0, |d| d.as_secs()),
-        );
+    let started = estimates::run_start(SystemTime::now());
+    let dir = estimates::criterion_dir();
     let mut c = Criterion::default().configure_from_args();
     let mut groups = Vec::new();
     for n in HORIZONS {
@@ -247,11 +214,11 @@ fn main() {
             "clarabel_socp_lean/setup+solve",
         ]
         .iter()
-        .any(|id| median_ns(g, id, started).is_some())
+        .any(|id| median_ns(&dir, g, id, started).is_some())
     };
     groups.retain(|(g, _)| measured(g));
     for (g, _) in &groups {
-        let m = |id: &str| median_ns(g, id, started).unwrap_or(f64::NAN);
+        let m = |id: &str| median_ns(&dir, g, id, started).unwrap_or(f64::NAN);
         let (it, ri, de, co, wa, cl) = (
             m("newton_iteration"),
             m("riccati_step"),
@@ -299,7 +266,7 @@ fn main() {
         "case", "N", "riccati/N", "cold/N", "dense/N", "clarabel/N", "dense/ric"
     );
     for (g, n) in &groups {
-        let m = |id: &str| median_ns(g, id, started).unwrap_or(f64::NAN) / *n as f64;
+        let m = |id: &str| median_ns(&dir, g, id, started).unwrap_or(f64::NAN) / *n as f64;
         let (ri, co, de, cl) = (
             m("riccati_step"),
             m("solve_cold"),

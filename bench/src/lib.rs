@@ -1,6 +1,7 @@
 //! Benchmarks of stance; see `benches/` and the README. The library holds what `loop-bench`
 //! computes from its segments, so it is tested apart from the machine it runs on.
 
+pub mod estimates;
 pub mod hogs;
 pub mod split;
 
