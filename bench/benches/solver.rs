@@ -14,7 +14,7 @@ mod socp;
 use criterion::measurement::WallTime;
 use criterion::{BenchmarkGroup, BenchmarkId, Criterion};
 use nalgebra::SVector;
-use stance_bench::estimates::{self, median_ns};
+use stance_bench::estimates::{self, GroupMedians};
 use stance_common::Scenario;
 use stance_controller::solver::LineSearch;
 use stance_controller::solver::riccati::{self, Workspace};
@@ -152,6 +152,21 @@ fn solves<const NX: usize, const NU: usize>(
     });
 }
 
+/// The cases of each group, as criterion names them (the summary reads these).
+const IDS: [&str; 11] = [
+    "newton_iteration",
+    "riccati_step",
+    "dense_kkt_step",
+    "solve_cold",
+    "solve_warm_shifted",
+    "solve_cold_exact",
+    "solve_warm_exact",
+    "solve_lean",
+    "solve_lean_exact",
+    "clarabel_socp/setup+solve",
+    "clarabel_socp_lean/setup+solve",
+];
+
 /// The horizons of the scaling table.
 const HORIZONS: [usize; 5] = [10, 20, 40, 80, 160];
 
@@ -198,27 +213,18 @@ fn main() {
         "cl/warmex",
         "cl/leanex"
     );
-    // A case a filter skipped is left out (its group wholly) or shown as NaN (some of its ids).
-    let measured = |g: &str| {
-        [
-            "newton_iteration",
-            "riccati_step",
-            "dense_kkt_step",
-            "solve_cold",
-            "solve_warm_shifted",
-            "solve_cold_exact",
-            "solve_warm_exact",
-            "solve_lean",
-            "solve_lean_exact",
-            "clarabel_socp/setup+solve",
-            "clarabel_socp_lean/setup+solve",
-        ]
-        .iter()
-        .any(|id| median_ns(&dir, g, id, started).is_some())
-    };
-    groups.retain(|(g, _)| measured(g));
-    for (g, _) in &groups {
-        let m = |id: &str| median_ns(&dir, g, id, started).unwrap_or(f64::NAN);
+    // Each group's medians, read once; a case a filter skipped is left out (its group wholly)
+    // or shown as NaN (some of its ids).
+    let tables: Vec<(String, usize, GroupMedians)> = groups
+        .into_iter()
+        .map(|(g, n)| {
+            let m = GroupMedians::read(&dir, &g, &IDS, started);
+            (g, n, m)
+        })
+        .filter(|(_, _, m)| m.any())
+        .collect();
+    for (g, _, medians) in &tables {
+        let m = |id: &str| medians.ns(id);
         let (it, ri, de, co, wa, cl) = (
             m("newton_iteration"),
             m("riccati_step"),
@@ -265,8 +271,8 @@ fn main() {
         "{:<20} {:>5} {:>10} {:>10} {:>10} {:>12} {:>10}",
         "case", "N", "riccati/N", "cold/N", "dense/N", "clarabel/N", "dense/ric"
     );
-    for (g, n) in &groups {
-        let m = |id: &str| median_ns(&dir, g, id, started).unwrap_or(f64::NAN) / *n as f64;
+    for (g, n, medians) in &tables {
+        let m = |id: &str| medians.ns(id) / *n as f64;
         let (ri, co, de, cl) = (
             m("riccati_step"),
             m("solve_cold"),

@@ -33,7 +33,7 @@ pub fn run_start(now: SystemTime) -> SystemTime {
 /// The median (ns) criterion estimated for `group/id` under `dir`, if its estimate was written
 /// at or after `started`; `None` where it is older (a case this run did not measure), missing,
 /// or not criterion's `estimates.json` with a numeric `median.point_estimate`.
-pub fn median_ns(dir: &Path, group: &str, id: &str, started: SystemTime) -> Option<f64> {
+fn median_ns(dir: &Path, group: &str, id: &str, started: SystemTime) -> Option<f64> {
     let path = dir.join(group).join(id).join("new/estimates.json");
     if std::fs::metadata(&path).ok()?.modified().ok()? < started {
         return None;
@@ -41,6 +41,44 @@ pub fn median_ns(dir: &Path, group: &str, id: &str, started: SystemTime) -> Opti
     let text = std::fs::read_to_string(path).ok()?;
     let v: serde_json::Value = serde_json::from_str(&text).ok()?;
     v["median"]["point_estimate"].as_f64()
+}
+
+/// One group's medians (ns) measured in this run, each read once ([`median_ns`]).
+pub struct GroupMedians {
+    ids: &'static [&'static str],
+    ns: Vec<Option<f64>>,
+}
+
+impl GroupMedians {
+    /// Reads `ids` of `group` under `dir` written since `started`.
+    pub fn read(
+        dir: &Path,
+        group: &str,
+        ids: &'static [&'static str],
+        started: SystemTime,
+    ) -> Self {
+        let ns = ids
+            .iter()
+            .map(|id| median_ns(dir, group, id, started))
+            .collect();
+        Self { ids, ns }
+    }
+
+    /// Whether any of the group's cases was measured in this run (a filter may skip them all).
+    pub fn any(&self) -> bool {
+        self.ns.iter().any(Option::is_some)
+    }
+
+    /// The median of `id`, NaN where this run did not measure it. Panics on an id not read (a
+    /// misspelt case in the bench's table).
+    pub fn ns(&self, id: &str) -> f64 {
+        let i = self
+            .ids
+            .iter()
+            .position(|i| *i == id)
+            .unwrap_or_else(|| panic!("{id} is not among the ids read: {:?}", self.ids));
+        self.ns[i].unwrap_or(f64::NAN)
+    }
 }
 
 #[cfg(test)]
@@ -101,6 +139,11 @@ mod tests {
         assert_eq!(median_ns(&dir, "g", "missing", started), None);
         assert_eq!(median_ns(&dir, "other", "fresh", started), None);
         assert_eq!(median_ns(&dir, "g", "bad", started), None);
+        let g = GroupMedians::read(&dir, "g", &["fresh", "stale", "missing"], started);
+        assert!(g.any());
+        assert_eq!(g.ns("fresh"), 2740.5);
+        assert!(g.ns("stale").is_nan() && g.ns("missing").is_nan());
+        assert!(!GroupMedians::read(&dir, "g", &["stale", "bad"], started).any());
         fs::remove_dir_all(&dir).unwrap();
     }
 

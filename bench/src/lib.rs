@@ -1,5 +1,6 @@
 //! Benchmarks of stance; see `benches/` and the README. The library holds what `loop-bench`
-//! computes from its segments, so it is tested apart from the machine it runs on.
+//! computes from its segments and how the solver bench reads back its estimates, so both are
+//! tested apart from the machine they run on.
 
 pub mod estimates;
 pub mod hogs;
