@@ -18,8 +18,8 @@
 //! A miss goes to `host_stall` when the sentinel saw one in its window. Otherwise, when the
 //! estimator never answered the measurement (it woke so late that it took a newer one with it),
 //! to `measurement_hop`; when the controller never answered the estimate, to `estimate_hop`;
-//! otherwise to the stage whose duration exceeds its median over the run's complete chains by
-//! the most. A wait in the estimate hop behind a controller still solving an earlier estimate
+//! otherwise to the longest stage that alone outlasts the period, or, where none does, to the
+//! stage whose duration exceeds its median over the run's complete chains by the most. A wait in the estimate hop behind a controller still solving an earlier estimate
 //! is that solve's (`solve`). Misses are also grouped into
 //! **events** (runs of consecutive missed ticks), each attributed to the cause of its first tick.
 
@@ -88,6 +88,12 @@ pub fn cause(c: &Chain, medians: &[f64; 5], stalled: bool, period_ns: f64) -> us
         3
     } else if c.torque_publish <= period_ns {
         return 6;
+    } else if let Some(i) = longest_over(&st, period_ns) {
+        // A stage longer than the period by itself misses with every other stage at zero: it
+        // is the cause, whatever its median (a solve that always outlasts the period has a
+        // median above it, and a stage a little over its own small median must not take the
+        // blame).
+        i
     } else {
         let mut best = (0usize, f64::NEG_INFINITY);
         for (i, (v, m)) in st.iter().zip(medians).enumerate() {
@@ -102,6 +108,13 @@ pub fn cause(c: &Chain, medians: &[f64; 5], stalled: bool, period_ns: f64) -> us
         return 5;
     }
     1 + stage
+}
+
+/// The longest of the stages that alone exceed `period_ns`, if any.
+fn longest_over(stages: &[f64; 5], period_ns: f64) -> Option<usize> {
+    (0..stages.len())
+        .filter(|&i| stages[i] > period_ns)
+        .max_by(|&a, &b| stages[a].total_cmp(&stages[b]))
 }
 
 /// [`stance_common::analysis::median`], 0 where a stage has no samples.
@@ -328,6 +341,21 @@ mod tests {
         // The same wait behind a controller still busy with the previous solve is the solve's.
         c.controller_busy = true;
         assert_eq!(CAUSES[cause(&c, &MED, false, 1e6)], "solve");
+    }
+
+    #[test]
+    fn a_stage_longer_than_the_period_is_the_cause_whatever_its_median() {
+        // 100 Hz, every solve 18 ms (its median): the estimator 1 ms over its own median must
+        // not take the blame for a miss the solve alone makes.
+        let med = [70e3, 50e3, 6e3, 5.7e6, 18e6];
+        let c = chain([70e3, 50e3, 1.006e6, 40e3, 17.9e6]);
+        assert_eq!(CAUSES[cause(&c, &med, false, 10e6)], "solve");
+        // Of two stages over the period, the longer.
+        let c = chain([11e6, 50e3, 6e3, 40e3, 10.5e6]);
+        assert_eq!(CAUSES[cause(&c, &med, false, 10e6)], "plant_late");
+        // Under the period, the rule of the medians as before.
+        let c = chain([70e3, 50e3, 1.006e6, 40e3, 9.9e6]);
+        assert_eq!(CAUSES[cause(&c, &med, false, 10e6)], "estimator_compute");
     }
 
     #[test]
