@@ -24,6 +24,7 @@ fn rows(path: &Path) -> (Vec<String>, HashMap<u64, Vec<f64>>) {
 
 #[test]
 fn every_chain_is_stamped_in_order_and_the_stamps_agree_across_processes() {
+    let _one = serial();
     let dir = tmp("timing-order");
     ok(&stance(&[
         "run",
@@ -115,6 +116,7 @@ fn every_chain_is_stamped_in_order_and_the_stamps_agree_across_processes() {
 
 #[test]
 fn a_solve_longer_than_the_period_is_named_as_the_cause_of_its_misses() {
+    let _one = serial();
     // 100 Hz with 6 ms of busy work per Newton iteration and no budget: a solve of two or more
     // iterations (the warm solves here take 2, a median of 8.06 ms at 4 ms per iteration)
     // outlasts the 10 ms period, so the solve's misses outnumber by far the few a loaded test
@@ -162,6 +164,7 @@ fn a_solve_longer_than_the_period_is_named_as_the_cause_of_its_misses() {
 
 #[test]
 fn the_timer_alone_measures_its_wake_up_lateness() {
+    let _one = serial();
     let dir = tmp("timer");
     let out = stance(&[
         "timer",
