@@ -60,7 +60,8 @@ typedef struct {
     uint64_t t_publish_ns;
     uint32_t n_inputs;
     uint32_t status;         /* 0 converged, 1 iteration limit, 2 line search stalled,
-                                3 budget exhausted, 4 fallback, 5 invalid input */
+                                3 budget exhausted, 4 fallback, 5 invalid input,
+                                6 numerical failure (torque 0) */
     double torque_nm[STANCE_MAX_INPUTS];
     uint32_t iterations;
     uint32_t reserved;       /* zero */

@@ -136,6 +136,10 @@ pub enum Reject {
     /// A `t_sample_ns` after the sample's own `t_publish_ns` (a sample is published after the
     /// tick it belongs to), or more than [`MAX_SAMPLE_AGE_NS`] before it.
     BadSampleTime,
+    /// A finite value no body can have: a state or an applied torque beyond the scenario's
+    /// physical bounds ([`crate::limits::Plausible`]). Checked by the estimator on
+    /// measurements and by the controller on estimates.
+    Implausible,
 }
 
 /// The longest a sample may travel from its tick (`t_sample_ns`) to its publication
@@ -145,12 +149,13 @@ pub const MAX_SAMPLE_AGE_NS: u64 = 10_000_000_000;
 
 impl Reject {
     /// Every kind, in a fixed order.
-    pub const ALL: [Reject; 5] = [
+    pub const ALL: [Reject; 6] = [
         Reject::NonFinite,
         Reject::BadLength,
         Reject::OutOfOrder,
         Reject::FutureTimestamp,
         Reject::BadSampleTime,
+        Reject::Implausible,
     ];
     /// `snake_case` name.
     pub fn as_str(self) -> &'static str {
@@ -160,6 +165,7 @@ impl Reject {
             Reject::OutOfOrder => "out_of_order",
             Reject::FutureTimestamp => "future_timestamp",
             Reject::BadSampleTime => "bad_sample_time",
+            Reject::Implausible => "implausible",
         }
     }
 }
@@ -209,7 +215,7 @@ impl SeqTracker {
 
 /// Counts of refused samples, by kind.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct RejectCounts(pub [u64; 5]);
+pub struct RejectCounts(pub [u64; Reject::ALL.len()]);
 
 impl RejectCounts {
     /// The counts by kind, with the samples of a foreign publisher (dropped by the receiver

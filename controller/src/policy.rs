@@ -10,16 +10,31 @@ use crate::solver::budget::Budget;
 use crate::solver::{SolveInfo, Solver, Status, Unlimited, WarmStart};
 use nalgebra::{SMatrix, SVector};
 use stance_common::Scenario;
-use stance_common::limits::TorqueLimit;
+use stance_common::limits::{Plausible, TorqueLimit};
 use stance_common::lqr;
 use stance_common::scenario::ControllerKind;
 
 /// A control law for `NX` states and `NU` inputs, its output saturated to the scenario's
 /// joint torque limits (`[plant] torque_limit_nm`; the plant saturates too, and counts).
+///
+/// Whatever the law returns, the torque is finite and within the limits: a non-finite one
+/// becomes zero torque ([`TorqueLimit::apply`], counted). MPC's warm start is dropped for a
+/// cold start where it is no plan for the new state (counted, [`Policy::dropped_warm_starts`]):
+/// after a solve that returned no plan (`InvalidInput`, `NumericalFailure`), where the solver
+/// finds the shifted plan non-finite, and where the estimate left the previous plan's path
+/// by more than [`WARM_JUMP`] of a state's physical bound in one sample (an absurd estimate, or
+/// the sane one after it: the plan made for the other is no start for this one).
 pub struct Policy<const NX: usize, const NU: usize> {
     law: Law<NX, NU>,
     limit: TorqueLimit<NU>,
 }
+
+/// The jump of the estimate off the previous plan's next state, as a fraction of each state's
+/// physical bound ([`Plausible`]: 0.31 rad of angle, 10 rad/s of rate), beyond which the
+/// shifted plan is dropped for a cold start. A body moves a few mrad and tens of mrad/s from
+/// its plan in one sample (noise, a push); an absurd sample, or the return from one, jumps by
+/// its whole size.
+pub const WARM_JUMP: f64 = 0.1;
 
 /// The laws a [`Policy`] runs.
 enum Law<const NX: usize, const NU: usize> {
@@ -27,8 +42,13 @@ enum Law<const NX: usize, const NU: usize> {
     Mpc {
         /// The solver, owning the plan.
         solver: Box<Solver<NX, NU>>,
-        /// No plan yet: the next solve is cold.
+        /// No plan (yet, or since a solve that returned none): the next solve is cold.
         cold: bool,
+        /// The largest jump of the estimate off the plan that keeps the warm start, per state
+        /// ([`WARM_JUMP`] of its bound).
+        jump: SVector<f64, NX>,
+        /// Warm starts dropped here for a jump or a plan-less solve.
+        dropped: u64,
     },
     /// The torque map (`map.rs`) interpolated on the grid; the solver, cold, off it.
     Map {
@@ -86,6 +106,21 @@ impl<const NX: usize, const NU: usize> Policy<NX, NU> {
     pub fn saturated(&self) -> u64 {
         self.limit.saturated()
     }
+
+    /// Non-finite commands of the law replaced by zero torque so far.
+    pub fn non_finite(&self) -> u64 {
+        self.limit.non_finite()
+    }
+
+    /// MPC warm starts dropped for a cold start so far (0 for the other laws).
+    pub fn dropped_warm_starts(&self) -> u64 {
+        match &self.law {
+            Law::Mpc {
+                solver, dropped, ..
+            } => solver.dropped_warm_starts() + dropped,
+            _ => 0,
+        }
+    }
 }
 
 impl<const NX: usize, const NU: usize> Law<NX, NU> {
@@ -95,9 +130,12 @@ impl<const NX: usize, const NU: usize> Law<NX, NU> {
             ControllerKind::Mpc => {
                 let problem = from_scenario::problem::<NX, NU>(scenario, dt_s, horizon)?;
                 let solver = Solver::new(problem, from_scenario::settings(scenario))?;
+                let bounds = Plausible::for_scenario(scenario);
                 Law::Mpc {
                     solver: Box::new(solver),
                     cold: true,
+                    jump: SVector::from_fn(|i, _| WARM_JUMP * bounds.state_bounds()[i]),
+                    dropped: 0,
                 }
             }
             ControllerKind::Map => {
@@ -143,14 +181,32 @@ impl<const NX: usize, const NU: usize> Law<NX, NU> {
             SolveInfo::without_iterations(objective, t0.elapsed().as_nanos() as u64)
         };
         match self {
-            Law::Mpc { solver, cold } => {
-                let warm = if *cold {
+            Law::Mpc {
+                solver,
+                cold,
+                jump,
+                dropped,
+            } => {
+                // The shifted plan starts at the previous plan's next state.
+                let off_path = !*cold
+                    && (x - solver.states()[1])
+                        .iter()
+                        .zip(jump.iter())
+                        .any(|(d, j)| d.abs() > *j);
+                if off_path {
+                    *dropped += 1;
+                }
+                let warm = if *cold || off_path {
                     WarmStart::Cold
                 } else {
                     WarmStart::Shifted
                 };
                 let info = solver.solve_with_budget(x, warm, budget);
-                if info.status == Status::InvalidInput {
+                if matches!(info.status, Status::InvalidInput | Status::NumericalFailure) {
+                    // No plan: nothing to warm-start from (the gains of such a solve may be
+                    // non-finite too).
+                    *dropped += u64::from(!*cold);
+                    *cold = true;
                     return (SVector::zeros(), info);
                 }
                 *cold = false;
@@ -160,7 +216,7 @@ impl<const NX: usize, const NU: usize> Law<NX, NU> {
                 Some(u0) => (SVector::from_element(u0), plain(f64::NAN)),
                 None => {
                     let info = solver.solve_with_budget(x, WarmStart::Cold, budget);
-                    if info.status == Status::InvalidInput {
+                    if matches!(info.status, Status::InvalidInput | Status::NumericalFailure) {
                         return (SVector::zeros(), info);
                     }
                     (solver.inputs()[0], info)
@@ -198,6 +254,14 @@ pub trait ControlLaw<const NX: usize, const NU: usize> {
     fn saturated(&self) -> u64 {
         0
     }
+    /// Non-finite commands replaced by zero torque so far.
+    fn non_finite(&self) -> u64 {
+        0
+    }
+    /// Warm starts dropped for a cold start so far.
+    fn dropped_warm_starts(&self) -> u64 {
+        0
+    }
 }
 
 impl<const NX: usize, const NU: usize> ControlLaw<NX, NU> for Policy<NX, NU> {
@@ -210,6 +274,12 @@ impl<const NX: usize, const NU: usize> ControlLaw<NX, NU> for Policy<NX, NU> {
     }
     fn saturated(&self) -> u64 {
         Policy::saturated(self)
+    }
+    fn non_finite(&self) -> u64 {
+        Policy::non_finite(self)
+    }
+    fn dropped_warm_starts(&self) -> u64 {
+        Policy::dropped_warm_starts(self)
     }
 }
 

@@ -57,6 +57,68 @@ pub fn fallen(x: &[f64], nu: usize) -> bool {
             .any(|q| q.abs() > std::f64::consts::FRAC_PI_2)
 }
 
+/// How long a fall must be seen before it is one, s ([`FallWatch`]): a body that fell stays
+/// fallen (it lies on the floor), a lone glitch of a sensor or a program does not.
+pub const FALL_CONFIRM_S: f64 = 0.05;
+/// The fewest samples in a row that confirm a fall, whatever the rate.
+pub const FALL_CONFIRM_MIN_SAMPLES: u32 = 3;
+
+/// Judges a fall on a stream of validated states (the estimator's, from an external plant's
+/// measurements): the body fell at the first tick of a run of [`fallen`] states lasting
+/// [`FALL_CONFIRM_S`] (rounded to samples, at least [`FALL_CONFIRM_MIN_SAMPLES`] samples). One absurd sample is
+/// not a fall. Allocation-free.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FallWatch {
+    nu: usize,
+    needed: u32,
+    in_a_row: u32,
+    first: u64,
+    fell_at: Option<u64>,
+}
+
+impl FallWatch {
+    /// A watch for a body of `nu` joints sampled every `dt_s`.
+    pub fn new(nu: usize, dt_s: f64) -> Self {
+        let needed = ((FALL_CONFIRM_S / dt_s).round() as u32).max(FALL_CONFIRM_MIN_SAMPLES);
+        FallWatch {
+            nu,
+            needed,
+            in_a_row: 0,
+            first: 0,
+            fell_at: None,
+        }
+    }
+
+    /// The state of tick `seq` (in increasing `seq`); the tick the body fell at, once it has.
+    pub fn observe(&mut self, seq: u64, x: &[f64]) -> Option<u64> {
+        if self.fell_at.is_some() {
+            return self.fell_at;
+        }
+        if !fallen(x, self.nu) {
+            self.in_a_row = 0;
+            return None;
+        }
+        if self.in_a_row == 0 {
+            self.first = seq;
+        }
+        self.in_a_row += 1;
+        if self.in_a_row >= self.needed {
+            self.fell_at = Some(self.first);
+        }
+        self.fell_at
+    }
+
+    /// The tick the body fell at, if it has.
+    pub fn fell_at(&self) -> Option<u64> {
+        self.fell_at
+    }
+
+    /// Samples in a row that confirm a fall.
+    pub fn needed(&self) -> u32 {
+        self.needed
+    }
+}
+
 /// One of the shipped body models, chosen by the scenario.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Model {
@@ -309,5 +371,33 @@ pub(crate) mod testing {
             e[j] = (body.cop_m(x, &up) - body.cop_m(x, &um)) / (2.0 * hu);
         }
         (c, e)
+    }
+}
+
+#[cfg(test)]
+mod fall_tests {
+    use super::*;
+
+    #[test]
+    fn a_fall_is_a_run_of_fallen_states_and_dates_from_its_first() {
+        // 100 Hz: 5 samples make 50 ms.
+        let mut w = FallWatch::new(1, 0.01);
+        assert_eq!(w.needed(), 5);
+        let up = [0.05, 0.0];
+        let down = [1.7, 2.0];
+        // Lone absurd samples, and four in a row, are no fall.
+        for (k, x) in [up, down, up, down, down, down, down, up].iter().enumerate() {
+            assert_eq!(w.observe(k as u64, x), None, "tick {k}");
+        }
+        for k in 8..12 {
+            assert_eq!(w.observe(k, &down), None);
+        }
+        assert_eq!(w.observe(12, &[f64::NAN, 0.0]), Some(8));
+        // Once fallen, it stays fallen at that tick.
+        assert_eq!(w.observe(13, &up), Some(8));
+        assert_eq!(w.fell_at(), Some(8));
+        // A slow rate still needs three samples; a fast one 50 ms.
+        assert_eq!(FallWatch::new(2, 0.1).needed(), FALL_CONFIRM_MIN_SAMPLES);
+        assert_eq!(FallWatch::new(2, 0.001).needed(), 50);
     }
 }

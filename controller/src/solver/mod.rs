@@ -70,6 +70,8 @@ pub struct Solver<const NX: usize, const NU: usize> {
     /// The cost along the Newton direction, as a polynomial in the step (exact line search).
     polynomial: [f64; MAX_POWER + 1],
     ws: riccati::Workspace<NX, NU>,
+    /// Warm starts dropped for a cold start (a non-finite plan or cost).
+    dropped_warm_starts: u64,
 }
 
 impl<const NX: usize, const NU: usize> Solver<NX, NU> {
@@ -88,7 +90,14 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
             ws: riccati::Workspace::new(&problem),
             problem,
             settings,
+            dropped_warm_starts: 0,
         })
+    }
+
+    /// Warm starts dropped for a cold start so far: a previous plan (or given inputs) whose
+    /// rollout from the new state is not finite, or whose cost overflows.
+    pub fn dropped_warm_starts(&self) -> u64 {
+        self.dropped_warm_starts
     }
 
     /// The problem being solved.
@@ -147,7 +156,9 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
     ///
     /// The returned plan is never worse than the warm start's rollout: each accepted step
     /// decreases the true cost (Armijo's test) and a stopped solve keeps its last accepted
-    /// iterate.
+    /// iterate. Its steps: [`Solver::start`] (the warm start, or the cold one), then
+    /// [`Solver::stop_before_iteration`] and [`Solver::iterate`] in turn, and the check of what
+    /// is returned.
     pub fn solve_with_budget(
         &mut self,
         x0: &SVector<f64, NX>,
@@ -155,23 +166,58 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
         budget: &mut impl Budget,
     ) -> SolveInfo {
         let t0 = Instant::now();
-        let n = self.problem.horizon;
         if !x0.iter().all(|v| v.is_finite()) {
-            self.u.iter_mut().for_each(|u| u.fill(0.0));
-            self.x.iter_mut().for_each(|x| x.fill(0.0));
+            return self.refuse(Status::InvalidInput, t0);
+        }
+        // A state whose cost overflows even with no torque is no body's: nothing can be
+        // judged from it (every decrement would be NaN).
+        let Some(objective) = self.start(x0, warm) else {
+            return self.refuse(Status::InvalidInput, t0);
+        };
+        let mut it = Iterate {
+            objective,
+            decrement: f64::INFINITY,
+            iterations: 0,
+            ridge: 0.0,
+            bound_due: false,
+            last_lambda2: None,
+        };
+        self.set_ridge(it.ridge);
+        budget.start();
+        let status = loop {
+            if let Some(status) = self.stop_before_iteration(&mut it, budget) {
+                break status;
+            }
+            if let Some(status) = self.iterate(&mut it, budget) {
+                break status;
+            }
+        };
+        // What a solve returns is checked: a non-finite objective or plan is never reported
+        // as a usable one.
+        if !(it.objective.is_finite() && self.plan_is_finite()) {
             return SolveInfo {
-                status: Status::InvalidInput,
-                iterations: 0,
-                decrement: f64::NAN,
-                objective: f64::NAN,
-                solve_ns: elapsed_ns(t0),
+                iterations: it.iterations,
+                ..self.refuse(Status::NumericalFailure, t0)
             };
         }
+        SolveInfo {
+            status,
+            iterations: it.iterations,
+            decrement: it.decrement,
+            objective: it.objective,
+            solve_ns: elapsed_ns(t0),
+        }
+    }
+
+    /// Sets the plan to the start `warm` names from `x0` and returns its objective: the warm
+    /// start's, or, where that is no plan (a NaN or an infinity in it, or a cost that
+    /// overflows: the plan of an absurd state, or gains of a failed solve), the cold start's,
+    /// the warm one dropped and counted. The cold start is the better of zero inputs and the
+    /// LQ seed. `None` when even zero inputs give no finite cost.
+    fn start(&mut self, x0: &SVector<f64, NX>, warm: WarmStart<'_, NU>) -> Option<f64> {
+        let n = self.problem.horizon;
         match warm {
-            WarmStart::Cold | WarmStart::Zero => {
-                self.u.iter_mut().for_each(|u| u.fill(0.0));
-                self.problem.rollout(x0, &self.u, &mut self.x);
-            }
+            WarmStart::Cold | WarmStart::Zero => self.zero_plan(x0),
             WarmStart::Shifted => self.warm_in_closed_loop(x0, 1),
             WarmStart::Previous => self.warm_in_closed_loop(x0, 0),
             WarmStart::Given(u) => {
@@ -186,6 +232,20 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
             }
         }
         let mut objective = self.ws.costs.objective(&self.x, &self.u);
+        let warm = match warm {
+            WarmStart::Shifted | WarmStart::Previous | WarmStart::Given(_)
+                if !(objective.is_finite() && self.plan_is_finite()) =>
+            {
+                self.dropped_warm_starts += 1;
+                self.zero_plan(x0);
+                objective = self.ws.costs.objective(&self.x, &self.u);
+                WarmStart::Cold
+            }
+            w => w,
+        };
+        if !objective.is_finite() {
+            return None;
+        }
         if let WarmStart::Cold = warm {
             riccati::lq_seed(
                 &self.problem,
@@ -201,199 +261,258 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
                 objective = seeded;
             }
         }
-        let mut decrement = f64::INFINITY;
-        let mut iterations = 0;
-        // The Levenberg-Marquardt weight of the proximal term (relative to the plan's state
-        // Hessian scale, `riccati::Workspace::set_state_ridge`): 0, the plain Newton step,
-        // unless a line search failed; then it grows tenfold per failure from RIDGE_MIN at the
-        // same iterate, and shrinks tenfold per accepted step back to 0.
-        let mut ridge = 0.0;
-        self.set_ridge(ridge);
-        // Whether the plan is a plain Newton step's result whose decrement the last pass's
-        // factors may bound within the tolerance (`riccati::decrement_bound`).
-        let mut bound_due = false;
-        // The last iteration's λ² (for the exact search's unit step; none before the first).
-        let mut last_lambda2: Option<f64> = None;
-        budget.start();
-        let status = loop {
-            // Converged when λ²/2 is within the tolerance, by the backward pass's λ² (then the
-            // forward pass is not made) or the forward pass's.
-            // A ridged step's decrement is not Newton's: no convergence is judged on it.
-            let stop = if ridge > 0.0 {
-                f64::NEG_INFINITY
-            } else {
-                self.settings.tolerance * objective.abs().max(self.settings.tolerance_floor)
-            };
-            // Converged, too, when the bound on the new plan's decrement meets the tolerance:
-            // the pass below would have found it converged (its λ² is at most the bound), so
-            // it is not made. It is tried only where the last step's decrement was within
-            // BOUND_WITHIN of the tolerance (it costs about a third of a pass: ankle-hip N = 40,
-            // `bench/examples/bound_cost.rs`). It comes before the
-            // iteration cap and the budget: it is no iteration, and a plan it proves converged
-            // is reported so after the last iteration they allowed. (Due only after a step
-            // made with no ridge, so the ridge is 0 here.)
-            if bound_due {
-                let bound = riccati::decrement_bound(
-                    &self.problem,
-                    (&self.x, &self.u),
-                    (&self.x_trial, &self.u_trial),
-                    &self.ws,
-                );
-                if let Some(b) = bound.filter(|b| 0.5 * b <= stop) {
-                    decrement = 0.5 * b;
-                    break Status::Converged;
-                }
+        Some(objective)
+    }
+
+    /// The decrement below which the plan is converged: the tolerance relative to the
+    /// objective. A ridged step's decrement is not Newton's: no convergence is judged on it.
+    fn stop_decrement(&self, it: &Iterate) -> f64 {
+        if it.ridge > 0.0 {
+            f64::NEG_INFINITY
+        } else {
+            self.settings.tolerance * it.objective.abs().max(self.settings.tolerance_floor)
+        }
+    }
+
+    /// What ends the solve before another iteration, if anything: the bound on the new plan's
+    /// decrement meeting the tolerance (converged), the iteration cap, the budget.
+    fn stop_before_iteration(&mut self, it: &mut Iterate, budget: &mut impl Budget) -> Option<Status> {
+        let stop = self.stop_decrement(it);
+        // Converged, too, when the bound on the new plan's decrement meets the tolerance:
+        // the pass below would have found it converged (its λ² is at most the bound), so
+        // it is not made. It is tried only where the last step's decrement was within
+        // BOUND_WITHIN of the tolerance (it costs about a third of a pass: ankle-hip N = 40,
+        // `bench/examples/bound_cost.rs`). It comes before the
+        // iteration cap and the budget: it is no iteration, and a plan it proves converged
+        // is reported so after the last iteration they allowed. (Due only after a step
+        // made with no ridge, so the ridge is 0 here.)
+        if it.bound_due {
+            let bound = riccati::decrement_bound(
+                &self.problem,
+                (&self.x, &self.u),
+                (&self.x_trial, &self.u_trial),
+                &self.ws,
+            );
+            if let Some(b) = bound.filter(|b| 0.5 * b <= stop) {
+                it.decrement = 0.5 * b;
+                return Some(Status::Converged);
             }
-            if iterations >= self.settings.max_iterations {
-                break Status::IterationLimit;
-            }
-            if !budget.allows_iteration(iterations) {
-                break if iterations == 0 {
-                    Status::Fallback
-                } else {
-                    Status::BudgetExhausted
-                };
-            }
-            let exact_search = self.settings.line_search == LineSearch::Exact;
-            // The backward pass alone: backtracking needs only the step's gains (its trials are
-            // their closed-loop rollouts, its slope the pass's `−λ²`); the exact search keeps
-            // the gradients for the direction and its polynomial, formed below (and not at all
-            // where the unit step is taken).
-            let (pb, x, u) = (&self.problem, &self.x, &self.u);
-            let pass = if exact_search {
-                riccati::newton_gains_keeping_gradient_unless_converged(
-                    pb,
-                    x,
-                    u,
-                    &mut self.ws,
-                    stop,
-                )
+        }
+        if it.iterations >= self.settings.max_iterations {
+            return Some(Status::IterationLimit);
+        }
+        if !budget.allows_iteration(it.iterations) {
+            return Some(if it.iterations == 0 {
+                Status::Fallback
             } else {
-                riccati::newton_gains_unless_converged(pb, x, u, &mut self.ws, stop)
-            };
-            let lambda2 = match pass {
-                Ok(l) if 0.5 * l > stop => l,
-                Ok(l) | Err(l) => {
-                    decrement = 0.5 * l;
-                    budget.iteration_done(iterations);
-                    break Status::Converged;
-                }
-            };
-            // Where Newton converges quadratically (the decrement fell at least QUADRATIC_FALL
-            // in the last step) the unit step is the minimiser along the direction to within
-            // its own smallness: the exact search takes it without forming the direction and
-            // its polynomial, if the quadratic model predicts its cost
-            // (`line_search::unit_step`); otherwise, as everywhere else, the exact minimiser.
-            let unit = (exact_search
-                && self.settings.unit_step
-                && ridge == 0.0
-                && last_lambda2.is_some_and(|l| lambda2 <= QUADRATIC_FALL * l))
-            .then(|| {
-                line_search::unit_step(
-                    &self.problem,
-                    &self.ws.costs,
-                    self.ws.gains(),
-                    &self.settings,
-                    objective,
-                    lambda2,
-                    (&self.x, &self.u),
-                    &mut self.u_trial,
-                    &mut self.x_trial,
-                )
-            })
-            .flatten();
-            let lambda2 = if exact_search && unit.is_none() {
-                // The forward pass's slope, as `riccati::newton_step_unless_converged` returns
-                // it.
-                let l = riccati::direction(
-                    &self.problem,
-                    &self.x,
-                    &self.u,
-                    &mut self.ws,
-                    &mut self.dx,
-                    &mut self.du,
-                    Some(&mut self.polynomial),
-                );
-                // As the pass's `Ok(l)` is judged above (a NaN slope ends the solve too).
-                if l.is_nan() || 0.5 * l <= stop {
-                    decrement = 0.5 * l;
-                    budget.iteration_done(iterations);
-                    break Status::Converged;
-                }
-                l
-            } else {
-                lambda2
-            };
-            last_lambda2 = Some(lambda2);
-            decrement = 0.5 * lambda2;
-            iterations += 1;
-            let exact = unit.or_else(|| {
-                exact_search
-                    .then(|| {
-                        line_search::exact(
-                            &self.problem,
-                            &self.ws.costs,
-                            self.ws.gains(),
-                            &self.settings,
-                            objective,
-                            -lambda2,
-                            &self.polynomial,
-                            (&self.x, &self.u),
-                            &mut self.u_trial,
-                            &mut self.x_trial,
-                        )
-                    })
-                    .flatten()
+                Status::BudgetExhausted
             });
-            let accepted = exact.or_else(|| {
-                line_search::armijo(
-                    &self.problem,
-                    &self.ws.costs,
-                    self.ws.gains(),
-                    &self.settings,
-                    objective,
-                    -lambda2,
-                    (&self.x, &self.u),
-                    &mut self.u_trial,
-                    &mut self.x_trial,
-                )
-            });
-            budget.iteration_done(iterations - 1);
-            match accepted {
-                Some(j) => {
-                    // The plan the pass was made at is now (x_trial, u_trial).
-                    std::mem::swap(&mut self.u, &mut self.u_trial);
-                    std::mem::swap(&mut self.x, &mut self.x_trial);
-                    objective = j;
-                    bound_due = self.settings.stop_by_bound
-                        && ridge == 0.0
-                        && decrement <= BOUND_WITHIN * stop;
-                    if ridge > 0.0 {
-                        ridge = if ridge > RIDGE_MIN { ridge / 10.0 } else { 0.0 };
-                        self.set_ridge(ridge);
-                    }
-                }
-                None => {
-                    bound_due = false;
-                    ridge = if ridge == 0.0 {
-                        RIDGE_MIN
-                    } else {
-                        ridge * 10.0
-                    };
-                    if ridge > RIDGE_MAX || !self.set_ridge(ridge) {
-                        break Status::LineSearchStalled;
-                    }
-                }
+        }
+        None
+    }
+
+    /// One Newton iteration: the backward pass (converged when its decrement meets the
+    /// tolerance), the direction where the line search needs it, the line search, and the
+    /// plan it accepts or the larger ridge after a failed one. `Some` when the solve ends.
+    fn iterate(&mut self, it: &mut Iterate, budget: &mut impl Budget) -> Option<Status> {
+        let stop = self.stop_decrement(it);
+        let exact_search = self.settings.line_search == LineSearch::Exact;
+        // The backward pass alone: backtracking needs only the step's gains (its trials are
+        // their closed-loop rollouts, its slope the pass's `−λ²`); the exact search keeps
+        // the gradients for the direction and its polynomial, formed below (and not at all
+        // where the unit step is taken).
+        let (pb, x, u) = (&self.problem, &self.x, &self.u);
+        let pass = if exact_search {
+            riccati::newton_gains_keeping_gradient_unless_converged(pb, x, u, &mut self.ws, stop)
+        } else {
+            riccati::newton_gains_unless_converged(pb, x, u, &mut self.ws, stop)
+        };
+        let lambda2 = match pass {
+            Ok(l) if 0.5 * l > stop => l,
+            Ok(l) | Err(l) => {
+                it.decrement = 0.5 * l;
+                budget.iteration_done(it.iterations);
+                return Some(Status::Converged);
             }
         };
+        // Where Newton converges quadratically (the decrement fell at least QUADRATIC_FALL
+        // in the last step) the unit step is the minimiser along the direction to within
+        // its own smallness: the exact search takes it without forming the direction and
+        // its polynomial, if the quadratic model predicts its cost
+        // (`line_search::unit_step`); otherwise, as everywhere else, the exact minimiser.
+        let unit = (exact_search
+            && self.settings.unit_step
+            && it.ridge == 0.0
+            && it.last_lambda2.is_some_and(|l| lambda2 <= QUADRATIC_FALL * l))
+        .then(|| {
+            line_search::unit_step(
+                &self.problem,
+                &self.ws.costs,
+                self.ws.gains(),
+                &self.settings,
+                it.objective,
+                lambda2,
+                (&self.x, &self.u),
+                &mut self.u_trial,
+                &mut self.x_trial,
+            )
+        })
+        .flatten();
+        let lambda2 = if exact_search && unit.is_none() {
+            // The forward pass's slope, as `riccati::newton_step_unless_converged` returns it.
+            let l = riccati::direction(
+                &self.problem,
+                &self.x,
+                &self.u,
+                &mut self.ws,
+                &mut self.dx,
+                &mut self.du,
+                Some(&mut self.polynomial),
+            );
+            // As the pass's `Ok(l)` is judged above (a NaN slope ends the solve too).
+            if l.is_nan() || 0.5 * l <= stop {
+                it.decrement = 0.5 * l;
+                budget.iteration_done(it.iterations);
+                return Some(Status::Converged);
+            }
+            l
+        } else {
+            lambda2
+        };
+        it.last_lambda2 = Some(lambda2);
+        it.decrement = 0.5 * lambda2;
+        it.iterations += 1;
+        let accepted = self.line_search(unit, exact_search, it.objective, lambda2);
+        budget.iteration_done(it.iterations - 1);
+        self.take_step(it, accepted, stop)
+    }
+
+    /// The line search along the step (its gains, and with the exact search the direction and
+    /// its polynomial): the unit step where it was taken, else the exact minimiser, else
+    /// Armijo's backtracking. The accepted plan is `(x_trial, u_trial)`, its cost returned.
+    fn line_search(
+        &mut self,
+        unit: Option<f64>,
+        exact_search: bool,
+        objective: f64,
+        lambda2: f64,
+    ) -> Option<f64> {
+        let exact = unit.or_else(|| {
+            exact_search
+                .then(|| {
+                    line_search::exact(
+                        &self.problem,
+                        &self.ws.costs,
+                        self.ws.gains(),
+                        &self.settings,
+                        objective,
+                        -lambda2,
+                        &self.polynomial,
+                        (&self.x, &self.u),
+                        &mut self.u_trial,
+                        &mut self.x_trial,
+                    )
+                })
+                .flatten()
+        });
+        exact.or_else(|| {
+            line_search::armijo(
+                &self.problem,
+                &self.ws.costs,
+                self.ws.gains(),
+                &self.settings,
+                objective,
+                -lambda2,
+                (&self.x, &self.u),
+                &mut self.u_trial,
+                &mut self.x_trial,
+            )
+        })
+    }
+
+    /// After the line search: the accepted plan becomes the plan (the ridge shrinking), or the
+    /// ridge grows after a failed search; `Some` when it can grow no more (stalled).
+    ///
+    /// The Levenberg-Marquardt weight of the proximal term (relative to the plan's state
+    /// Hessian scale, `riccati::Workspace::set_state_ridge`) is 0, the plain Newton step,
+    /// unless a line search failed; then it grows tenfold per failure from RIDGE_MIN at the
+    /// same iterate, and shrinks tenfold per accepted step back to 0.
+    fn take_step(&mut self, it: &mut Iterate, accepted: Option<f64>, stop: f64) -> Option<Status> {
+        match accepted {
+            Some(j) => {
+                // The plan the pass was made at is now (x_trial, u_trial).
+                std::mem::swap(&mut self.u, &mut self.u_trial);
+                std::mem::swap(&mut self.x, &mut self.x_trial);
+                it.objective = j;
+                it.bound_due = self.settings.stop_by_bound
+                    && it.ridge == 0.0
+                    && it.decrement <= BOUND_WITHIN * stop;
+                if it.ridge > 0.0 {
+                    it.ridge = if it.ridge > RIDGE_MIN {
+                        it.ridge / 10.0
+                    } else {
+                        0.0
+                    };
+                    self.set_ridge(it.ridge);
+                }
+                None
+            }
+            None => {
+                it.bound_due = false;
+                it.ridge = if it.ridge == 0.0 {
+                    RIDGE_MIN
+                } else {
+                    it.ridge * 10.0
+                };
+                if it.ridge > RIDGE_MAX || !self.set_ridge(it.ridge) {
+                    return Some(Status::LineSearchStalled);
+                }
+                None
+            }
+        }
+    }
+
+    /// Ends a solve with `status` and no plan: every input and state zero.
+    fn refuse(&mut self, status: Status, t0: Instant) -> SolveInfo {
+        self.u.iter_mut().for_each(|u| u.fill(0.0));
+        self.x.iter_mut().for_each(|x| x.fill(0.0));
         SolveInfo {
             status,
-            iterations,
-            decrement,
-            objective,
+            iterations: 0,
+            decrement: f64::NAN,
+            objective: f64::NAN,
             solve_ns: elapsed_ns(t0),
         }
     }
+
+    /// The plan as zero inputs rolled out from `x0`.
+    fn zero_plan(&mut self, x0: &SVector<f64, NX>) {
+        self.u.iter_mut().for_each(|u| u.fill(0.0));
+        self.problem.rollout(x0, &self.u, &mut self.x);
+    }
+
+    /// Every planned input and state is finite.
+    fn plan_is_finite(&self) -> bool {
+        self.u.iter().all(|u| u.iter().all(|v| v.is_finite()))
+            && self.x.iter().all(|x| x.iter().all(|v| v.is_finite()))
+    }
+}
+
+/// Where a solve's iterations stand.
+struct Iterate {
+    /// The plan's objective.
+    objective: f64,
+    /// `λ²/2` of the last Newton step (or the bound on it).
+    decrement: f64,
+    /// Iterations taken.
+    iterations: usize,
+    /// The proximal term's weight ([`Solver::take_step`]).
+    ridge: f64,
+    /// Whether the plan is a plain Newton step's result whose decrement the last pass's
+    /// factors may bound within the tolerance (`riccati::decrement_bound`).
+    bound_due: bool,
+    /// The last iteration's λ² (for the exact search's unit step; none before the first).
+    last_lambda2: Option<f64>,
 }
 
 /// The smallest and largest Levenberg-Marquardt weights, relative to the plan's state Hessian

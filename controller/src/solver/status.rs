@@ -1,5 +1,5 @@
-//! How a solve ended. Not an error: every status comes with a usable, dynamically feasible
-//! plan that is no worse than the warm start.
+//! How a solve ended. Not an error: every status but `InvalidInput` and `NumericalFailure`
+//! comes with a usable, dynamically feasible plan that is no worse than the warm start.
 
 use serde::Serialize;
 
@@ -18,19 +18,26 @@ pub enum Status {
     BudgetExhausted,
     /// Not even one iteration fitted in the budget; the plan is the shifted warm start.
     Fallback,
-    /// The initial state was not finite; the plan is all zeros and was not optimised.
+    /// The initial state was not finite, or its cost overflows (a state no body has: the
+    /// controller refuses such estimates before they reach the solver); the plan is all zeros
+    /// and was not optimised.
     InvalidInput,
+    /// The iterations ended on a non-finite objective or plan; the plan is all zeros, and a
+    /// warm start from it is dropped for a cold one. Not seen on any problem of the
+    /// scenarios: a guard, so no solve ever reports a non-finite plan as usable.
+    NumericalFailure,
 }
 
 impl Status {
     /// Every status, in a fixed order (for per-run counts).
-    pub const ALL: [Status; 6] = [
+    pub const ALL: [Status; 7] = [
         Status::Converged,
         Status::IterationLimit,
         Status::LineSearchStalled,
         Status::BudgetExhausted,
         Status::Fallback,
         Status::InvalidInput,
+        Status::NumericalFailure,
     ];
 
     /// `snake_case` name.
@@ -42,11 +49,13 @@ impl Status {
             Status::BudgetExhausted => "budget_exhausted",
             Status::Fallback => "fallback",
             Status::InvalidInput => "invalid_input",
+            Status::NumericalFailure => "numerical_failure",
         }
     }
 
     /// Stable numeric code for messages on the wire.
     pub fn code(self) -> u32 {
+        const _: () = assert!(Status::ALL.len() <= stance_common::stats::MAX_STATUSES);
         Status::ALL.iter().position(|s| *s == self).unwrap_or(0) as u32
     }
 }

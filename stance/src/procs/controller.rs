@@ -9,6 +9,7 @@ use nalgebra::SVector;
 use serde_json::json;
 use stance_common::clock::PlantClock;
 use stance_common::histograms::Recorder;
+use stance_common::limits::Plausible;
 use stance_common::messages::{Estimate, MAX_INPUTS, RejectCounts, SeqTracker, Torque};
 use stance_common::services::{self, Receiver, Sender};
 use stance_common::signals::stop_requested;
@@ -69,6 +70,8 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
     let mut h_iter =
         Recorder::new("iterations", "Newton iterations per solve", "iterations").windowed();
     let mut rejects = RejectCounts::default();
+    // What no body can do: estimates beyond it are refused (`implausible`), never solved.
+    let plausible = Plausible::for_scenario(scenario);
     let mut seq = SeqTracker::default();
     let (mut solves, mut skipped, mut late_wakeups) = (0u64, 0u64, 0u64);
     let mut statuses = [0u64; Status::ALL.len()];
@@ -101,7 +104,10 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
         while let Some(e) = rx.take()? {
             let arrival = clock.arrived(e.t_publish_ns);
             let received = arrival.at;
-            match e.check(NX, seq.last(), received) {
+            match e
+                .check(NX, seq.last(), received)
+                .and_then(|()| plausible.estimate(&e))
+            {
                 Err(r) => {
                     rejects.count(r);
                     seq.refused(r);
@@ -150,7 +156,7 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
     for (i, s) in Status::ALL.iter().enumerate() {
         st.insert(s.as_str().into(), json!(statuses[i]));
     }
-    let stats = json!({"solves": solves, "seq_resyncs": seq.resyncs(), "saturated_commands": law.saturated(), "skipped_stale_estimates": skipped, "late_wakeups": late_wakeups, "plant_clock_offset_ns": clock.offset_ns(), "statuses": st, "rejected": rejects.to_json(rx.foreign()), "budgeted": budgeted, "margin_ms": r.margin_ms, "synthetic_iteration_load_us": r.synthetic_iteration_load_us, "realtime": rt_report});
+    let stats = json!({"solves": solves, "seq_resyncs": seq.resyncs(), "saturated_commands": law.saturated(), "non_finite_commands": law.non_finite(), "dropped_warm_starts": law.dropped_warm_starts(), "skipped_stale_estimates": skipped, "late_wakeups": late_wakeups, "plant_clock_offset_ns": clock.offset_ns(), "statuses": st, "rejected": rejects.to_json(rx.foreign()), "budgeted": budgeted, "margin_ms": r.margin_ms, "synthetic_iteration_load_us": r.synthetic_iteration_load_us, "realtime": rt_report});
     files.finish(None, table, timing, &[&h_hop, &h_solve, &h_iter], &stats)
 }
 

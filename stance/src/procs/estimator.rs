@@ -9,7 +9,9 @@ use nalgebra::SVector;
 use serde_json::json;
 use stance_common::Scenario;
 use stance_common::clock::PlantClock;
+use stance_common::body::FallWatch;
 use stance_common::histograms::Recorder;
+use stance_common::limits::{Plausible, TorqueLimit};
 use stance_common::messages::{
     Estimate, MAX_STATES, Measurement, NO_COMMAND, RejectCounts, SeqTracker, Torque, UpdateMask,
 };
@@ -75,9 +77,14 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
     // The plant's clock (another host's with --remote-plant): every time on the wire is on it.
     let mut clock = PlantClock::new(args.remote_plant);
     let (mut reported_misses, mut unconfirmed_dead_events) = (0u64, 0u64);
-    // The first tick whose measurement shows a joint beyond 90° (the body fell): what an
-    // external plant's run reports, from the measurements.
-    let mut fell_at_tick = None::<u64>;
+    // Where the body fell: the first tick of a run of filtered states (so of validated
+    // measurements) with a joint beyond 90°, lasting 50 ms: what an external plant's run
+    // reports, from the measurements. One absurd sample is no fall.
+    let mut fall = FallWatch::new(NU, scenario.dt_s);
+    // What no body can do: measurements beyond it are refused (`implausible`).
+    let plausible = Plausible::for_scenario(scenario);
+    // The plant saturates every command to the limits: so does the efference copy.
+    let mut limit = TorqueLimit::<NU>::for_scenario(scenario);
     // A measurement's line of the timeline: its publish and receive, and the publish of the
     // estimate answering it (NaN when a newer one was answered instead).
     let timeline = |m: &(Measurement, u64), e: Option<&Estimate>| {
@@ -104,6 +111,7 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             &torque,
             &clock,
             &mut est,
+            &mut limit,
             &mut torque_seq,
             &mut torque_rejects,
             &mut command_seq,
@@ -115,7 +123,10 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
         while let Some(m) = rx.take()? {
             let arrival = clock.arrived(m.t_publish_ns);
             let received = arrival.at;
-            if let Err(r) = m.check(NX, NU, seq.last(), received) {
+            if let Err(r) = m
+                .check(NX, NU, seq.last(), received)
+                .and_then(|()| plausible.measurement(&m))
+            {
                 rejects.count(r);
                 seq.refused(r);
                 continue;
@@ -134,9 +145,7 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             updates += 1;
             taken.took(m.seq);
             reported_misses += u64::from(m.missed());
-            if fell_at_tick.is_none() && stance_common::body::fallen(y.as_slice(), NU) {
-                fell_at_tick = Some(m.seq);
-            }
+            fall.observe(m.seq, out.delayed.as_slice());
             if let Some((old, ..)) = &newest {
                 timing.push(&timeline(old, None));
             }
@@ -159,17 +168,18 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             ..Totals::default()
         });
     }
-    let stats = json!({"updates": updates, "seq_resyncs": seq.resyncs() + torque_seq.resyncs(), "gated_measurements": est.gated(), "reinitialisations": est.reinitialised(), "published": published, "reported_misses": reported_misses, "fell_at_tick": fell_at_tick, "peer_deaths_seen": peer_deaths, "unconfirmed_dead_events": unconfirmed_dead_events, "late_wakeups": late_wakeups, "plant_clock_offset_ns": clock.offset_ns(), "rejected_measurements": rejects.to_json(rx.foreign()), "rejected_torques": torque_rejects.to_json(torque.foreign()), "realtime": rt_report});
+    let stats = json!({"updates": updates, "seq_resyncs": seq.resyncs() + torque_seq.resyncs(), "gated_measurements": est.gated(), "reinitialisations": est.reinitialised(), "published": published, "reported_misses": reported_misses, "fell_at_tick": fall.fell_at(), "peer_deaths_seen": peer_deaths, "unconfirmed_dead_events": unconfirmed_dead_events, "late_wakeups": late_wakeups, "plant_clock_offset_ns": clock.offset_ns(), "rejected_measurements": rejects.to_json(rx.foreign()), "rejected_torques": torque_rejects.to_json(torque.foreign()), "realtime": rt_report});
     files.finish(None, table, timing, &[&h_hop, &h_compute], &stats)
 }
 
 /// Takes every buffered torque into the estimator's record of the commands in the motor
-/// pathway (the efference copy), refusing bad ones; `newest` becomes the tick the newest
-/// taken one answers.
+/// pathway (the efference copy), refusing bad ones and saturating the others to the torque
+/// limits as the plant does; `newest` becomes the tick the newest taken one answers.
 fn record_commands<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
     torque: &Receiver<Torque>,
     clock: &PlantClock,
     est: &mut E,
+    limit: &mut TorqueLimit<NU>,
     seq: &mut SeqTracker,
     rejects: &mut RejectCounts,
     newest: &mut u64,
@@ -182,7 +192,8 @@ fn record_commands<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             }
             Ok(()) => {
                 seq.accepted(t.seq);
-                est.record_command(t.seq, SVector::from_fn(|i, _| t.torque_nm[i]));
+                let u = limit.apply(SVector::from_fn(|i, _| t.torque_nm[i]));
+                est.record_command(t.seq, u);
                 *newest = t.seq;
             }
         }
