@@ -8,7 +8,7 @@ mod socp;
 use clarabel::solver::SolverStatus;
 use nalgebra::{DMatrix, SVector};
 use serde_json::Value;
-use stance_common::cost::{CostSpec, Term, TermKind};
+use stance_common::lq::cost::{CostSpec, Term, TermKind};
 use stance_controller::Problem;
 use std::path::{Path, PathBuf};
 use std::process::Command;

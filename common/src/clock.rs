@@ -4,6 +4,17 @@
 //! The rules that depend on time (the controller's iteration budget, the plant's pacing and
 //! deadline misses) take a clock as a parameter, so they are tested with a fake one.
 
+/// `CLOCK_MONOTONIC` now, ns.
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
 /// A monotonic clock in nanoseconds.
 pub trait Clock {
     /// Now, ns, on the same time base as the deadlines.
@@ -22,7 +33,7 @@ pub struct MonotonicClock;
 
 impl Clock for MonotonicClock {
     fn now_ns(&self) -> u64 {
-        crate::messages::monotonic_ns()
+        monotonic_ns()
     }
 }
 
@@ -113,14 +124,14 @@ impl PlantClock {
 
     /// Now on the plant's clock.
     pub fn now_ns(&self) -> u64 {
-        self.at(crate::messages::monotonic_ns())
+        self.at(monotonic_ns())
     }
 
     /// A sample stamped `t_publish_ns` (plant's clock) arrives now: its arrival, on both
     /// clocks. The first sample from a remote plant sets the offset (else nothing could pass
     /// the checks made with [`Arrival::at`]); call [`Self::accepted`] once it passed them.
     pub fn arrived(&mut self, t_publish_ns: u64) -> Arrival {
-        let local = crate::messages::monotonic_ns();
+        let local = monotonic_ns();
         if self.learning() {
             self.observe(t_publish_ns, local);
         }

@@ -5,32 +5,30 @@
 //!
 //! The plant, estimator and controller libraries stand on this crate only (never on each
 //! other); the `stance` launcher and the tests build on all of them. The algebra, the body
-//! and the measures are plain library code; `messages` and `services` are the one place that
-//! knows iceoryx2.
+//! and the measures are plain library code; the wire (`wire::messages`, `wire::services`) is
+//! the one place that knows iceoryx2.
+//!
+//! Folders by layer: `wire` (payloads, services, stats, link), `body` (the models), `lq`
+//! (discretisation, DARE / LQR, cost terms), `measures` (the thesis's measures, tables,
+//! histograms), `scenario` (the TOML and what it derives); beside them the clock, the
+//! signals, the torque limit and plausibility bounds (`limits`), the pacing mode.
 //!
 //! Units are SI in every interface (rad, rad/s, N·m, m, s) unless a name says otherwise
 //! (`_deg`, `_ms`, `_ns`).
 
-pub mod analysis;
 pub mod body;
 pub mod clock;
-pub mod cost;
-pub mod discretize;
-pub mod histograms;
 pub mod housekeeping;
 pub mod limits;
-pub mod link;
-pub mod lqr;
-pub mod messages;
+pub mod lq;
+pub mod measures;
 pub mod mode;
 pub mod scenario;
-pub mod services;
 pub mod signals;
-pub mod stats;
-pub mod table;
+pub mod wire;
 
 pub use body::{AnkleHip, Body, Model, Sip};
-pub use cost::{CostSpec, Term, TermKind};
-pub use discretize::{Discrete, discretize};
+pub use lq::cost::{CostSpec, Term, TermKind};
+pub use lq::discretize::{Discrete, discretize};
 pub use mode::Mode;
 pub use scenario::{Scenario, ScenarioError};

@@ -3,7 +3,7 @@
 //! the receivers refuse beyond.
 
 use crate::Scenario;
-use crate::messages::{Estimate, Measurement, Reject};
+use crate::wire::messages::{Estimate, Measurement, Reject};
 use nalgebra::SVector;
 
 /// Saturates commands to the scenario's joint torque limits and counts the commands it cut.
@@ -165,7 +165,7 @@ impl Plausible {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::messages::{MAX_INPUTS, MAX_STATES, NO_ANSWER, NO_COMMAND};
+    use crate::wire::messages::{MAX_INPUTS, MAX_STATES, NO_ANSWER, NO_COMMAND};
 
     fn sip() -> Scenario {
         Scenario::load(concat!(

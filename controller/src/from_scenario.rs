@@ -5,7 +5,7 @@
 
 use crate::problem::{Problem, ProblemError};
 use stance_common::Scenario;
-use stance_common::lqr::DareError;
+use stance_common::lq::lqr::DareError;
 
 /// Why the scenario's problem could not be set up.
 #[derive(Debug, thiserror::Error)]

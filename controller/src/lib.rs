@@ -1,7 +1,7 @@
 //! The controller library of stance: model predictive control with costs of high even order,
 //! solved by a structured Newton-KKT method (Riccati recursion over the stages), and the
 //! baseline laws it is compared with (LQR / LQG, PID, the thesis's torque map). The DARE and
-//! LQR algebra they share with the estimator and the plant is in `stance_common::lqr`.
+//! LQR algebra they share with the estimator and the plant is in `stance_common::lq::lqr`.
 //!
 //! Pure library: nothing here knows about processes or IPC.
 //!

@@ -11,7 +11,7 @@ use crate::solver::{SolveInfo, Solver, Status, Unlimited, WarmStart};
 use nalgebra::{SMatrix, SVector};
 use stance_common::Scenario;
 use stance_common::limits::{Plausible, TorqueLimit};
-use stance_common::lqr;
+use stance_common::lq::lqr;
 use stance_common::scenario::ControllerKind;
 
 /// A control law for `NX` states and `NU` inputs, its output saturated to the scenario's

@@ -3,11 +3,11 @@
 //! `min Σ_{k<N} ℓ(x_k, u_k) + ℓ_N(x_N)  s.t.  x_{k+1} = A x_k + B u_k,  x_0 = x̂`,
 //! `ℓ` a sum of terms `w · v^p` (even `p`) over a state, an input or a linear form
 //! `v = c·x + e·u`; `ℓ_N` the state terms, the input-free linear forms and `x_N' P x_N`
-//! (see `stance_common::cost`). Each term is convex with PSD Hessian
+//! (see `stance_common::lq::cost`). Each term is convex with PSD Hessian
 //! `w p (p-1) v^{p-2} a a'`, `a = ∂v/∂(x, u)`.
 
 use nalgebra::{DMatrix, SMatrix, SVector};
-use stance_common::cost::{CostSpec, Term, TermKind};
+use stance_common::lq::cost::{CostSpec, Term, TermKind};
 
 /// `(v^p, p v^{p-1}, p (p-1) v^{p-2})` for even `p ≥ 2`, by multiplication (no `powi` loop
 /// for the common powers; this is the solver's innermost kernel).
@@ -42,8 +42,8 @@ pub(crate) fn add_terminal_matrix<const NX: usize>(
     }
 }
 
-/// Highest power a cost term may have ([`stance_common::cost::MAX_POWER`]), as an index bound.
-pub const MAX_POWER: usize = stance_common::cost::MAX_POWER as usize;
+/// Highest power a cost term may have ([`stance_common::lq::cost::MAX_POWER`]), as an index bound.
+pub const MAX_POWER: usize = stance_common::lq::cost::MAX_POWER as usize;
 
 /// Adds `w (v + α d)^p = w Σ_i C(p, i) v^{p-i} d^i α^i` to the polynomial `c` in `α`
 /// (coefficients lowest first, at least `p + 1` of them; `p ≤ MAX_POWER`); powers 2 and 4

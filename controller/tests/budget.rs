@@ -162,3 +162,17 @@ fn a_zero_budget_yields_the_fallback_status_and_the_shifted_plan() {
     assert_eq!(s.inputs()[0], previous[1]);
     assert_eq!(s.inputs()[38], previous[39]);
 }
+
+#[test]
+fn the_deadline_of_a_tick_is_the_next_tick_less_the_margin_and_saturates() {
+    use stance_controller::solver::budget::tick_deadline_ns;
+    // 100 Hz, 1 ms margin: a sample at 5 s must be answered by 5.009 s.
+    assert_eq!(
+        tick_deadline_ns(5_000_000_000, 10_000_000, 1_000_000),
+        5_009_000_000
+    );
+    // Time stamps a hostile plant may send: never an overflow, never a wrap-around.
+    assert_eq!(tick_deadline_ns(u64::MAX, 10_000_000, 1_000_000), u64::MAX - 1_000_000);
+    assert_eq!(tick_deadline_ns(0, 1_000, 5_000), 0);
+    assert_eq!(tick_deadline_ns(0, 10_000_000, 0), 10_000_000);
+}

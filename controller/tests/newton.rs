@@ -5,7 +5,7 @@ mod common;
 
 use common::*;
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
-use stance_common::lqr;
+use stance_common::lq::lqr;
 use stance_controller::solver::LineSearch;
 use stance_controller::solver::riccati::{
     Workspace, newton_gains_unless_converged, newton_step, newton_step_unless_converged,

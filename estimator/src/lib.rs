@@ -17,7 +17,7 @@
 //!   `u_{k-n_m} .. u_{k-1}` still in the motor pathway.
 
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
-use stance_common::lqr::{self, DareError};
+use stance_common::lq::lqr::{self, DareError};
 use stance_common::{Scenario, discretize};
 use std::collections::VecDeque;
 

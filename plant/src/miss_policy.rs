@@ -2,7 +2,7 @@
 
 use nalgebra::{SMatrix, SVector};
 use stance_common::Scenario;
-use stance_common::lqr::{self, DareError};
+use stance_common::lq::lqr::{self, DareError};
 use stance_common::scenario::{FallbackConfig, FallbackKind};
 
 /// The plant's own law while torques are missing (`[fallback]`): hold, zero, or

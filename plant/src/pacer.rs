@@ -21,7 +21,7 @@ use crate::miss_policy::MissPolicy;
 use nalgebra::SVector;
 use stance_common::Mode;
 use stance_common::clock::Sleep;
-use stance_common::messages::{RejectCounts, SeqTracker, Torque};
+use stance_common::wire::messages::{RejectCounts, SeqTracker, Torque};
 use std::time::Duration;
 
 /// How long before `t_k` the realtime plant stops waiting on torque events and sleeps to `t_k`.
@@ -284,7 +284,7 @@ impl<const NX: usize, const NU: usize, C: Sleep> Pacer<NX, NU, C> {
 mod tests {
     use super::*;
     use stance_common::clock::Clock;
-    use stance_common::messages::{MAX_INPUTS, Reject};
+    use stance_common::wire::messages::{MAX_INPUTS, Reject};
     use stance_common::scenario::{FallbackConfig, FallbackKind};
     use std::cell::Cell;
     use std::collections::VecDeque;

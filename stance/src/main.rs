@@ -12,17 +12,12 @@
 //! Exit codes: 0 success, 1 a failure while running, 2 bad arguments or a bad scenario, 130 an
 //! interrupted run.
 //!
-//! Rooms, top to bottom (each imports only from rooms below it; `docs/architecture.md`):
-//! `cli` (arguments, dispatch) → `lab` (analyses, reports, reproduction) → `launcher` (run,
-//! supervise, simulate) → `procs` (the three processes, as wiring) → `core` (error type,
-//! roles, run directory, records).
+//! This binary is argument parsing and presentation: each command is handed to the crate
+//! that owns it (`docs/architecture.md`): `stance-lab` (analyses, reports, reproduction),
+//! `stance-monitor` (top, record, replay, check-peer), `stance-loop` (run, supervise,
+//! simulate, the three processes). `stance tunnel` runs the `stance-tunnel` binary.
 
 mod cli;
-mod core;
-mod lab;
-mod launcher;
-mod monitor;
-mod procs;
 
 use clap::Parser;
 use std::process::ExitCode;
@@ -39,7 +34,7 @@ fn main() -> ExitCode {
     }
     // A bad STANCE_DOMAIN is bad input, said at once (never a silent fall-back to the
     // default domain, where the loop would not meet its other half).
-    if let Err(e) = stance_common::services::domain() {
+    if let Err(e) = stance_common::wire::services::domain() {
         eprintln!("stance: error: {e}");
         return ExitCode::from(2);
     }

@@ -7,8 +7,9 @@ mod support;
 use support::*;
 
 use serde_json::Value;
-use stance_common::messages::{Estimate, MAX_INPUTS, MAX_STATES, Measurement, monotonic_ns};
-use stance_common::services::{self, Sender};
+use stance_common::wire::messages::{Estimate, MAX_INPUTS, MAX_STATES, Measurement};
+use stance_common::clock::monotonic_ns;
+use stance_common::wire::services::{self, Sender};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
@@ -354,7 +355,7 @@ fn samples_of_a_second_publisher_are_dropped_as_foreign_and_the_loop_goes_on() {
         n_inputs: 1,
         y: [0.0; MAX_STATES],
         applied_torque_nm: [0.0; MAX_INPUTS],
-        answered_seq: stance_common::messages::NO_ANSWER,
+        answered_seq: stance_common::wire::messages::NO_ANSWER,
     };
     let good_e = || Estimate {
         seq: 0,
@@ -365,7 +366,7 @@ fn samples_of_a_second_publisher_are_dropped_as_foreign_and_the_loop_goes_on() {
         x_control: [0.0; MAX_STATES],
         x_now: [0.0; MAX_STATES],
         compute_ns: 0,
-        command_seq: stance_common::messages::NO_COMMAND,
+        command_seq: stance_common::wire::messages::NO_COMMAND,
         update_mask: 1,
     };
     let far = u64::MAX / 2;

@@ -17,10 +17,11 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::Value;
 use stance_common::Scenario;
-use stance_common::messages::{
-    MAX_INPUTS, MAX_STATES, Measurement, NO_ANSWER, Torque, monotonic_ns,
+use stance_common::wire::messages::{
+    MAX_INPUTS, MAX_STATES, Measurement, NO_ANSWER, Torque,
 };
-use stance_common::services::{self, Receiver, Sender};
+use stance_common::clock::monotonic_ns;
+use stance_common::wire::services::{self, Receiver, Sender};
 use stance_plant::simulation::Plant;
 use std::path::Path;
 use std::time::{Duration, Instant};

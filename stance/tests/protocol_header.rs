@@ -2,7 +2,7 @@
 //! offset, compiled by the machine's C compiler and compared with `offset_of!`.
 #![allow(missing_docs)]
 
-use stance_common::messages::{Estimate, Measurement, Torque};
+use stance_common::wire::messages::{Estimate, Measurement, Torque};
 use std::mem::{align_of, offset_of, size_of};
 use std::process::Command;
 

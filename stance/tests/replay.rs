@@ -15,7 +15,7 @@ mod support;
 use nalgebra::SVector;
 use serde_json::{Value, json};
 use stance_common::Scenario;
-use stance_common::messages::NO_COMMAND;
+use stance_common::wire::messages::NO_COMMAND;
 use stance_estimator::{DelayKalman, Filtering};
 use std::borrow::Cow;
 use std::collections::BTreeMap;

@@ -10,10 +10,11 @@ mod support;
 
 use iceoryx2::prelude::EventId;
 use serde_json::Value;
-use stance_common::messages::{
-    Estimate, MAX_INPUTS, MAX_STATES, Measurement, NO_ANSWER, Torque, monotonic_ns,
+use stance_common::wire::messages::{
+    Estimate, MAX_INPUTS, MAX_STATES, Measurement, NO_ANSWER, Torque,
 };
-use stance_common::services::{self, Receiver, Sender};
+use stance_common::clock::monotonic_ns;
+use stance_common::wire::services::{self, Receiver, Sender};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
@@ -86,7 +87,7 @@ fn rogue(inst: &str, stop: Arc<AtomicBool>, sent: Arc<Sent>) {
             x_control: [value; MAX_STATES],
             x_now: [value; MAX_STATES],
             compute_ns: 0,
-            command_seq: stance_common::messages::NO_COMMAND,
+            command_seq: stance_common::wire::messages::NO_COMMAND,
             update_mask: 1,
         })
         .unwrap();

@@ -170,7 +170,7 @@ fn without_a_controller_the_plant_keeps_its_clock_on_its_lqr_fallback() {
     // The same gain, computed here from the scenario's model.
     let sc = stance_common::Scenario::load(&s).unwrap();
     let d = sc.discrete_model(sc.dt_s);
-    let (k, _) = stance_common::lqr::lqr(
+    let (k, _) = stance_common::lq::lqr::lqr(
         &d.a,
         &d.b,
         &DMatrix::from_diagonal(&DVector::from_row_slice(&q)),

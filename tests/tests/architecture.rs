@@ -1,40 +1,159 @@
-//! The rule of the house (docs/architecture.md), checked on the tree: the plant, estimator and
-//! controller libraries stand on `common` only, and no room of the `stance` command imports
-//! from a room above it.
+//! The rule of the house (docs/architecture.md), checked on the tree. Cargo enforces what the
+//! manifests say (an import of a crate a manifest does not name does not compile); this test
+//! checks that the manifests say the rule: which workspace crate may stand on which, that the
+//! `stance` binary builds no Zenoh crate, and, inside `stance-loop`, that no room imports a
+//! room above it. It knows every crate and every room: a new one fails here until it is placed.
 #![allow(missing_docs)]
 
+use serde_json::Value;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
+use std::process::Command;
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-/// The workspace crates named in a manifest's `[dependencies]` (not dev-dependencies).
-fn workspace_dependencies(manifest: &Path) -> Vec<String> {
-    let text = std::fs::read_to_string(manifest).unwrap();
-    let mut in_deps = false;
-    let mut out = Vec::new();
-    for line in text.lines() {
-        let l = line.trim();
-        if l.starts_with('[') {
-            in_deps = l == "[dependencies]";
-            continue;
-        }
-        if in_deps && l.starts_with("stance-") {
-            out.push(l.split(['.', ' ', '=']).next().unwrap().to_string());
+fn cargo() -> Command {
+    let mut c = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
+    c.current_dir(root());
+    c
+}
+
+/// Every workspace member and the workspace crates it names among its normal dependencies.
+fn members() -> BTreeMap<String, BTreeSet<String>> {
+    let out = cargo()
+        .args(["metadata", "--format-version", "1", "--no-deps", "--offline"])
+        .output()
+        .expect("cargo metadata");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let meta: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let packages = meta["packages"].as_array().unwrap();
+    let names: BTreeSet<String> = packages
+        .iter()
+        .map(|p| p["name"].as_str().unwrap().to_string())
+        .collect();
+    packages
+        .iter()
+        .map(|p| {
+            let deps = p["dependencies"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter(|d| d["kind"].is_null()) // normal, not dev or build
+                .map(|d| d["name"].as_str().unwrap().to_string())
+                .filter(|d| names.contains(d))
+                .collect();
+            (p["name"].as_str().unwrap().to_string(), deps)
+        })
+        .collect()
+}
+
+fn set(v: &[&str]) -> BTreeSet<String> {
+    v.iter().map(|s| s.to_string()).collect()
+}
+
+/// The rule: each crate's workspace dependencies, exactly.
+const RULE: [(&str, &[&str]); 11] = [
+    ("stance-common", &[]),
+    ("stance-plant", &["stance-common"]),
+    ("stance-estimator", &["stance-common"]),
+    ("stance-controller", &["stance-common"]),
+    (
+        "stance-loop",
+        &["stance-common", "stance-plant", "stance-estimator", "stance-controller"],
+    ),
+    (
+        "stance-lab",
+        &["stance-common", "stance-plant", "stance-controller", "stance-loop"],
+    ),
+    (
+        "stance-monitor",
+        &["stance-common", "stance-estimator", "stance-controller", "stance-loop"],
+    ),
+    (
+        "stance",
+        &["stance-common", "stance-loop", "stance-lab", "stance-monitor"],
+    ),
+    ("stance-tunnel", &["stance-common"]),
+    ("stance-tests", &["stance-common", "stance-plant", "stance-estimator", "stance-controller"]),
+    ("stance-bench", &["stance-common", "stance-controller"]),
+];
+
+#[test]
+fn every_crate_stands_on_what_the_rule_allows_and_nothing_else() {
+    let members = members();
+    let rule: BTreeMap<String, BTreeSet<String>> =
+        RULE.iter().map(|(k, v)| (k.to_string(), set(v))).collect();
+    assert_eq!(
+        members.keys().collect::<Vec<_>>(),
+        rule.keys().collect::<Vec<_>>(),
+        "the workspace's crates and the rule's differ: place the new crate in RULE and in docs/architecture.md"
+    );
+    for (name, deps) in &members {
+        assert_eq!(deps, &rule[name], "{name}'s workspace dependencies");
+    }
+    // The lab and the monitor stand side by side: neither may reach the other.
+    assert!(!members["stance-lab"].contains("stance-monitor"));
+    assert!(!members["stance-monitor"].contains("stance-lab"));
+}
+
+/// Every third-party crate's version is the root manifest's: members say `workspace = true`.
+#[test]
+fn every_version_is_pinned_once_in_the_root_manifest() {
+    let mut manifests = Vec::new();
+    for m in members().keys() {
+        let dir = match m.as_str() {
+            "stance" => "stance".to_string(),
+            "stance-tests" => "tests".to_string(),
+            "stance-bench" => "bench".to_string(),
+            m if ["stance-loop", "stance-lab", "stance-monitor", "stance-tunnel"].contains(&m) => {
+                format!("stance/{}", &m["stance-".len()..])
+            }
+            m => m["stance-".len()..].to_string(),
+        };
+        manifests.push(root().join(dir).join("Cargo.toml"));
+    }
+    for path in manifests {
+        let text = std::fs::read_to_string(&path).unwrap();
+        let mut in_deps = false;
+        for (i, line) in text.lines().enumerate() {
+            let l = line.trim();
+            if l.starts_with('[') {
+                in_deps = l.ends_with("dependencies]");
+                continue;
+            }
+            if in_deps && !l.is_empty() && !l.starts_with('#') {
+                assert!(
+                    l.contains(".workspace = true") || l.contains("workspace = true"),
+                    "{}:{}: `{l}`: name the crate in the root [workspace.dependencies] and say `workspace = true`",
+                    path.display(),
+                    i + 1
+                );
+            }
         }
     }
-    out
 }
 
 #[test]
-fn plant_estimator_and_controller_depend_on_common_only() {
-    for lib in ["plant", "estimator", "controller"] {
-        let deps = workspace_dependencies(&root().join(lib).join("Cargo.toml"));
-        assert_eq!(deps, vec!["stance-common"], "{lib}/Cargo.toml");
+fn the_stance_binary_builds_no_zenoh_crate() {
+    for pkg in ["stance", "stance-loop", "stance-lab", "stance-monitor"] {
+        let out = cargo()
+            .args(["tree", "-p", pkg, "-e", "normal", "--prefix", "none", "--offline"])
+            .output()
+            .expect("cargo tree");
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let tree = String::from_utf8_lossy(&out.stdout);
+        assert!(tree.lines().count() > 20, "{pkg}: {tree}");
+        let zenoh: Vec<&str> = tree.lines().filter(|l| l.starts_with("zenoh")).collect();
+        assert!(zenoh.is_empty(), "{pkg} builds {zenoh:?}");
     }
-    // And common on none of them.
-    assert!(workspace_dependencies(&root().join("common/Cargo.toml")).is_empty());
+    // ... and the tunnel does (the test would pass vacuously if the name moved).
+    let out = cargo()
+        .args(["tree", "-p", "stance-tunnel", "-e", "normal", "--prefix", "none", "--offline"])
+        .output()
+        .unwrap();
+    assert!(String::from_utf8_lossy(&out.stdout).lines().any(|l| l.starts_with("zenoh ")));
 }
 
 fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
@@ -48,21 +167,27 @@ fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
     }
 }
 
-/// The rooms of `stance/src`, bottom first; a room may import from the rooms before it.
-const ROOMS: [&str; 5] = ["core", "procs", "launcher", "lab", "cli"];
+/// The rooms of `stance-loop`, bottom first; a room may import from the rooms before it.
+const LOOP_ROOMS: [&str; 3] = ["core", "procs", "launcher"];
 
 #[test]
-fn no_room_of_the_stance_command_imports_upwards() {
-    let src = root().join("stance/src");
+fn no_room_of_the_loop_imports_upwards() {
+    let src = root().join("stance/loop/src");
+    let rooms: BTreeSet<String> = std::fs::read_dir(&src)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.path().is_dir())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(rooms, set(&LOOP_ROOMS), "stance/loop/src's rooms: place a new one in LOOP_ROOMS");
     let mut checked = 0;
-    for (level, room) in ROOMS.iter().enumerate() {
+    for (level, room) in LOOP_ROOMS.iter().enumerate() {
         let mut files = Vec::new();
         rust_files(&src.join(room), &mut files);
-        assert!(!files.is_empty(), "stance/src/{room} has no files");
         for f in files {
             let text = std::fs::read_to_string(&f).unwrap();
             for (i, line) in text.lines().enumerate() {
-                for (upper, above) in ROOMS.iter().enumerate().skip(level + 1) {
+                for above in LOOP_ROOMS.iter().skip(level + 1) {
                     let bad = [
                         format!("crate::{above}::"),
                         format!("crate::{above};"),
@@ -70,14 +195,10 @@ fn no_room_of_the_stance_command_imports_upwards() {
                     ];
                     assert!(
                         !bad.iter().any(|b| line.contains(b.as_str())),
-                        "{}:{}: `{room}` (level {level}) imports from `{above}` (level {upper}): {line}",
+                        "{}:{}: `{room}` imports from `{above}`: {line}",
                         f.display(),
                         i + 1
                     );
-                }
-                // Siblings of one level do not import each other (procs and launcher).
-                if *room == "procs" && line.contains("crate::launcher") {
-                    panic!("{}:{}: procs imports launcher: {line}", f.display(), i + 1);
                 }
                 if line.contains("crate::") {
                     checked += 1;
@@ -85,8 +206,5 @@ fn no_room_of_the_stance_command_imports_upwards() {
             }
         }
     }
-    assert!(
-        checked > 20,
-        "only {checked} crate imports found: the rooms moved?"
-    );
+    assert!(checked > 20, "only {checked} crate imports found: the rooms moved?");
 }

@@ -10,8 +10,8 @@ mod alloc_counter;
 
 use alloc_counter::{Counting, count};
 use stance_common::clock::{Clock, Sleep};
-use stance_common::messages::{MAX_INPUTS, Torque};
-use stance_common::table::{LiveTable, RowSink};
+use stance_common::wire::messages::{MAX_INPUTS, Torque};
+use stance_common::measures::table::{LiveTable, RowSink};
 use stance_common::{Mode, Scenario};
 use stance_controller::policy::Policy;
 use stance_estimator::{DelayKalman, Filtering};
@@ -199,7 +199,7 @@ fn the_loop_step_code_allocates_nothing_after_start_up() {
     assert_eq!(steps::<2, 1>(&s_map), 0, "SIP, torque map");
 }
 
-/// The live statistics a loop process keeps and publishes (`stance_common::stats`): values
+/// The live statistics a loop process keeps and publishes (`stance_common::wire::stats`): values
 /// recorded per tick into windowed histograms, the window's sample made from them and the
 /// windows reset, without allocating after
 /// start-up. Sending the sample on a real iceoryx2 service is counted apart: iceoryx2 0.10's
@@ -208,9 +208,9 @@ fn the_loop_step_code_allocates_nothing_after_start_up() {
 /// then one more (measured here: 1.0 to 1.6 per send); stance's own code allocates nothing.
 #[test]
 fn the_live_statistics_allocate_nothing_after_start_up() {
-    use stance_common::histograms::Recorder;
-    use stance_common::services::{self, Sender};
-    use stance_common::stats::{MissEvents, Stats, StatsRole, StatsWindow, Totals};
+    use stance_common::measures::histograms::Recorder;
+    use stance_common::wire::services::{self, Sender};
+    use stance_common::wire::stats::{MissEvents, Stats, StatsRole, StatsWindow, Totals};
     let instance = format!("noalloc{}", std::process::id());
     let node = services::node("plant", &instance).unwrap();
     let tx = Sender::<Stats>::new(&node, &instance).unwrap();
@@ -233,7 +233,7 @@ fn the_live_statistics_allocate_nothing_after_start_up() {
         }
         iterations.record(k % 7);
         misses.tick(k.is_multiple_of(11));
-        let now = stance_common::messages::monotonic_ns();
+        let now = stance_common::clock::monotonic_ns();
         if w.due(now) {
             out.push(w.take(
                 now,

@@ -296,7 +296,7 @@ fn tunnel_segment(a: &Args, scenario: &Path, rate: f64, dir: &Path) -> Result<Se
     };
     let pj = read(host_a.join("plant.json"))?;
     let s = read(dir.join("summary.json"))?;
-    let e2e = stance_common::histograms::load(&host_a.join("plant.end_to_end.hdr"))
+    let e2e = stance_common::measures::histograms::load(&host_a.join("plant.end_to_end.hdr"))
         .map_err(|e| format!("{}: {e}", host_a.display()))?;
     let q = |x: f64| e2e.value_at_quantile(x) as f64 / 1e3;
     // Miss events: runs of consecutive missed ticks, from the plant's timing table.
@@ -326,7 +326,7 @@ fn tunnel_segment(a: &Args, scenario: &Path, rate: f64, dir: &Path) -> Result<Se
 
 /// The segments' histograms of an arm merged (end to end; the timer's lateness).
 fn merged(segs: &[Seg], timer: bool) -> Histogram<u64> {
-    let mut h = Histogram::<u64>::new_with_bounds(1, stance_common::histograms::HIGHEST_NS, 3)
+    let mut h = Histogram::<u64>::new_with_bounds(1, stance_common::measures::histograms::HIGHEST_NS, 3)
         .expect("valid bounds");
     let f = if timer {
         "timer.lateness.hdr"
@@ -334,7 +334,7 @@ fn merged(segs: &[Seg], timer: bool) -> Histogram<u64> {
         "plant.end_to_end.hdr"
     };
     for s in segs {
-        if let Ok(x) = stance_common::histograms::load(&s.dir.join(f)) {
+        if let Ok(x) = stance_common::measures::histograms::load(&s.dir.join(f)) {
             h.add(&x).expect("same bounds");
         }
     }
@@ -430,9 +430,9 @@ fn bench(a: &Args) -> Result<(), String> {
     Ok(())
 }
 
-/// The median of the segments' values ([`stance_common::analysis::median`]; NaN for none).
+/// The median of the segments' values ([`stance_common::measures::analysis::median`]; NaN for none).
 fn med(mut v: Vec<f64>) -> f64 {
-    stance_common::analysis::median(&mut v).unwrap_or(f64::NAN)
+    stance_common::measures::analysis::median(&mut v).unwrap_or(f64::NAN)
 }
 
 fn col(segs: &[Seg], f: fn(&Seg) -> f64) -> Vec<f64> {

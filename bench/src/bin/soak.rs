@@ -10,6 +10,7 @@
 //! ```
 #![allow(missing_docs)]
 
+use stance_common::measures::analysis::percentile;
 use serde_json::{Value, json};
 use stance_bench::{root, stance_beside};
 use std::path::PathBuf;
@@ -80,7 +81,7 @@ fn soak(a: &Args) -> Result<(), String> {
         if child.try_wait().map_err(|e| e.to_string())?.is_some() {
             break;
         }
-        let live = stance_common::services::live_nodes_of(&instance);
+        let live = stance_common::wire::services::live_nodes_of(&instance);
         let mut row = json!({"t_s": t0.elapsed().as_secs_f64(), "launcher_kib": rss_kib(launcher)});
         for r in roles {
             let pid = live.iter().find(|(n, _)| n == r).map(|(_, p)| *p);
@@ -95,8 +96,8 @@ fn soak(a: &Args) -> Result<(), String> {
     }
     eprintln!();
     let status = child.wait().map_err(|e| e.to_string())?;
-    let read = |f: &str| -> Result<stance_common::table::Table, String> {
-        stance_common::table::Table::read_csv(&a.out.join(f))
+    let read = |f: &str| -> Result<stance_common::measures::table::Table, String> {
+        stance_common::measures::table::Table::read_csv(&a.out.join(f))
             .map_err(|e| format!("{}: {e}", a.out.join(f).display()))
     };
     let summary: Value = serde_json::from_str(
@@ -178,18 +179,12 @@ fn soak(a: &Args) -> Result<(), String> {
 
 /// Per window: miss %, miss events, end to end p50 / p99 / max, solve p99.
 fn windows(
-    plant: &stance_common::table::Table,
-    ctl: &stance_common::table::Table,
+    plant: &stance_common::measures::table::Table,
+    ctl: &stance_common::measures::table::Table,
     a: &Args,
 ) -> Vec<Value> {
     let per = (a.window_s * a.rate_hz).round().max(1.0) as usize;
-    let q = |v: &mut Vec<f64>, p: f64| {
-        v.sort_by(f64::total_cmp);
-        v.get(((v.len() as f64 - 1.0) * p).round() as usize)
-            .copied()
-            .unwrap_or(f64::NAN)
-            / 1e3
-    };
+    let q = |v: &mut Vec<f64>, p: f64| percentile(v, p).unwrap_or(f64::NAN) / 1e3;
     let mut out = Vec::new();
     let mut start = 0;
     while start < plant.rows() {

@@ -2,9 +2,9 @@
 //! delays in samples, noise levels, the discrete model and the resolved cost.
 
 use super::*;
-use crate::cost::{CostSpec, Term, TermKind};
-use crate::discretize::{Discrete, discretize};
-use crate::lqr::{self, DareError};
+use crate::lq::cost::{CostSpec, Term, TermKind};
+use crate::lq::discretize::{Discrete, discretize};
+use crate::lq::lqr::{self, DareError};
 use nalgebra::DMatrix;
 
 impl Scenario {

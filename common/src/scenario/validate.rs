@@ -51,10 +51,10 @@ impl Checker<'_> {
         }
     }
     fn power(&self, key: &str, p: u32) -> Result<(), ScenarioError> {
-        if p >= 2 && p.is_multiple_of(2) && p <= crate::cost::MAX_POWER {
+        if p >= 2 && p.is_multiple_of(2) && p <= crate::lq::cost::MAX_POWER {
             Ok(())
         } else {
-            let expected = format!("an even power from 2 to {}", crate::cost::MAX_POWER);
+            let expected = format!("an even power from 2 to {}", crate::lq::cost::MAX_POWER);
             Err(self.fail(key, p, &expected))
         }
     }

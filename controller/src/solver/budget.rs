@@ -114,8 +114,8 @@ impl<B: Budget> Budget for SyntheticLoad<'_, B> {
     }
     fn iteration_done(&mut self, index: usize) {
         if self.spin_ns > 0 {
-            let until = stance_common::messages::monotonic_ns() + self.spin_ns;
-            while stance_common::messages::monotonic_ns() < until {
+            let until = stance_common::clock::monotonic_ns() + self.spin_ns;
+            while stance_common::clock::monotonic_ns() < until {
                 std::hint::spin_loop();
             }
         }

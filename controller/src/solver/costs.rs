@@ -414,7 +414,7 @@ fn diagonal_polynomial<const D: usize>(
 mod tests {
     use super::*;
     use nalgebra::DMatrix;
-    use stance_common::cost::{CostSpec, Term, TermKind};
+    use stance_common::lq::cost::{CostSpec, Term, TermKind};
 
     /// A cost with every kind of term: diagonal squares and fourth powers (two on one state),
     /// a sixth power, a COP-like linear form with inputs, an input-free linear form, and a

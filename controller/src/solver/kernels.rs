@@ -194,9 +194,61 @@ pub fn stage<const NX: usize, const NU: usize>(
     p: &SVector<f64, NX>,
     d: &StageDerivatives<NX, NU>,
 ) -> (Stage<NX, NU>, bool) {
+    let mut q = expand(&a.data.0, &b.data.0, &P.data.0, &p.data.0, d);
+    let mut out = Stage {
+        K: SMatrix::zeros(),
+        k: SVector::zeros(),
+        P: SMatrix::zeros(),
+        p: SVector::zeros(),
+        decrement: 0.0,
+        factor: SMatrix::zeros(),
+        plain: true,
+    };
+    let Some((l, dinv)) = factor(&mut q.quu, &mut out.plain) else {
+        out.P = SMatrix::from_data(nalgebra::ArrayStorage(q.qxx));
+        out.p = SVector::from(q.qx);
+        return (out, false);
+    };
+    let g = gains(&q, &l, &dinv);
+    value(&q, &g, &mut out);
+    for c in 0..NX {
+        for i in 0..NU {
+            out.K[(i, c)] = -g.xt[i][c];
+        }
+    }
+    for i in 0..NU {
+        out.k[i] = -g.kf[i];
+    }
+    out.decrement = sum::<NU>(|i| g.yv[i] * g.zv[i]);
+    for c in 0..NU {
+        out.factor[(c, c)] = dinv[c];
+        for r in c + 1..NU {
+            out.factor[(r, c)] = l[c][r];
+        }
+    }
+    (out, true)
+}
+
+/// The stage's quadratic model, column form (`Qux'` is `quxt`).
+struct Expanded<const NX: usize, const NU: usize> {
+    quu: Cm<NU, NU>,
+    quxt: Cm<NX, NU>,
+    qxx: Cm<NX, NX>,
+    qu: [f64; NU],
+    qx: [f64; NX],
+}
+
+/// `Quu = R + B'PB`, `Qux' = S' + A'PB`, `Qxx = Q + A'PA`, `qu = r + B'p`, `qx = q + A'p`.
+#[inline(always)]
+fn expand<const NX: usize, const NU: usize>(
+    a: &Cm<NX, NX>,
+    b: &Cm<NX, NU>,
+    pm: &Cm<NX, NX>,
+    pv: &Cm<NX, 1>,
+    d: &StageDerivatives<NX, NU>,
+) -> Expanded<NX, NU> {
     let (q, r) = (&d.q, &d.r);
     let (Qk, Sk, Rk) = (&d.Q.data.0, &d.S.data.0, &d.R.data.0);
-    let (a, b, pm, pv) = (&a.data.0, &b.data.0, &P.data.0, &p.data.0);
     // Column form throughout: every product and update below makes each result column a
     // combination of columns (`a'`, `b'` stored), the form that vectorises over the rows; the
     // input side is kept transposed (`Qux'`, `Y'`, `Z'`, `K'`: NX-long columns).
@@ -234,36 +286,53 @@ pub fn stage<const NX: usize, const NU: usize>(
             qxx[j][i] += Qk[j][i];
         }
     }
-    let mut out = Stage {
-        K: SMatrix::zeros(),
-        k: SVector::zeros(),
-        P: SMatrix::zeros(),
-        p: SVector::zeros(),
-        decrement: 0.0,
-        factor: SMatrix::zeros(),
-        plain: true,
-    };
-    let (l, dinv) = match ldl(&quu) {
-        Some(f) => f,
-        None => {
-            out.plain = false;
-            let tr: f64 = (0..NU).map(|i| quu[i][i]).sum();
-            let bump = 1e-12 * tr.abs().max(1e-300);
-            for i in 0..NU {
-                quu[i][i] += bump;
-            }
-            match ldl(&quu) {
-                Some(f) => f,
-                None => {
-                    out.P = SMatrix::from_data(nalgebra::ArrayStorage(qxx));
-                    out.p = SVector::from(qx);
-                    return (out, false);
-                }
-            }
-        }
-    };
+    Expanded {
+        quu,
+        quxt,
+        qxx,
+        qu,
+        qx,
+    }
+}
+
+/// `Quu = L D L'` (`D⁻¹` returned); ridged by `1e-12 |tr Quu|` once when it is not positive
+/// definite (`plain` cleared); `None` when that fails too.
+#[inline(always)]
+fn factor<const NU: usize>(
+    quu: &mut Cm<NU, NU>,
+    plain: &mut bool,
+) -> Option<(Cm<NU, NU>, [f64; NU])> {
+    if let Some(f) = ldl(quu) {
+        return Some(f);
+    }
+    *plain = false;
+    let tr: f64 = (0..NU).map(|i| quu[i][i]).sum();
+    let bump = 1e-12 * tr.abs().max(1e-300);
+    for i in 0..NU {
+        quu[i][i] += bump;
+    }
+    ldl(quu)
+}
+
+/// The solves of one stage: `Y'`, `Z'`, `y`, `z`, and the gains' negatives `X' = −K'`,
+/// `kf = −k`.
+struct Gains<const NX: usize, const NU: usize> {
+    yt: Cm<NX, NU>,
+    zt: Cm<NX, NU>,
+    yv: [f64; NU],
+    zv: [f64; NU],
+    xt: Cm<NX, NU>,
+    kf: [f64; NU],
+}
+
+#[inline(always)]
+fn gains<const NX: usize, const NU: usize>(
+    q: &Expanded<NX, NU>,
+    l: &Cm<NU, NU>,
+    dinv: &[f64; NU],
+) -> Gains<NX, NU> {
     // Y' = Qux' L'⁻¹ (column i less the earlier columns), Z' = Y' D⁻¹; y = L⁻¹ qu, z = D⁻¹ y.
-    let mut yt = quxt;
+    let mut yt = q.quxt;
     for i in 0..NU {
         for j in 0..i {
             let lij = l[j][i];
@@ -272,7 +341,7 @@ pub fn stage<const NX: usize, const NU: usize>(
             }
         }
     }
-    let yv = forward(&l, &[qu])[0];
+    let yv = forward(l, &[q.qu])[0];
     let (mut zt, mut zv) = (yt, yv);
     for i in 0..NU {
         zv[i] *= dinv[i];
@@ -290,14 +359,31 @@ pub fn stage<const NX: usize, const NU: usize>(
             }
         }
     }
-    let kf = backward(&l, &[zv])[0];
-    // P = Qxx − Y'Z (column c: Qxx's less Y' times Z's column c), then mirrored; p = qx − Y'z.
-    let mut pn = qxx;
+    let kf = backward(l, &[zv])[0];
+    Gains {
+        yt,
+        zt,
+        yv,
+        zv,
+        xt,
+        kf,
+    }
+}
+
+/// The value function: `P = Qxx − Y'Z` (column c: Qxx's less Y' times Z's column c), then
+/// mirrored; `p = qx − Y'z`.
+#[inline(always)]
+fn value<const NX: usize, const NU: usize>(
+    q: &Expanded<NX, NU>,
+    g: &Gains<NX, NU>,
+    out: &mut Stage<NX, NU>,
+) {
+    let mut pn = q.qxx;
     for c in 0..NX {
         for i in 0..NU {
-            let zic = zt[i][c];
+            let zic = g.zt[i][c];
             for rr in 0..NX {
-                pn[c][rr] -= yt[i][rr] * zic;
+                pn[c][rr] -= g.yt[i][rr] * zic;
             }
         }
     }
@@ -306,30 +392,14 @@ pub fn stage<const NX: usize, const NU: usize>(
             pn[rr][c] = pn[c][rr];
         }
     }
-    let mut pp = qx;
+    let mut pp = q.qx;
     for i in 0..NU {
         for rr in 0..NX {
-            pp[rr] -= yt[i][rr] * zv[i];
+            pp[rr] -= g.yt[i][rr] * g.zv[i];
         }
     }
     out.P = SMatrix::from_data(nalgebra::ArrayStorage(pn));
     out.p = SVector::from(pp);
-    for c in 0..NX {
-        for i in 0..NU {
-            out.K[(i, c)] = -xt[i][c];
-        }
-    }
-    for i in 0..NU {
-        out.k[i] = -kf[i];
-    }
-    out.decrement = sum::<NU>(|i| yv[i] * zv[i]);
-    for c in 0..NU {
-        out.factor[(c, c)] = dinv[c];
-        for r in c + 1..NU {
-            out.factor[(r, c)] = l[c][r];
-        }
-    }
-    (out, true)
 }
 
 #[cfg(test)]

@@ -55,7 +55,7 @@ impl Status {
 
     /// Stable numeric code for messages on the wire.
     pub fn code(self) -> u32 {
-        const _: () = assert!(Status::ALL.len() <= stance_common::stats::MAX_STATUSES);
+        const _: () = assert!(Status::ALL.len() <= stance_common::wire::stats::MAX_STATUSES);
         Status::ALL.iter().position(|s| *s == self).unwrap_or(0) as u32
     }
 }

@@ -5,10 +5,10 @@ mod dispatch;
 
 pub use dispatch::execute;
 
-use crate::core::Role;
-use crate::lab::fit;
-use crate::launcher::Overrides;
-use crate::launcher::supervise::OnDeath;
+use stance_loop::core::Role;
+use stance_lab::fit;
+use stance_loop::launcher::Overrides;
+use stance_loop::launcher::supervise::OnDeath;
 use clap::{Parser, Subcommand};
 use stance_common::Mode;
 use stance_common::scenario::LineSearchKind;
@@ -58,289 +58,59 @@ fn line_search_parser() -> impl clap::builder::TypedValueParser<Value = LineSear
 #[derive(Subcommand)]
 pub enum Command {
     /// Print the scenario's body model: parameters, linearisation, discretisation.
-    Model {
-        /// Scenario file (TOML).
-        scenario: PathBuf,
-        /// Machine-readable JSON on stdout.
-        #[arg(long)]
-        json: bool,
-    },
+    Model(ModelCli),
     /// Solve the scenario's open-loop MPC problem once and print problem and solution.
-    Solve {
-        /// Scenario file (TOML).
-        scenario: PathBuf,
-        /// Initial state, SI units (rad, rad/s), comma-separated; default: the scenario's.
-        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
-        x0: Option<Vec<f64>>,
-        /// Horizon in stages, overriding the scenario's.
-        #[arg(long)]
-        horizon: Option<usize>,
-        /// Also time K cold solves and report median and p99.
-        #[arg(long)]
-        repeat: Option<usize>,
-        /// The Newton iterations' line search, overriding the scenario's
-        /// `[controller] line_search`.
-        #[arg(long, value_parser = line_search_parser())]
-        line_search: Option<LineSearchKind>,
-        /// Machine-readable JSON on stdout.
-        #[arg(long)]
-        json: bool,
-    },
+    Solve(SolveCli),
     /// One side of a loop split across two hosts: iceoryx2's Zenoh tunnel for one instance
     /// (`stance tunnel --instance X --listen tcp/0.0.0.0:7447` on one host, `--connect
     /// tcp/<that host>:7447` on the other; `stance tunnel --help` for the rest;
     /// docs/cross-host.md).
     #[command(disable_help_flag = true)]
-    Tunnel {
-        /// The tunnel's arguments (see `stance tunnel --help`).
-        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
-        args: Vec<String>,
-    },
+    Tunnel(TunnelCli),
     /// Run the three-process loop (plant, estimator, controller) over iceoryx2.
-    Run {
-        /// Scenario file (TOML).
-        scenario: PathBuf,
-        /// Real-time ticks with deadlines, or lockstep (deterministic, as fast as possible).
-        #[arg(long, default_value = "realtime", value_parser = mode_parser())]
-        mode: Mode,
-        /// Duration, rate and horizon.
-        #[command(flatten)]
-        overrides: Overrides,
-        /// Instance name: part of every service name, so loops run side by side.
-        #[arg(long)]
-        instance: Option<String>,
-        /// Run directory (default runs/<scenario>-<unix time>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Bare chain: the same three processes, channels and wake-ups doing no work.
-        #[arg(long)]
-        bare: bool,
-        /// Leave this role to an external program (docs/protocol.md): start the other two
-        /// and wait for it.
-        #[arg(long, value_enum)]
-        external: Option<Role>,
-        /// The plant is on another host: start the estimator and controller here and reach
-        /// the plant through `stance tunnel` (docs/cross-host.md). The run ends when the
-        /// plant's does; a link outage is recorded and waited out (up to 60 s).
-        #[arg(long, conflicts_with = "external")]
-        remote_plant: bool,
-        /// When the estimator or controller dies mid-run: stop the loop (default), continue
-        /// (the plant keeps its clock on its `[fallback]` law), or restart it.
-        #[arg(long, value_enum, default_value = "stop")]
-        on_death: OnDeath,
-        /// Shorthand for `--on-death restart`.
-        #[arg(long)]
-        restart: bool,
-        /// With restarts: how often each role may be restarted in one run.
-        #[arg(long, default_value_t = 3)]
-        max_restarts: u32,
-        /// With restarts: how soon after the death, ms.
-        #[arg(long, default_value_t = 200)]
-        restart_delay_ms: u64,
-        /// Record every sample of the run's channels into `<run dir>/recording.mcap` (as
-        /// `stance record`, with the scenario inside, for `stance replay`).
-        #[arg(long)]
-        record: bool,
-    },
+    Run(RunCli),
     /// The thesis's measures of a run: torque energy windows, sway, SDF with the Collins-De
     /// Luca fit, motion shares (writes analysis.json and sdf.svg into the run directory).
     /// Given a recording (CSV / CSV.gz with `t_s` and e.g. `cop_ap_mm`, or the Santos &
     /// Duarte data set's text), prints its sway measures and writes nothing.
-    Analyze {
-        /// A run directory (from `stance run` or `stance simulate`), or a recording file.
-        run_dir: PathBuf,
-        /// Print the whole analysis as JSON.
-        #[arg(long)]
-        json: bool,
-    },
+    Analyze(AnalyzeCli),
     /// Fit a scenario's free parameters (external disturbance and its time constant, the
     /// feedback's stiffness, motor noise, activation) to a recording's steady sway; writes
     /// fitted.toml, fit.json and sdf-overlay.svg.
-    Fit {
-        /// A recording (CSV / CSV.gz with `t_s` and e.g. `cop_ap_mm`, or the Santos & Duarte
-        /// data set's text).
-        recording: PathBuf,
-        /// The template scenario.
-        #[arg(long, default_value = "scenarios/quiet-standing.toml")]
-        template: PathBuf,
-        /// Output directory (default runs/fit-<recording>-<unix time>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// The subject's mass, kg (the template's otherwise; inertias scale with M L²).
-        #[arg(long)]
-        mass_kg: Option<f64>,
-        /// The subject's height, m.
-        #[arg(long)]
-        height_m: Option<f64>,
-        /// Seeds per evaluation (common random numbers, run in parallel).
-        #[arg(long, default_value_t = 2)]
-        seeds: usize,
-        /// Most objective evaluations (about; Nelder-Mead iterations are capped at half).
-        #[arg(long, default_value_t = fit::DEFAULT_EVALUATIONS)]
-        max_evaluations: usize,
-        /// Print the result as JSON.
-        #[arg(long)]
-        json: bool,
-    },
+    Fit(FitCli),
     /// The model's sway against the shared recordings of quiet standing: measures the 12
     /// trials, runs the quiet-standing scenario, fits each trial; writes HUMAN.md, human.json
     /// and figures/human-*.svg into --out.
-    Human {
-        /// The recordings: a directory with trials.csv and TRIAL.csv.gz files.
-        #[arg(long, default_value = "data/human-sway")]
-        data: PathBuf,
-        /// The thesis's scenarios (their steady runs are measured beside the recordings).
-        #[arg(long, default_value = "scenarios/thesis")]
-        thesis: PathBuf,
-        /// The template scenario (also the scenario checked against the recordings' range).
-        #[arg(long, default_value = "scenarios/quiet-standing.toml")]
-        template: PathBuf,
-        /// Where HUMAN.md, human.json and figures/ go.
-        #[arg(long, default_value = "docs")]
-        out: PathBuf,
-        /// Where the fits' own directories go (default runs/human-<unix time>).
-        #[arg(long)]
-        work: Option<PathBuf>,
-        /// Most objective evaluations per fit.
-        #[arg(long, default_value_t = fit::DEFAULT_EVALUATIONS)]
-        max_evaluations: usize,
-    },
+    Human(HumanCli),
     /// The first torque u0(x1, x2) of the open-loop problem over the thesis's grid (Fig. 4.4):
     /// CSV and SVG.
-    TorqueMap {
-        /// A SIP scenario (TOML).
-        scenario: PathBuf,
-        /// Take every n-th grid point per axis (1: the full 201 × 601 grid of Table 4.2).
-        #[arg(long, default_value_t = 1)]
-        coarsen: usize,
-        /// The Newton iterations' line search, overriding the scenario's
-        /// `[controller] line_search`.
-        #[arg(long, value_parser = line_search_parser())]
-        line_search: Option<LineSearchKind>,
-        /// Output directory.
-        #[arg(long, default_value = "runs/torque-map")]
-        out: PathBuf,
-    },
+    TorqueMap(TorqueMapCli),
     /// Run every experiment of the dissertation (scenarios/thesis), analyse, draw the figures
     /// and write docs/EXPERIMENTS.md with a verdict per table and figure.
-    Reproduce {
-        /// Coarse torque maps (every 10th grid point per axis); the runs are the same.
-        #[arg(long)]
-        quick: bool,
-        /// Where the runs and the torque-map CSVs go.
-        #[arg(long, default_value = "runs/reproduce")]
-        out: PathBuf,
-        /// Where EXPERIMENTS.md and figures/ go.
-        #[arg(long, default_value = "docs")]
-        doc: PathBuf,
-        /// The folder of the thesis scenarios.
-        #[arg(long, default_value = "scenarios/thesis")]
-        scenarios: PathBuf,
-        /// The recordings of quiet standing Fig. 7.9 is compared with.
-        #[arg(long, default_value = "data/human-sway")]
-        data: PathBuf,
-        /// Instead: re-judge every claim not plainly reproduced over the settings the thesis
-        /// leaves open and write SENSITIVITY.md (into --doc).
-        #[arg(long)]
-        sweep: bool,
-        /// With --sweep: only the claims whose id contains this (e.g. "6.3.3").
-        #[arg(long, requires = "sweep")]
-        only: Option<String>,
-    },
+    Reproduce(ReproduceCli),
     /// Run plant, estimator and controller step code in one process, no IPC.
-    Simulate {
-        /// Scenario file (TOML).
-        scenario: PathBuf,
-        /// Duration, rate and horizon.
-        #[command(flatten)]
-        overrides: Overrides,
-        /// Run directory (default runs/<scenario>-<unix time>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-    },
+    Simulate(SimulateCli),
     /// Regenerate a run directory's summary and draw its report (SVG pictures, report.md); on a
     /// `loop-bench` output directory, draw its miss causes and percentile distributions
     /// (bench.md).
-    Report {
-        /// Run directory written by `stance run` or `stance simulate`, or by `loop-bench`.
-        run_dir: PathBuf,
-    },
+    Report(ReportCli),
     /// A live view of the running loops: per process its rate, misses, hop percentiles,
     /// solver statuses and restarts (from the stats each process publishes), with a sparkline.
-    Top {
-        /// Only this instance.
-        #[arg(long)]
-        instance: Option<String>,
-        /// One look (after two stats windows) printed, instead of the live view.
-        #[arg(long)]
-        once: bool,
-        /// With --once: JSON on stdout.
-        #[arg(long, requires = "once")]
-        json: bool,
-    },
+    Top(TopCli),
     /// Record every sample of a running loop's measurement, estimate, torque and stats
     /// channels into an MCAP file (JSON messages, JSON Schemas; opens in Foxglove), until the
     /// loop ends, --duration, or Ctrl-C.
-    Record {
-        /// The loop's instance name.
-        #[arg(long)]
-        instance: String,
-        /// The MCAP file to write.
-        #[arg(long)]
-        out: PathBuf,
-        /// Stop after this many seconds.
-        #[arg(long)]
-        duration: Option<f64>,
-        /// The scenario the loop runs, stored in the file for `stance replay`.
-        #[arg(long)]
-        scenario: Option<PathBuf>,
-    },
+    Record(RecordCli),
     /// Feed a recording's inputs of one role to a fresh process of it (lockstep) and compare
     /// its answers with the recorded ones, bit for bit; exit 1 on a difference.
-    Replay {
-        /// An MCAP file from `stance record` or `stance run --record`.
-        file: PathBuf,
-        /// The role to replay.
-        #[arg(long, value_enum)]
-        role: Role,
-        /// The scenario to run it on (default: the one stored in the recording).
-        #[arg(long)]
-        scenario: Option<PathBuf>,
-        /// Where the replayed process writes its files (default FILE.replay/).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// The verdict as JSON on stdout.
-        #[arg(long)]
-        json: bool,
-    },
+    Replay(ReplayCli),
     /// Watch a running program's samples on its role's channel and say what is wrong with
     /// them (rate, sequence, time stamps, lengths, values, a plant's sign of torque).
-    CheckPeer {
-        /// The scenario the loop runs (TOML).
-        scenario: PathBuf,
-        /// The role of the program to check.
-        #[arg(long, value_enum)]
-        role: Role,
-        /// The loop's instance name.
-        #[arg(long)]
-        instance: String,
-        /// How long to watch, s.
-        #[arg(long, default_value_t = 3.0)]
-        seconds: f64,
-    },
+    CheckPeer(CheckPeerCli),
     /// The host's own limit: a lone timer thread (cyclictest-style, absolute sleeps) at the
     /// scenario's rate with its plant's CPU, priority and memory settings; writes timer.json,
     /// timer.lateness.hgrm/.hdr and timer.stalls.csv into --out.
-    Timer {
-        /// Scenario file (TOML).
-        scenario: PathBuf,
-        /// Duration (the timer runs that long) and rate (the horizon is ignored).
-        #[command(flatten)]
-        overrides: Overrides,
-        /// Output directory.
-        #[arg(long)]
-        out: PathBuf,
-    },
+    Timer(TimerCli),
     /// Remove the stale iceoryx2 resources of every dead node on this machine.
     Cleanup,
     /// The plant process (owns the clock).
@@ -356,8 +126,8 @@ impl Command {
     pub fn is_loop(&self) -> bool {
         matches!(
             self,
-            Command::Run { .. }
-                | Command::Simulate { .. }
+            Command::Run(_)
+                | Command::Simulate(_)
                 | Command::Plant(_)
                 | Command::Estimator(_)
                 | Command::Controller(_)
@@ -394,4 +164,298 @@ pub struct ProcCli {
     /// another host, so times are stamped and checked on its clock, learned from its samples.
     #[arg(long)]
     pub remote_plant: bool,
+}
+
+/// The arguments of `stance model`.
+#[derive(clap::Args)]
+pub struct ModelCli {
+    /// Scenario file (TOML).
+    pub scenario: PathBuf,
+    /// Machine-readable JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The arguments of `stance solve`.
+#[derive(clap::Args)]
+pub struct SolveCli {
+    /// Scenario file (TOML).
+    pub scenario: PathBuf,
+    /// Initial state, SI units (rad, rad/s), comma-separated; default: the scenario's.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    pub x0: Option<Vec<f64>>,
+    /// Horizon in stages, overriding the scenario's.
+    #[arg(long)]
+    pub horizon: Option<usize>,
+    /// Also time K cold solves and report median and p99.
+    #[arg(long)]
+    pub repeat: Option<usize>,
+    /// The Newton iterations' line search, overriding the scenario's
+    /// `[controller] line_search`.
+    #[arg(long, value_parser = line_search_parser())]
+    pub line_search: Option<LineSearchKind>,
+    /// Machine-readable JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The arguments of `stance tunnel`.
+#[derive(clap::Args)]
+pub struct TunnelCli {
+    /// The tunnel's arguments (see `stance tunnel --help`).
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+    pub args: Vec<String>,
+}
+
+/// The arguments of `stance run`.
+#[derive(clap::Args)]
+pub struct RunCli {
+    /// Scenario file (TOML).
+    pub scenario: PathBuf,
+    /// Real-time ticks with deadlines, or lockstep (deterministic, as fast as possible).
+    #[arg(long, default_value = "realtime", value_parser = mode_parser())]
+    pub mode: Mode,
+    /// Duration, rate and horizon.
+    #[command(flatten)]
+    pub overrides: Overrides,
+    /// Instance name: part of every service name, so loops run side by side.
+    #[arg(long)]
+    pub instance: Option<String>,
+    /// Run directory (default runs/<scenario>-<unix time>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Bare chain: the same three processes, channels and wake-ups doing no work.
+    #[arg(long)]
+    pub bare: bool,
+    /// Leave this role to an external program (docs/protocol.md): start the other two
+    /// and wait for it.
+    #[arg(long, value_enum)]
+    pub external: Option<Role>,
+    /// The plant is on another host: start the estimator and controller here and reach
+    /// the plant through `stance tunnel` (docs/cross-host.md). The run ends when the
+    /// plant's does; a link outage is recorded and waited out (up to 60 s).
+    #[arg(long, conflicts_with = "external")]
+    pub remote_plant: bool,
+    /// When the estimator or controller dies mid-run: stop the loop (default), continue
+    /// (the plant keeps its clock on its `[fallback]` law), or restart it.
+    #[arg(long, value_enum, default_value = "stop")]
+    pub on_death: OnDeath,
+    /// Shorthand for `--on-death restart`.
+    #[arg(long)]
+    pub restart: bool,
+    /// With restarts: how often each role may be restarted in one run.
+    #[arg(long, default_value_t = 3)]
+    pub max_restarts: u32,
+    /// With restarts: how soon after the death, ms.
+    #[arg(long, default_value_t = 200)]
+    pub restart_delay_ms: u64,
+    /// Record every sample of the run's channels into `<run dir>/recording.mcap` (as
+    /// `stance record`, with the scenario inside, for `stance replay`).
+    #[arg(long)]
+    pub record: bool,
+}
+
+/// The arguments of `stance analyze`.
+#[derive(clap::Args)]
+pub struct AnalyzeCli {
+    /// A run directory (from `stance run` or `stance simulate`), or a recording file.
+    pub run_dir: PathBuf,
+    /// Print the whole analysis as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The arguments of `stance fit`.
+#[derive(clap::Args)]
+pub struct FitCli {
+    /// A recording (CSV / CSV.gz with `t_s` and e.g. `cop_ap_mm`, or the Santos & Duarte
+    /// data set's text).
+    pub recording: PathBuf,
+    /// The template scenario.
+    #[arg(long, default_value = "scenarios/quiet-standing.toml")]
+    pub template: PathBuf,
+    /// Output directory (default runs/fit-<recording>-<unix time>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// The subject's mass, kg (the template's otherwise; inertias scale with M L²).
+    #[arg(long)]
+    pub mass_kg: Option<f64>,
+    /// The subject's height, m.
+    #[arg(long)]
+    pub height_m: Option<f64>,
+    /// Seeds per evaluation (common random numbers, run in parallel).
+    #[arg(long, default_value_t = 2)]
+    pub seeds: usize,
+    /// Most objective evaluations (about; Nelder-Mead iterations are capped at half).
+    #[arg(long, default_value_t = fit::DEFAULT_EVALUATIONS)]
+    pub max_evaluations: usize,
+    /// Print the result as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The arguments of `stance human`.
+#[derive(clap::Args)]
+pub struct HumanCli {
+    /// The recordings: a directory with trials.csv and TRIAL.csv.gz files.
+    #[arg(long, default_value = "data/human-sway")]
+    pub data: PathBuf,
+    /// The thesis's scenarios (their steady runs are measured beside the recordings).
+    #[arg(long, default_value = "scenarios/thesis")]
+    pub thesis: PathBuf,
+    /// The template scenario (also the scenario checked against the recordings' range).
+    #[arg(long, default_value = "scenarios/quiet-standing.toml")]
+    pub template: PathBuf,
+    /// Where HUMAN.md, human.json and figures/ go.
+    #[arg(long, default_value = "docs")]
+    pub out: PathBuf,
+    /// Where the fits' own directories go (default runs/human-<unix time>).
+    #[arg(long)]
+    pub work: Option<PathBuf>,
+    /// Most objective evaluations per fit.
+    #[arg(long, default_value_t = fit::DEFAULT_EVALUATIONS)]
+    pub max_evaluations: usize,
+}
+
+/// The arguments of `stance torque-map`.
+#[derive(clap::Args)]
+pub struct TorqueMapCli {
+    /// A SIP scenario (TOML).
+    pub scenario: PathBuf,
+    /// Take every n-th grid point per axis (1: the full 201 × 601 grid of Table 4.2).
+    #[arg(long, default_value_t = 1)]
+    pub coarsen: usize,
+    /// The Newton iterations' line search, overriding the scenario's
+    /// `[controller] line_search`.
+    #[arg(long, value_parser = line_search_parser())]
+    pub line_search: Option<LineSearchKind>,
+    /// Output directory.
+    #[arg(long, default_value = "runs/torque-map")]
+    pub out: PathBuf,
+}
+
+/// The arguments of `stance reproduce`.
+#[derive(clap::Args)]
+pub struct ReproduceCli {
+    /// Coarse torque maps (every 10th grid point per axis); the runs are the same.
+    #[arg(long)]
+    pub quick: bool,
+    /// Where the runs and the torque-map CSVs go.
+    #[arg(long, default_value = "runs/reproduce")]
+    pub out: PathBuf,
+    /// Where EXPERIMENTS.md and figures/ go.
+    #[arg(long, default_value = "docs")]
+    pub doc: PathBuf,
+    /// The folder of the thesis scenarios.
+    #[arg(long, default_value = "scenarios/thesis")]
+    pub scenarios: PathBuf,
+    /// The recordings of quiet standing Fig. 7.9 is compared with.
+    #[arg(long, default_value = "data/human-sway")]
+    pub data: PathBuf,
+    /// Instead: re-judge every claim not plainly reproduced over the settings the thesis
+    /// leaves open and write SENSITIVITY.md (into --doc).
+    #[arg(long)]
+    pub sweep: bool,
+    /// With --sweep: only the claims whose id contains this (e.g. "6.3.3").
+    #[arg(long, requires = "sweep")]
+    pub only: Option<String>,
+}
+
+/// The arguments of `stance simulate`.
+#[derive(clap::Args)]
+pub struct SimulateCli {
+    /// Scenario file (TOML).
+    pub scenario: PathBuf,
+    /// Duration, rate and horizon.
+    #[command(flatten)]
+    pub overrides: Overrides,
+    /// Run directory (default runs/<scenario>-<unix time>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+/// The arguments of `stance report`.
+#[derive(clap::Args)]
+pub struct ReportCli {
+    /// Run directory written by `stance run` or `stance simulate`, or by `loop-bench`.
+    pub run_dir: PathBuf,
+}
+
+/// The arguments of `stance top`.
+#[derive(clap::Args)]
+pub struct TopCli {
+    /// Only this instance.
+    #[arg(long)]
+    pub instance: Option<String>,
+    /// One look (after two stats windows) printed, instead of the live view.
+    #[arg(long)]
+    pub once: bool,
+    /// With --once: JSON on stdout.
+    #[arg(long, requires = "once")]
+    pub json: bool,
+}
+
+/// The arguments of `stance record`.
+#[derive(clap::Args)]
+pub struct RecordCli {
+    /// The loop's instance name.
+    #[arg(long)]
+    pub instance: String,
+    /// The MCAP file to write.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Stop after this many seconds.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// The scenario the loop runs, stored in the file for `stance replay`.
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+}
+
+/// The arguments of `stance replay`.
+#[derive(clap::Args)]
+pub struct ReplayCli {
+    /// An MCAP file from `stance record` or `stance run --record`.
+    pub file: PathBuf,
+    /// The role to replay.
+    #[arg(long, value_enum)]
+    pub role: Role,
+    /// The scenario to run it on (default: the one stored in the recording).
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// Where the replayed process writes its files (default FILE.replay/).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// The verdict as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The arguments of `stance check-peer`.
+#[derive(clap::Args)]
+pub struct CheckPeerCli {
+    /// The scenario the loop runs (TOML).
+    pub scenario: PathBuf,
+    /// The role of the program to check.
+    #[arg(long, value_enum)]
+    pub role: Role,
+    /// The loop's instance name.
+    #[arg(long)]
+    pub instance: String,
+    /// How long to watch, s.
+    #[arg(long, default_value_t = 3.0)]
+    pub seconds: f64,
+}
+
+/// The arguments of `stance timer`.
+#[derive(clap::Args)]
+pub struct TimerCli {
+    /// Scenario file (TOML).
+    pub scenario: PathBuf,
+    /// Duration (the timer runs that long) and rate (the horizon is ignored).
+    #[command(flatten)]
+    pub overrides: Overrides,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
 }
