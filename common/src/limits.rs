@@ -111,7 +111,13 @@ impl Plausible {
             })
             .collect();
         let state = (0..2 * nu)
-            .map(|i| if i < nu { MAX_ANGLE_RAD } else { MAX_RATE_RAD_S })
+            .map(|i| {
+                if i < nu {
+                    MAX_ANGLE_RAD
+                } else {
+                    MAX_RATE_RAD_S
+                }
+            })
             .collect();
         Plausible { state, applied }
     }
@@ -198,9 +204,15 @@ mod tests {
             saturated: 0,
             non_finite: 0,
         };
-        assert_eq!(l.apply(SVector::from([300.0, -50.0])), SVector::from([250.0, -50.0]));
+        assert_eq!(
+            l.apply(SVector::from([300.0, -50.0])),
+            SVector::from([250.0, -50.0])
+        );
         for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
-            assert_eq!(l.apply(SVector::from([1.0, bad])), SVector::<f64, 2>::zeros());
+            assert_eq!(
+                l.apply(SVector::from([1.0, bad])),
+                SVector::<f64, 2>::zeros()
+            );
         }
         assert_eq!((l.saturated(), l.non_finite()), (1, 3));
     }
@@ -223,7 +235,11 @@ mod tests {
             ([0.0, 0.0], -250.01),
             ([f64::NAN, 0.0], 0.0),
         ] {
-            assert_eq!(p.measurement(&meas(y, a)), Err(Reject::Implausible), "{y:?} {a}");
+            assert_eq!(
+                p.measurement(&meas(y, a)),
+                Err(Reject::Implausible),
+                "{y:?} {a}"
+            );
         }
         let mut e = Estimate {
             seq: 1,

@@ -18,7 +18,7 @@ use rand_chacha::ChaCha8Rng;
 use serde_json::Value;
 use stance_common::Scenario;
 use stance_common::messages::{
-    MAX_INPUTS, MAX_STATES, Measurement, NO_ANSWER, Torque, monotonic_ns,
+    MAX_INPUTS, MAX_STATES, Measurement, NO_ANSWER, SeqTracker, Torque, monotonic_ns,
 };
 use stance_common::services::{self, Receiver, Sender};
 use stance_plant::simulation::Plant;
@@ -81,7 +81,11 @@ struct PlantLog {
 fn wait_for_file(p: &Path) {
     let t = Instant::now();
     while !p.exists() {
-        assert!(t.elapsed() < Duration::from_secs(30), "{} not written", p.display());
+        assert!(
+            t.elapsed() < Duration::from_secs(30),
+            "{} not written",
+            p.display()
+        );
         std::thread::sleep(Duration::from_millis(20));
     }
     // Written whole before the processes start; give the writer its moment.
@@ -96,7 +100,10 @@ fn plant(instance: &str, scenario: &Scenario, hostile: Option<u64>) -> PlantLog 
     let rx = Receiver::<Torque>::new(&node, instance).unwrap();
     let t = Instant::now();
     while tx.subscribers() == 0 || rx.publishers() == 0 {
-        assert!(t.elapsed() < Duration::from_secs(30), "the loop did not open its ports");
+        assert!(
+            t.elapsed() < Duration::from_secs(30),
+            "the loop did not open its ports"
+        );
         std::thread::sleep(Duration::from_millis(10));
     }
     let mut body = Plant::<2, 1>::new(scenario);
@@ -111,7 +118,12 @@ fn plant(instance: &str, scenario: &Scenario, hostile: Option<u64>) -> PlantLog 
     let mut planned: Vec<(u64, Bad)> = KINDS
         .iter()
         .enumerate()
-        .map(|(i, k)| (bad_from + 10 + i as u64 * (bad_until - bad_from - 40) / 14, *k))
+        .map(|(i, k)| {
+            (
+                bad_from + 10 + i as u64 * (bad_until - bad_from - 40) / 14,
+                *k,
+            )
+        })
         .collect();
     let mut log = PlantLog {
         torques: Vec::new(),
@@ -120,7 +132,9 @@ fn plant(instance: &str, scenario: &Scenario, hostile: Option<u64>) -> PlantLog 
         sent: Vec::new(),
     };
     let t0 = monotonic_ns() + 20_000_000;
-    let mut last_torque_seq: Option<u64> = None;
+    // As stance's own plant: a torque seq far ahead (the answer to a measurement whose seq
+    // jumped) puts the later ones out of order until the tracker resynchronises.
+    let mut torque_seq = SeqTracker::default();
     let mut silent_until = 0u64;
     let mut prev: Option<Measurement> = None;
     for k in 0..n {
@@ -135,11 +149,14 @@ fn plant(instance: &str, scenario: &Scenario, hostile: Option<u64>) -> PlantLog 
         let mut fresh = None;
         while let Some(t) = rx.take().unwrap() {
             log.torques.push((k, t));
-            if t.check(1, last_torque_seq, monotonic_ns()).is_ok() {
-                last_torque_seq = Some(t.seq);
-                if k > 0 && t.seq == k - 1 {
-                    fresh = Some(SVector::from([t.torque_nm[0]]));
-                    answered = k - 1;
+            match t.check(1, torque_seq.last(), monotonic_ns()) {
+                Err(r) => torque_seq.refused(r),
+                Ok(()) => {
+                    torque_seq.accepted(t.seq);
+                    if k > 0 && t.seq == k - 1 {
+                        fresh = Some(SVector::from([t.torque_nm[0]]));
+                        answered = k - 1;
+                    }
                 }
             }
         }
@@ -290,12 +307,19 @@ fn a_hostile_plant_never_jams_the_controller_nor_fells_the_body() {
                 t.torque_nm[0].is_finite() && t.torque_nm[0].abs() <= limit,
                 "seed {seed}: torque {t:?} at tick {k}"
             );
-            assert!(t.objective.is_finite() || t.status != 0, "seed {seed}: {t:?}");
+            assert!(
+                t.objective.is_finite() || t.status != 0,
+                "seed {seed}: {t:?}"
+            );
         }
         // Upright all the way, and no fall reported.
         let max_lean = log.states.iter().map(|x| x[0].abs()).fold(0.0, f64::max);
         assert!(max_lean < 0.2, "seed {seed}: lean {max_lean} rad");
-        assert!(e["fell_at_tick"].is_null(), "seed {seed}: {}", e["fell_at_tick"]);
+        assert!(
+            e["fell_at_tick"].is_null(),
+            "seed {seed}: {}",
+            e["fell_at_tick"]
+        );
         assert!(s["processes"]["fell_at_s"].is_null(), "seed {seed}");
         // The absurd ones were refused as such, the non-finite ones as such; nothing
         // non-finite was solved or published.
@@ -316,6 +340,9 @@ fn a_hostile_plant_never_jams_the_controller_nor_fells_the_body() {
         );
         std::fs::remove_dir_all(&dir).ok();
     }
-    assert_eq!(cc["dropped_warm_starts"], 0, "the calm run keeps its warm starts");
+    assert_eq!(
+        cc["dropped_warm_starts"], 0,
+        "the calm run keeps its warm starts"
+    );
     std::fs::remove_dir_all(&cdir).ok();
 }

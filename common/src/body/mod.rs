@@ -386,7 +386,10 @@ mod fall_tests {
         let up = [0.05, 0.0];
         let down = [1.7, 2.0];
         // Lone absurd samples, and four in a row, are no fall.
-        for (k, x) in [up, down, up, down, down, down, down, up].iter().enumerate() {
+        for (k, x) in [up, down, up, down, down, down, down, up]
+            .iter()
+            .enumerate()
+        {
             assert_eq!(w.observe(k as u64, x), None, "tick {k}");
         }
         for k in 8..12 {

@@ -276,7 +276,11 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
 
     /// What ends the solve before another iteration, if anything: the bound on the new plan's
     /// decrement meeting the tolerance (converged), the iteration cap, the budget.
-    fn stop_before_iteration(&mut self, it: &mut Iterate, budget: &mut impl Budget) -> Option<Status> {
+    fn stop_before_iteration(
+        &mut self,
+        it: &mut Iterate,
+        budget: &mut impl Budget,
+    ) -> Option<Status> {
         let stop = self.stop_decrement(it);
         // Converged, too, when the bound on the new plan's decrement meets the tolerance:
         // the pass below would have found it converged (its λ² is at most the bound), so
@@ -343,7 +347,9 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
         let unit = (exact_search
             && self.settings.unit_step
             && it.ridge == 0.0
-            && it.last_lambda2.is_some_and(|l| lambda2 <= QUADRATIC_FALL * l))
+            && it
+                .last_lambda2
+                .is_some_and(|l| lambda2 <= QUADRATIC_FALL * l))
         .then(|| {
             line_search::unit_step(
                 &self.problem,

@@ -174,7 +174,8 @@ pub fn miss_column(traj: &Table) -> Option<(usize, &'static str)> {
 }
 
 /// Runs of consecutive missed ticks: count, total, and the longest (up to 20, longest first)
-/// as first tick, last tick, length.
+/// as first tick, last tick, length. A run is consecutive rows of the trajectory; a tick that
+/// goes back (an external plant's sequence resynchronised after a jump) ends the run.
 pub fn miss_gaps(traj: &Table) -> Value {
     let (Some((c, _)), Some(ck)) = (miss_column(traj), traj.column("k")) else {
         return Value::Null;
@@ -185,7 +186,11 @@ pub fn miss_gaps(traj: &Table) -> Value {
         let (k, m) = (traj.row(i)[ck] as u64, traj.row(i)[c] > 0.5);
         open = match (open, m) {
             (None, true) => Some((k, k)),
-            (Some((a, _)), true) => Some((a, k)),
+            (Some((a, b)), true) if k > b => Some((a, k)),
+            (Some(r), true) => {
+                runs.push(r);
+                Some((k, k))
+            }
             (Some(r), false) => {
                 runs.push(r);
                 None
@@ -457,5 +462,39 @@ pub fn print_summary(s: &Value) {
                 v["work_j"].as_f64().unwrap_or(f64::NAN)
             );
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn miss_runs_are_consecutive_rows_and_a_tick_that_goes_back_ends_one() {
+        let mut t = Table::with_capacity(vec!["k".into(), "deadline_miss".into()], 16);
+        // Misses at 3-4, then an external plant's seq jumped far ahead (missed) and came back
+        // to 6-7 (missed): three runs, never a negative length.
+        for (k, m) in [
+            (1, 0),
+            (2, 0),
+            (3, 1),
+            (4, 1),
+            (5, 0),
+            (1 << 40, 1),
+            (6, 1),
+            (7, 1),
+            (8, 0),
+        ] {
+            t.push(&[k as f64, f64::from(m)]);
+        }
+        let g = miss_gaps(&t);
+        assert_eq!(g["runs"], 3, "{g}");
+        let longest = g["longest"].as_array().unwrap();
+        assert_eq!(longest[0]["first_tick"], 3);
+        assert_eq!(longest[0]["ticks"], 2);
+        assert!(
+            longest.iter().all(|r| r["ticks"].as_u64().unwrap() >= 1),
+            "{g}"
+        );
     }
 }

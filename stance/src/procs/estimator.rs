@@ -8,8 +8,8 @@ use crate::core::{Failure, Role};
 use nalgebra::SVector;
 use serde_json::json;
 use stance_common::Scenario;
-use stance_common::clock::PlantClock;
 use stance_common::body::FallWatch;
+use stance_common::clock::PlantClock;
 use stance_common::histograms::Recorder;
 use stance_common::limits::{Plausible, TorqueLimit};
 use stance_common::messages::{
