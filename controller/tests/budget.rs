@@ -172,7 +172,10 @@ fn the_deadline_of_a_tick_is_the_next_tick_less_the_margin_and_saturates() {
         5_009_000_000
     );
     // Time stamps a hostile plant may send: never an overflow, never a wrap-around.
-    assert_eq!(tick_deadline_ns(u64::MAX, 10_000_000, 1_000_000), u64::MAX - 1_000_000);
+    assert_eq!(
+        tick_deadline_ns(u64::MAX, 10_000_000, 1_000_000),
+        u64::MAX - 1_000_000
+    );
     assert_eq!(tick_deadline_ns(0, 1_000, 5_000), 0);
     assert_eq!(tick_deadline_ns(0, 10_000_000, 0), 10_000_000);
 }

@@ -284,8 +284,8 @@ impl<const NX: usize, const NU: usize, C: Sleep> Pacer<NX, NU, C> {
 mod tests {
     use super::*;
     use stance_common::clock::Clock;
-    use stance_common::wire::messages::{MAX_INPUTS, Reject};
     use stance_common::scenario::{FallbackConfig, FallbackKind};
+    use stance_common::wire::messages::{MAX_INPUTS, Reject};
     use std::cell::Cell;
     use std::collections::VecDeque;
     use std::convert::Infallible;

@@ -7,8 +7,8 @@ mod support;
 use support::*;
 
 use serde_json::Value;
-use stance_common::wire::messages::{Estimate, MAX_INPUTS, MAX_STATES, Measurement};
 use stance_common::clock::monotonic_ns;
+use stance_common::wire::messages::{Estimate, MAX_INPUTS, MAX_STATES, Measurement};
 use stance_common::wire::services::{self, Sender};
 use std::path::Path;
 use std::time::{Duration, Instant};

@@ -73,7 +73,17 @@ fn every_readme_cargo_run_names_one_binary() {
             manifest.display()
         );
         if pkg == "stance" {
-            assert_eq!(default_run, Some("stance"), "{}", manifest.display());
+            // `cargo run -p stance` runs the stance command: its one binary, or the default.
+            let only = doc
+                .get("bin")
+                .and_then(|b| b.as_array())
+                .filter(|b| b.len() == 1)
+                .and_then(|b| b[0]["name"].as_str());
+            assert!(
+                only == Some("stance") || default_run == Some("stance"),
+                "{}: `cargo run -p stance` must run the stance binary",
+                manifest.display()
+            );
         }
     }
 }

@@ -10,10 +10,10 @@ mod support;
 
 use iceoryx2::prelude::EventId;
 use serde_json::Value;
+use stance_common::clock::monotonic_ns;
 use stance_common::wire::messages::{
     Estimate, MAX_INPUTS, MAX_STATES, Measurement, NO_ANSWER, Torque,
 };
-use stance_common::clock::monotonic_ns;
 use stance_common::wire::services::{self, Receiver, Sender};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};

@@ -23,10 +23,20 @@ fn cargo() -> Command {
 /// Every workspace member and the workspace crates it names among its normal dependencies.
 fn members() -> BTreeMap<String, BTreeSet<String>> {
     let out = cargo()
-        .args(["metadata", "--format-version", "1", "--no-deps", "--offline"])
+        .args([
+            "metadata",
+            "--format-version",
+            "1",
+            "--no-deps",
+            "--offline",
+        ])
         .output()
         .expect("cargo metadata");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let meta: Value = serde_json::from_slice(&out.stdout).unwrap();
     let packages = meta["packages"].as_array().unwrap();
     let names: BTreeSet<String> = packages
@@ -61,22 +71,50 @@ const RULE: [(&str, &[&str]); 11] = [
     ("stance-controller", &["stance-common"]),
     (
         "stance-loop",
-        &["stance-common", "stance-plant", "stance-estimator", "stance-controller"],
+        &[
+            "stance-common",
+            "stance-plant",
+            "stance-estimator",
+            "stance-controller",
+        ],
     ),
     (
         "stance-lab",
-        &["stance-common", "stance-plant", "stance-controller", "stance-loop"],
+        &[
+            "stance-common",
+            "stance-plant",
+            "stance-controller",
+            "stance-loop",
+        ],
     ),
     (
         "stance-monitor",
-        &["stance-common", "stance-estimator", "stance-controller", "stance-loop"],
+        &[
+            "stance-common",
+            "stance-estimator",
+            "stance-controller",
+            "stance-loop",
+        ],
     ),
     (
         "stance",
-        &["stance-common", "stance-loop", "stance-lab", "stance-monitor"],
+        &[
+            "stance-common",
+            "stance-loop",
+            "stance-lab",
+            "stance-monitor",
+        ],
     ),
     ("stance-tunnel", &["stance-common"]),
-    ("stance-tests", &["stance-common", "stance-plant", "stance-estimator", "stance-controller"]),
+    (
+        "stance-tests",
+        &[
+            "stance-common",
+            "stance-plant",
+            "stance-estimator",
+            "stance-controller",
+        ],
+    ),
     ("stance-bench", &["stance-common", "stance-controller"]),
 ];
 
@@ -107,7 +145,14 @@ fn every_version_is_pinned_once_in_the_root_manifest() {
             "stance" => "stance".to_string(),
             "stance-tests" => "tests".to_string(),
             "stance-bench" => "bench".to_string(),
-            m if ["stance-loop", "stance-lab", "stance-monitor", "stance-tunnel"].contains(&m) => {
+            m if [
+                "stance-loop",
+                "stance-lab",
+                "stance-monitor",
+                "stance-tunnel",
+            ]
+            .contains(&m) =>
+            {
                 format!("stance/{}", &m["stance-".len()..])
             }
             m => m["stance-".len()..].to_string(),
@@ -139,10 +184,23 @@ fn every_version_is_pinned_once_in_the_root_manifest() {
 fn the_stance_binary_builds_no_zenoh_crate() {
     for pkg in ["stance", "stance-loop", "stance-lab", "stance-monitor"] {
         let out = cargo()
-            .args(["tree", "-p", pkg, "-e", "normal", "--prefix", "none", "--offline"])
+            .args([
+                "tree",
+                "-p",
+                pkg,
+                "-e",
+                "normal",
+                "--prefix",
+                "none",
+                "--offline",
+            ])
             .output()
             .expect("cargo tree");
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let tree = String::from_utf8_lossy(&out.stdout);
         assert!(tree.lines().count() > 20, "{pkg}: {tree}");
         let zenoh: Vec<&str> = tree.lines().filter(|l| l.starts_with("zenoh")).collect();
@@ -150,10 +208,23 @@ fn the_stance_binary_builds_no_zenoh_crate() {
     }
     // ... and the tunnel does (the test would pass vacuously if the name moved).
     let out = cargo()
-        .args(["tree", "-p", "stance-tunnel", "-e", "normal", "--prefix", "none", "--offline"])
+        .args([
+            "tree",
+            "-p",
+            "stance-tunnel",
+            "-e",
+            "normal",
+            "--prefix",
+            "none",
+            "--offline",
+        ])
         .output()
         .unwrap();
-    assert!(String::from_utf8_lossy(&out.stdout).lines().any(|l| l.starts_with("zenoh ")));
+    assert!(
+        String::from_utf8_lossy(&out.stdout)
+            .lines()
+            .any(|l| l.starts_with("zenoh "))
+    );
 }
 
 fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
@@ -179,7 +250,11 @@ fn no_room_of_the_loop_imports_upwards() {
         .filter(|e| e.path().is_dir())
         .map(|e| e.file_name().to_string_lossy().into_owned())
         .collect();
-    assert_eq!(rooms, set(&LOOP_ROOMS), "stance/loop/src's rooms: place a new one in LOOP_ROOMS");
+    assert_eq!(
+        rooms,
+        set(&LOOP_ROOMS),
+        "stance/loop/src's rooms: place a new one in LOOP_ROOMS"
+    );
     let mut checked = 0;
     for (level, room) in LOOP_ROOMS.iter().enumerate() {
         let mut files = Vec::new();
@@ -206,5 +281,8 @@ fn no_room_of_the_loop_imports_upwards() {
             }
         }
     }
-    assert!(checked > 20, "only {checked} crate imports found: the rooms moved?");
+    assert!(
+        checked > 20,
+        "only {checked} crate imports found: the rooms moved?"
+    );
 }

@@ -10,8 +10,8 @@ mod alloc_counter;
 
 use alloc_counter::{Counting, count};
 use stance_common::clock::{Clock, Sleep};
-use stance_common::wire::messages::{MAX_INPUTS, Torque};
 use stance_common::measures::table::{LiveTable, RowSink};
+use stance_common::wire::messages::{MAX_INPUTS, Torque};
 use stance_common::{Mode, Scenario};
 use stance_controller::policy::Policy;
 use stance_estimator::{DelayKalman, Filtering};

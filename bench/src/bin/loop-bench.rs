@@ -326,8 +326,9 @@ fn tunnel_segment(a: &Args, scenario: &Path, rate: f64, dir: &Path) -> Result<Se
 
 /// The segments' histograms of an arm merged (end to end; the timer's lateness).
 fn merged(segs: &[Seg], timer: bool) -> Histogram<u64> {
-    let mut h = Histogram::<u64>::new_with_bounds(1, stance_common::measures::histograms::HIGHEST_NS, 3)
-        .expect("valid bounds");
+    let mut h =
+        Histogram::<u64>::new_with_bounds(1, stance_common::measures::histograms::HIGHEST_NS, 3)
+            .expect("valid bounds");
     let f = if timer {
         "timer.lateness.hdr"
     } else {

@@ -10,9 +10,9 @@
 //! ```
 #![allow(missing_docs)]
 
-use stance_common::measures::analysis::percentile;
 use serde_json::{Value, json};
 use stance_bench::{root, stance_beside};
+use stance_common::measures::analysis::percentile;
 use std::path::PathBuf;
 use std::process::{Command, ExitCode, Stdio};
 use std::time::{Duration, Instant};

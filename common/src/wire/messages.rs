@@ -446,7 +446,10 @@ mod tests {
         assert_eq!(m.outputs::<2>(), SVector::<f64, 2>::new(1.0, 2.0));
         assert_eq!(m.outputs::<4>(), SVector::<f64, 4>::new(1.0, 2.0, 3.0, 4.0));
         assert_eq!(m.applied::<1>()[0], 5.0);
-        m.set(&SVector::<f64, 2>::new(-1.0, -2.0), &SVector::<f64, 1>::new(-5.0));
+        m.set(
+            &SVector::<f64, 2>::new(-1.0, -2.0),
+            &SVector::<f64, 1>::new(-5.0),
+        );
         assert_eq!(&m.y[..3], &[-1.0, -2.0, 3.0]);
         assert_eq!(&m.applied_torque_nm[..2], &[-5.0, 6.0]);
 
@@ -477,7 +480,10 @@ mod tests {
             command_seq: NO_COMMAND,
             update_mask: 1,
         };
-        e.set_states(&SVector::<f64, 2>::new(1.0, 2.0), &SVector::<f64, 2>::new(3.0, 4.0));
+        e.set_states(
+            &SVector::<f64, 2>::new(1.0, 2.0),
+            &SVector::<f64, 2>::new(3.0, 4.0),
+        );
         assert_eq!(e.control_state::<2>(), SVector::<f64, 2>::new(1.0, 2.0));
         assert_eq!(e.current_state::<2>(), SVector::<f64, 2>::new(3.0, 4.0));
         assert_eq!(e.x_control[2], 0.0);

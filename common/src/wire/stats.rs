@@ -8,8 +8,8 @@
 //! window beside their totals ([`Recorder::windowed`], made at start-up, reset in place): no
 //! allocation in the loop. `docs/protocol.md` has the layout.
 
-use crate::measures::histograms::Recorder;
 use crate::clock::monotonic_ns;
+use crate::measures::histograms::Recorder;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Hops a [`Stats`] sample holds.

@@ -50,6 +50,13 @@ pub struct Deadline<C: Clock> {
     started_ns: u64,
 }
 
+/// The deadline of the solve answering the sample of tick time `t_sample_ns`: the next tick,
+/// `t_sample + δ`, less the margin the torque needs to reach the plant (`[realtime]
+/// margin_ms`). On the plant's clock; saturating, so any time stamp on the wire is safe.
+pub fn tick_deadline_ns(t_sample_ns: u64, dt_ns: u64, margin_ns: u64) -> u64 {
+    t_sample_ns.saturating_add(dt_ns).saturating_sub(margin_ns)
+}
+
 impl<C: Clock> Deadline<C> {
     /// A gate with an initial per-iteration estimate (e.g. from a warm-up solve).
     pub fn new(clock: C, initial_estimate_ns: f64) -> Self {

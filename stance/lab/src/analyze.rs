@@ -3,11 +3,11 @@
 //! fit, motion shares), written to `analysis.json` and `sdf.svg`.
 
 use super::plots;
-use stance_loop::core::Failure;
 use serde_json::{Value, json};
 use stance_common::Scenario;
 use stance_common::measures::analysis::{self, Sway};
 use stance_common::measures::table::{Table, unit_suffix};
+use stance_loop::core::Failure;
 use std::path::Path;
 
 /// Lags of the SDF, s (thesis §4.7.2: Δt from 0 to 10 s).

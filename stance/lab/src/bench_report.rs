@@ -5,9 +5,9 @@
 
 use super::plots;
 use super::report::percentile_plot;
+use serde_json::Value;
 use stance_loop::core::Failure;
 use stance_loop::core::timeline::CAUSES;
-use serde_json::Value;
 use std::fmt::Write as _;
 use std::path::Path;
 

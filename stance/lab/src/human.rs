@@ -12,10 +12,10 @@
 use super::fit::{self, FitRequest, FitResult, PARAMS, Target};
 use super::plots;
 use super::recording;
-use stance_loop::core::Failure;
 use serde::Serialize;
 use stance_common::Scenario;
 use stance_common::measures::analysis::{self, SwayMeasures};
+use stance_loop::core::Failure;
 use std::fmt::Write as _;
 use std::path::Path;
 

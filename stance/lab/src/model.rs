@@ -1,9 +1,9 @@
 //! `stance model`.
 
-use stance_loop::core::Failure;
-use stance_loop::core::sizes::{describe_inputs, describe_states, rows};
 use serde_json::json;
 use stance_common::{Scenario, discretize};
+use stance_loop::core::Failure;
+use stance_loop::core::sizes::{describe_inputs, describe_states, rows};
 use std::path::Path;
 
 /// Prints the model of the scenario at `path`.

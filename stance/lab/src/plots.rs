@@ -2,8 +2,8 @@
 //! series, linear or log-log, with optional event markers (run reports, analyses, the
 //! reproduced figures), and heat maps (torque maps).
 
-use stance_loop::core::Failure;
 use plotters::prelude::*;
+use stance_loop::core::Failure;
 use std::path::Path;
 
 /// The palette of every picture.

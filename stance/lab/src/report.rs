@@ -6,11 +6,11 @@
 //! * `states.svg`, `torques.svg`, `cop_com.svg`: trajectories.
 
 use super::plots::{self, COLORS, Series};
-use stance_loop::core::Failure;
-use stance_loop::core::rundir::{self, Summarised};
 use plotters::prelude::*;
 use stance_common::Scenario;
 use stance_common::measures::table::Table;
+use stance_loop::core::Failure;
+use stance_loop::core::rundir::{self, Summarised};
 use std::fmt::Write as _;
 use std::path::Path;
 

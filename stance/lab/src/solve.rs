@@ -1,14 +1,14 @@
 //! `stance solve`: one open-loop problem, exactly as solved.
 
-use stance_loop::core::Failure;
-use stance_loop::core::sizes::{describe, describe_states, rows, with_sizes};
 use nalgebra::SVector;
-use stance_common::measures::analysis::{median, percentile};
 use serde_json::{Value, json};
 use stance_common::Scenario;
+use stance_common::measures::analysis::{median, percentile};
 use stance_common::scenario::{LineSearchKind, MAX_HORIZON};
 use stance_controller::solver::SolveInfo;
 use stance_controller::{Solver, WarmStart, from_scenario};
+use stance_loop::core::Failure;
+use stance_loop::core::sizes::{describe, describe_states, rows, with_sizes};
 use std::path::Path;
 
 /// Solves the scenario's problem at `path` from `x0` and prints it.

@@ -2,9 +2,9 @@
 //! solved from every state of the thesis's grid (Fig. 4.4, Table 4.2), as CSV and SVG.
 
 use super::plots;
-use stance_loop::core::Failure;
 use stance_common::Scenario;
 use stance_common::measures::analysis::percentile;
+use stance_loop::core::Failure;
 use std::io::Write;
 use std::path::Path;
 

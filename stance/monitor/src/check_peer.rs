@@ -6,13 +6,13 @@
 //!
 //! It only listens (one more subscriber on the channel): start it while the loop runs.
 
-use stance_loop::core::{Failure, Role};
 use nalgebra::{Matrix3, Vector3};
-use stance_common::wire::messages::{Estimate, Measurement, Torque};
 use stance_common::clock::monotonic_ns;
-use stance_common::wire::services::{self, ChannelPayload, Receiver};
 use stance_common::signals::stop_requested;
+use stance_common::wire::messages::{Estimate, Measurement, Torque};
+use stance_common::wire::services::{self, ChannelPayload, Receiver};
 use stance_common::{Model, Scenario};
+use stance_loop::core::{Failure, Role};
 use std::path::Path;
 use std::time::{Duration, Instant};
 

@@ -348,7 +348,10 @@ mod tests {
         ];
         assert_eq!(codec, wire);
         for n in codec {
-            assert!(n.starts_with(&format!("stance.v{PROTOCOL_VERSION}.")), "{n}");
+            assert!(
+                n.starts_with(&format!("stance.v{PROTOCOL_VERSION}.")),
+                "{n}"
+            );
         }
     }
 

@@ -3,6 +3,7 @@
 //! run --record`), and a fresh estimator or controller fed a recording's inputs, its answers
 //! compared bit for bit (`stance replay`).
 
+pub mod check_peer;
 pub mod codec;
 pub mod discover;
 pub mod record;

@@ -11,14 +11,16 @@
 //! a sleep, not a spin; the buffer holds 64 ms of samples at 1 kHz).
 
 use super::codec::Codec;
-use stance_loop::core::Failure;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use serde_json::json;
-use stance_common::wire::messages::{Estimate, Measurement, PROTOCOL_VERSION, Torque};
 use stance_common::clock::monotonic_ns;
-use stance_common::wire::services::{self, ChannelPayload, Event, NodeHandle, PubSub, service_name};
+use stance_common::wire::messages::{Estimate, Measurement, PROTOCOL_VERSION, Torque};
+use stance_common::wire::services::{
+    self, ChannelPayload, Event, NodeHandle, PubSub, service_name,
+};
 use stance_common::wire::stats::Stats;
+use stance_loop::core::Failure;
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;

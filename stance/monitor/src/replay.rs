@@ -22,16 +22,16 @@
 
 use super::codec::Codec;
 use super::record::{METADATA, Stamped};
-use stance_loop::core::{Failure, Role};
-use stance_loop::launcher::children::{Spawner, reap, terminate};
 use serde_json::{Value, json};
 use stance_common::Mode;
+use stance_common::clock::monotonic_ns;
 use stance_common::wire::messages::{
     Estimate, MAX_SAMPLE_AGE_NS, Measurement, NO_COMMAND, Torque, masked_seqs,
 };
-use stance_common::clock::monotonic_ns;
 use stance_common::wire::services::{self, ChannelPayload, Receiver, Sender};
 use stance_controller::Status;
+use stance_loop::core::{Failure, Role};
+use stance_loop::launcher::children::{Spawner, reap, terminate};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 

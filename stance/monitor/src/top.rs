@@ -7,13 +7,13 @@
 //! `--once --json` prints one look (after two stats windows) for scripts.
 
 use super::discover::{self, Process};
-use stance_loop::core::Failure;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use serde_json::{Value, json};
 use stance_common::wire::services::{self, NodeHandle, PubSub};
 use stance_common::wire::stats::{Stats, StatsRole, UNKNOWN};
 use stance_controller::Status;
+use stance_loop::core::Failure;
 use std::collections::{BTreeMap, VecDeque};
 use std::time::{Duration, Instant};
 

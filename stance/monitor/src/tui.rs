@@ -4,11 +4,11 @@
 //! Ctrl-C quits.
 
 use super::top::{COLUMNS, InstanceView, Monitor, cells};
-use stance_loop::core::Failure;
 use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind, KeyModifiers};
 use ratatui::layout::{Constraint, Layout, Rect};
 use ratatui::style::{Modifier, Style};
 use ratatui::widgets::{Block, Borders, Paragraph, Row, Sparkline, Table};
+use stance_loop::core::Failure;
 use std::time::Duration;
 
 /// Refresh period.

@@ -1,17 +1,15 @@
 //! Each command, handed to its room; what a finished run or simulation prints.
 
 use super::{Cli, Command, FitCli, ProcCli, RunCli, SimulateCli};
+use stance_common::Scenario;
+use stance_lab::{analyze, fit, human, model, recording, report, reproduce, solve, torque_map};
 use stance_loop::core::rundir::{self, Summarised};
 use stance_loop::core::{Failure, Role};
-use stance_lab::{
-    analyze, fit, human, model, recording, report, reproduce, solve, torque_map,
-};
 use stance_loop::launcher::preflight;
 use stance_loop::launcher::run::{RunOptions, run};
 use stance_loop::launcher::simulate::simulate;
 use stance_loop::launcher::supervise::{OnDeath, Supervision};
 use stance_loop::procs::{self, ProcArgs};
-use stance_common::Scenario;
 use std::path::Path;
 use std::time::Duration;
 

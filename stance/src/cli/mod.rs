@@ -5,13 +5,13 @@ mod dispatch;
 
 pub use dispatch::execute;
 
-use stance_loop::core::Role;
-use stance_lab::fit;
-use stance_loop::launcher::Overrides;
-use stance_loop::launcher::supervise::OnDeath;
 use clap::{Parser, Subcommand};
 use stance_common::Mode;
 use stance_common::scenario::LineSearchKind;
+use stance_lab::fit;
+use stance_loop::core::Role;
+use stance_loop::launcher::Overrides;
+use stance_loop::launcher::supervise::OnDeath;
 use std::path::PathBuf;
 
 /// The `stance` command.

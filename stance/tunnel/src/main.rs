@@ -27,9 +27,9 @@ use iceoryx2::prelude::*;
 use iceoryx2_integrations_zenoh_link_carrier::ZenohCarrier;
 use iceoryx2_link::Link;
 use iceoryx2_link_tunnel::Tunnel;
+use stance_common::signals;
 use stance_common::wire::link::LinkState;
 use stance_common::wire::services::{self, Channel};
-use stance_common::signals;
 use std::time::{Duration, Instant};
 
 /// One side of a loop split across hosts (see docs/cross-host.md).
@@ -113,7 +113,7 @@ fn validate(cli: &Cli) -> Result<()> {
 }
 
 /// The line a started tunnel prints: the instance, what it carries, its Zenoh peer.
-fn banner(cli: &Cli, zid: impl std::fmt::Display, cleaned: usize) {
+fn banner(cli: &Cli, zid: impl std::fmt::Display, cleaned: u64) {
     eprintln!(
         "stance tunnel: instance `{}`{}, carrying {}, zenoh peer {zid} (listen {:?}, connect {:?}){}",
         cli.instance,

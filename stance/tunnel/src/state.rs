@@ -10,8 +10,8 @@ use iceoryx2_link::Link;
 use iceoryx2_link_backend::service_description::{ServiceDescriptor, ServiceTypes};
 use iceoryx2_link_carrier::Carrier;
 use iceoryx2_link_tunnel::Tunnel;
-use stance_common::wire::link::{self, HEARTBEAT_MS, LinkState};
 use stance_common::clock::monotonic_ns;
+use stance_common::wire::link::{self, HEARTBEAT_MS, LinkState};
 use stance_common::wire::services::{self, PubSub};
 use zenoh::Wait;
 

@@ -45,8 +45,18 @@ fn a_discovery_period_out_of_range_is_named_with_its_range() {
 
 #[test]
 fn an_unknown_channel_to_carry_is_refused_by_name() {
-    let out = tunnel(&["--instance", "x", "--listen", "tcp/127.0.0.1:0", "--carry", "torque,pressure"]);
+    let out = tunnel(&[
+        "--instance",
+        "x",
+        "--listen",
+        "tcp/127.0.0.1:0",
+        "--carry",
+        "torque,pressure",
+    ]);
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("pressure") && err.contains("measurement"), "{err}");
+    assert!(
+        err.contains("pressure") && err.contains("measurement"),
+        "{err}"
+    );
 }

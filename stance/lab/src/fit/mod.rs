@@ -49,7 +49,6 @@ pub use params::{PARAMS, apply};
 
 use super::plots;
 use super::recording::{self, Recording};
-use stance_loop::core::Failure;
 use argmin::core::{CostFunction, Executor, State};
 use argmin::solver::neldermead::NelderMead;
 use params::start;
@@ -57,6 +56,7 @@ use serde::Serialize;
 use serde_json::json;
 use stance_common::Scenario;
 use stance_common::scenario::{BodyConfig, ControllerKind};
+use stance_loop::core::Failure;
 use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
 

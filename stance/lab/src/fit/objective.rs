@@ -4,12 +4,12 @@
 
 use super::super::analyze::VELOCITY_RATE_HZ;
 use super::super::recording::Recording;
-use stance_loop::core::Failure;
-use stance_loop::core::sizes::with_sizes;
-use stance_loop::launcher::simulate;
 use serde::Serialize;
 use stance_common::Scenario;
 use stance_common::measures::analysis::{self, SwayMeasures};
+use stance_loop::core::Failure;
+use stance_loop::core::sizes::with_sizes;
+use stance_loop::launcher::simulate;
 
 /// Lags the SDF curves are compared at: 30 log-spaced from 0.05 to 10 s.
 pub fn curve_lags() -> Vec<f64> {

@@ -2,9 +2,9 @@
 //! and sway, restoration and maintenance; Tables 4.2-4.5, Figs. 4.4-4.7).
 
 use super::{Claim, Lab, NOT, ORDERING, REPRODUCED, deg, fmt_e, trajectory};
-use stance_loop::core::Failure;
 use crate::analyze::sdf_points;
 use stance_common::Scenario;
+use stance_loop::core::Failure;
 use std::fmt::Write as _;
 
 /// The four cost orders [m, n] of chapter 4, as in the scenario names.
@@ -17,12 +17,8 @@ pub(super) fn fig_4_4_torque_maps(lab: &mut Lab<'_>) -> Result<(), Failure> {
     let mut map_note = String::new();
     for m in mn {
         let s = Scenario::load(lab.o.scenarios.join(format!("ch4-sip-{m}-transient.toml")))?;
-        let info = crate::torque_map::torque_map(
-            &s,
-            coarsen,
-            &lab.o.out,
-            &format!("torque-map-{m}"),
-        )?;
+        let info =
+            crate::torque_map::torque_map(&s, coarsen, &lab.o.out, &format!("torque-map-{m}"))?;
         for ext in ["svg", "slice.svg"] {
             let src = lab.o.out.join(format!(
                 "torque-map-{m}{}",

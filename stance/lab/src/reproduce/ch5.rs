@@ -2,9 +2,9 @@
 //! vs PID, Tables 5.4-5.7, Figs. 5.5-5.8).
 
 use super::{Claim, Lab, NOT, ORDERING, REPRODUCED, deg, f, fmt_e, trajectory};
-use stance_loop::core::Failure;
 use crate::analyze::sdf_points;
 use crate::plots;
+use stance_loop::core::Failure;
 use std::fmt::Write as _;
 
 /// The three controllers of §5.3, as in the scenario names.

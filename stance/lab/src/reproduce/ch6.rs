@@ -2,9 +2,9 @@
 //! step; Tables 6.1-6.4, Figs. 6.3-6.9).
 
 use super::{Claim, Lab, NOT, REPRODUCED, deg, f, trajectory};
-use stance_loop::core::Failure;
 use crate::analyze::sdf_points;
 use crate::plots;
+use stance_loop::core::Failure;
 
 const ANKLE: &str = "ch6-ankle-strategy";
 const HIP: &str = "ch6-hip-strategy";

@@ -2,11 +2,11 @@
 //! 7.1-7.2, Figs. 7.3-7.9).
 
 use super::{Claim, Lab, NOT, REPRODUCED, deg, f, trajectory};
-use stance_loop::core::Failure;
 use crate::analyze::sdf_points;
 use crate::human::{range, six};
 use crate::{plots, recording};
 use stance_common::measures::analysis;
+use stance_loop::core::Failure;
 use std::fmt::Write as _;
 
 /// The chapter 7 table: sway, motion share, COP, COM and torques per case.

@@ -2,8 +2,8 @@
 //! figures) and `verdicts.json`.
 
 use super::{Lab, NOT, ORDERING, REPRODUCED, Tables};
-use stance_loop::core::Failure;
 use serde_json::{Value, json};
+use stance_loop::core::Failure;
 use std::fmt::Write as _;
 
 /// Writes `<doc>/EXPERIMENTS.md` and `<out>/verdicts.json`; `took` is the reproduction's

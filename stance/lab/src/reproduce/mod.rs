@@ -17,11 +17,11 @@ mod sweep;
 
 pub use sweep::{SweepOptions, sweep};
 
-use stance_loop::core::{Failure, rundir};
 use crate::{analyze, plots};
-use stance_loop::launcher::simulate::simulate;
 use serde_json::Value;
 use stance_common::Scenario;
+use stance_loop::core::{Failure, rundir};
+use stance_loop::launcher::simulate::simulate;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 

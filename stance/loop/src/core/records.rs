@@ -112,6 +112,12 @@ pub struct RowBuf<const N: usize> {
     pub len: usize,
 }
 
+impl<const N: usize> Default for RowBuf<N> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 impl<const N: usize> RowBuf<N> {
     /// Empty.
     pub fn new() -> Self {

@@ -88,7 +88,10 @@ pub fn run(opts: RunOptions) -> Result<Finished, Failure> {
     if opts.remote_plant {
         spawner.extra_args.push("--remote-plant".into());
     }
-    let recorder = opts.record.map(|start| start(&instance, &dir)).transpose()?;
+    let recorder = opts
+        .record
+        .map(|start| start(&instance, &dir))
+        .transpose()?;
     let sentinel = start_sentinel(&scenario, opts.mode);
     let idle_poll = start_idle_poll(&scenario, opts.mode);
     let left_out = if opts.remote_plant {

@@ -8,15 +8,15 @@ use crate::core::{Failure, Role};
 use nalgebra::SVector;
 use serde_json::json;
 use stance_common::clock::PlantClock;
-use stance_common::measures::histograms::Recorder;
 use stance_common::limits::Plausible;
+use stance_common::measures::histograms::Recorder;
 use stance_common::measures::table::LiveTable;
+use stance_common::measures::table::RowSink;
+use stance_common::signals::stop_requested;
 use stance_common::wire::intake::Newest;
 use stance_common::wire::messages::{Estimate, MAX_INPUTS, RejectCounts, SeqTracker, Torque};
 use stance_common::wire::services::{self, Receiver, Sender};
-use stance_common::signals::stop_requested;
 use stance_common::wire::stats::{MAX_STATUSES, Totals};
-use stance_common::measures::table::RowSink;
 use stance_common::{Mode, Scenario};
 use stance_controller::policy::{ControlLaw, Policy, ZeroTorque};
 use stance_controller::solver::Unlimited;
@@ -57,16 +57,20 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
     let mut statuses = [0u64; Status::ALL.len()];
     while !stop_requested() {
         let woke = rx.wait(WAIT_SLICE)?;
-        live.poll(&mut [&mut rec.solve, &mut rec.hop], Some(&mut rec.iter), || {
-            let mut st = [0u64; MAX_STATUSES];
-            st[..statuses.len()].copy_from_slice(&statuses);
-            Totals {
-                samples: solves,
-                rejected: intake.rejects.total() + rx.foreign(),
-                statuses: st,
-                ..Totals::default()
-            }
-        });
+        live.poll(
+            &mut [&mut rec.solve, &mut rec.hop],
+            Some(&mut rec.iter),
+            || {
+                let mut st = [0u64; MAX_STATUSES];
+                st[..statuses.len()].copy_from_slice(&statuses);
+                Totals {
+                    samples: solves,
+                    rejected: intake.rejects.total() + rx.foreign(),
+                    statuses: st,
+                    ..Totals::default()
+                }
+            },
+        );
         let Some((e, received)) = intake.newest::<NX>(&rx, &mut rec)? else {
             continue;
         };

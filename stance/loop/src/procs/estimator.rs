@@ -7,18 +7,18 @@ use crate::core::records::{ESTIMATOR_TIMING, after, estimator_header, push_estim
 use crate::core::{Failure, Role};
 use serde_json::json;
 use stance_common::Scenario;
-use stance_common::clock::PlantClock;
 use stance_common::body::FallWatch;
-use stance_common::measures::histograms::Recorder;
+use stance_common::clock::PlantClock;
 use stance_common::limits::{Plausible, TorqueLimit};
+use stance_common::measures::histograms::Recorder;
+use stance_common::measures::table::{LiveTable, RowSink};
+use stance_common::signals::stop_requested;
+use stance_common::wire::intake::{Newest, PeerDeaths};
 use stance_common::wire::messages::{
     Estimate, MAX_STATES, Measurement, NO_COMMAND, RejectCounts, SeqTracker, Torque, UpdateMask,
 };
 use stance_common::wire::services::{self, Receiver, Sender};
-use stance_common::signals::stop_requested;
 use stance_common::wire::stats::{MissEvents, Totals};
-use stance_common::measures::table::{LiveTable, RowSink};
-use stance_common::wire::intake::{Newest, PeerDeaths};
 use stance_estimator::{DelayKalman, EstimateOut, Filtering, PassThrough, StateEstimator};
 use std::time::Instant;
 
@@ -61,7 +61,14 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
         intake.commands(&torque, &mut est)?;
         if let Some(((m, received), out, ns)) = intake.measurements(&rx, &mut est, &mut rec)? {
             intake.late_wakeups += u64::from(w.samples == 0);
-            let e = estimate(&m, &out, ns, &intake.taken, intake.command_seq, &intake.clock);
+            let e = estimate(
+                &m,
+                &out,
+                ns,
+                &intake.taken,
+                intake.command_seq,
+                &intake.clock,
+            );
             tx.send(e)?;
             rec.timeline(&(m, received), Some(&e));
             published += 1;
@@ -181,7 +188,80 @@ impl<const NU: usize> Intake<NU> {
         }
     }
 
-    /// The estimate answering measurement `m`, stamped last with its publish time.
+    /// Takes every buffered torque into the estimator's record of the commands in the motor
+    /// pathway (the efference copy), refusing bad ones and saturating the others to the
+    /// torque limits as the plant does; `command_seq` becomes the tick the newest answers.
+    fn commands<const NX: usize, E: StateEstimator<NX, NU>>(
+        &mut self,
+        torque: &Receiver<Torque>,
+        est: &mut E,
+    ) -> Result<(), Failure> {
+        while let Some(t) = torque.take()? {
+            match t.check(NU, self.torque_seq.last(), self.clock.now_ns()) {
+                Err(r) => {
+                    self.torque_rejects.count(r);
+                    self.torque_seq.refused(r);
+                }
+                Ok(()) => {
+                    self.torque_seq.accepted(t.seq);
+                    est.record_command(t.seq, self.limit.apply(t.command::<NU>()));
+                    self.command_seq = t.seq;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Takes every waiting measurement: each accepted one updates the filter; the newest is
+    /// returned to answer, each older one's timeline line written without an answer.
+    fn measurements<const NX: usize, E: StateEstimator<NX, NU>>(
+        &mut self,
+        rx: &Receiver<Measurement>,
+        est: &mut E,
+        rec: &mut Records,
+    ) -> Result<Option<Update<NX>>, Failure> {
+        let mut newest = Newest::<Update<NX>>::default();
+        self.taken.clear();
+        while let Some(m) = rx.take()? {
+            let arrival = self.clock.arrived(m.t_publish_ns);
+            let received = arrival.at;
+            let checked = m
+                .check(NX, NU, self.seq.last(), received)
+                .and_then(|()| self.plausible.measurement(&m));
+            if let Err(r) = checked {
+                self.rejects.count(r);
+                self.seq.refused(r);
+                continue;
+            }
+            self.clock.accepted(m.t_publish_ns, arrival);
+            self.seq.accepted(m.seq);
+            rec.hop.record(received.saturating_sub(m.t_publish_ns));
+            let t0 = Instant::now();
+            let out = est.update(m.seq, &m.outputs::<NX>(), &m.applied::<NU>());
+            let ns = t0.elapsed().as_nanos() as u64;
+            rec.compute.record(ns);
+            self.miss_events.tick(m.missed());
+            push_estimate(
+                &mut rec.table,
+                m.seq,
+                &out.now,
+                &out.control,
+                ns,
+                m.missed(),
+            );
+            self.updates += 1;
+            self.taken.took(m.seq);
+            self.reported_misses += u64::from(m.missed());
+            self.fall.observe(m.seq, out.delayed.as_slice());
+            if let Some((old, ..)) = newest.offer(((m, received), out, ns)) {
+                rec.timeline(&old, None);
+            }
+        }
+        Ok(newest.take())
+    }
+}
+
+/// The estimate answering measurement `m`, stamped last with its publish time.
 fn estimate<const NX: usize>(
     m: &Measurement,
     out: &EstimateOut<NX>,

@@ -10,16 +10,14 @@ use crate::core::{Failure, Role};
 use nalgebra::SVector;
 use serde_json::json;
 use stance_common::clock::MonotonicClock;
-use stance_common::measures::histograms::Recorder;
-use stance_common::wire::link::{self, LinkWatch};
-use stance_common::wire::messages::{
-    MAX_INPUTS, MAX_STATES, Measurement, NO_ANSWER, Torque,
-};
 use stance_common::clock::monotonic_ns;
-use stance_common::wire::services::{self, Receiver, Sender};
-use stance_common::signals::stop_requested;
-use stance_common::wire::stats::{MissEvents, Totals};
+use stance_common::measures::histograms::Recorder;
 use stance_common::measures::table::{LiveTable, RowSink};
+use stance_common::signals::stop_requested;
+use stance_common::wire::link::{self, LinkWatch};
+use stance_common::wire::messages::{MAX_INPUTS, MAX_STATES, Measurement, NO_ANSWER, Torque};
+use stance_common::wire::services::{self, Receiver, Sender};
+use stance_common::wire::stats::{MissEvents, Totals};
 use stance_common::{Model, Scenario};
 use stance_plant::pacer::{Next, PaceCounts, Timing};
 use stance_plant::{MissPolicy, NoBody, Pacer, Plant, Simulator, Tick, TickPlan, TorqueSource};
@@ -109,7 +107,11 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
         let t_sample_ns = pacer.t_sample_ns(k);
         let tick = body.begin_tick(plan.command);
         last_y = tick.y;
-        let answered = if k > 0 && !plan.miss { k - 1 } else { NO_ANSWER };
+        let answered = if k > 0 && !plan.miss {
+            k - 1
+        } else {
+            NO_ANSWER
+        };
         let m = measurement(k, t_sample_ns, answered, &tick);
         tx.send(m)?;
         record(&mut table, &tick, scenario.dt_s, plan.miss, plan.latency_ns);
@@ -186,7 +188,12 @@ fn push_timing<const NU: usize>(
 }
 
 /// The run's pacing facts in `plant.json`: misses, stale torques, the fallback, the mode.
-fn describe_run(stats: &mut serde_json::Value, c: &PaceCounts, args: &ProcArgs, scenario: &Scenario) {
+fn describe_run(
+    stats: &mut serde_json::Value,
+    c: &PaceCounts,
+    args: &ProcArgs,
+    scenario: &Scenario,
+) {
     let more = json!({
         "deadline_misses": c.misses,
         "first_miss_tick": c.first_miss,
@@ -272,7 +279,12 @@ impl Histograms {
 
     /// The windowed ones for the live statistics, the one `stance top` draws first.
     fn windowed(&mut self) -> [&mut Recorder; 4] {
-        [&mut self.e2e, &mut self.hop, &mut self.wake, &mut self.slack]
+        [
+            &mut self.e2e,
+            &mut self.hop,
+            &mut self.wake,
+            &mut self.slack,
+        ]
     }
 
     fn all(&self) -> [&Recorder; 4] {

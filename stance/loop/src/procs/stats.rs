@@ -4,8 +4,8 @@
 use super::ProcArgs;
 use crate::core::{Failure, Role};
 use stance_common::Scenario;
-use stance_common::measures::histograms::Recorder;
 use stance_common::clock::monotonic_ns;
+use stance_common::measures::histograms::Recorder;
 use stance_common::wire::services::{NodeHandle, Sender};
 use stance_common::wire::stats::{Stats, StatsRole, StatsWindow, Totals};
 

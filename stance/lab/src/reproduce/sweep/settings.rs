@@ -1,11 +1,11 @@
 //! The settings a sweep tries: each a change of a scenario along one choice the thesis
 //! leaves open.
 
+use stance_common::Scenario;
+use stance_common::scenario::{ControllerKind, CostTermConfig, Dynamics, TerminalConfig};
 use stance_loop::core::Failure;
 use stance_loop::core::sizes::with_sizes;
 use stance_loop::launcher::simulate;
-use stance_common::Scenario;
-use stance_common::scenario::{ControllerKind, CostTermConfig, Dynamics, TerminalConfig};
 
 /// A change of a claim's whole set of scenarios.
 pub(super) type SetChange = fn(&mut [Scenario]) -> Result<bool, Failure>;
