@@ -223,7 +223,7 @@ mod tests {
         assert_eq!(p.state_bounds(), &[MAX_ANGLE_RAD, MAX_RATE_RAD_S]);
         // No motor noise: the default limit itself.
         assert_eq!(p.applied_bounds(), &[250.0]);
-        for ok in [meas([0.05, -0.3], 40.0), meas([-3.14, 99.0], -250.0)] {
+        for ok in [meas([0.05, -0.3], 40.0), meas([-3.1, 99.0], -250.0)] {
             assert_eq!(p.measurement(&ok), Ok(()));
         }
         for (y, a) in [

@@ -84,7 +84,7 @@ fn a_calm_sequence_of_estimates_keeps_every_warm_start() {
     assert_eq!(policy.dropped_warm_starts(), 0);
     // Restoring (the quartic cost is flat near upright, so slowly: 3° → 0.67° in these 4 s).
     assert!(x[0].abs() < 0.5 * 3f64.to_radians(), "θ = {}", x[0]);
-    assert!(WARM_JUMP > 0.0 && WARM_JUMP < 1.0);
+    const { assert!(WARM_JUMP > 0.0 && WARM_JUMP < 1.0) };
 }
 
 #[test]

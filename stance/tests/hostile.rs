@@ -32,7 +32,7 @@ const BAD_UNTIL_S: f64 = 6.0;
 
 /// The kinds of bad sample, each sent at least once per hostile run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-enum Bad {
+enum Kind {
     NanY,
     InfY,
     AbsurdY,
@@ -49,21 +49,21 @@ enum Bad {
     Silence,
 }
 
-const KINDS: [Bad; 14] = [
-    Bad::NanY,
-    Bad::InfY,
-    Bad::AbsurdY,
-    Bad::MaxY,
-    Bad::AbsurdApplied,
-    Bad::BadLength,
-    Bad::SeqJump,
-    Bad::SeqRepeat,
-    Bad::SampleTimeZero,
-    Bad::SampleTimeMax,
-    Bad::PublishHourAhead,
-    Bad::NonsenseAnswered,
-    Bad::Burst,
-    Bad::Silence,
+const KINDS: [Kind; 14] = [
+    Kind::NanY,
+    Kind::InfY,
+    Kind::AbsurdY,
+    Kind::MaxY,
+    Kind::AbsurdApplied,
+    Kind::BadLength,
+    Kind::SeqJump,
+    Kind::SeqRepeat,
+    Kind::SampleTimeZero,
+    Kind::SampleTimeMax,
+    Kind::PublishHourAhead,
+    Kind::NonsenseAnswered,
+    Kind::Burst,
+    Kind::Silence,
 ];
 
 /// What the plant saw of the loop.
@@ -74,8 +74,8 @@ struct PlantLog {
     states: Vec<SVector<f64, 2>>,
     /// The last tick a bad sample was sent at.
     last_bad_tick: Option<u64>,
-    /// Bad samples sent, by kind.
-    sent: Vec<(Bad, u64)>,
+    /// Kind samples sent, by kind.
+    sent: Vec<(Kind, u64)>,
 }
 
 fn wait_for_file(p: &Path) {
@@ -115,7 +115,7 @@ fn plant(instance: &str, scenario: &Scenario, hostile: Option<u64>) -> PlantLog 
         (BAD_UNTIL_S / scenario.dt_s) as u64,
     );
     // Every kind once, at ticks spread over the window, and more drawn at random between.
-    let mut planned: Vec<(u64, Bad)> = KINDS
+    let mut planned: Vec<(u64, Kind)> = KINDS
         .iter()
         .enumerate()
         .map(|(i, k)| {
@@ -207,32 +207,32 @@ fn plant(instance: &str, scenario: &Scenario, hostile: Option<u64>) -> PlantLog 
                 let mut b = m;
                 match kind {
                     // Values: the bad sample in place of the tick's correct one.
-                    Bad::NanY => b.y[rng.random_range(0..2)] = f64::NAN,
-                    Bad::InfY => b.y[rng.random_range(0..2)] = sign * f64::INFINITY,
-                    Bad::AbsurdY => b.y[rng.random_range(0..2)] = sign * 1e20,
-                    Bad::MaxY => b.y[rng.random_range(0..2)] = sign * f64::MAX,
-                    Bad::AbsurdApplied => b.applied_torque_nm[0] = sign * 1.7e308,
-                    Bad::BadLength => b.n_states = 7,
-                    Bad::SampleTimeZero => b.t_sample_ns = 0,
-                    Bad::SampleTimeMax => b.t_sample_ns = u64::MAX,
-                    Bad::PublishHourAhead => b.t_publish_ns = monotonic_ns() + 3_600_000_000_000,
-                    Bad::NonsenseAnswered => b.answered_seq = rng.random(),
+                    Kind::NanY => b.y[rng.random_range(0..2)] = f64::NAN,
+                    Kind::InfY => b.y[rng.random_range(0..2)] = sign * f64::INFINITY,
+                    Kind::AbsurdY => b.y[rng.random_range(0..2)] = sign * 1e20,
+                    Kind::MaxY => b.y[rng.random_range(0..2)] = sign * f64::MAX,
+                    Kind::AbsurdApplied => b.applied_torque_nm[0] = sign * 1.7e308,
+                    Kind::BadLength => b.n_states = 7,
+                    Kind::SampleTimeZero => b.t_sample_ns = 0,
+                    Kind::SampleTimeMax => b.t_sample_ns = u64::MAX,
+                    Kind::PublishHourAhead => b.t_publish_ns = monotonic_ns() + 3_600_000_000_000,
+                    Kind::NonsenseAnswered => b.answered_seq = rng.random(),
                     // Sequence: a jump far ahead (then the correct ones are out of order until
                     // the receiver resynchronises), the previous sample again, a burst of
                     // copies, a silence.
-                    Bad::SeqJump => b.seq = k + (1 << 62),
-                    Bad::SeqRepeat => {
+                    Kind::SeqJump => b.seq = k + (1 << 62),
+                    Kind::SeqRepeat => {
                         if let Some(p) = prev {
                             send(p);
                         }
                         b = m;
                     }
-                    Bad::Burst => {
+                    Kind::Burst => {
                         for _ in 0..49 {
                             send(m);
                         }
                     }
-                    Bad::Silence => {
+                    Kind::Silence => {
                         silent_until = k + (0.3 / scenario.dt_s) as u64;
                         prev = Some(m);
                         continue;
