@@ -455,49 +455,76 @@ fn summarise(
     let mut arms_json = serde_json::Map::new();
     let mut hists = Vec::new();
     for (i, arm) in arms.iter().enumerate() {
-        let s = &segs[i];
-        let timer = arm.kind == Kind::Timer;
-        let h = merged(s, timer);
-        let hp = a.out.join(format!("{rate}-{}.hdr", labels[i]));
-        save_hdr(&h, &hp)?;
-        let q = |x: f64| h.value_at_quantile(x) as f64 / 1e3;
-        let miss = Interval::of(&col(s, |x| x.miss_pct));
-        let max = col(s, |x| x.miss_pct).into_iter().fold(0.0, f64::max);
-        let ev = Interval::of(&col(s, |x| x.events_per_min));
-        let solve50 = col(s, |x| x.solve_p50_us);
-        let solve99 = col(s, |x| x.solve_p99_us);
-        println!(
-            "{:<14} | {:>8.3} {:>8.3} | {:>9.1} | {:>8.1} {:>8.1} {:>8.1} | {:>8.1} {:>8.1}",
-            labels[i],
-            miss.mean,
-            max,
-            ev.mean,
-            q(0.5),
-            q(0.99),
-            q(0.999),
-            med(solve50.clone()),
-            med(solve99.clone())
-        );
-        arms_json.insert(labels[i].clone(), json!({
-            "histogram": hp.file_name().map(|f| f.to_string_lossy().to_string()),
-            "what": if timer { "timer wake-up lateness" } else { "end to end" },
-            "miss_pct": col(s, |x| x.miss_pct), "events_per_min": col(s, |x| x.events_per_min),
-            "p50_us": col(s, |x| x.p50_us), "p99_us": col(s, |x| x.p99_us), "p999_us": col(s, |x| x.p999_us),
-            "merged_us": {"p50": q(0.5), "p99": q(0.99), "p99_9": q(0.999), "max": h.max() as f64 / 1e3},
-            "solve_p50_us": med(solve50), "solve_p99_us": med(solve99),
-            "causes": sum_counts(s, |x| &x.causes),
-            "statuses": sum_counts(s, |x| &x.statuses),
-            "ten_hz_phase": {
-                "events": s.iter().map(|x| x.ten_hz.0).sum::<u64>(),
-                "within_2_ticks_of_modal_phase": s.iter().map(|x| x.ten_hz.1).sum::<u64>(),
-            },
-        }));
+        let (h, v) = arm_summary(a, rate, arm, &labels[i], &segs[i])?;
+        arms_json.insert(labels[i].clone(), v);
         hists.push(h);
     }
     println!(
         "(miss %: mean over segments; p50/p99/p99.9: merged histograms — end to end, t_sample to the torque's arrival; the timer's wake-up lateness)"
     );
-    // Paired differences.
+    let find =
+        |kind: Kind, load: Option<Load>| arms.iter().position(|x| x.kind == kind && x.load == load);
+    let pairs = paired(a, arms, labels, segs);
+    let (lp, bare) = (find(Kind::Loop, None), find(Kind::Bare, None));
+    let causes = notes(a, rate, arms, labels, segs);
+    let targets = match (lp, bare) {
+        (Some(l), Some(b)) => targets(&segs[l], &segs[b], &hists[l], &hists[b]),
+        _ => Value::Null,
+    };
+    Ok(
+        json!({"rate_hz": rate, "arms": arms_json, "paired": pairs, "loop_causes": causes, "targets": targets}),
+    )
+}
+
+/// One arm's line of the table, its merged histogram (saved beside the summary) and its JSON.
+fn arm_summary(
+    a: &Args,
+    rate: f64,
+    arm: &Arm,
+    label: &str,
+    s: &[Seg],
+) -> Result<(Histogram<u64>, Value), String> {
+    let timer = arm.kind == Kind::Timer;
+    let h = merged(s, timer);
+    let hp = a.out.join(format!("{rate}-{label}.hdr"));
+    save_hdr(&h, &hp)?;
+    let q = |x: f64| h.value_at_quantile(x) as f64 / 1e3;
+    let miss = Interval::of(&col(s, |x| x.miss_pct));
+    let max = col(s, |x| x.miss_pct).into_iter().fold(0.0, f64::max);
+    let ev = Interval::of(&col(s, |x| x.events_per_min));
+    let solve50 = col(s, |x| x.solve_p50_us);
+    let solve99 = col(s, |x| x.solve_p99_us);
+    println!(
+        "{:<14} | {:>8.3} {:>8.3} | {:>9.1} | {:>8.1} {:>8.1} {:>8.1} | {:>8.1} {:>8.1}",
+        label,
+        miss.mean,
+        max,
+        ev.mean,
+        q(0.5),
+        q(0.99),
+        q(0.999),
+        med(solve50.clone()),
+        med(solve99.clone())
+    );
+    let v = json!({
+        "histogram": hp.file_name().map(|f| f.to_string_lossy().to_string()),
+        "what": if timer { "timer wake-up lateness" } else { "end to end" },
+        "miss_pct": col(s, |x| x.miss_pct), "events_per_min": col(s, |x| x.events_per_min),
+        "p50_us": col(s, |x| x.p50_us), "p99_us": col(s, |x| x.p99_us), "p999_us": col(s, |x| x.p999_us),
+        "merged_us": {"p50": q(0.5), "p99": q(0.99), "p99_9": q(0.999), "max": h.max() as f64 / 1e3},
+        "solve_p50_us": med(solve50), "solve_p99_us": med(solve99),
+        "causes": sum_counts(s, |x| &x.causes),
+        "statuses": sum_counts(s, |x| &x.statuses),
+        "ten_hz_phase": {
+            "events": s.iter().map(|x| x.ten_hz.0).sum::<u64>(),
+            "within_2_ticks_of_modal_phase": s.iter().map(|x| x.ten_hz.1).sum::<u64>(),
+        },
+    });
+    Ok((h, v))
+}
+
+/// The paired differences between the arms that answer a question, printed and as JSON.
+fn paired(a: &Args, arms: &[Arm], labels: &[String], segs: &[Vec<Seg>]) -> Vec<Value> {
     let find =
         |kind: Kind, load: Option<Load>| arms.iter().position(|x| x.kind == kind && x.load == load);
     let mut pairs = Vec::new();
@@ -549,6 +576,15 @@ fn summarise(
             }
         }
     }
+    pairs
+}
+
+/// The lines after the table: the 10 Hz phase of the miss events, the miss causes, the
+/// loaded arms' statuses; the loop arm's causes, for the JSON.
+fn notes(a: &Args, rate: f64, arms: &[Arm], labels: &[String], segs: &[Vec<Seg>]) -> Option<Value> {
+    let find =
+        |kind: Kind, load: Option<Load>| arms.iter().position(|x| x.kind == kind && x.load == load);
+    let (lp, bare) = (find(Kind::Loop, None), find(Kind::Bare, None));
     for i in [lp, bare].into_iter().flatten() {
         let (ev, near) = segs[i]
             .iter()
@@ -581,13 +617,7 @@ fn summarise(
             );
         }
     }
-    let targets = match (lp, bare) {
-        (Some(l), Some(b)) => targets(&segs[l], &segs[b], &hists[l], &hists[b]),
-        _ => Value::Null,
-    };
-    Ok(
-        json!({"rate_hz": rate, "arms": arms_json, "paired": pairs, "loop_causes": causes, "targets": targets}),
-    )
+    causes
 }
 
 fn describe(c: &Value) -> String {

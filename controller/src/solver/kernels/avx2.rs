@@ -153,59 +153,20 @@ pub(crate) unsafe fn backward_4x2<const NX: usize, const NU: usize>(
     let mut pcol = [load(&pm[0]), load(&pm[1]), load(&pm[2]), load(&pm[3])];
     let mut pv = load(&p.data.0[0]);
     let mut d = StageDerivatives::<NX, NU>::default();
-    let neg = _mm256_set1_pd(-0.0);
     let mut lambda2 = 0.0;
     for k in (0..n).rev() {
         derivatives(k, &mut d);
         // SAFETY: as above.
         let d: &StageDerivatives<4, 2> =
             unsafe { &*(&d as *const StageDerivatives<NX, NU>).cast() };
-        // P B; P A, whose transpose is A'P (P symmetric: the generic `mul(A', P)` entry by entry).
-        let pb = [comb(&pcol, &bm[0]), comb(&pcol, &bm[1])];
-        let pa = [
-            comb(&pcol, &am[0]),
-            comb(&pcol, &am[1]),
-            comb(&pcol, &am[2]),
-            comb(&pcol, &am[3]),
-        ];
-        let atp = transpose(&pa);
-        // B'P B: Σ_k [B_k0, B_k1, B_k0, B_k1] ⊙ [PB_k0, PB_k0, PB_k1, PB_k1], in the order of k.
-        let lo = _mm256_unpacklo_pd(pb[0], pb[1]); // pb0[0] pb1[0] pb0[2] pb1[2]
-        let hi = _mm256_unpackhi_pd(pb[0], pb[1]); // pb0[1] pb1[1] pb0[3] pb1[3]
-        let pbk = [
-            _mm256_permute4x64_pd::<0x50>(lo),
-            _mm256_permute4x64_pd::<0x50>(hi),
-            _mm256_permute4x64_pd::<0xFA>(lo),
-            _mm256_permute4x64_pd::<0xFA>(hi),
-        ];
-        let mut quu = _mm256_mul_pd(bb[0], pbk[0]);
-        for j in 1..4 {
-            quu = _mm256_add_pd(quu, _mm256_mul_pd(bb[j], pbk[j]));
-        }
-        // SAFETY: R's storage is 2 × 2 contiguous f64s.
-        quu = _mm256_add_pd(quu, unsafe { _mm256_loadu_pd(d.R.data.0.as_ptr().cast()) });
-        // B'p + r (two lanes), A'p + q.
-        let pl = lanes(pv);
-        let mut qu = _mm_mul_pd(bt[0], _mm256_castpd256_pd128(pl[0]));
-        for j in 1..4 {
-            qu = _mm_add_pd(qu, _mm_mul_pd(bt[j], _mm256_castpd256_pd128(pl[j])));
-        }
-        // SAFETY: r is 2 contiguous f64s.
-        qu = _mm_add_pd(qu, unsafe { _mm_loadu_pd(d.r.data.0[0].as_ptr()) });
-        let qx = _mm256_add_pd(comb_v(&at, &pl), load(&d.q.data.0[0]));
-        // Qux' = A'P B + S' (S stored as [S00 S10 S01 S11 | S02 S12 S03 S13]).
-        // SAFETY: S's storage is 2 × 4 contiguous f64s.
-        let (s_lo, s_hi) = unsafe {
-            let s = d.S.data.0.as_ptr().cast::<f64>();
-            (_mm256_loadu_pd(s), _mm256_loadu_pd(s.add(4)))
-        };
-        let srow0 = _mm256_permute4x64_pd::<0xD8>(_mm256_unpacklo_pd(s_lo, s_hi));
-        let srow1 = _mm256_permute4x64_pd::<0xD8>(_mm256_unpackhi_pd(s_lo, s_hi));
-        let quxt0 = _mm256_add_pd(comb(&atp, &bm[0]), srow0);
-        let quxt1 = _mm256_add_pd(comb(&atp, &bm[1]), srow1);
-        // Qxx = A'P A + Q (its lower triangle is what is read).
-        let qm = &d.Q.data.0;
-        let qxx = [0, 1, 2, 3].map(|c| _mm256_add_pd(comb(&atp, &am[c]), load(&qm[c])));
+        let Expanded {
+            quu,
+            qu,
+            qx,
+            quxt0,
+            quxt1,
+            qxx,
+        } = expand(&pcol, pv, am, bm, &at, &bb, &bt, d);
 
         // Quu = L D L' (unit L: l10; D_1 = det / q00), as the generic `ldl`.
         let (lo, hi) = (_mm256_castpd256_pd128(quu), _mm256_extractf128_pd::<1>(quu));
@@ -257,23 +218,17 @@ pub(crate) unsafe fn backward_4x2<const NX: usize, const NU: usize>(
             _mm256_sub_pd(qx, _mm256_mul_pd(yt0, _mm256_set1_pd(zv0))),
             _mm256_mul_pd(yt1, _mm256_set1_pd(zv1)),
         );
-        // K (2 × 4, column-major: [K00 K10 K01 K11 | K02 K12 K03 K13]) = −[xt0 xt1]'.
-        let lo = _mm256_unpacklo_pd(xt0, xt1); // x0[0] x1[0] x0[2] x1[2]
-        let hi = _mm256_unpackhi_pd(xt0, xt1); // x0[1] x1[1] x0[3] x1[3]
-        let k01 = _mm256_xor_pd(_mm256_permute2f128_pd::<0x20>(lo, hi), neg);
-        let k23 = _mm256_xor_pd(_mm256_permute2f128_pd::<0x31>(lo, hi), neg);
-        // SAFETY: K's storage is 2 × 4 contiguous f64s (NX = 4, NU = 2); k is 2 f64s.
+        // SAFETY: gain, feedforward, factor have n entries, k < n (asserted above).
         unsafe {
-            let kp = gain[k].data.0.as_mut_ptr().cast::<f64>();
-            _mm256_storeu_pd(kp, k01);
-            _mm256_storeu_pd(kp.add(4), k23);
-            let fp = feedforward[k].data.0.as_mut_ptr().cast::<f64>();
-            *fp = -kf0;
-            *fp.add(1) = -kf1;
-            // [D⁻¹_0, l10 | 0, D⁻¹_1], column-major.
-            let lp = factor[k].data.0.as_mut_ptr().cast::<f64>();
-            _mm256_storeu_pd(lp, _mm256_set_pd(dinv1, 0.0, l10, dinv0));
-        }
+            store_stage(
+                &mut gain[k],
+                &mut feedforward[k],
+                &mut factor[k],
+                [xt0, xt1],
+                [kf0, kf1],
+                [dinv0, l10, dinv1],
+            )
+        };
         lambda2 += yv0 * zv0 + yv1 * zv1;
     }
     for c in 0..4 {
@@ -281,6 +236,123 @@ pub(crate) unsafe fn backward_4x2<const NX: usize, const NU: usize>(
     }
     store(&mut p.data.0[0], pv);
     Some(lambda2)
+}
+
+/// One stage's quadratic model from the next stage's `(P, p)` (`pcol`, `pv`), as the generic
+/// kernel's `expand`: `Quu` (2 × 2 in one register), `qu`, `qx`, `Qux'`'s two columns, `Qxx`.
+struct Expanded {
+    quu: __m256d,
+    qu: __m128d,
+    qx: __m256d,
+    quxt0: __m256d,
+    quxt1: __m256d,
+    qxx: [__m256d; 4],
+}
+
+#[inline]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+fn expand(
+    pcol: &[__m256d; 4],
+    pv: __m256d,
+    am: &[[f64; 4]; 4],
+    bm: &[[f64; 4]; 2],
+    at: &[__m256d; 4],
+    bb: &[__m256d; 4],
+    bt: &[__m128d; 4],
+    d: &StageDerivatives<4, 2>,
+) -> Expanded {
+    // P B; P A, whose transpose is A'P (P symmetric: the generic `mul(A', P)` entry by entry).
+    let pb = [comb(pcol, &bm[0]), comb(pcol, &bm[1])];
+    let pa = [
+        comb(pcol, &am[0]),
+        comb(pcol, &am[1]),
+        comb(pcol, &am[2]),
+        comb(pcol, &am[3]),
+    ];
+    let atp = transpose(&pa);
+    // B'P B: Σ_k [B_k0, B_k1, B_k0, B_k1] ⊙ [PB_k0, PB_k0, PB_k1, PB_k1], in the order of k.
+    let lo = _mm256_unpacklo_pd(pb[0], pb[1]); // pb0[0] pb1[0] pb0[2] pb1[2]
+    let hi = _mm256_unpackhi_pd(pb[0], pb[1]); // pb0[1] pb1[1] pb0[3] pb1[3]
+    let pbk = [
+        _mm256_permute4x64_pd::<0x50>(lo),
+        _mm256_permute4x64_pd::<0x50>(hi),
+        _mm256_permute4x64_pd::<0xFA>(lo),
+        _mm256_permute4x64_pd::<0xFA>(hi),
+    ];
+    let mut quu = _mm256_mul_pd(bb[0], pbk[0]);
+    for j in 1..4 {
+        quu = _mm256_add_pd(quu, _mm256_mul_pd(bb[j], pbk[j]));
+    }
+    // SAFETY: R's storage is 2 × 2 contiguous f64s.
+    quu = _mm256_add_pd(quu, unsafe { _mm256_loadu_pd(d.R.data.0.as_ptr().cast()) });
+    // B'p + r (two lanes), A'p + q.
+    let pl = lanes(pv);
+    let mut qu = _mm_mul_pd(bt[0], _mm256_castpd256_pd128(pl[0]));
+    for j in 1..4 {
+        qu = _mm_add_pd(qu, _mm_mul_pd(bt[j], _mm256_castpd256_pd128(pl[j])));
+    }
+    // SAFETY: r is 2 contiguous f64s.
+    qu = _mm_add_pd(qu, unsafe { _mm_loadu_pd(d.r.data.0[0].as_ptr()) });
+    let qx = _mm256_add_pd(comb_v(at, &pl), load(&d.q.data.0[0]));
+    // Qux' = A'P B + S' (S stored as [S00 S10 S01 S11 | S02 S12 S03 S13]).
+    // SAFETY: S's storage is 2 × 4 contiguous f64s.
+    let (s_lo, s_hi) = unsafe {
+        let s = d.S.data.0.as_ptr().cast::<f64>();
+        (_mm256_loadu_pd(s), _mm256_loadu_pd(s.add(4)))
+    };
+    let srow0 = _mm256_permute4x64_pd::<0xD8>(_mm256_unpacklo_pd(s_lo, s_hi));
+    let srow1 = _mm256_permute4x64_pd::<0xD8>(_mm256_unpackhi_pd(s_lo, s_hi));
+    let quxt0 = _mm256_add_pd(comb(&atp, &bm[0]), srow0);
+    let quxt1 = _mm256_add_pd(comb(&atp, &bm[1]), srow1);
+    // Qxx = A'P A + Q (its lower triangle is what is read).
+    let qm = &d.Q.data.0;
+    let qxx = [0, 1, 2, 3].map(|c| _mm256_add_pd(comb(&atp, &am[c]), load(&qm[c])));
+
+    Expanded {
+        quu,
+        qu,
+        qx,
+        quxt0,
+        quxt1,
+        qxx,
+    }
+}
+
+/// Writes a stage's `K` (`−[xt0 xt1]'`), `k` (`−kf`) and factor (`[D⁻¹_0, l10 | 0, D⁻¹_1]`,
+/// column-major; `f` is `[D⁻¹_0, l10, D⁻¹_1]`).
+///
+/// # Safety
+/// The CPU has AVX2; `NX = 4`, `NU = 2`.
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn store_stage<const NX: usize, const NU: usize>(
+    gain: &mut SMatrix<f64, NU, NX>,
+    feedforward: &mut SVector<f64, NU>,
+    factor: &mut SMatrix<f64, NU, NU>,
+    xt: [__m256d; 2],
+    kf: [f64; 2],
+    f: [f64; 3],
+) {
+    let (xt0, xt1) = (xt[0], xt[1]);
+    let neg = _mm256_set1_pd(-0.0);
+    // K (2 × 4, column-major: [K00 K10 K01 K11 | K02 K12 K03 K13]) = −[xt0 xt1]'.
+    let lo = _mm256_unpacklo_pd(xt0, xt1); // x0[0] x1[0] x0[2] x1[2]
+    let hi = _mm256_unpackhi_pd(xt0, xt1); // x0[1] x1[1] x0[3] x1[3]
+    let k01 = _mm256_xor_pd(_mm256_permute2f128_pd::<0x20>(lo, hi), neg);
+    let k23 = _mm256_xor_pd(_mm256_permute2f128_pd::<0x31>(lo, hi), neg);
+    // SAFETY: K's storage is 2 × 4 contiguous f64s (NX = 4, NU = 2); k is 2 f64s.
+    unsafe {
+        let kp = gain.data.0.as_mut_ptr().cast::<f64>();
+        _mm256_storeu_pd(kp, k01);
+        _mm256_storeu_pd(kp.add(4), k23);
+        let fp = feedforward.data.0.as_mut_ptr().cast::<f64>();
+        *fp = -kf[0];
+        *fp.add(1) = -kf[1];
+        // [D⁻¹_0, l10 | 0, D⁻¹_1], column-major.
+        let lp = factor.data.0.as_mut_ptr().cast::<f64>();
+        _mm256_storeu_pd(lp, _mm256_set_pd(f[2], 0.0, f[1], f[0]));
+    }
 }
 
 /// The closed-loop trial of the line searches (`line_search::closed_loop_trial`) for 4 states
