@@ -206,33 +206,9 @@ impl<const NX: usize, const NU: usize> StageTerm<NX, NU> {
     }
 }
 
-/// The gradient and Hessian of a stage cost at `(x, u)`:
-/// `ℓ ≈ ℓ0 + q'dx + r'du + ½ [dx; du]' [[Q, S'], [S, R]] [dx; du]`.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct StageDerivatives<const NX: usize, const NU: usize> {
-    /// `∂ℓ/∂x`.
-    pub q: SVector<f64, NX>,
-    /// `∂ℓ/∂u`.
-    pub r: SVector<f64, NU>,
-    /// `∂²ℓ/∂x²`.
-    pub Q: SMatrix<f64, NX, NX>,
-    /// `∂²ℓ/∂u∂x`.
-    pub S: SMatrix<f64, NU, NX>,
-    /// `∂²ℓ/∂u²`.
-    pub R: SMatrix<f64, NU, NU>,
-}
-
-impl<const NX: usize, const NU: usize> Default for StageDerivatives<NX, NU> {
-    fn default() -> Self {
-        StageDerivatives {
-            q: SVector::zeros(),
-            r: SVector::zeros(),
-            Q: SMatrix::zeros(),
-            S: SMatrix::zeros(),
-            R: SMatrix::zeros(),
-        }
-    }
-}
+/// The stage cost's derivatives are the kernels' input type (defined with them, so the
+/// kernels stand on nothing of the problem's).
+pub use crate::solver::kernels::StageDerivatives;
 
 /// Why a problem could not be built.
 #[derive(Debug, thiserror::Error, PartialEq)]

@@ -12,8 +12,35 @@
 //! `Z = D⁻¹ Y`, `z = D⁻¹ y`, the gains are `K = −L'⁻¹ Z`, `k = −L'⁻¹ z`, and the value
 //! function `P = Qxx − Y'Z`, `p = qx − Y'z` (which is `Qxx + Qux'K`, `qx + Qux'k`).
 
-use crate::problem::StageDerivatives;
 use nalgebra::{SMatrix, SVector};
+
+/// The gradient and Hessian of a stage cost at `(x, u)`:
+/// `ℓ ≈ ℓ0 + q'dx + r'du + ½ [dx; du]' [[Q, S'], [S, R]] [dx; du]`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StageDerivatives<const NX: usize, const NU: usize> {
+    /// `∂ℓ/∂x`.
+    pub q: SVector<f64, NX>,
+    /// `∂ℓ/∂u`.
+    pub r: SVector<f64, NU>,
+    /// `∂²ℓ/∂x²`.
+    pub Q: SMatrix<f64, NX, NX>,
+    /// `∂²ℓ/∂u∂x`.
+    pub S: SMatrix<f64, NU, NX>,
+    /// `∂²ℓ/∂u²`.
+    pub R: SMatrix<f64, NU, NU>,
+}
+
+impl<const NX: usize, const NU: usize> Default for StageDerivatives<NX, NU> {
+    fn default() -> Self {
+        StageDerivatives {
+            q: SVector::zeros(),
+            r: SVector::zeros(),
+            Q: SMatrix::zeros(),
+            S: SMatrix::zeros(),
+            R: SMatrix::zeros(),
+        }
+    }
+}
 
 /// A column-major `R × C` array.
 type Cm<const R: usize, const C: usize> = [[f64; R]; C];

@@ -8,8 +8,9 @@
 
 use nalgebra::{Matrix3, Vector3};
 use stance_common::clock::monotonic_ns;
+use stance_common::limits::Plausible;
 use stance_common::signals::stop_requested;
-use stance_common::wire::messages::{Estimate, Measurement, Torque};
+use stance_common::wire::messages::{Estimate, Measurement, Reject, Torque};
 use stance_common::wire::services::{self, ChannelPayload, Receiver};
 use stance_common::{Model, Scenario};
 use stance_loop::core::{Failure, Role};
@@ -22,65 +23,60 @@ struct Obs {
     t_sample_ns: u64,
     t_publish_ns: u64,
     received_ns: u64,
-    lengths_ok: bool,
-    finite: bool,
+    /// Why the loop would refuse it, by the wire's own rules (its length, its values, its
+    /// time stamps, what no body can do), the sequence rule left to [`findings`].
+    refused: Option<Reject>,
     /// Plant only: the first joint's angle and rate, and the torque applied at it.
     joint: Option<(f64, f64, f64)>,
 }
 
 /// What one payload type gives the checks.
 trait Observe: ChannelPayload {
-    fn observe(&self, model: &Model, received_ns: u64) -> Obs;
+    fn observe(&self, model: &Model, plausible: &Plausible, received_ns: u64) -> Obs;
 }
 
 impl Observe for Measurement {
-    fn observe(&self, model: &Model, received_ns: u64) -> Obs {
+    fn observe(&self, model: &Model, plausible: &Plausible, received_ns: u64) -> Obs {
         let (nx, nu) = (model.nx(), model.nu());
-        let lengths_ok = self.n_states as usize == nx && self.n_inputs as usize == nu;
-        let finite = self
-            .y
-            .iter()
-            .chain(&self.applied_torque_nm)
-            .all(|v| v.is_finite());
+        let refused = self
+            .check(nx, nu, None, received_ns)
+            .and_then(|()| plausible.measurement(self))
+            .err();
         Obs {
             seq: self.seq,
             t_sample_ns: self.t_sample_ns,
             t_publish_ns: self.t_publish_ns,
             received_ns,
-            lengths_ok,
-            finite,
+            refused,
             joint: Some((self.y[0], self.y[nu], self.applied_torque_nm[0])),
         }
     }
 }
 
 impl Observe for Estimate {
-    fn observe(&self, model: &Model, received_ns: u64) -> Obs {
+    fn observe(&self, model: &Model, plausible: &Plausible, received_ns: u64) -> Obs {
         Obs {
             seq: self.seq,
             t_sample_ns: self.t_sample_ns,
             t_publish_ns: self.t_publish_ns,
             received_ns,
-            lengths_ok: self.n_states as usize == model.nx(),
-            finite: self
-                .x_control
-                .iter()
-                .chain(&self.x_now)
-                .all(|v| v.is_finite()),
+            refused: self
+                .check(model.nx(), None, received_ns)
+                .and_then(|()| plausible.estimate(self))
+                .err(),
             joint: None,
         }
     }
 }
 
 impl Observe for Torque {
-    fn observe(&self, model: &Model, received_ns: u64) -> Obs {
+    fn observe(&self, model: &Model, _: &Plausible, received_ns: u64) -> Obs {
         Obs {
             seq: self.seq,
             t_sample_ns: self.t_sample_ns,
             t_publish_ns: self.t_publish_ns,
             received_ns,
-            lengths_ok: self.n_inputs as usize == model.nu(),
-            finite: self.torque_nm.iter().all(|v| v.is_finite()),
+            refused: self.check(model.nu(), None, received_ns).err(),
             joint: None,
         }
     }
@@ -97,16 +93,15 @@ pub fn run(role: Role, instance: &str, scenario: &Path, seconds: f64) -> Result<
     }
     stance_common::signals::install();
     let node = services::node("checker", instance)?;
-    let model = s.model();
     let window = Duration::from_secs_f64(seconds);
     let obs = match role {
-        Role::Plant => collect::<Measurement>(&node, instance, &model, window)?,
-        Role::Estimator => collect::<Estimate>(&node, instance, &model, window)?,
-        Role::Controller => collect::<Torque>(&node, instance, &model, window)?,
+        Role::Plant => collect::<Measurement>(&node, instance, &s, window)?,
+        Role::Estimator => collect::<Estimate>(&node, instance, &s, window)?,
+        Role::Controller => collect::<Torque>(&node, instance, &s, window)?,
     };
     println!(
         "check-peer: the {role} on stance/{instance}/{}: {} samples in {seconds} s",
-        role.publishes(),
+        role.publishes().as_str(),
         obs.len()
     );
     let problems = findings(role, &s, &obs);
@@ -134,16 +129,18 @@ pub fn run(role: Role, instance: &str, scenario: &Path, seconds: f64) -> Result<
 fn collect<T: Observe>(
     node: &services::NodeHandle,
     instance: &str,
-    model: &Model,
+    scenario: &Scenario,
     window: Duration,
 ) -> Result<Vec<Obs>, Failure> {
     let rx = Receiver::<T>::new(node, instance)?;
+    let model = scenario.model();
+    let plausible = Plausible::for_scenario(scenario);
     let t0 = Instant::now();
     let mut out = Vec::new();
     while t0.elapsed() < window && !stop_requested() {
         rx.wait(Duration::from_millis(20))?;
         while let Some(v) = rx.take()? {
-            out.push(v.observe(model, monotonic_ns()));
+            out.push(v.observe(&model, &plausible, monotonic_ns()));
         }
     }
     Ok(out)
@@ -209,22 +206,30 @@ fn findings(role: Role, s: &Scenario, obs: &[Obs]) -> Vec<String> {
             "{future} samples with t_publish_ns in the future (not CLOCK_MONOTONIC?)"
         ));
     }
-    let bad_len = obs.iter().filter(|o| !o.lengths_ok).count();
-    if bad_len > 0 {
-        p.push(format!(
-            "{bad_len} samples with length fields that are not the model's ({} states, {} inputs)",
-            s.model().nx(),
-            s.model().nu()
-        ));
-    }
-    let nonfinite = obs.iter().filter(|o| !o.finite).count();
-    if nonfinite > 0 {
-        p.push(format!("{nonfinite} samples with a NaN or infinite value"));
-    }
+    p.extend(refusals(s, obs));
     if role == Role::Plant {
         p.extend(torque_sign(s, obs));
     }
     p
+}
+
+/// The samples the loop would refuse, by kind (the wire's rules, `docs/protocol.md`).
+fn refusals(s: &Scenario, obs: &[Obs]) -> Option<String> {
+    let kinds: Vec<String> = Reject::ALL
+        .iter()
+        .map(|k| (k, obs.iter().filter(|o| o.refused == Some(*k)).count()))
+        .filter(|(_, n)| *n > 0)
+        .map(|(k, n)| format!("{} {n}", k.as_str()))
+        .collect();
+    let n = obs.iter().filter(|o| o.refused.is_some()).count();
+    (n > 0).then(|| {
+        format!(
+            "{n} samples the loop refuses ({}; the model has {} states, {} inputs; docs/protocol.md)",
+            kinds.join(", "),
+            s.model().nx(),
+            s.model().nu()
+        )
+    })
 }
 
 /// A plant's sign of torque: the first joint's acceleration `(ω_{k+1} - ω_k) / δ` regressed
@@ -263,4 +268,67 @@ fn torque_sign(s: &Scenario, obs: &[Obs]) -> Option<String> {
             "the body accelerates against the torque applied (fitted {b:.3e} rad/s² per N·m, the model's {expected:.3e}): the plant is wired backwards (docs/protocol.md, signs)"
         )
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use stance_common::wire::messages::{MAX_INPUTS, MAX_STATES, NO_ANSWER};
+
+    fn scenario() -> Scenario {
+        Scenario::load(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../scenarios/sip-2-2-transient.toml"
+        ))
+        .unwrap()
+    }
+
+    #[test]
+    fn a_sample_is_refused_by_the_loops_own_rules_and_named_by_kind() {
+        let s = scenario();
+        let (model, plausible) = (s.model(), Plausible::for_scenario(&s));
+        let now = monotonic_ns();
+        let good = Measurement {
+            seq: 1,
+            t_sample_ns: now,
+            t_publish_ns: now,
+            n_states: 2,
+            n_inputs: 1,
+            y: [0.0; MAX_STATES],
+            applied_torque_nm: [0.0; MAX_INPUTS],
+            answered_seq: NO_ANSWER,
+        };
+        let mut nan = good;
+        nan.y[1] = f64::NAN;
+        let mut long = good;
+        long.n_states = 7;
+        let mut absurd = good;
+        absurd.y[0] = 1e20;
+        // Padding beyond the valid length is not the loop's business, nor check-peer's.
+        let mut padded = good;
+        padded.y[5] = f64::NAN;
+        let obs: Vec<Obs> = [good, nan, long, absurd, padded]
+            .iter()
+            .map(|m| m.observe(&model, &plausible, now))
+            .collect();
+        let refused: Vec<_> = obs.iter().map(|o| o.refused).collect();
+        assert_eq!(
+            refused,
+            [
+                None,
+                Some(Reject::NonFinite),
+                Some(Reject::BadLength),
+                Some(Reject::Implausible),
+                None
+            ]
+        );
+        let line = refusals(&s, &obs).unwrap();
+        assert!(
+            line.starts_with(
+                "3 samples the loop refuses (non_finite 1, bad_length 1, implausible 1;"
+            ),
+            "{line}"
+        );
+        assert_eq!(refusals(&s, &obs[..1]), None);
+    }
 }

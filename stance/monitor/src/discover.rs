@@ -6,6 +6,8 @@
 
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
+use stance_common::wire::services::Channel;
+use stance_common::wire::stats::StatsRole;
 use std::collections::{BTreeMap, BTreeSet};
 
 /// A live node attached to an instance's services.
@@ -16,7 +18,7 @@ pub struct Process {
     /// Its process.
     pub pid: u32,
     /// `plant`, `estimator`, `controller`, or none (a monitor, a probe, ...).
-    pub role: Option<&'static str>,
+    pub role: Option<StatsRole>,
     /// Whether the role came from the node's name (a stance process) rather than its channels.
     pub named: bool,
     /// The channels it is attached to.
@@ -74,22 +76,27 @@ pub fn instances() -> BTreeMap<String, Vec<Process>> {
         .collect()
 }
 
-fn role_of_name(node: &str, instance: &str) -> Option<&'static str> {
+/// The role a loop process's node name says (`stance-<role>-<instance>`).
+fn role_of_name(node: &str, instance: &str) -> Option<StatsRole> {
     let role = node
         .strip_prefix("stance-")?
         .strip_suffix(instance)?
         .strip_suffix('-')?;
-    ["plant", "estimator", "controller"]
-        .into_iter()
-        .find(|r| *r == role)
+    StatsRole::ALL.into_iter().find(|r| r.as_str() == role)
 }
 
-fn role_of_channels(c: &BTreeSet<String>) -> Option<&'static str> {
-    let has = |n: &str| c.contains(n);
-    match (has("measurement"), has("estimate"), has("torque")) {
-        (true, false, true) => Some("plant"),
-        (true, true, true) => Some("estimator"),
-        (false, true, true) => Some("controller"),
+/// The role whose ports a process holds: the plant publishes measurements and takes torques,
+/// the estimator all three, the controller estimates and torques.
+fn role_of_channels(c: &BTreeSet<String>) -> Option<StatsRole> {
+    let has = |n: Channel| c.contains(n.as_str());
+    match (
+        has(Channel::Measurement),
+        has(Channel::Estimate),
+        has(Channel::Torque),
+    ) {
+        (true, false, true) => Some(StatsRole::Plant),
+        (true, true, true) => Some(StatsRole::Estimator),
+        (false, true, true) => Some(StatsRole::Controller),
         _ => None,
     }
 }
@@ -100,21 +107,24 @@ mod tests {
 
     #[test]
     fn roles_from_names_and_from_channels() {
-        assert_eq!(role_of_name("stance-plant-a-b", "a-b"), Some("plant"));
+        assert_eq!(
+            role_of_name("stance-plant-a-b", "a-b"),
+            Some(StatsRole::Plant)
+        );
         assert_eq!(role_of_name("stance-monitor-a", "a"), None);
         assert_eq!(role_of_name("stance-plant-ab", "b"), None);
         let set = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<BTreeSet<_>>();
         assert_eq!(
             role_of_channels(&set(&["measurement", "torque"])),
-            Some("plant")
+            Some(StatsRole::Plant)
         );
         assert_eq!(
             role_of_channels(&set(&["measurement", "estimate", "torque"])),
-            Some("estimator")
+            Some(StatsRole::Estimator)
         );
         assert_eq!(
             role_of_channels(&set(&["estimate", "torque"])),
-            Some("controller")
+            Some(StatsRole::Controller)
         );
         assert_eq!(role_of_channels(&set(&["measurement"])), None);
     }

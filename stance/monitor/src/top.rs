@@ -109,7 +109,7 @@ impl Monitor {
                 let role = r.as_str();
                 // A stance process of the role first (a restarted one: the newest incarnation).
                 let mut cands: Vec<&Process> =
-                    procs.iter().filter(|p| p.role == Some(role)).collect();
+                    procs.iter().filter(|p| p.role == Some(*r)).collect();
                 cands.sort_by_key(|p| {
                     (
                         p.named,

@@ -13,7 +13,7 @@
 //! summed in the same order), and the two symmetrisations the generic stage makes of `Qxx` and
 //! `Quu` are left out (only their lower triangles are read before `P` is mirrored).
 
-use crate::problem::StageDerivatives;
+use super::StageDerivatives;
 use core::arch::x86_64::*;
 use nalgebra::{SMatrix, SVector};
 

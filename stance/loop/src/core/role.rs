@@ -1,5 +1,7 @@
 //! The loop's three roles and the names of their files in a run directory.
 
+use stance_common::wire::services::Channel;
+
 /// One of the loop's three processes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, clap::ValueEnum)]
 pub enum Role {
@@ -24,12 +26,12 @@ impl Role {
         }
     }
 
-    /// The service the role publishes on (`stance/<instance>/<service>`).
-    pub fn publishes(self) -> &'static str {
+    /// The channel the role publishes on (`stance/<instance>/<channel>`).
+    pub fn publishes(self) -> Channel {
         match self {
-            Role::Plant => "measurement",
-            Role::Estimator => "estimate",
-            Role::Controller => "torque",
+            Role::Plant => Channel::Measurement,
+            Role::Estimator => Channel::Estimate,
+            Role::Controller => Channel::Torque,
         }
     }
 
@@ -53,6 +55,12 @@ impl std::fmt::Display for Role {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn each_role_publishes_its_own_channel() {
+        let names = Role::ALL.map(|r| r.publishes().as_str());
+        assert_eq!(names, ["measurement", "estimate", "torque"]);
+    }
 
     #[test]
     fn file_stems_name_restarts() {

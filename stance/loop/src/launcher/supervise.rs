@@ -111,7 +111,7 @@ impl ExternalWatch {
     pub fn new(role: Role, instance: &str) -> Result<Self, Failure> {
         eprintln!(
             "stance: waiting for an external {role} on instance `{instance}` (stance/{instance}/{}; up to {} s; see docs/protocol.md)",
-            role.publishes(),
+            role.publishes().as_str(),
             EXTERNAL_TIMEOUT.as_secs()
         );
         let node = services::node("launcher", instance)?;
@@ -123,7 +123,7 @@ impl ExternalWatch {
             eprintln!(
                 "stance: removed the stale iceoryx2 resources of {} dead node(s) on stance/{instance}/{}",
                 stale.len(),
-                role.publishes()
+                role.publishes().as_str()
             );
         }
         Ok(ExternalWatch {
