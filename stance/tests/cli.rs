@@ -337,3 +337,25 @@ fn a_dare_without_a_solution_is_a_bad_scenario_naming_its_keys() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `stance tunnel` without the tunnel's binary beside it (the tunnel is a package of its own,
+/// so `cargo build -p stance` does not build it) says the one command that builds it.
+#[test]
+fn the_tunnel_command_without_its_binary_says_how_to_build_it() {
+    let dir = std::env::temp_dir().join(format!("stance-no-tunnel-{}", std::process::id()));
+    let debug = dir.join("debug");
+    std::fs::create_dir_all(&debug).unwrap();
+    let exe = debug.join("stance");
+    std::fs::copy(env!("CARGO_BIN_EXE_stance"), &exe).unwrap();
+    let out = Command::new(&exe)
+        .args(["tunnel", "--instance", "x", "--listen", "tcp/127.0.0.1:0"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("the tunnel is not built") && err.contains("`cargo build -p stance-tunnel`"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
