@@ -49,6 +49,11 @@ fn mode_parser() -> impl clap::builder::TypedValueParser<Value = Mode> {
     one_of(Mode::ALL, Mode::as_str)
 }
 
+/// `--role plant|estimator|controller` (and `--external ROLE`).
+fn role_parser() -> impl clap::builder::TypedValueParser<Value = Role> {
+    one_of(Role::ALL, Role::as_str)
+}
+
 /// `--line-search armijo|exact`.
 fn line_search_parser() -> impl clap::builder::TypedValueParser<Value = LineSearchKind> {
     one_of(LineSearchKind::ALL, LineSearchKind::as_str)
@@ -229,7 +234,7 @@ pub struct RunCli {
     pub bare: bool,
     /// Leave this role to an external program (docs/protocol.md): start the other two
     /// and wait for it.
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = role_parser())]
     pub external: Option<Role>,
     /// The plant is on another host: start the estimator and controller here and reach
     /// the plant through `stance tunnel` (docs/cross-host.md). The run ends when the
@@ -418,7 +423,7 @@ pub struct ReplayCli {
     /// An MCAP file from `stance record` or `stance run --record`.
     pub file: PathBuf,
     /// The role to replay.
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = role_parser())]
     pub role: Role,
     /// The scenario to run it on (default: the one stored in the recording).
     #[arg(long)]
@@ -437,7 +442,7 @@ pub struct CheckPeerCli {
     /// The scenario the loop runs (TOML).
     pub scenario: PathBuf,
     /// The role of the program to check.
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = role_parser())]
     pub role: Role,
     /// The loop's instance name.
     #[arg(long)]
