@@ -209,14 +209,15 @@ fn the_loop_step_code_allocates_nothing_after_start_up() {
 #[test]
 fn the_live_statistics_allocate_nothing_after_start_up() {
     use stance_common::measures::histograms::Recorder;
+    use stance_common::wire::role::Role;
     use stance_common::wire::services::{self, Sender};
-    use stance_common::wire::stats::{MissEvents, Stats, StatsRole, StatsWindow, Totals};
+    use stance_common::wire::stats::{MissEvents, Stats, StatsWindow, Totals};
     let instance = format!("noalloc{}", std::process::id());
     let node = services::node("plant", &instance).unwrap();
     let tx = Sender::<Stats>::new(&node, &instance).unwrap();
     // A subscriber, so the samples are delivered somewhere.
     let rx = services::Receiver::<Stats>::new(&node, &instance).unwrap();
-    let mut w = StatsWindow::new(StatsRole::Plant, 0, 1000.0).unwrap();
+    let mut w = StatsWindow::new(Role::Plant, 0, 1000.0).unwrap();
     let [mut h0, mut h1, mut h2, mut h3] = [
         "end_to_end",
         "torque_hop",

@@ -2,15 +2,17 @@
 
 use super::services::Channel;
 
-/// One of the loop's three processes.
+/// One of the loop's three processes; its discriminant is its code on the wire
+/// (`Stats::role`, docs/protocol.md).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[repr(u32)]
 pub enum Role {
     /// The plant (owns the clock).
-    Plant,
+    Plant = 0,
     /// The estimator.
-    Estimator,
+    Estimator = 1,
     /// The controller.
-    Controller,
+    Controller = 2,
 }
 
 impl Role {
@@ -24,6 +26,11 @@ impl Role {
             Role::Estimator => "estimator",
             Role::Controller => "controller",
         }
+    }
+
+    /// The role of a wire code (`Stats::role`); `None` for a code no role has.
+    pub fn from_code(code: u32) -> Option<Role> {
+        Role::ALL.get(code as usize).copied()
     }
 
     /// The channel the role publishes on (`stance/<instance>/<channel>`).
@@ -60,6 +67,15 @@ mod tests {
     fn each_role_publishes_its_own_channel() {
         let names = Role::ALL.map(|r| r.publishes().as_str());
         assert_eq!(names, ["measurement", "estimate", "torque"]);
+    }
+
+    #[test]
+    fn wire_codes_round_trip_and_unknown_ones_are_none() {
+        for r in Role::ALL {
+            assert_eq!(Role::from_code(r as u32), Some(r));
+        }
+        assert_eq!(Role::from_code(3), None);
+        assert_eq!(Role::from_code(u32::MAX), None);
     }
 
     #[test]

@@ -10,6 +10,7 @@
 
 use crate::clock::monotonic_ns;
 use crate::measures::histograms::Recorder;
+use crate::wire::role::Role;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Hops a [`Stats`] sample holds.
@@ -20,39 +21,6 @@ pub const MAX_STATUSES: usize = 8;
 pub const HOP_NAME_LEN: usize = 24;
 /// A count the publishing role does not know (the controller never sees deadline misses).
 pub const UNKNOWN: u64 = u64::MAX;
-
-/// The role of the process that published a [`Stats`] sample (`Stats::role`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-#[repr(u32)]
-pub enum StatsRole {
-    /// The plant.
-    Plant = 0,
-    /// The estimator.
-    Estimator = 1,
-    /// The controller.
-    Controller = 2,
-}
-
-impl StatsRole {
-    /// The three, in the loop's order.
-    pub const ALL: [StatsRole; 3] = [
-        StatsRole::Plant,
-        StatsRole::Estimator,
-        StatsRole::Controller,
-    ];
-    /// The role's name.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            StatsRole::Plant => "plant",
-            StatsRole::Estimator => "estimator",
-            StatsRole::Controller => "controller",
-        }
-    }
-    /// The role of a [`Stats::role`] code.
-    pub fn from_code(code: u32) -> Option<StatsRole> {
-        StatsRole::ALL.get(code as usize).copied()
-    }
-}
 
 /// One hop's last window.
 #[repr(C)]
@@ -102,7 +70,7 @@ pub struct Stats {
     pub t_publish_ns: u64,
     /// The publishing process.
     pub pid: u32,
-    /// [`StatsRole`] code.
+    /// [`Role`] code.
     pub role: u32,
     /// 0 for the first process of its role, i for its i-th restart (`stance run --restart`).
     pub incarnation: u32,
@@ -146,8 +114,8 @@ impl Stats {
         &self.hops[..(self.n_hops as usize).min(MAX_HOPS)]
     }
     /// The publishing role, if the code is known.
-    pub fn role(&self) -> Option<StatsRole> {
-        StatsRole::from_code(self.role)
+    pub fn role(&self) -> Option<Role> {
+        Role::from_code(self.role)
     }
 }
 
@@ -169,7 +137,7 @@ pub struct Totals {
 /// The loop side of the statistics: a sample made from the process's own histograms'
 /// windows ([`Recorder::windowed`]) and its totals when a window is due; no allocation.
 pub struct StatsWindow {
-    role: StatsRole,
+    role: Role,
     incarnation: u32,
     period_ns: u64,
     window_start_ns: u64,
@@ -181,7 +149,7 @@ pub struct StatsWindow {
 impl StatsWindow {
     /// A window for `role` publishing at `rate_hz` (`None` when 0: the process publishes no
     /// statistics).
-    pub fn new(role: StatsRole, incarnation: u32, rate_hz: f64) -> Option<Self> {
+    pub fn new(role: Role, incarnation: u32, rate_hz: f64) -> Option<Self> {
         if rate_hz <= 0.0 || !rate_hz.is_finite() {
             return None;
         }
@@ -288,7 +256,7 @@ mod tests {
 
     #[test]
     fn a_window_reports_its_own_values_and_starts_again() {
-        let mut w = StatsWindow::new(StatsRole::Plant, 1, 2.0).expect("publishing");
+        let mut w = StatsWindow::new(Role::Plant, 1, 2.0).expect("publishing");
         let mut e2e = Recorder::new("end_to_end", "", "ns").windowed();
         let mut hop = Recorder::new("torque_hop", "", "ns").windowed();
         let t0 = w.window_start_ns;
@@ -306,7 +274,7 @@ mod tests {
             statuses: [0; MAX_STATUSES],
         };
         let s = w.take(t0 + 500_000_000, &totals, &mut [&mut e2e, &mut hop], None);
-        assert_eq!(s.role(), Some(StatsRole::Plant));
+        assert_eq!(s.role(), Some(Role::Plant));
         assert_eq!((s.seq, s.incarnation, s.n_hops), (0, 1, 2));
         assert_eq!(s.hops()[0].name(), "end_to_end");
         assert_eq!(s.hops()[1].name(), "torque_hop");
@@ -341,7 +309,7 @@ mod tests {
 
     #[test]
     fn iterations_come_from_the_solvers_histogram() {
-        let mut w = StatsWindow::new(StatsRole::Controller, 0, 2.0).unwrap();
+        let mut w = StatsWindow::new(Role::Controller, 0, 2.0).unwrap();
         let mut it = Recorder::new("iterations", "", "iterations").windowed();
         for n in [3, 3, 4, 9] {
             it.record(n);
@@ -371,7 +339,7 @@ mod tests {
 
     #[test]
     fn no_rate_no_window() {
-        assert!(StatsWindow::new(StatsRole::Estimator, 0, 0.0).is_none());
+        assert!(StatsWindow::new(Role::Estimator, 0, 0.0).is_none());
     }
 
     #[test]

@@ -6,8 +6,8 @@
 
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
+use stance_common::wire::role::Role;
 use stance_common::wire::services::Channel;
-use stance_common::wire::stats::StatsRole;
 use std::collections::{BTreeMap, BTreeSet};
 
 /// A live node attached to an instance's services.
@@ -18,7 +18,7 @@ pub struct Process {
     /// Its process.
     pub pid: u32,
     /// `plant`, `estimator`, `controller`, or none (a monitor, a probe, ...).
-    pub role: Option<StatsRole>,
+    pub role: Option<Role>,
     /// Whether the role came from the node's name (a stance process) rather than its channels.
     pub named: bool,
     /// The channels it is attached to.
@@ -77,26 +77,26 @@ pub fn instances() -> BTreeMap<String, Vec<Process>> {
 }
 
 /// The role a loop process's node name says (`stance-<role>-<instance>`).
-fn role_of_name(node: &str, instance: &str) -> Option<StatsRole> {
+fn role_of_name(node: &str, instance: &str) -> Option<Role> {
     let role = node
         .strip_prefix("stance-")?
         .strip_suffix(instance)?
         .strip_suffix('-')?;
-    StatsRole::ALL.into_iter().find(|r| r.as_str() == role)
+    Role::ALL.into_iter().find(|r| r.as_str() == role)
 }
 
 /// The role whose ports a process holds: the plant publishes measurements and takes torques,
 /// the estimator all three, the controller estimates and torques.
-fn role_of_channels(c: &BTreeSet<String>) -> Option<StatsRole> {
+fn role_of_channels(c: &BTreeSet<String>) -> Option<Role> {
     let has = |n: Channel| c.contains(n.as_str());
     match (
         has(Channel::Measurement),
         has(Channel::Estimate),
         has(Channel::Torque),
     ) {
-        (true, false, true) => Some(StatsRole::Plant),
-        (true, true, true) => Some(StatsRole::Estimator),
-        (false, true, true) => Some(StatsRole::Controller),
+        (true, false, true) => Some(Role::Plant),
+        (true, true, true) => Some(Role::Estimator),
+        (false, true, true) => Some(Role::Controller),
         _ => None,
     }
 }
@@ -107,24 +107,21 @@ mod tests {
 
     #[test]
     fn roles_from_names_and_from_channels() {
-        assert_eq!(
-            role_of_name("stance-plant-a-b", "a-b"),
-            Some(StatsRole::Plant)
-        );
+        assert_eq!(role_of_name("stance-plant-a-b", "a-b"), Some(Role::Plant));
         assert_eq!(role_of_name("stance-monitor-a", "a"), None);
         assert_eq!(role_of_name("stance-plant-ab", "b"), None);
         let set = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<BTreeSet<_>>();
         assert_eq!(
             role_of_channels(&set(&["measurement", "torque"])),
-            Some(StatsRole::Plant)
+            Some(Role::Plant)
         );
         assert_eq!(
             role_of_channels(&set(&["measurement", "estimate", "torque"])),
-            Some(StatsRole::Estimator)
+            Some(Role::Estimator)
         );
         assert_eq!(
             role_of_channels(&set(&["estimate", "torque"])),
-            Some(StatsRole::Controller)
+            Some(Role::Controller)
         );
         assert_eq!(role_of_channels(&set(&["measurement"])), None);
     }

@@ -10,8 +10,9 @@ use super::discover::{self, Process};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use serde_json::{Value, json};
+use stance_common::wire::role::Role;
 use stance_common::wire::services::{self, NodeHandle, PubSub};
-use stance_common::wire::stats::{Stats, StatsRole, UNKNOWN};
+use stance_common::wire::stats::{Stats, UNKNOWN};
 use stance_controller::Status;
 use stance_loop::core::Failure;
 use std::collections::{BTreeMap, VecDeque};
@@ -103,7 +104,7 @@ impl Monitor {
                 .filter(|(_, at)| now.duration_since(*at) < STALE)
                 .map(|(s, _)| *s)
         };
-        let mut rows: Vec<Row> = StatsRole::ALL
+        let mut rows: Vec<Row> = Role::ALL
             .iter()
             .map(|r| {
                 let role = r.as_str();
@@ -230,7 +231,7 @@ pub fn to_json(views: &[InstanceView]) -> Value {
                         o["rejected"] = json!(s.rejected);
                         o["restarts"] = json!(s.incarnation);
                         o["hops"] = Value::Object(hops);
-                        if s.role() == Some(StatsRole::Controller) {
+                        if s.role() == Some(Role::Controller) {
                             o["statuses"] = status_counts(s);
                             o["iterations"] =
                                 json!({"p50": s.iterations_p50, "max": s.iterations_max});
@@ -305,7 +306,7 @@ pub fn cells(r: &Row) -> [String; 10] {
         (Some(p), None) => format!("no stats (node `{}`): seen by its neighbours", p.node),
         (Some(_), Some(s)) => {
             let mut n = Vec::new();
-            if s.role() == Some(StatsRole::Controller) {
+            if s.role() == Some(Role::Controller) {
                 let st: Vec<String> = Status::ALL
                     .iter()
                     .enumerate()

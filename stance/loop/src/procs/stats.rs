@@ -7,7 +7,7 @@ use stance_common::Scenario;
 use stance_common::clock::monotonic_ns;
 use stance_common::measures::histograms::Recorder;
 use stance_common::wire::services::{NodeHandle, Sender};
-use stance_common::wire::stats::{Stats, StatsRole, StatsWindow, Totals};
+use stance_common::wire::stats::{Stats, StatsWindow, Totals};
 
 /// The window and its publisher; does nothing when the scenario publishes no statistics.
 pub struct Publish {
@@ -22,11 +22,6 @@ impl Publish {
         scenario: &Scenario,
         role: Role,
     ) -> Result<Self, Failure> {
-        let role = match role {
-            Role::Plant => StatsRole::Plant,
-            Role::Estimator => StatsRole::Estimator,
-            Role::Controller => StatsRole::Controller,
-        };
         let Some(window) = StatsWindow::new(role, args.incarnation, scenario.realtime.stats_hz)
         else {
             return Ok(Publish { inner: None });
