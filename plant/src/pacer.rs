@@ -261,19 +261,14 @@ impl<const NX: usize, const NU: usize, C: Sleep> Pacer<NX, NU, C> {
         let mut found = None;
         while let Some(t) = source.take()? {
             let now = self.clock.now_ns();
-            match t.check(NU, self.seq.last(), now) {
-                Err(r) => {
-                    self.counts.rejected.count(r);
-                    self.seq.refused(r);
-                }
-                Ok(()) => {
-                    self.seq.accepted(t.seq);
-                    if t.seq == want {
-                        found = Some((t, now));
-                    } else {
-                        self.counts.stale += 1;
-                    }
-                }
+            let checked = t.check(NU, self.seq.last(), now);
+            if !self.seq.admit(t.seq, checked, &mut self.counts.rejected) {
+                continue;
+            }
+            if t.seq == want {
+                found = Some((t, now));
+            } else {
+                self.counts.stale += 1;
             }
         }
         Ok(found)

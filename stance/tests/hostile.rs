@@ -19,7 +19,7 @@ use serde_json::Value;
 use stance_common::Scenario;
 use stance_common::clock::monotonic_ns;
 use stance_common::wire::messages::{
-    MAX_INPUTS, MAX_STATES, Measurement, NO_ANSWER, SeqTracker, Torque,
+    MAX_INPUTS, MAX_STATES, Measurement, NO_ANSWER, RejectCounts, SeqTracker, Torque,
 };
 use stance_common::wire::services::{self, Receiver, Sender};
 use stance_plant::simulation::Plant;
@@ -135,7 +135,7 @@ fn plant(instance: &str, scenario: &Scenario, hostile: Option<u64>) -> PlantLog 
     let t0 = monotonic_ns() + 20_000_000;
     // As stance's own plant: a torque seq far ahead (the answer to a measurement whose seq
     // jumped) puts the later ones out of order until the tracker resynchronises.
-    let mut torque_seq = SeqTracker::default();
+    let (mut torque_seq, mut torque_rejects) = (SeqTracker::default(), RejectCounts::default());
     let mut silent_until = 0u64;
     let mut prev: Option<Measurement> = None;
     for k in 0..n {
@@ -150,15 +150,10 @@ fn plant(instance: &str, scenario: &Scenario, hostile: Option<u64>) -> PlantLog 
         let mut fresh = None;
         while let Some(t) = rx.take().unwrap() {
             log.torques.push((k, t));
-            match t.check(1, torque_seq.last(), monotonic_ns()) {
-                Err(r) => torque_seq.refused(r),
-                Ok(()) => {
-                    torque_seq.accepted(t.seq);
-                    if k > 0 && t.seq == k - 1 {
-                        fresh = Some(SVector::from([t.torque_nm[0]]));
-                        answered = k - 1;
-                    }
-                }
+            let checked = t.check(1, torque_seq.last(), monotonic_ns());
+            if torque_seq.admit(t.seq, checked, &mut torque_rejects) && k > 0 && t.seq == k - 1 {
+                fresh = Some(SVector::from([t.torque_nm[0]]));
+                answered = k - 1;
             }
         }
         // No answer in time: the body holds the last torque.

@@ -262,6 +262,27 @@ impl SeqTracker {
     pub fn resyncs(&self) -> u64 {
         self.resyncs
     }
+
+    /// The receiver's verdict on sample `seq`: an accepted one becomes the newest, a refused
+    /// one is counted by kind in `rejects` (and may resynchronise). Whether it was accepted.
+    pub fn admit(
+        &mut self,
+        seq: u64,
+        verdict: Result<(), Reject>,
+        rejects: &mut RejectCounts,
+    ) -> bool {
+        match verdict {
+            Ok(()) => {
+                self.accepted(seq);
+                true
+            }
+            Err(r) => {
+                rejects.count(r);
+                self.refused(r);
+                false
+            }
+        }
+    }
 }
 
 /// Counts of refused samples, by kind.
@@ -437,6 +458,27 @@ impl Torque {
 mod tests {
     use super::*;
     use crate::clock::monotonic_ns;
+
+    #[test]
+    fn admission_counts_refusals_by_kind_and_resynchronises_on_out_of_order_ones() {
+        let (mut t, mut r) = (SeqTracker::default(), RejectCounts::default());
+        assert!(t.admit(10, Ok(()), &mut r));
+        assert!(!t.admit(11, Err(Reject::NonFinite), &mut r));
+        assert_eq!(t.last(), Some(10), "a refused sample is not the newest");
+        for _ in 0..RESYNC_AFTER {
+            assert!(!t.admit(3, Err(Reject::OutOfOrder), &mut r));
+        }
+        assert_eq!((t.last(), t.resyncs()), (None, 1));
+        assert!(t.admit(4, Ok(()), &mut r));
+        assert_eq!(r.total(), 1 + u64::from(RESYNC_AFTER));
+        assert_eq!(
+            r.0[Reject::ALL
+                .iter()
+                .position(|k| *k == Reject::OutOfOrder)
+                .unwrap()],
+            3
+        );
+    }
 
     #[test]
     fn vectors_are_the_valid_prefix_of_the_arrays_both_ways() {

@@ -187,13 +187,10 @@ impl Intake {
             let checked = e
                 .check(NX, self.seq.last(), received)
                 .and_then(|()| self.plausible.estimate(&e));
-            if let Err(r) = checked {
-                self.rejects.count(r);
-                self.seq.refused(r);
+            if !self.seq.admit(e.seq, checked, &mut self.rejects) {
                 continue;
             }
             self.clock.accepted(e.t_publish_ns, arrival);
-            self.seq.accepted(e.seq);
             rec.hop.record(received.saturating_sub(e.t_publish_ns));
             if let Some((old, at)) = self.newest.offer((e, received)) {
                 rec.timeline(&old, at, None);

@@ -197,16 +197,13 @@ impl<const NU: usize> Intake<NU> {
         est: &mut E,
     ) -> Result<(), Failure> {
         while let Some(t) = torque.take()? {
-            match t.check(NU, self.torque_seq.last(), self.clock.now_ns()) {
-                Err(r) => {
-                    self.torque_rejects.count(r);
-                    self.torque_seq.refused(r);
-                }
-                Ok(()) => {
-                    self.torque_seq.accepted(t.seq);
-                    est.record_command(t.seq, self.limit.apply(t.command::<NU>()));
-                    self.command_seq = t.seq;
-                }
+            let checked = t.check(NU, self.torque_seq.last(), self.clock.now_ns());
+            if self
+                .torque_seq
+                .admit(t.seq, checked, &mut self.torque_rejects)
+            {
+                est.record_command(t.seq, self.limit.apply(t.command::<NU>()));
+                self.command_seq = t.seq;
             }
         }
         Ok(())
@@ -228,13 +225,10 @@ impl<const NU: usize> Intake<NU> {
             let checked = m
                 .check(NX, NU, self.seq.last(), received)
                 .and_then(|()| self.plausible.measurement(&m));
-            if let Err(r) = checked {
-                self.rejects.count(r);
-                self.seq.refused(r);
+            if !self.seq.admit(m.seq, checked, &mut self.rejects) {
                 continue;
             }
             self.clock.accepted(m.t_publish_ns, arrival);
-            self.seq.accepted(m.seq);
             rec.hop.record(received.saturating_sub(m.t_publish_ns));
             let t0 = Instant::now();
             let out = est.update(m.seq, &m.outputs::<NX>(), &m.applied::<NU>());
