@@ -7,7 +7,7 @@
 
 use crate::from_scenario::{self, SetupError};
 use crate::solver::budget::Budget;
-use crate::solver::{SolveInfo, Solver, Status, Unlimited, WarmStart};
+use crate::solver::{SolveInfo, Solver, Unlimited, WarmStart};
 use nalgebra::{SMatrix, SVector};
 use stance_common::Scenario;
 use stance_common::limits::{Plausible, TorqueLimit};
@@ -202,7 +202,7 @@ impl<const NX: usize, const NU: usize> Law<NX, NU> {
                     WarmStart::Shifted
                 };
                 let info = solver.solve_with_budget(x, warm, budget);
-                if matches!(info.status, Status::InvalidInput | Status::NumericalFailure) {
+                if info.status.gave_no_plan() {
                     // No plan: nothing to warm-start from (the gains of such a solve may be
                     // non-finite too).
                     *dropped += u64::from(!*cold);
@@ -216,7 +216,7 @@ impl<const NX: usize, const NU: usize> Law<NX, NU> {
                 Some(u0) => (SVector::from_element(u0), plain(f64::NAN)),
                 None => {
                     let info = solver.solve_with_budget(x, WarmStart::Cold, budget);
-                    if matches!(info.status, Status::InvalidInput | Status::NumericalFailure) {
+                    if info.status.gave_no_plan() {
                         return (SVector::zeros(), info);
                     }
                     (solver.inputs()[0], info)

@@ -14,34 +14,36 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-fn cargo() -> Command {
-    let mut c = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
-    c.current_dir(root());
-    c
-}
-
-/// Every workspace member and the workspace crates it names among its normal dependencies.
-fn members() -> BTreeMap<String, BTreeSet<String>> {
-    let out = cargo()
-        .args([
-            "metadata",
-            "--format-version",
-            "1",
-            "--no-deps",
-            "--offline",
-        ])
+/// What `cargo ARGS` prints (offline: the lock file says everything).
+fn cargo(args: &[&str]) -> String {
+    let out = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()))
+        .current_dir(root())
+        .args(args)
+        .arg("--offline")
         .output()
-        .expect("cargo metadata");
+        .expect("cargo");
     assert!(
         out.status.success(),
-        "{}",
+        "cargo {args:?}: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let meta: Value = serde_json::from_slice(&out.stdout).unwrap();
+    String::from_utf8(out.stdout).unwrap()
+}
+
+/// A workspace member: its manifest and the workspace crates among its normal dependencies.
+struct Member {
+    manifest: PathBuf,
+    deps: BTreeSet<String>,
+}
+
+/// Every workspace member, by name.
+fn members() -> BTreeMap<String, Member> {
+    let meta: Value =
+        serde_json::from_str(&cargo(&["metadata", "--format-version", "1", "--no-deps"])).unwrap();
     let packages = meta["packages"].as_array().unwrap();
-    let names: BTreeSet<String> = packages
+    let names: BTreeSet<&str> = packages
         .iter()
-        .map(|p| p["name"].as_str().unwrap().to_string())
+        .map(|p| p["name"].as_str().unwrap())
         .collect();
     packages
         .iter()
@@ -51,12 +53,22 @@ fn members() -> BTreeMap<String, BTreeSet<String>> {
                 .unwrap()
                 .iter()
                 .filter(|d| d["kind"].is_null()) // normal, not dev or build
-                .map(|d| d["name"].as_str().unwrap().to_string())
+                .map(|d| d["name"].as_str().unwrap())
                 .filter(|d| names.contains(d))
+                .map(str::to_string)
                 .collect();
-            (p["name"].as_str().unwrap().to_string(), deps)
+            let manifest = PathBuf::from(p["manifest_path"].as_str().unwrap());
+            (
+                p["name"].as_str().unwrap().to_string(),
+                Member { manifest, deps },
+            )
         })
         .collect()
+}
+
+/// The crates `package` builds (its normal dependency tree), one `name version` a line.
+fn tree(package: &str) -> String {
+    cargo(&["tree", "-p", package, "-e", "normal", "--prefix", "none"])
 }
 
 fn set(v: &[&str]) -> BTreeSet<String> {
@@ -128,39 +140,19 @@ fn every_crate_stands_on_what_the_rule_allows_and_nothing_else() {
         rule.keys().collect::<Vec<_>>(),
         "the workspace's crates and the rule's differ: place the new crate in RULE and in docs/architecture.md"
     );
-    for (name, deps) in &members {
-        assert_eq!(deps, &rule[name], "{name}'s workspace dependencies");
+    for (name, m) in &members {
+        assert_eq!(m.deps, rule[name], "{name}'s workspace dependencies");
     }
     // The lab and the monitor stand side by side: neither may reach the other.
-    assert!(!members["stance-lab"].contains("stance-monitor"));
-    assert!(!members["stance-monitor"].contains("stance-lab"));
+    assert!(!members["stance-lab"].deps.contains("stance-monitor"));
+    assert!(!members["stance-monitor"].deps.contains("stance-lab"));
 }
 
 /// Every third-party crate's version is the root manifest's: members say `workspace = true`.
 #[test]
 fn every_version_is_pinned_once_in_the_root_manifest() {
-    let mut manifests = Vec::new();
-    for m in members().keys() {
-        let dir = match m.as_str() {
-            "stance" => "stance".to_string(),
-            "stance-tests" => "tests".to_string(),
-            "stance-bench" => "bench".to_string(),
-            m if [
-                "stance-loop",
-                "stance-lab",
-                "stance-monitor",
-                "stance-tunnel",
-            ]
-            .contains(&m) =>
-            {
-                format!("stance/{}", &m["stance-".len()..])
-            }
-            m => m["stance-".len()..].to_string(),
-        };
-        manifests.push(root().join(dir).join("Cargo.toml"));
-    }
-    for path in manifests {
-        let text = std::fs::read_to_string(&path).unwrap();
+    for m in members().values() {
+        let text = std::fs::read_to_string(&m.manifest).unwrap();
         let mut in_deps = false;
         for (i, line) in text.lines().enumerate() {
             let l = line.trim();
@@ -170,9 +162,9 @@ fn every_version_is_pinned_once_in_the_root_manifest() {
             }
             if in_deps && !l.is_empty() && !l.starts_with('#') {
                 assert!(
-                    l.contains(".workspace = true") || l.contains("workspace = true"),
+                    l.contains("workspace = true"),
                     "{}:{}: `{l}`: name the crate in the root [workspace.dependencies] and say `workspace = true`",
-                    path.display(),
+                    m.manifest.display(),
                     i + 1
                 );
             }
@@ -183,45 +175,14 @@ fn every_version_is_pinned_once_in_the_root_manifest() {
 #[test]
 fn the_stance_binary_builds_no_zenoh_crate() {
     for pkg in ["stance", "stance-loop", "stance-lab", "stance-monitor"] {
-        let out = cargo()
-            .args([
-                "tree",
-                "-p",
-                pkg,
-                "-e",
-                "normal",
-                "--prefix",
-                "none",
-                "--offline",
-            ])
-            .output()
-            .expect("cargo tree");
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let tree = String::from_utf8_lossy(&out.stdout);
+        let tree = tree(pkg);
         assert!(tree.lines().count() > 20, "{pkg}: {tree}");
         let zenoh: Vec<&str> = tree.lines().filter(|l| l.starts_with("zenoh")).collect();
         assert!(zenoh.is_empty(), "{pkg} builds {zenoh:?}");
     }
     // ... and the tunnel does (the test would pass vacuously if the name moved).
-    let out = cargo()
-        .args([
-            "tree",
-            "-p",
-            "stance-tunnel",
-            "-e",
-            "normal",
-            "--prefix",
-            "none",
-            "--offline",
-        ])
-        .output()
-        .unwrap();
     assert!(
-        String::from_utf8_lossy(&out.stdout)
+        tree("stance-tunnel")
             .lines()
             .any(|l| l.starts_with("zenoh "))
     );

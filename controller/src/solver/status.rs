@@ -29,6 +29,12 @@ pub enum Status {
 }
 
 impl Status {
+    /// The solve returned no plan (its input was refused, or its result was not finite): there
+    /// is no torque of it to apply and nothing to warm-start from.
+    pub fn gave_no_plan(self) -> bool {
+        matches!(self, Status::InvalidInput | Status::NumericalFailure)
+    }
+
     /// Every status, in a fixed order (for per-run counts).
     pub const ALL: [Status; 7] = [
         Status::Converged,
