@@ -122,6 +122,12 @@ pub trait ChannelPayload: Debug + Copy + ZeroCopySend + 'static {
     const MAX_PUBLISHERS: usize = MAX_PUBLISHERS;
     /// Nodes the service admits.
     const MAX_NODES: usize = MAX_NODES;
+    /// The payload's iceoryx2 type name (`stance.v3.Measurement`, ...): what another
+    /// language's program must declare, and what errors name.
+    fn wire_name() -> &'static str {
+        // SAFETY: reading the name `#[type_name]` declared; no layout claim is made.
+        unsafe { <Self as ZeroCopySend>::type_name() }
+    }
 }
 impl ChannelPayload for Measurement {
     const CHANNEL: Channel = Channel::Measurement;
@@ -362,8 +368,10 @@ pub fn open<T: ChannelPayload>(
         .map_err(|e| {
             err(
                 format!(
-                    "open service {name} (payload {})",
-                    std::any::type_name::<T>()
+                    "open service {name} (payload {}, {} bytes, alignment {})",
+                    T::wire_name(),
+                    std::mem::size_of::<T>(),
+                    std::mem::align_of::<T>()
                 ),
                 e,
             )
@@ -459,8 +467,12 @@ pub struct Receiver<T: ChannelPayload> {
 pub struct Woken {
     /// Sample events.
     pub samples: u64,
-    /// A publisher's process died.
+    /// A publisher's process died (a claim: see [`has_dead_peer`]).
     pub peer_died: bool,
+    /// A plant's end of run ([`END_EVENT`]) came.
+    pub ended: bool,
+    /// A signal ended the wait early.
+    pub interrupted: bool,
 }
 
 impl<T: ChannelPayload> Receiver<T> {
@@ -508,6 +520,7 @@ impl<T: ChannelPayload> Receiver<T> {
         let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
         let mut w = Woken::default();
         if r < 0 {
+            w.interrupted = true;
             return Ok(w);
         }
         // A timeout still drains: iceoryx2 0.10's listener can be left "notified" with no
@@ -520,7 +533,9 @@ impl<T: ChannelPayload> Receiver<T> {
             .try_wait(|a| {
                 if a.id == DEAD_EVENT {
                     w.peer_died = true;
-                } else if a.id != END_EVENT && !timed_out {
+                } else if a.id == END_EVENT {
+                    w.ended = true;
+                } else if !timed_out {
                     w.samples += a.count;
                 }
             })
