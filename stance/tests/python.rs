@@ -61,17 +61,8 @@ fn a_python_plant_closes_the_loop_in_real_time_at_50_hz() {
     assert_eq!(ticks, 250);
     // Ticks 25, 50, ..., 225: answers the plant was told to ignore.
     let ignored = 9;
-    // Ticks lost to the host: the run's sentinel (a timer thread beside the loop) records
-    // every wake-up later than a quarter period; a stall of lateness L blocks about
-    // L / 20 ms + 1 ticks of a 50 Hz loop, which no protocol can answer (this VM's host
-    // stalls for up to 64 ms: docs/realtime.md). Only those are excused.
-    let stalls = std::fs::read_to_string(dir.join("sentinel.stalls.csv")).unwrap_or_default();
-    let host: u64 = stalls
-        .lines()
-        .skip(1)
-        .filter_map(|l| l.split(',').nth(1)?.parse::<u64>().ok())
-        .map(|late_ns| late_ns / 20_000_000 + 1)
-        .sum();
+    // Ticks lost to the host's stalls (50 Hz: 20 ms a tick).
+    let (host, stalls) = host_stall_ticks(&dir, 20_000_000);
     assert!(
         (answered + ignored + host) as f64 >= 0.99 * (ticks - 1) as f64,
         "{answered} of {} ticks answered ({ignored} ignored on purpose, {host} in host stalls: {stalls})",

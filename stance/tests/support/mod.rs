@@ -196,3 +196,19 @@ pub fn python_with(extra: &[&str]) -> &'static Path {
     }
     py
 }
+
+/// Ticks of a real-time run at `period_ns` the host took: the run's sentinel (a timer thread
+/// beside the loop, `sentinel.stalls.csv`) records every wake-up later than a quarter period;
+/// a stall of lateness L blocks about L / period + 1 ticks, which no protocol can answer (this
+/// VM's host stalls for up to 64 ms: docs/realtime.md). Only those are excused by the tests
+/// of external programs.
+pub fn host_stall_ticks(dir: &Path, period_ns: u64) -> (u64, String) {
+    let stalls = std::fs::read_to_string(dir.join("sentinel.stalls.csv")).unwrap_or_default();
+    let ticks = stalls
+        .lines()
+        .skip(1)
+        .filter_map(|l| l.split(',').nth(1)?.parse::<u64>().ok())
+        .map(|late_ns| late_ns / period_ns + 1)
+        .sum();
+    (ticks, stalls)
+}

@@ -46,14 +46,45 @@ impl Channel {
     }
 }
 
+/// A plant's end of run as it says it: its end event ([`services::END_EVENT`]) on the
+/// measurement events, looked at, never waited on. A plant that ends between two looks at its
+/// publisher (a lockstep plant may run its whole scenario in tens of milliseconds) is seen to
+/// end by this; across a tunnel it is the only sign.
+pub struct EndWatch {
+    listener: Listener<ipc::Service>,
+    _events: services::Event,
+}
+
+impl EndWatch {
+    /// Listens on `instance`'s measurement events.
+    pub fn new(node: &NodeHandle, instance: &str) -> Result<Self, Failure> {
+        let (_, events) = services::open::<Measurement>(node, instance)?;
+        let listener = events
+            .listener_builder()
+            .create()
+            .map_err(|e| Failure::runtime(format!("listener on the measurement events: {e:?}")))?;
+        Ok(Self {
+            listener,
+            _events: events,
+        })
+    }
+
+    /// Whether the end event has come since the last look.
+    pub fn ended(&self) -> bool {
+        let mut ended = false;
+        let _ = self
+            .listener
+            .try_wait(|a| ended |= a.id == services::END_EVENT);
+        ended
+    }
+}
+
 /// A plant on another host (`stance run --remote-plant`), seen through the local tunnel: its
 /// state (`stance/<instance>/link`) says whether the plant's channels cross, and the plant's
 /// end event (carried with the measurement channel's events) says when its run is over.
 pub struct Remote {
     link: LinkWatch,
-    /// A listener on the measurement events, for the plant's end (looked at, never waited on).
-    end: Listener<ipc::Service>,
-    _events: services::Event,
+    end: EndWatch,
     up: bool,
     /// Outages: `(down_at_s, up_at_s)`, the last open while the link is down.
     outages: Vec<(f64, Option<f64>)>,
@@ -77,16 +108,9 @@ pub enum RemoteEvent {
 impl Remote {
     /// Subscribes to the local tunnel's state and listens for the plant's end.
     pub fn new(node: &NodeHandle, instance: &str) -> Result<Self, Failure> {
-        let link = LinkWatch::new(node, instance)?;
-        let (_, events) = services::open::<Measurement>(node, instance)?;
-        let end = events
-            .listener_builder()
-            .create()
-            .map_err(|e| Failure::runtime(format!("listener on the measurement events: {e:?}")))?;
         Ok(Self {
-            link,
-            end,
-            _events: events,
+            link: LinkWatch::new(node, instance)?,
+            end: EndWatch::new(node, instance)?,
             up: false,
             outages: Vec::new(),
             tunnel_pid: None,
@@ -95,9 +119,7 @@ impl Remote {
 
     /// Looks at the link and the end event, at `t_s` into the run; `seen`: connected before.
     pub fn poll(&mut self, t_s: f64, seen: bool) -> RemoteEvent {
-        let mut ended = false;
-        let _ = self.end.try_wait(|a| ended |= a.id == services::END_EVENT);
-        if ended && seen {
+        if self.end.ended() && seen {
             return RemoteEvent::Ended;
         }
         let state = self.link.fresh();

@@ -75,6 +75,8 @@ pub struct ExternalWatch {
     died: Option<Value>,
     /// A plant on another host, through a tunnel (`--remote-plant`).
     remote: Option<external::Remote>,
+    /// An external plant's end event.
+    end: Option<external::EndWatch>,
 }
 
 impl ExternalWatch {
@@ -104,6 +106,7 @@ impl ExternalWatch {
             seen: false,
             died: None,
             remote: Some(remote),
+            end: None,
         })
     }
 
@@ -118,6 +121,9 @@ impl ExternalWatch {
         // Dead nodes on the channel now are left from an earlier run (an external program
         // killed then): removed, so they are not taken for this run's.
         let channel = external::Channel::open(&node, instance, role)?;
+        let end = (role == Role::Plant)
+            .then(|| external::EndWatch::new(&node, instance))
+            .transpose()?;
         let (_, stale) = channel.watch(&[]);
         if !stale.is_empty() {
             eprintln!(
@@ -133,6 +139,7 @@ impl ExternalWatch {
             seen: false,
             died: None,
             remote: None,
+            end,
         })
     }
 }
@@ -255,11 +262,13 @@ impl<'a> Supervisor<'a> {
             x.died = Some(json!({"name": d.name, "pid": d.pid, "at_s": self.elapsed_s()}));
             return Ok(true);
         }
-        if n > 0 && !x.seen {
+        // A plant that said its run is over was there, however briefly.
+        let ended = x.end.as_ref().is_some_and(|e| e.ended());
+        if (n > 0 || ended) && !x.seen {
             x.seen = true;
             eprintln!("stance: the external {} is connected", x.role);
         }
-        if x.role == Role::Plant && x.seen && n == 0 {
+        if x.role == Role::Plant && x.seen && (n == 0 || ended) {
             return Ok(true);
         }
         if !x.seen && self.t_start.elapsed() > EXTERNAL_TIMEOUT {
