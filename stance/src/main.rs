@@ -41,7 +41,9 @@ fn main() -> ExitCode {
     match cli::execute(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(f) => {
-            eprintln!("stance: error: {}", f.message);
+            // Exit code 3 is an outcome (the run ended early), not an error.
+            let what = if f.code == 3 { "" } else { "error: " };
+            eprintln!("stance: {what}{}", f.message);
             ExitCode::from(f.code)
         }
     }

@@ -68,7 +68,7 @@ fn the_loop_balances_a_mujoco_body_on_its_foot_for_10_s() {
     let sc = scenario("ankle-hip-cop-transient.toml");
     let (model, _) = model_json(&sc, &dir);
     let inst = format!("mjloop{}", std::process::id());
-    let run = external_run(&sc, "plant", &inst, &dir, &[]);
+    let run = external_run(&sc, "plant", &inst, &dir, &["--duration", "10"]);
     let plant = Command::new(py)
         .arg(mujoco_plant())
         .args(["--model", model.to_str().unwrap(), "--scenario"])

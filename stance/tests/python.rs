@@ -24,7 +24,7 @@ fn a_python_plant_closes_the_loop_in_real_time_at_50_hz() {
     let dir = tmp("plant");
     let inst = format!("pyplant{}", std::process::id());
     let sc = scenario("sip-2-2-transient.toml");
-    let run = external_run(&sc, "plant", &inst, &dir, &[]);
+    let run = external_run(&sc, "plant", &inst, &dir, &["--duration", "5"]);
     let out = example(
         "plant.py",
         &[
@@ -170,7 +170,7 @@ fn a_payload_of_another_layout_is_refused_with_what_differs_and_the_loop_goes_on
     let dir = tmp("wrong");
     let inst = format!("pywrong{}", std::process::id());
     let sc = scenario("sip-2-2-transient.toml");
-    let run = external_run(&sc, "plant", &inst, &dir, &[]);
+    let run = external_run(&sc, "plant", &inst, &dir, &["--duration", "2"]);
     // Give the estimator and controller time to create the services.
     std::thread::sleep(Duration::from_millis(1500));
     let bad = example(

@@ -76,7 +76,7 @@ fn set(v: &[&str]) -> BTreeSet<String> {
 }
 
 /// The rule: each crate's workspace dependencies, exactly.
-const RULE: [(&str, &[&str]); 11] = [
+const RULE: [(&str, &[&str]); 12] = [
     ("stance-common", &[]),
     ("stance-plant", &["stance-common"]),
     ("stance-estimator", &["stance-common"]),
@@ -118,6 +118,8 @@ const RULE: [(&str, &[&str]); 11] = [
         ],
     ),
     ("stance-tunnel", &["stance-common"]),
+    // The C library of the protocol: the wire of stance-common, and nothing of the loop.
+    ("stance-peer", &["stance-common"]),
     (
         "stance-tests",
         &[
@@ -174,7 +176,13 @@ fn every_version_is_pinned_once_in_the_root_manifest() {
 
 #[test]
 fn the_stance_binary_builds_no_zenoh_crate() {
-    for pkg in ["stance", "stance-loop", "stance-lab", "stance-monitor"] {
+    for pkg in [
+        "stance",
+        "stance-loop",
+        "stance-lab",
+        "stance-monitor",
+        "stance-peer",
+    ] {
         let tree = tree(pkg);
         assert!(tree.lines().count() > 20, "{pkg}: {tree}");
         let zenoh: Vec<&str> = tree.lines().filter(|l| l.starts_with("zenoh")).collect();

@@ -127,6 +127,16 @@ impl Scenario {
             .unwrap_or_else(|| (self.dt_s / 1e-3).ceil().max(1.0) as usize)
     }
 
+    /// The scenario with the defaults a program taking one of the loop's places must match
+    /// written out (`[plant] torque_limit_nm`, `substeps`): what a run directory's
+    /// `scenario.toml` holds. Behaves exactly as `self`.
+    pub fn resolved(&self) -> Scenario {
+        let mut s = self.clone();
+        s.plant.torque_limit_nm = Some(self.torque_limits());
+        s.plant.substeps = Some(self.substeps());
+        s
+    }
+
     /// Number of samples in the run.
     pub fn samples(&self) -> usize {
         (self.duration_s / self.dt_s).round() as usize

@@ -634,6 +634,25 @@ state_deg = [3.0, 0.1]
 "#;
 
     #[test]
+    fn the_resolved_scenario_writes_out_its_defaults_and_behaves_the_same() {
+        let s = Scenario::from_toml_str(SIP, "t.toml").unwrap();
+        assert_eq!(
+            (s.plant.torque_limit_nm.clone(), s.plant.substeps),
+            (None, None)
+        );
+        let text = toml::to_string_pretty(&s.resolved()).unwrap();
+        assert!(text.contains("torque_limit_nm = [250.0]"), "{text}");
+        // 20 ms in steps of at most 1 ms.
+        assert!(text.contains("substeps = 20"), "{text}");
+        let back = Scenario::from_toml_str(&text, "resolved.toml").unwrap();
+        assert_eq!(back, s.resolved());
+        assert_eq!(
+            (back.torque_limits(), back.substeps()),
+            (s.torque_limits(), s.substeps())
+        );
+    }
+
+    #[test]
     fn a_valid_scenario_loads_and_folds_scales() {
         let s = Scenario::from_toml_str(SIP, "t.toml").unwrap();
         let terms = s.stage_terms();

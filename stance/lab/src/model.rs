@@ -1,24 +1,51 @@
 //! `stance model`.
 
 use serde_json::json;
+use stance_common::scenario::Dynamics;
 use stance_common::{Scenario, discretize};
 use stance_loop::core::Failure;
 use stance_loop::core::sizes::{describe_inputs, describe_states, rows};
-use std::path::Path;
 
-/// Prints the model of the scenario at `path`.
-pub fn run(path: &Path, as_json: bool) -> Result<(), Failure> {
-    let scenario = Scenario::load(path)?;
+/// Prints the model of `scenario` (loaded with `stance run`'s overrides applied).
+pub fn run(scenario: &Scenario, as_json: bool) -> Result<(), Failure> {
     let model = scenario.model();
     let (a, b) = model.continuous();
     let d = discretize(&a, &b, scenario.dt_s);
     let (c, e) = model.cop_linear();
     if as_json {
+        let (sensory, motor) = scenario.delay_samples();
+        let (n, act) = (&scenario.noise, &scenario.actuation);
         let out = json!({
+            "scenario": scenario.name,
             "model": model.name(),
             "states": model.states(),
             "inputs": model.inputs(),
             "dt_s": scenario.dt_s,
+            "duration_s": scenario.duration_s,
+            "ticks": scenario.samples(),
+            "seed": scenario.seed,
+            "initial_state": scenario.initial_state(),
+            "dynamics": if scenario.plant.dynamics == Dynamics::Linear { "linear" } else { "nonlinear" },
+            "substeps": scenario.substeps(),
+            "torque_limit_nm": scenario.torque_limits(),
+            "delay": {
+                "sensory_ms": scenario.delay.sensory_ms,
+                "motor_ms": scenario.delay.motor_ms,
+                "sensory_ticks": sensory,
+                "motor_ticks": motor,
+            },
+            "noise": {
+                "process_torque_std_nm": scenario.process_torque_std(),
+                "measurement_std": scenario.measurement_std(),
+                "external_torque_std_nm": scenario.external_torque_std(),
+                "external_tau_ms": n.external_tau_ms,
+                "sensory_drift_std_rad": scenario.sensory_drift_std(),
+                "sensory_drift_tau_ms": n.sensory_drift_tau_ms,
+                "motor_noise_std_nm": scenario.motor_noise_std(),
+                "motor_noise_fraction": act.motor_noise_fraction,
+                "activation_ms": act.activation_ms,
+                "step": n.step,
+            },
             "continuous": {"a": rows(&a), "b": rows(&b)},
             "discrete": {"a": rows(&d.a), "b": rows(&d.b)},
             "cop_linear": {"c": c, "e": e},

@@ -16,7 +16,7 @@ use std::time::Duration;
 /// Runs the command: each one handed to the crate that owns it.
 pub fn execute(cli: Cli) -> Result<(), Failure> {
     match cli.command {
-        Command::Model(a) => model::run(&a.scenario, a.json),
+        Command::Model(a) => model::run(&a.overrides.resolve(&a.scenario)?, a.json),
         Command::Solve(a) => solve::run(
             &a.scenario,
             a.x0,

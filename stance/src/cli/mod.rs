@@ -176,9 +176,12 @@ pub struct ProcCli {
 pub struct ModelCli {
     /// Scenario file (TOML).
     pub scenario: PathBuf,
-    /// Machine-readable JSON on stdout.
+    /// Machine-readable JSON on stdout (its keys: docs/protocol.md).
     #[arg(long)]
     pub json: bool,
+    /// The overrides `stance run` takes, applied as it applies them.
+    #[command(flatten)]
+    pub overrides: Overrides,
 }
 
 /// The arguments of `stance solve`.

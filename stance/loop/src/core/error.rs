@@ -6,7 +6,8 @@ use stance_common::wire::services::IpcError;
 /// A failure with the exit code it maps to.
 #[derive(Debug)]
 pub struct Failure {
-    /// 2 for bad input, 1 otherwise (130 for an interrupted run).
+    /// 2 for bad input, 1 otherwise (3 for a run that ended before its last tick, 130 for an
+    /// interrupted one).
     pub code: u8,
     /// What to tell the user.
     pub message: String,
@@ -24,6 +25,14 @@ impl Failure {
     pub fn runtime(message: impl Into<String>) -> Self {
         Failure {
             code: 1,
+            message: message.into(),
+        }
+    }
+    /// The run ended before the scenario's last tick (exit code 3): the body fell, or an
+    /// external plant stopped early. The run directory is written; nothing failed.
+    pub fn ended_early(message: impl Into<String>) -> Self {
+        Failure {
+            code: 3,
             message: message.into(),
         }
     }

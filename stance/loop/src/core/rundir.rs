@@ -65,10 +65,11 @@ pub fn resummarise(dir: &Path, scenario: &Scenario) -> std::io::Result<Summarise
     })
 }
 
-/// Writes the resolved scenario as TOML.
+/// Writes the resolved scenario as TOML, every default a peer must match written out
+/// ([`Scenario::resolved`]).
 pub fn write_scenario(dir: &Path, scenario: &Scenario) -> std::io::Result<()> {
-    let text =
-        toml::to_string_pretty(scenario).map_err(|e| std::io::Error::other(e.to_string()))?;
+    let text = toml::to_string_pretty(&scenario.resolved())
+        .map_err(|e| std::io::Error::other(e.to_string()))?;
     std::fs::write(dir.join("scenario.toml"), text)
 }
 
@@ -312,7 +313,7 @@ pub fn summarize(
     // Unknown is null, never 0.
     let (misses, misses_source) = match miss_column(traj) {
         Some((c, source)) => (
-            Some(traj.values(c).filter(|v| *v > 0.5).count() as f64),
+            Some(traj.values(c).filter(|v| *v > 0.5).count() as u64),
             Some(source),
         ),
         None => (None, None),
@@ -371,7 +372,8 @@ pub fn summarize(
         "miss_gaps": miss_gaps(traj),
         "misses": super::timeline::Timeline::read(dir).map(|t| t.attribute()),
         "misses_source": misses_source,
-        "miss_rate": misses.map(|m| if samples > 0 { m / samples as f64 } else { 0.0 }),
+        // Of the ticks that could miss: tick 0 has no answer to wait for.
+        "miss_rate": misses.map(|m| if samples > 1 { m as f64 / (samples - 1) as f64 } else { 0.0 }),
         "controller": if processes["external"]["role"] == "controller" { "external".to_string() } else { format!("{:?}", scenario.controller.kind).to_lowercase() },
         "controller_statuses": statuses,
         "sway": sway,
@@ -391,7 +393,7 @@ pub fn summarize(
 /// `12 (0.240 %, from the plant)`, or `unknown` when the run recorded none (a summary's
 /// `deadline_misses` is null then, never 0).
 pub fn describe_misses(s: &Value) -> String {
-    match (s["deadline_misses"].as_f64(), s["miss_rate"].as_f64()) {
+    match (s["deadline_misses"].as_u64(), s["miss_rate"].as_f64()) {
         (Some(m), Some(r)) => format!(
             "{m} ({:.3} %, from the {})",
             100.0 * r,

@@ -151,13 +151,39 @@ pub fn run(opts: RunOptions) -> Result<Finished, Failure> {
     let result = match (failure.or(unrecovered), interrupted) {
         (Some(f), _) => Err(Failure::runtime(f)),
         (None, true) => Err(Failure::interrupted()),
-        _ => Ok(()),
+        _ => summarised.as_ref().map_or(Ok(()), |s| {
+            ended_early(&s.summary, left_out == Some(Role::Plant))
+        }),
     };
     Ok(Finished {
         dir,
         summarised,
         result,
     })
+}
+
+/// `Err` (exit code 3) when the run has fewer ticks than the scenario: the body fell, or the
+/// plant (an external one) stopped early.
+fn ended_early(summary: &serde_json::Value, external_plant: bool) -> Result<(), Failure> {
+    let (samples, expected) = (
+        summary["samples"].as_u64().unwrap_or(0),
+        summary["expected_samples"].as_u64().unwrap_or(0),
+    );
+    if samples >= expected {
+        return Ok(());
+    }
+    let why = if summary["processes"]["fell_at_s"].is_f64()
+        || summary["processes"]["plant"]["stats"]["fell_at_tick"].is_u64()
+    {
+        "the body fell"
+    } else if external_plant {
+        "the external plant stopped early"
+    } else {
+        "the plant stopped early"
+    };
+    Err(Failure::ended_early(format!(
+        "the run ended after {samples} of {expected} ticks: {why} (exit code 3; the run directory is written)"
+    )))
 }
 
 /// The sentinel timer for a real-time run (`[realtime] sentinel`), at the sampling period.
