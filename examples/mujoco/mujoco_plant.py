@@ -300,6 +300,9 @@ def run_loop(a, p, dt, sc) -> int:
         w = [w_std[i] * rng.standard_normal() for i in range(2)]
         body.step([u[0] + w[0], u[1] + w[1]], dt)
 
+    # The end of the run (event 3), after the last measurement: the launcher ends the run on
+    # it at once (and across a tunnel it is the only sign of the end).
+    notifier.notify_with_custom_event_id(iox2.EventId.new(sp.END_EVENT))
     L = body_height(p)
     stats = {
         "ticks": len(rows),

@@ -147,6 +147,9 @@ def main() -> int:
             theta += h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
             omega += h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
 
+    # The end of the run (event 3), after the last measurement: the launcher ends the run on
+    # it at once (and across a tunnel it is the only sign of the end).
+    notifier.notify_with_custom_event_id(iox2.EventId.new(sp.END_EVENT))
     ticks = len(rows)
     stats = {"ticks": ticks, "answered": answered, "deadline_misses": misses, "rate_hz": a.rate_hz, "max_abs_theta_rad": max((abs(r[1]) for r in rows), default=0.0)}
     print(f"plant.py: {ticks} ticks, {answered} answered, {misses} deadline misses", file=sys.stderr)

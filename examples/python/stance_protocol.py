@@ -8,6 +8,8 @@ import ctypes
 MAX_STATES = 8
 MAX_INPUTS = 4
 SAMPLE_EVENT = 1
+# A plant's end of run, on the measurement event service after its last measurement.
+END_EVENT = 3
 DEAD_EVENT = 2
 # answered_seq of a tick no torque answered in time (a deadline miss), and of tick 0.
 NO_ANSWER = 2**64 - 1

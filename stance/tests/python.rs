@@ -391,6 +391,12 @@ fn a_plant_wired_backwards_falls_and_the_launcher_says_so() {
     let run = run.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&run.stderr);
     assert!(err.contains("the body fell at tick"), "{err}");
+    // An outcome, not a failure: exit code 3, the run directory written.
+    assert_eq!(run.status.code(), Some(3), "{err}");
+    assert!(
+        err.contains("stance: the run ended after") && err.contains("of 1000 ticks: the body fell"),
+        "{err}"
+    );
     let s = json(&dir.join("summary.json"));
     let t = s["processes"]["fell_at_s"].as_f64().unwrap();
     assert!(t < 1.5, "fell at {t} s");

@@ -368,6 +368,9 @@ pub fn summarize(
         "dt_s": scenario.dt_s,
         "samples": samples,
         "expected_samples": scenario.samples(),
+        // The last tick recorded: a plant on another host may have run to its end with
+        // some of its samples lost on the way (an outage), so `samples` alone cannot say.
+        "last_tick": col("k").and_then(|c| traj.values(c).filter(|v| v.is_finite()).map(|v| v as u64).max()),
         "deadline_misses": misses,
         "miss_gaps": miss_gaps(traj),
         "misses": super::timeline::Timeline::read(dir).map(|t| t.attribute()),

@@ -162,14 +162,16 @@ pub fn run(opts: RunOptions) -> Result<Finished, Failure> {
     })
 }
 
-/// `Err` (exit code 3) when the run has fewer ticks than the scenario: the body fell, or the
-/// plant (an external one) stopped early.
+/// `Err` (exit code 3) when the plant did not reach the scenario's last tick: the body fell,
+/// or the plant (an external one) stopped early.
 fn ended_early(summary: &serde_json::Value, external_plant: bool) -> Result<(), Failure> {
     let (samples, expected) = (
         summary["samples"].as_u64().unwrap_or(0),
         summary["expected_samples"].as_u64().unwrap_or(0),
     );
-    if samples >= expected {
+    // Ticks the plant reached: its last tick's, even when samples were lost on the way.
+    let reached = summary["last_tick"].as_u64().map_or(samples, |k| k + 1);
+    if reached >= expected {
         return Ok(());
     }
     let why = if summary["processes"]["fell_at_s"].is_f64()
@@ -182,7 +184,7 @@ fn ended_early(summary: &serde_json::Value, external_plant: bool) -> Result<(), 
         "the plant stopped early"
     };
     Err(Failure::ended_early(format!(
-        "the run ended after {samples} of {expected} ticks: {why} (exit code 3; the run directory is written)"
+        "the run ended after {reached} of {expected} ticks: {why} (exit code 3; the run directory is written)"
     )))
 }
 
