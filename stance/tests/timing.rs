@@ -141,7 +141,13 @@ fn a_solve_longer_than_the_period_is_named_as_the_cause_of_its_misses() {
         "--out",
         dir.join("run").to_str().unwrap(),
     ]);
-    ok(&out);
+    // The body may fall under a controller this slow: exit code 3, the run directory written.
+    assert!(
+        matches!(out.status.code(), Some(0 | 3)),
+        "{:?}: {}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
     let m = &json(&dir.join("run/summary.json"))["misses"];
     let missed = m["missed_ticks"].as_u64().unwrap();
     let c = &m["causes"];
@@ -189,4 +195,57 @@ fn the_timer_alone_measures_its_wake_up_lateness() {
     assert!(dir.join("timer.lateness.hgrm").exists() && dir.join("timer.stalls.csv").exists());
     assert!(String::from_utf8_lossy(&out.stdout).contains("lateness p50"));
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// At 1 kHz on a host whose CPUs halt when idle (no cpuidle driver: this VM), the run says so
+/// at its start and names `idle_poll`; the summary tells the host's misses from the loop's.
+/// With `--idle-poll` the note is not printed (the CPU no longer halts).
+#[test]
+fn a_fast_run_on_a_halting_host_says_the_hosts_limit_and_splits_its_misses() {
+    let _one = serial();
+    let halts = std::fs::read_to_string("/sys/devices/system/cpu/cpuidle/current_driver")
+        .is_ok_and(|d| d.trim() == "none");
+    for idle_poll in [false, true] {
+        let dir = tmp(&format!("host-note-{idle_poll}"));
+        let sc = scenario("ankle-hip-benchmark.toml");
+        let mut args = vec![
+            "run",
+            sc.to_str().unwrap(),
+            "--rate-hz",
+            "1000",
+            "--duration",
+            "2",
+            "--out",
+            dir.to_str().unwrap(),
+        ];
+        if idle_poll {
+            args.push("--idle-poll");
+        }
+        let out = stance(&args);
+        ok(&out);
+        let err = String::from_utf8_lossy(&out.stderr);
+        let noted = err.contains("this host's CPUs halt when idle") && err.contains("--idle-poll");
+        assert_eq!(
+            noted,
+            halts && !idle_poll,
+            "halts {halts}, --idle-poll {idle_poll}: {err}"
+        );
+        let s = json(&dir.join("summary.json"));
+        let h = &s["processes"]["host"];
+        assert_eq!(h["halts_when_idle"], halts, "{h}");
+        assert_eq!(h["idle_poll"], idle_poll, "{h}");
+        assert_eq!(h["noted"], noted, "{h}");
+        // Every miss is the host's or the loop's, and the summary's line says both.
+        let text = String::from_utf8_lossy(&out.stdout);
+        let missed = s["misses"]["missed_ticks"].as_u64().unwrap_or(0);
+        if missed > 0 {
+            let host = s["misses"]["causes"]["host_stall"].as_u64().unwrap_or(0);
+            let line = format!(
+                "host / loop      {host} the host's (the sentinel timer stalled too), {} the loop's",
+                missed - host
+            );
+            assert!(text.contains(&line), "{text}");
+        }
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }

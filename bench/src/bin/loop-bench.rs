@@ -133,6 +133,10 @@ struct Args {
     /// Where the segments' run directories and bench.json go.
     #[arg(long, default_value_os_t = root().join("runs/loop-bench"))]
     out: PathBuf,
+    /// Every arm with `[realtime] idle_poll = true` (the loop CPU kept awake by a spinning
+    /// SCHED_IDLE thread: it busy-waits a CPU; docs/realtime.md).
+    #[arg(long)]
+    idle_poll: bool,
     /// The stance executable (a release build).
     #[arg(long, default_value_os_t = stance_beside())]
     stance: PathBuf,
@@ -165,6 +169,7 @@ fn arm_scenario(a: &Args, arm: &Arm) -> Result<PathBuf, String> {
     let kind = arm.kind;
     let from = arm.variant.as_ref().unwrap_or(&a.scenario);
     let mut sc = stance_common::Scenario::load(from).map_err(|e| e.to_string())?;
+    sc.realtime.idle_poll |= a.idle_poll;
     let label = arm.label();
     let name = match kind {
         Kind::Default | Kind::DefaultBare => {
@@ -471,8 +476,12 @@ fn summarise(
         (Some(l), Some(b)) => targets(&segs[l], &segs[b], &hists[l], &hists[b]),
         _ => Value::Null,
     };
+    let beyond_host = match (lp, find(Kind::Timer, None)) {
+        (Some(l), Some(t)) => beyond_host(&segs[l], &segs[t]),
+        _ => Value::Null,
+    };
     Ok(
-        json!({"rate_hz": rate, "arms": arms_json, "paired": pairs, "loop_causes": causes, "targets": targets}),
+        json!({"rate_hz": rate, "arms": arms_json, "paired": pairs, "loop_causes": causes, "targets": targets, "beyond_host": beyond_host}),
     )
 }
 
@@ -556,6 +565,8 @@ fn paired(a: &Args, arms: &[Arm], labels: &[String], segs: &[Vec<Seg>]) -> Vec<V
         (find(Kind::Tunnel, None), lp),
         (find(Kind::LoadedNoBudget, None), find(Kind::Loaded, None)),
         (bare, find(Kind::Timer, None)),
+        // The misses beyond the host's own: what the lone timer misses, the host misses.
+        (lp, find(Kind::Timer, None)),
     ] {
         if let (Some(x), Some(y)) = (x, y) {
             pair(x, y);
@@ -635,6 +646,18 @@ fn describe(c: &Value) -> String {
         .map(|(k, n)| format!("{k} {n}"))
         .collect::<Vec<_>>()
         .join(", ")
+}
+
+/// The loop's misses beyond the host's own: loop − the lone timer (the timer's share of late
+/// wake-ups is what this host misses with no loop at all), printed and returned.
+fn beyond_host(l: &[Seg], t: &[Seg]) -> Value {
+    let m = Interval::paired(&col(l, |s| s.miss_pct), &col(t, |s| s.miss_pct));
+    let (loop_pct, timer_pct) = (med(col(l, |s| s.miss_pct)), med(col(t, |s| s.miss_pct)));
+    println!(
+        "misses beyond the host's own: loop − timer {m} pp (medians: loop {loop_pct:.3} %, the lone timer {timer_pct:.3} %)"
+    );
+    json!({"loop_minus_timer_pp": {"mean": m.mean, "lo": m.lo, "hi": m.hi, "n": m.n},
+           "loop_median_pct": loop_pct, "timer_median_pct": timer_pct})
 }
 
 /// The targets for loop against bare, printed and returned.

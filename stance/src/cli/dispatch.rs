@@ -101,6 +101,7 @@ fn run_loop(a: RunCli) -> Result<(), Failure> {
         instance: a.instance,
         out: a.out,
         bare: a.bare,
+        idle_poll: a.idle_poll,
         external: a.external,
         remote_plant: a.remote_plant,
         record: a.record.then_some(

@@ -235,6 +235,10 @@ pub struct RunCli {
     /// Bare chain: the same three processes, channels and wake-ups doing no work.
     #[arg(long)]
     pub bare: bool,
+    /// Keep the loop's CPU awake (`[realtime] idle_poll = true`): a SCHED_IDLE thread spins
+    /// on it, so a wake-up never waits for a halted (virtual) CPU; it busy-waits a CPU.
+    #[arg(long)]
+    pub idle_poll: bool,
     /// Leave this role to an external program (docs/protocol.md): start the other two
     /// and wait for it.
     #[arg(long, value_parser = role_parser())]

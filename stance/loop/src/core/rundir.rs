@@ -420,12 +420,23 @@ pub fn print_summary(s: &Value) {
         s["samples"], s["expected_samples"]
     );
     println!("deadline misses  {}", describe_misses(s));
-    if s["misses"]["missed_ticks"].as_u64().unwrap_or(0) > 0 {
+    let missed = s["misses"]["missed_ticks"].as_u64().unwrap_or(0);
+    if missed > 0 {
         println!(
             "miss causes      {} ({} events)",
             super::timeline::describe(&s["misses"]),
             s["misses"]["events"]
         );
+        // The host's (its own timer stalled in the same window) apart from the loop's.
+        if s["processes"]["sentinel"].is_null() {
+            println!("host / loop      not told apart (no sentinel timer ran)");
+        } else {
+            let host = s["misses"]["causes"]["host_stall"].as_u64().unwrap_or(0);
+            println!(
+                "host / loop      {host} the host's (the sentinel timer stalled too), {} the loop's",
+                missed.saturating_sub(host)
+            );
+        }
     }
     if let Some(m) = s["controller_statuses"].as_object() {
         let parts: Vec<String> = m

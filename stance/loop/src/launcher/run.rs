@@ -3,7 +3,7 @@
 
 use super::Overrides;
 use super::children::Spawner;
-use super::sentinel::{IdlePoll, Sentinel, TimerSettings};
+use super::sentinel::{HostIdle, IdlePoll, Sentinel, TimerSettings};
 use super::supervise::{Ending, ExternalWatch, Supervision, Supervisor};
 use crate::core::rundir::{self, Summarised};
 use crate::core::{Failure, Role};
@@ -28,6 +28,8 @@ pub struct RunOptions {
     pub bare: bool,
     /// A role left to an external program.
     pub external: Option<Role>,
+    /// Keep the loop's CPU awake (`--idle-poll`: `[realtime] idle_poll = true`).
+    pub idle_poll: bool,
     /// The plant is on another host, reached through a tunnel (`--remote-plant`).
     pub remote_plant: bool,
     /// What to do when the estimator or controller dies.
@@ -62,7 +64,8 @@ pub struct Finished {
 /// Runs the loop. `Err` only when the run could not start (bad input, an instance in use);
 /// after that, every outcome is a [`Finished`] with its run directory.
 pub fn run(opts: RunOptions) -> Result<Finished, Failure> {
-    let scenario = opts.overrides.resolve(&opts.scenario)?;
+    let mut scenario = opts.overrides.resolve(&opts.scenario)?;
+    scenario.realtime.idle_poll |= opts.idle_poll;
     super::preflight::check(&scenario, &opts.scenario)?;
     let instance = opts
         .instance
@@ -87,6 +90,13 @@ pub fn run(opts: RunOptions) -> Result<Finished, Failure> {
     );
     if opts.remote_plant {
         spawner.extra_args.push("--remote-plant".into());
+    }
+    let host = HostIdle::read();
+    let host_note = (opts.mode == Mode::Realtime)
+        .then(|| host.warning(1.0 / scenario.dt_s, scenario.realtime.idle_poll))
+        .flatten();
+    if let Some(line) = &host_note {
+        eprintln!("{line}");
     }
     let recorder = opts
         .record
@@ -119,6 +129,12 @@ pub fn run(opts: RunOptions) -> Result<Finished, Failure> {
     if let Some(x) = &external {
         processes["external"] = x.to_json();
     }
+    processes["host"] = json!({
+        "cpuidle_driver": host.driver,
+        "halts_when_idle": host.halts(),
+        "idle_poll": scenario.realtime.idle_poll,
+        "noted": host_note.is_some(),
+    });
     if left_out == Some(Role::Plant)
         && let Some(k) = processes["estimator"]["stats"]["fell_at_tick"].as_u64()
     {

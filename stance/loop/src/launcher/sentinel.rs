@@ -139,6 +139,43 @@ fn run(s: &TimerSettings, stop: &AtomicBool) -> TimerRecord {
     }
 }
 
+/// The rate from which the host's idle state shows in a real-time loop's misses, Hz: at
+/// 500 Hz and above a lone timer on this VM already misses deadlines (docs/realtime.md).
+pub const HOST_LIMIT_RATE_HZ: f64 = 500.0;
+
+/// How this machine's CPUs idle, as the kernel says (`/sys/devices/system/cpu/cpuidle`).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct HostIdle {
+    /// The cpuidle driver (`none`: no driver, so an idle CPU halts, and a virtual CPU exits to
+    /// its host; `intel_idle`, `acpi_idle`, `haltpoll`, ... choose shallower states or poll
+    /// first); `None` when the kernel does not say.
+    pub driver: Option<String>,
+}
+
+impl HostIdle {
+    /// Reads it.
+    pub fn read() -> Self {
+        let driver = std::fs::read_to_string("/sys/devices/system/cpu/cpuidle/current_driver")
+            .ok()
+            .map(|d| d.trim().to_string());
+        HostIdle { driver }
+    }
+    /// Whether an idle CPU halts outright (no cpuidle driver): waking from it costs a real-time
+    /// loop deadlines of its own, the host's, not the loop's.
+    pub fn halts(&self) -> bool {
+        self.driver.as_deref() == Some("none")
+    }
+    /// The line a real-time run at `rate_hz` prints at its start, when the host's idle state
+    /// will show in its misses and `idle_poll` is off.
+    pub fn warning(&self, rate_hz: f64, idle_poll: bool) -> Option<String> {
+        (self.halts() && !idle_poll && rate_hz >= HOST_LIMIT_RATE_HZ).then(|| {
+            format!(
+                "stance: note: this host's CPUs halt when idle (cpuidle driver `none`: a virtual CPU then exits to its host), so at {rate_hz} Hz some deadlines are missed by the host itself, with or without the loop (a lone timer here misses 0.56 % of 1 kHz wake-ups: docs/realtime.md). The summary counts them apart (`host_stall`). `--idle-poll` (or `[realtime] idle_poll = true`) keeps the loop's CPU awake, at the price of one CPU spinning."
+            )
+        })
+    }
+}
+
 /// A SCHED_IDLE thread spinning on one CPU (`[realtime] idle_poll`): that CPU never halts, so
 /// a wake-up on it never waits for the (virtual) CPU to come out of its idle state. It runs only
 /// when nothing else on the CPU wants to.
