@@ -6,6 +6,15 @@
  * or against the shared library:
  *   cc plant.c -I peer/include -L target/release -lstance_peer -Wl,-rpath,$PWD/target/release
  * The protocol (who publishes what, when; units; signs): docs/protocol.md.
+ *
+ * The transport, all inside the library: iceoryx2 0.10 publish-subscribe services
+ * `stance/<instance>/measurement`, `.../estimate`, `.../torque` (and `.../stats`, `.../link`
+ * for listeners), each with an event service of the same name; payload type names
+ * "stance.v3.Measurement", "stance.v3.Estimate", "stance.v3.Torque", "stance.v3.Stats",
+ * "stance.v3.Link"; no user header; event 1 after every sample, 2 a notifier's death, 3 a
+ * plant's end of run. The settings a creator of the services must use are in
+ * docs/protocol.md ("Settings for iceoryx2's own bindings"), for programs that do not use
+ * this library.
  */
 
 #ifndef STANCE_PEER_H
