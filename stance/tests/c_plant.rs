@@ -224,3 +224,37 @@ fn a_python_ctypes_controller_through_the_same_library_keeps_the_pendulum_uprigh
     assert!(c["answered"].as_u64().unwrap() >= 240, "{c}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// An external program whose iceoryx2 node is not named for its role would have every sample
+/// refused by the loop's processes: the launcher says so as soon as it appears and ends the
+/// run (exit 1, the run directory written), naming the node and the name it must have.
+#[test]
+fn an_external_plant_not_named_for_its_role_is_told_at_once() {
+    use stance_common::wire::messages::Measurement;
+    use stance_common::wire::services::{self, Sender};
+    let _one_at_a_time = serial();
+    let dir = tmp("misnamed");
+    let inst = format!("misnamed{}", std::process::id());
+    let run = external_run(
+        &scenario("sip-2-2-transient.toml"),
+        "plant",
+        &inst,
+        &dir,
+        &[],
+    );
+    std::thread::sleep(Duration::from_millis(1500));
+    // A node called `stance-my-sim-<instance>`: no `-plant-<instance>` at its end.
+    let node = services::node("my-sim", &inst).unwrap();
+    let tx = Sender::<Measurement>::new(&node, &inst).unwrap();
+    let out = run.wait_with_output().unwrap();
+    drop(tx);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains(&format!("[\"stance-my-sim-{inst}\"]"))
+            && err.contains(&format!("`<program>-plant-{inst}`")),
+        "{err}"
+    );
+    assert!(dir.join("summary.json").exists());
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -163,6 +163,21 @@ impl Split {
         )
     }
 
+    /// `stance plant SCENARIO ...` on host A with a scenario of its own (`extra` after it).
+    fn plant_a_with(&self, scenario: &Path, extra: &[&str]) -> Child {
+        let out = self.dir.join("a");
+        let mut args = vec![
+            "plant",
+            scenario.to_str().unwrap(),
+            "--instance",
+            &self.instance,
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        on_host(&self.a, &args, &self.dir.join("plant-a.log"))
+    }
+
     fn log(&self, name: &str) -> String {
         std::fs::read_to_string(self.dir.join(name)).unwrap_or_default()
     }
@@ -369,4 +384,60 @@ fn a_bad_domain_is_refused_naming_the_variable_and_the_value() {
             "{cmd:?}: {err}"
         );
     }
+}
+
+/// B's run is shorter than the plant's (`--duration 4` on B only; the plant runs 8 s): B stops
+/// first, cleanly (exit 0, its run directory written, no process reported unclean), and the
+/// plant, left without torques, keeps its clock on its fallback and says that B has gone.
+#[test]
+fn a_remote_run_that_stops_before_its_plant_ends_cleanly_and_the_plant_says_so() {
+    let _one = serial();
+    let x = Split::new("bfirst");
+    let base = std::fs::read_to_string(scenario("sip-2-2-transient.toml")).unwrap();
+    let sc = x.dir.join("lqr-fallback.toml");
+    std::fs::write(
+        &sc,
+        format!(
+            "{base}\n[fallback]\nkind = \"lqr\"\nafter_misses = 2\n[fallback.lqr]\nstate_weights = [4.0e3, 1.0e2]\ninput_weights = [1.0e-2]\n"
+        ),
+    )
+    .unwrap();
+    // The plant's own copy says 8 s (`stance plant` takes its length from its scenario).
+    let plant_sc = x.dir.join("plant-8s.toml");
+    let text = std::fs::read_to_string(&sc).unwrap();
+    assert!(text.contains("duration_s = 20.0"));
+    std::fs::write(
+        &plant_sc,
+        text.replace("duration_s = 20.0", "duration_s = 8.0"),
+    )
+    .unwrap();
+    let mut b = x.run_b(&sc, &["--duration", "4"]);
+    std::thread::sleep(Duration::from_millis(500));
+    let mut a = x.plant_a_with(&plant_sc, &[]);
+    let sb = wait_exit(&mut b, Duration::from_secs(40), &x.dir.join("run-b.log"));
+    let log_b = x.log("run-b.log");
+    assert!(sb.success(), "B: {sb:?}: {log_b}");
+    assert!(!log_b.contains("did not stop cleanly"), "{log_b}");
+    let s = json(&x.dir.join("b/summary.json"));
+    for role in ["estimator", "controller"] {
+        assert_eq!(
+            s["processes"][role]["success"], true,
+            "{role}: {}",
+            s["processes"]
+        );
+    }
+    let sa = wait_exit(&mut a, Duration::from_secs(40), &x.dir.join("plant-a.log"));
+    let log_a = x.log("plant-a.log");
+    assert!(sa.success(), "A: {sa:?}: {log_a}");
+    let plant = json(&x.dir.join("a/plant.json"));
+    assert_eq!(
+        plant["ticks"], 400,
+        "the plant kept its clock: 8 s at 50 Hz"
+    );
+    assert!(plant["fallback_ticks"].as_u64().unwrap() >= 150, "{plant}");
+    assert!(
+        log_a.contains("the estimator and controller have gone"),
+        "the plant says B has gone: {log_a}"
+    );
+    eprintln!("B: {log_b}\nA: {log_a}");
 }

@@ -28,8 +28,8 @@ struct Sent {
     torque: AtomicU64,
 }
 
-fn rogue(inst: &str, stop: Arc<AtomicBool>, sent: Arc<Sent>) {
-    let node = services::node("rogue", inst).unwrap();
+fn rogue(name: &str, inst: &str, stop: Arc<AtomicBool>, sent: Arc<Sent>) {
+    let node = services::node(name, inst).unwrap();
     let newest = Receiver::<Measurement>::new(&node, inst).unwrap();
     let meas = Sender::<Measurement>::new(&node, inst).unwrap();
     let est = Sender::<Estimate>::new(&node, inst).unwrap();
@@ -118,21 +118,40 @@ fn rogue(inst: &str, stop: Arc<AtomicBool>, sent: Arc<Sent>) {
     }
 }
 
+/// When the rogue starts.
+#[derive(Clone, Copy, PartialEq)]
+enum Rogue {
+    None,
+    /// Once the loop ticks.
+    During,
+    /// A second before the loop: it creates the services and is the first publisher every
+    /// receiver hears.
+    First,
+}
+
 /// An 8 s, 100 Hz real-time run of the SIP restoration, with or without the rogue.
-fn run(label: &str, with_rogue: bool) -> (std::path::PathBuf, Option<Arc<Sent>>) {
+fn run(label: &str, rogue_at: Rogue) -> (std::path::PathBuf, Option<Arc<Sent>>) {
     let dir = tmp(label);
     let inst = format!("{label}{}", std::process::id());
     let s = scenario("sip-2-2-transient.toml");
-    let child = run_bg(&s, "8", &inst, &dir, &["--rate-hz", "100"]);
     let mut sent = None;
     let mut thread = None;
     let stop = Arc::new(AtomicBool::new(false));
-    if with_rogue {
-        wait_for_plant(&inst);
+    let mut start_rogue = |name: &'static str| {
         let s = Arc::new(Sent::default());
         sent = Some(s.clone());
         let (inst, stop) = (inst.clone(), stop.clone());
-        thread = Some(std::thread::spawn(move || rogue(&inst, stop, s)));
+        thread = Some(std::thread::spawn(move || rogue(name, &inst, stop, s)));
+    };
+    if rogue_at == Rogue::First {
+        // Named so it is no loop process (the launcher would take the instance for in use).
+        start_rogue("rogue-first");
+        std::thread::sleep(Duration::from_secs(1));
+    }
+    let child = run_bg(&s, "8", &inst, &dir, &["--rate-hz", "100"]);
+    if rogue_at == Rogue::During {
+        wait_for_plant(&inst);
+        start_rogue("rogue");
     }
     let out = child.wait_with_output().unwrap();
     stop.store(true, Ordering::Relaxed);
@@ -155,8 +174,8 @@ fn trajectory_max(dir: &std::path::Path, col: &str) -> f64 {
 
 #[test]
 fn a_rogue_publisher_on_every_channel_changes_nothing_the_loop_does() {
-    let (base, _) = run("calm", false);
-    let (dir, sent) = run("rogue", true);
+    let (base, _) = run("calm", Rogue::None);
+    let (dir, sent) = run("rogue", Rogue::During);
     let sent = sent.unwrap();
     let (sb, sr) = (
         json(&base.join("summary.json")),
@@ -221,4 +240,66 @@ fn a_rogue_publisher_on_every_channel_changes_nothing_the_loop_does() {
     let _: Value = sr;
     std::fs::remove_dir_all(&dir).ok();
     std::fs::remove_dir_all(&base).ok();
+}
+
+/// The rogue starts a second before the loop: it creates the services and is the first
+/// publisher each of the loop's receivers hears. No receiver binds to it (its node is not
+/// named for the channel's role): the loop's peers bind to each other, every rogue sample that
+/// arrives is refused as foreign, and the run is the calm run's.
+#[test]
+fn a_rogue_publisher_that_starts_before_the_loop_is_refused_and_the_peers_bind_to_each_other() {
+    let (dir, sent) = run("roguefirst", Rogue::First);
+    let sent = sent.unwrap();
+    let sr = json(&dir.join("summary.json"));
+    assert_eq!(sr["samples"], 800, "{sr}");
+    assert!(trajectory_max(&dir, "true_theta_rad") < 0.06);
+    assert!(trajectory_max(&dir, "applied_ankle_torque_nm") < 100.0);
+    let e = json(&dir.join("estimator.json"));
+    let c = json(&dir.join("controller.json"));
+    let p = json(&dir.join("plant.json"));
+    for (what, r, n) in [
+        (
+            "estimator, measurements",
+            &e["rejected_measurements"],
+            sent.measurement.load(Ordering::Relaxed),
+        ),
+        (
+            "estimator, torques",
+            &e["rejected_torques"],
+            sent.torque.load(Ordering::Relaxed),
+        ),
+        (
+            "controller, estimates",
+            &c["rejected"],
+            sent.estimate.load(Ordering::Relaxed),
+        ),
+        (
+            "plant, torques",
+            &p["rejected"],
+            sent.torque.load(Ordering::Relaxed),
+        ),
+    ] {
+        let foreign = r["foreign_publisher"].as_u64().unwrap();
+        assert!(
+            foreign > 0 && foreign <= n,
+            "{what}: {foreign} foreign of {n} sent: {r}"
+        );
+        let others: u64 = r
+            .as_object()
+            .unwrap()
+            .iter()
+            .filter(|(k, _)| *k != "foreign_publisher")
+            .map(|(_, v)| v.as_u64().unwrap())
+            .sum();
+        assert_eq!(
+            others, 0,
+            "{what}: nothing of the rogue reached the checks: {r}"
+        );
+    }
+    // Every tick answered, and no solve saw a rogue's input.
+    let st = &sr["controller_statuses"];
+    for k in ["no_answer", "invalid_input", "numerical_failure"] {
+        assert_eq!(st[k], 0, "{k}: {st}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
 }

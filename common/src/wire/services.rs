@@ -114,6 +114,63 @@ pub fn service_name(instance: &str, channel: Channel) -> String {
     format!("stance/{instance}/{}", channel.as_str())
 }
 
+/// The role whose process publishes on `channel` (`None`: every loop process, or a tunnel).
+pub fn publishing_role(channel: Channel) -> Option<&'static str> {
+    match channel {
+        Channel::Measurement => Some("plant"),
+        Channel::Estimate => Some("estimator"),
+        Channel::Torque => Some("controller"),
+        Channel::Stats | Channel::Link => None,
+    }
+}
+
+/// Whether a node named `name` is a peer that may publish on `channel` of `instance`: its
+/// name is `<program>-<role>-<instance>` for the channel's publishing role (stance's own
+/// `stance-plant-lab`, the C library's `peer-plant-lab`, the examples' `python-plant-lab`),
+/// or it is the instance's tunnel or replay (`stance-tunnel-lab`, `stance-replay-lab`), which
+/// publish on behalf of the loop's processes. Any node for the stats and link channels.
+/// Allocation-free.
+pub fn may_publish(name: &str, channel: Channel, instance: &str) -> bool {
+    let Some(role) = publishing_role(channel) else {
+        return true;
+    };
+    let Some(head) = name
+        .strip_suffix(instance)
+        .and_then(|h| h.strip_suffix('-'))
+    else {
+        return false;
+    };
+    head == "stance-tunnel"
+        || head == "stance-replay"
+        || head
+            .strip_suffix(role)
+            .is_some_and(|p| p.len() > 1 && p.ends_with('-'))
+}
+
+/// The node names of the publishers on a channel now (for the launcher's messages).
+pub fn publisher_nodes<T: ChannelPayload>(ps: &PubSub<T>) -> Vec<String> {
+    use iceoryx2::prelude::PortFactory;
+    let mut ids = Vec::new();
+    ps.dynamic_config().list_publishers(|d| {
+        ids.push(d.node_id);
+        CallbackProgression::Continue
+    });
+    let mut names = Vec::new();
+    let _ = ps.nodes(|state| {
+        if let NodeState::Alive(view) = &state
+            && ids.contains(view.id())
+        {
+            names.push(
+                view.details()
+                    .as_ref()
+                    .map_or(String::new(), |d| d.name().to_string()),
+            );
+        }
+        CallbackProgression::Continue
+    });
+    names
+}
+
 /// Payload type of each channel.
 pub trait ChannelPayload: Debug + Copy + ZeroCopySend + 'static {
     /// The channel it travels on.
@@ -441,16 +498,19 @@ impl<T: ChannelPayload> Sender<T> {
     }
 }
 
-/// A subscriber with its listener, bound to one publisher.
+/// A subscriber with its listener, bound to one publisher: the loop's peer.
 ///
 /// iceoryx2 lets more than one publisher onto a service (two here, so a restarted process
 /// can take over before the dead one's port is cleaned up). A receiver takes samples from one
-/// of them only: the first publisher whose sample it takes (the peer it was started with:
-/// every loop process creates its ports before the plant starts the clock). Samples of any
-/// other publisher are dropped and counted ([`Receiver::foreign`]) while the bound one is on
-/// the service; when it has gone (its process ended or died and was cleaned up) the receiver
-/// binds to the next publisher it hears from. So a second program on the instance can never
-/// wedge or poison a channel, whatever it sends.
+/// of them only, and only from a peer: a publisher whose node is named for the channel's
+/// publishing role on this instance ([`may_publish`]: `stance-plant-lab`, `peer-plant-lab`,
+/// `python-plant-lab`, or the instance's tunnel or replay). It binds to the first peer whose
+/// sample it takes; samples of any other publisher, a peer or not, are dropped and counted
+/// ([`Receiver::foreign`]) while the bound one is on the service; when it has gone (its
+/// process ended or died and was cleaned up) the receiver binds to the next peer it hears
+/// from. A publisher that is no peer is refused even when it comes first. So a second program
+/// on the instance can never wedge or poison a channel, whatever it sends and whenever it
+/// starts. (The name is looked up once per publisher, at its first sample.)
 pub struct Receiver<T: ChannelPayload> {
     /// The subscriber.
     pub subscriber: Subscriber<ipc::Service, T, ()>,
@@ -460,6 +520,10 @@ pub struct Receiver<T: ChannelPayload> {
     pub services: (PubSub<T>, Event),
     bound: std::cell::Cell<Option<iceoryx2::identifiers::UniquePublisherId>>,
     foreign: std::cell::Cell<u64>,
+    /// The instance, for [`may_publish`].
+    instance: String,
+    /// Publishers found not to be peers (their node's name), so each is looked up once.
+    refused: std::cell::Cell<[Option<iceoryx2::identifiers::UniquePublisherId>; 4]>,
 }
 
 /// What a wait saw.
@@ -496,6 +560,8 @@ impl<T: ChannelPayload> Receiver<T> {
             services,
             bound: std::cell::Cell::new(None),
             foreign: std::cell::Cell::new(0),
+            instance: instance.to_string(),
+            refused: std::cell::Cell::new([None; 4]),
         })
     }
     /// Blocks (no busy wait) until an event or `timeout`, and never longer than `timeout`
@@ -560,10 +626,11 @@ impl<T: ChannelPayload> Receiver<T> {
                 Some(b) if self.has_publisher(b) => {
                     self.foreign.set(self.foreign.get() + 1);
                 }
-                _ => {
+                _ if self.is_peer(from) => {
                     self.bound.set(Some(from));
                     return Ok(Some(*s.payload()));
                 }
+                _ => self.foreign.set(self.foreign.get() + 1),
             }
         }
     }
@@ -571,6 +638,48 @@ impl<T: ChannelPayload> Receiver<T> {
     /// Samples dropped because another publisher than the bound one sent them.
     pub fn foreign(&self) -> u64 {
         self.foreign.get()
+    }
+
+    /// Whether the publisher `id` is the loop's peer on this channel, by its node's name
+    /// ([`may_publish`]). Looked up in iceoryx2's node registry once per publisher: a refused
+    /// one is remembered (the last four), a bound one is not looked up again.
+    fn is_peer(&self, id: iceoryx2::identifiers::UniquePublisherId) -> bool {
+        use iceoryx2::prelude::PortFactory;
+        let mut refused = self.refused.get();
+        if refused.contains(&Some(id)) {
+            return false;
+        }
+        let mut node = None;
+        self.services.0.dynamic_config().list_publishers(|d| {
+            if d.publisher_id == id {
+                node = Some(d.node_id);
+                CallbackProgression::Stop
+            } else {
+                CallbackProgression::Continue
+            }
+        });
+        // `None` while the node cannot be read (not remembered: looked up again next time).
+        let mut verdict = None;
+        if let Some(node) = node {
+            let _ = self.services.0.nodes(|state| {
+                if let NodeState::Alive(view) = &state
+                    && *view.id() == node
+                {
+                    verdict = view
+                        .details()
+                        .as_ref()
+                        .map(|d| may_publish(d.name().as_str(), T::CHANNEL, &self.instance));
+                    return CallbackProgression::Stop;
+                }
+                CallbackProgression::Continue
+            });
+        }
+        if verdict == Some(false) {
+            refused.rotate_right(1);
+            refused[0] = Some(id);
+            self.refused.set(refused);
+        }
+        verdict == Some(true)
     }
 
     fn has_publisher(&self, id: iceoryx2::identifiers::UniquePublisherId) -> bool {
@@ -588,5 +697,38 @@ impl<T: ChannelPayload> Receiver<T> {
     /// Number of publishers connected.
     pub fn publishers(&self) -> usize {
         self.services.0.dynamic_config().number_of_publishers()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_peer_is_named_for_the_channels_role_on_the_instance() {
+        use Channel::*;
+        for (name, ch, ok) in [
+            ("stance-plant-lab", Measurement, true),
+            ("peer-plant-lab", Measurement, true),
+            ("python-plant-lab", Measurement, true),
+            ("stance-hostile-plant-lab", Measurement, true),
+            ("stance-tunnel-lab", Measurement, true),
+            ("stance-replay-lab", Torque, true),
+            ("stance-controller-lab", Torque, true),
+            ("python-estimator-lab", Estimate, true),
+            // Another role, another instance, no program part, no name: not peers.
+            ("stance-controller-lab", Measurement, false),
+            ("stance-plant-lab2", Measurement, false),
+            ("stance-plant-xlab", Measurement, false),
+            ("plant-lab", Measurement, false),
+            ("-plant-lab", Measurement, false),
+            ("stance-rogue-lab", Torque, false),
+            ("", Estimate, false),
+            ("stance-tunnel-other", Torque, false),
+            // Every loop process publishes stats.
+            ("anything", Stats, true),
+        ] {
+            assert_eq!(may_publish(name, ch, "lab"), ok, "{name} on {ch:?}");
+        }
     }
 }

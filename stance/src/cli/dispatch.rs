@@ -221,6 +221,7 @@ fn process(role: Role, p: ProcCli) -> Result<(), Failure> {
         incarnation: p.incarnation,
         iteration_caps: p.iteration_caps,
         remote_plant: p.remote_plant,
+        last_tick_ends: p.last_tick_ends,
     };
     procs::run(role, &args, &scenario)
 }

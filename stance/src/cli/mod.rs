@@ -169,6 +169,10 @@ pub struct ProcCli {
     /// another host, so times are stamped and checked on its clock, learned from its samples.
     #[arg(long)]
     pub remote_plant: bool,
+    /// Estimator and controller, as `stance run` starts them around a plant not its own
+    /// (`--external plant`, `--remote-plant`): stop once the scenario's last tick is answered.
+    #[arg(long)]
+    pub last_tick_ends: bool,
 }
 
 /// The arguments of `stance model`.

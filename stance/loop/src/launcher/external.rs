@@ -35,6 +35,15 @@ impl Channel {
         })
     }
 
+    /// The node names of its publishers now.
+    pub fn publisher_nodes(&self) -> Vec<String> {
+        match self {
+            Channel::Plant(ps) => services::publisher_nodes(ps),
+            Channel::Estimator(ps) => services::publisher_nodes(ps),
+            Channel::Controller(ps) => services::publisher_nodes(ps),
+        }
+    }
+
     /// Its publishers and its dead peers other than the launcher's own children (`ours`),
     /// whose resources are removed.
     pub fn watch(&self, ours: &[u32]) -> (usize, Vec<Peer>) {

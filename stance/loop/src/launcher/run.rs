@@ -91,6 +91,10 @@ pub fn run(opts: RunOptions) -> Result<Finished, Failure> {
     if opts.remote_plant {
         spawner.extra_args.push("--remote-plant".into());
     }
+    if opts.remote_plant || opts.external == Some(Role::Plant) {
+        // The plant is not ours: it may run past this run's last tick.
+        spawner.extra_args.push("--last-tick-ends".into());
+    }
     let host = HostIdle::read();
     let host_note = (opts.mode == Mode::Realtime)
         .then(|| host.warning(1.0 / scenario.dt_s, scenario.realtime.idle_poll))

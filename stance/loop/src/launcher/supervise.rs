@@ -232,7 +232,14 @@ impl<'a> Supervisor<'a> {
                 .procs
                 .iter()
                 .any(|p| p.role == Role::Plant && p.exit.is_some());
-            if plant_done || ending.failure.is_some() {
+            // Around a plant not ours (external, remote): the run is over when ours have
+            // answered its last tick and ended, whatever the plant still does.
+            let ours_done = !self.procs.iter().any(|p| p.role == Role::Plant)
+                && self
+                    .procs
+                    .iter()
+                    .all(|p| p.exit.is_some_and(|s| s.success()));
+            if plant_done || ours_done || ending.failure.is_some() {
                 break;
             }
             if stop_requested() {
@@ -242,6 +249,18 @@ impl<'a> Supervisor<'a> {
             std::thread::sleep(Duration::from_millis(20));
         }
         Ok(ending)
+    }
+
+    /// Whether the role's process says it stopped at the scenario's last tick (its JSON).
+    fn ended_at_last_tick(&self, role: Role, incarnation: u32) -> bool {
+        let path = self
+            .spawner
+            .dir
+            .join(format!("{}.json", role.file_stem(incarnation)));
+        std::fs::read_to_string(path)
+            .ok()
+            .and_then(|t| serde_json::from_str::<Value>(&t).ok())
+            .is_some_and(|v| v["ended_at_last_tick"] == true)
     }
 
     /// `true` when the external program has ended the run: an external plant, once seen, has
@@ -264,6 +283,27 @@ impl<'a> Supervisor<'a> {
         }
         // A plant that said its run is over was there, however briefly.
         let ended = x.end.as_ref().is_some_and(|e| e.ended());
+        if n > 0 && !x.seen {
+            // The loop's processes take samples only from a peer named for the role: say at
+            // once when the program is not, rather than let every sample be refused.
+            let names = x.channel.publisher_nodes();
+            let channel = x.role.publishes();
+            let instance = &self.spawner.instance;
+            if !names.is_empty()
+                && !names
+                    .iter()
+                    .any(|n| services::may_publish(n, channel, instance))
+            {
+                ending.failure.get_or_insert(format!(
+                    "the external {}'s iceoryx2 node is named {names:?}: the loop takes samples on stance/{instance}/{} only from a node named `<program>-{}-{instance}` (the C library's is `peer-{}-{instance}`; docs/protocol.md, \"Who may publish\")",
+                    x.role,
+                    channel.as_str(),
+                    x.role,
+                    x.role
+                ));
+                return Ok(true);
+            }
+        }
         if (n > 0 || ended) && !x.seen {
             x.seen = true;
             eprintln!("stance: the external {} is connected", x.role);
@@ -343,6 +383,11 @@ impl<'a> Supervisor<'a> {
             if !s.success() {
                 ending.failure.get_or_insert(what);
             }
+            return;
+        }
+        if s.success() && self.ended_at_last_tick(role, incarnation) {
+            // It answered the scenario's last tick and stopped (`--last-tick-ends`): done,
+            // not dead.
             return;
         }
         let t_s = self.elapsed_s();

@@ -55,8 +55,16 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
     let mut budget = Budgeting::new(args, scenario)?;
     let (mut solves, mut late_wakeups) = (0u64, 0u64);
     let mut statuses = [0u64; Status::ALL.len()];
-    while !stop_requested() {
+    let last_tick = scenario.samples().saturating_sub(1) as u64;
+    // `--last-tick-ends`: done once the estimator has said its last estimate is sent (its end
+    // event) and the last tick is answered.
+    let (mut estimator_ended, mut answered) = (false, None::<u64>);
+    let ended = |estimator_ended: bool, answered: Option<u64>| {
+        args.last_tick_ends && estimator_ended && answered >= Some(last_tick)
+    };
+    while !stop_requested() && !ended(estimator_ended, answered) {
         let woke = rx.wait(WAIT_SLICE)?;
+        estimator_ended |= woke.ended;
         live.poll(
             &mut [&mut rec.solve, &mut rec.hop],
             Some(&mut rec.iter),
@@ -81,13 +89,14 @@ fn solve_loop<const NX: usize, const NU: usize, L: ControlLaw<NX, NU>>(
         rec.answered(&e, received, &t, &u, &info);
         solves += 1;
         statuses[info.status.code() as usize] += 1;
+        answered = answered.max(Some(e.seq));
     }
     let mut st = serde_json::Map::new();
     for (i, s) in Status::ALL.iter().enumerate() {
         st.insert(s.as_str().into(), json!(statuses[i]));
     }
     let r = &scenario.realtime;
-    let stats = json!({"solves": solves, "seq_resyncs": intake.seq.resyncs(), "saturated_commands": law.saturated(), "non_finite_commands": law.non_finite(), "dropped_warm_starts": law.dropped_warm_starts(), "skipped_stale_estimates": intake.newest.superseded(), "late_wakeups": late_wakeups, "plant_clock_offset_ns": intake.clock.offset_ns(), "statuses": st, "rejected": intake.rejects.to_json(rx.foreign()), "budgeted": budget.budgeted, "margin_ms": r.margin_ms, "synthetic_iteration_load_us": r.synthetic_iteration_load_us, "realtime": rt_report});
+    let stats = json!({"solves": solves, "seq_resyncs": intake.seq.resyncs(), "saturated_commands": law.saturated(), "non_finite_commands": law.non_finite(), "dropped_warm_starts": law.dropped_warm_starts(), "skipped_stale_estimates": intake.newest.superseded(), "late_wakeups": late_wakeups, "ended_at_last_tick": ended(estimator_ended, answered), "plant_clock_offset_ns": intake.clock.offset_ns(), "statuses": st, "rejected": intake.rejects.to_json(rx.foreign()), "budgeted": budget.budgeted, "margin_ms": r.margin_ms, "synthetic_iteration_load_us": r.synthetic_iteration_load_us, "realtime": rt_report});
     let Records {
         table,
         timing,

@@ -55,7 +55,9 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
     let mut intake = Intake::<NU>::new(scenario, args.remote_plant);
     let mut deaths = PeerDeaths::default();
     let mut published = 0u64;
-    while !stop_requested() {
+    let last_tick = scenario.samples().saturating_sub(1) as u64;
+    let (mut ended_at_last_tick, mut previous) = (false, None::<u64>);
+    while !stop_requested() && !ended_at_last_tick {
         let w = rx.wait(WAIT_SLICE)?;
         deaths.claim(w.peer_died, || services::has_dead_peer(&rx.services.0));
         intake.commands(&torque, &mut est)?;
@@ -72,6 +74,11 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             tx.send(e)?;
             rec.timeline(&(m, received), Some(&e));
             published += 1;
+            // The last tick, reached tick by tick (a hostile sample far ahead, taken on a
+            // resynchronisation, is no end).
+            let in_step = e.update_mask & 2 != 0 || previous == m.seq.checked_sub(1);
+            ended_at_last_tick = args.last_tick_ends && m.seq >= last_tick && in_step;
+            previous = Some(m.seq);
         }
         live.poll(&mut [&mut rec.compute, &mut rec.hop], None, || Totals {
             samples: intake.updates,
@@ -84,8 +91,12 @@ fn update_loop<const NX: usize, const NU: usize, E: StateEstimator<NX, NU>>(
             ..Totals::default()
         });
     }
+    if ended_at_last_tick {
+        // The controller's cue: its last estimate has been sent.
+        let _ = tx.end();
+    }
     let i = &intake;
-    let stats = json!({"updates": i.updates, "seq_resyncs": i.seq.resyncs() + i.torque_seq.resyncs(), "gated_measurements": est.gated(), "reinitialisations": est.reinitialised(), "published": published, "reported_misses": i.reported_misses, "fell_at_tick": i.fall.fell_at(), "peer_deaths_seen": deaths.confirmed, "unconfirmed_dead_events": deaths.unconfirmed, "late_wakeups": i.late_wakeups, "plant_clock_offset_ns": i.clock.offset_ns(), "rejected_measurements": i.rejects.to_json(rx.foreign()), "rejected_torques": i.torque_rejects.to_json(torque.foreign()), "realtime": rt_report});
+    let stats = json!({"updates": i.updates, "seq_resyncs": i.seq.resyncs() + i.torque_seq.resyncs(), "gated_measurements": est.gated(), "reinitialisations": est.reinitialised(), "published": published, "reported_misses": i.reported_misses, "fell_at_tick": i.fall.fell_at(), "peer_deaths_seen": deaths.confirmed, "unconfirmed_dead_events": deaths.unconfirmed, "late_wakeups": i.late_wakeups, "ended_at_last_tick": ended_at_last_tick, "plant_clock_offset_ns": i.clock.offset_ns(), "rejected_measurements": i.rejects.to_json(rx.foreign()), "rejected_torques": i.torque_rejects.to_json(torque.foreign()), "realtime": rt_report});
     let Records {
         table,
         timing,

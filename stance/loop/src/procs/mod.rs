@@ -39,6 +39,10 @@ pub struct ProcArgs {
     /// The plant is on another host: stamp and check times on its clock
     /// ([`stance_common::clock::PlantClock`]).
     pub remote_plant: bool,
+    /// Estimator and controller: stop once the scenario's last tick is answered (the plant
+    /// is not the launcher's own, so it may run on: `stance run --external plant`,
+    /// `--remote-plant`). `ended_at_last_tick` in the role's JSON says it did.
+    pub last_tick_ends: bool,
 }
 
 /// How long the estimator and controller block on their listener before looking at the

@@ -78,9 +78,10 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
     let rx = Receiver::<Torque>::new(&node, &args.instance)?;
     let mut live = Publish::new(&node, args, scenario, Role::Plant)?;
     let mut miss_events = MissEvents::default();
-    if !wait_for_peers(args, &node, &tx, &rx)? {
+    let Some(link) = wait_for_peers(args, &node, &tx, &rx)? else {
         return Ok(());
-    }
+    };
+    let mut peers = PeersWatch::new(link, scenario.dt_s);
     let n = scenario.samples();
     let files = ProcessFiles::new(Role::Plant, args);
     let mut table = files.live_table(header(&scenario.model()), n)?;
@@ -122,6 +123,7 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
             fell_at_tick = Some(k + 1);
             break;
         }
+        peers.look(k, &tx, &rx);
         progress.update(ticks, pacer.counts().misses);
         live.poll(&mut hist.windowed(), None, || Totals {
             samples: ticks,
@@ -140,6 +142,7 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
     let mut stats = json!({
         "ticks": ticks,
         "fell_at_tick": fell_at_tick,
+        "peers_gone_at_tick": peers.gone_at,
         "saturated_commands": body.saturated(),
         "rejected": c.rejected.to_json(rx.foreign()),
         "t0_ns": pacer.deadline_ns(0),
@@ -292,19 +295,68 @@ impl Histograms {
     }
 }
 
+/// Whether the estimator and controller are still there, looked at once a second of ticks
+/// (allocation-free): on this host by the ports on the channels, across a tunnel by its link
+/// state (the far side no longer offers the channels, while the tunnel and its peer are up).
+/// A run on the other host may end before this plant's (a shorter `--duration` there): the
+/// plant says so once and keeps its clock to the scenario's end on its fallback.
+struct PeersWatch {
+    link: Option<LinkWatch>,
+    every: u64,
+    gone_at: Option<u64>,
+    dt_s: f64,
+}
+
+impl PeersWatch {
+    fn new(link: Option<LinkWatch>, dt_s: f64) -> Self {
+        PeersWatch {
+            link,
+            every: (1.0 / dt_s).round().max(1.0) as u64,
+            gone_at: None,
+            dt_s,
+        }
+    }
+
+    fn look(&mut self, k: u64, tx: &Sender<Measurement>, rx: &Receiver<Torque>) {
+        if self.gone_at.is_some() || k == 0 || k % self.every != 0 {
+            return;
+        }
+        let gone = match self.link.as_mut() {
+            // An outage (no fresh state, no peer) is not a departure.
+            Some(l) => l
+                .fresh()
+                .is_some_and(|s| s.peers > 0 && s.remote & link::PLANT == 0),
+            None => tx.subscribers() == 0 && rx.publishers() == 0,
+        };
+        if gone {
+            self.gone_at = Some(k);
+            eprintln!(
+                "plant: the estimator and controller have gone at tick {k} ({:.2} s){}: keeping the clock to the scenario's end on the fallback",
+                k as f64 * self.dt_s,
+                if self.link.is_some() {
+                    " (their host's run has ended)"
+                } else {
+                    ""
+                }
+            );
+        }
+    }
+}
+
 /// Waits until the estimator subscribes to the measurements and the controller publishes
-/// torques; `false` when a stop was requested first.
+/// torques; `None` when a stop was requested first, else the tunnel's link state when the
+/// peers are across one.
 fn wait_for_peers(
     args: &ProcArgs,
     node: &services::NodeHandle,
     tx: &Sender<Measurement>,
     rx: &Receiver<Torque>,
-) -> Result<bool, Failure> {
+) -> Result<Option<Option<LinkWatch>>, Failure> {
     let t_wait = Instant::now();
     let mut link: Option<LinkWatch> = None;
     loop {
         if stop_requested() {
-            return Ok(false);
+            return Ok(None);
         }
         if tx.subscribers() >= 1 && rx.publishers() >= 1 {
             // Through a tunnel the ports seen here are the tunnel's, there as soon as it is:
@@ -339,7 +391,7 @@ fn wait_for_peers(
         }
         std::thread::sleep(Duration::from_millis(5));
     }
-    Ok(true)
+    Ok(Some(link))
 }
 
 /// The measurement of `tick` (answering `answered_seq`), stamped with its sample time and,
