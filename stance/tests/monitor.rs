@@ -359,3 +359,94 @@ fn iox2_service_list_names_the_loop_services() {
         );
     }
 }
+
+/// `stance record` attached 3 s into a 10-s, 50 Hz run (the documented use: watch a loop that
+/// already runs), then `stance replay` of both roles. The estimator replays bit for bit; the
+/// controller's warm start from the solves before the recording is not in it, so the replay
+/// says so and is bit for bit from some seq on, every answer before it within √tolerance
+/// (1e-6) relative; exit 0.
+#[test]
+fn a_recording_begun_mid_run_replays_bit_for_bit_from_a_seq_and_says_why_not_before() {
+    let _one = serial();
+    let dir = tmp("record-mid-run");
+    let inst = format!("recmid{}", std::process::id());
+    let sc = scenario("sip-2-2-transient.toml");
+    let run_dir = dir.join("run");
+    let run = stance_bg(&[
+        "run",
+        sc.to_str().unwrap(),
+        "--duration",
+        "10",
+        "--instance",
+        &inst,
+        "--out",
+        run_dir.to_str().unwrap(),
+    ]);
+    wait_for_plant(&inst);
+    std::thread::sleep(Duration::from_millis(2500));
+    let file = dir.join("mid.mcap");
+    let rec = stance(&[
+        "record",
+        "--instance",
+        &inst,
+        "--duration",
+        "4",
+        "--out",
+        file.to_str().unwrap(),
+    ]);
+    ok(&rec);
+    ok(&run.wait_with_output().unwrap());
+    let scenario_toml = run_dir.join("scenario.toml");
+    let replay = |role: &str| {
+        stance(&[
+            "replay",
+            file.to_str().unwrap(),
+            "--role",
+            role,
+            "--scenario",
+            scenario_toml.to_str().unwrap(),
+            "--json",
+        ])
+    };
+    let e = replay("estimator");
+    ok(&e);
+    assert!(
+        String::from_utf8_lossy(&e.stderr).contains("equal bit for bit"),
+        "{e:?}"
+    );
+    let c = replay("controller");
+    ok(&c);
+    let v: Value = serde_json::from_slice(&c.stdout).unwrap();
+    let m = &v["mid_run"];
+    let first = m["first_seq"].as_u64().unwrap();
+    assert!(first > 100, "attached 3 s in at 50 Hz: {v}");
+    assert_eq!(m["resynchronised"], true, "{v}");
+    assert_eq!(m["tolerance_relative"], 1e-6, "{v}");
+    let from = m["bit_for_bit_from_seq"].as_u64().unwrap();
+    assert!(
+        from >= first && m["equal_after"].as_u64().unwrap() > 0,
+        "{v}"
+    );
+    // Every answer from `from` on is equal, so the equal ones are at least those.
+    let (compared, equal) = (
+        v["compared"].as_u64().unwrap(),
+        v["equal"].as_u64().unwrap(),
+    );
+    assert!(
+        compared >= 190 && equal >= m["equal_after"].as_u64().unwrap(),
+        "{v}"
+    );
+    if let Some(d) = v["largest_relative_difference"]["relative"].as_f64() {
+        assert!(d <= 1e-6, "{v}");
+    }
+    let line = String::from_utf8_lossy(&c.stderr);
+    // (A replay equal from its first answer, which a cold start can also give, says so.)
+    assert!(
+        (line.contains(&format!("bit for bit from seq {from}"))
+            && line.contains("warm start")
+            && line.contains("mid-run"))
+            || (equal == compared && line.contains("equal bit for bit")),
+        "{line}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -127,19 +127,59 @@ pub fn tell(v: &Verdict, role: Role, json: bool) -> Result<(), Failure> {
             serde_json::to_string_pretty(&v.to_json()).expect("JSON")
         );
     }
+    if let Some(m) = v
+        .mid_run
+        .as_ref()
+        .filter(|_| !v.identical() && v.resynchronised())
+    {
+        let sync = v.last_difference.map_or(m.first_seq, |s| s + 1);
+        let line = format!(
+            "replay: {} recorded {} answers bit for bit from seq {sync} ({} answers); the {} before it within {:e} relative ({} of them differ, the largest by {:e} at seq {}): the recording began at seq {}, mid-run, and the controller's warm start from the solves before it is not recorded, so the replayed controller started cold and its first converged plans differ at the solver's tolerance",
+            v.compared,
+            role.as_str(),
+            v.equal_after_sync,
+            v.compared - v.equal_after_sync,
+            m.tolerance,
+            v.compared - v.equal,
+            v.largest_relative.map_or(0.0, |(d, _)| d),
+            v.largest_relative.map_or(0, |(_, s)| s),
+            m.first_seq,
+        );
+        if json {
+            eprintln!("{line}")
+        } else {
+            println!("{line}")
+        }
+        return Ok(());
+    }
     if !v.identical() {
+        let reason = match &v.mid_run {
+            Some(m) => format!(
+                " (the recording began mid-run, at seq {}: answers before a resynchronisation may differ within {:e} relative, but {})",
+                m.first_seq,
+                m.tolerance,
+                if v.largest_relative.is_some_and(|(d, _)| d > m.tolerance) {
+                    "one differs by more"
+                } else {
+                    "the replay never became bit for bit"
+                }
+            ),
+            None => String::new(),
+        };
         let first = v.first_difference.as_ref().map_or_else(
             || "nothing to compare".to_string(),
             |(seq, field, a, b)| format!("first at seq {seq}: {field} recorded {a}, replayed {b}"),
         );
-        return Err(Failure::runtime(format!(
-            "replay: {} of {} recorded {} answers differ; {first}; largest difference {}",
-            v.compared - v.equal,
-            v.compared,
-            role.as_str(),
-            v.largest
-                .map_or("—".to_string(), |(d, seq)| format!("{d:e} at seq {seq}"))
-        )));
+        return Err(Failure::runtime(
+            format!(
+                "replay: {} of {} recorded {} answers differ; {first}; largest difference {}",
+                v.compared - v.equal,
+                v.compared,
+                role.as_str(),
+                v.largest
+                    .map_or("—".to_string(), |(d, seq)| format!("{d:e} at seq {seq}"))
+            ) + &reason,
+        ));
     }
     let line = format!(
         "replay: {} of {} recorded {} answers equal bit for bit ({} inputs fed)",
@@ -171,12 +211,40 @@ pub struct Verdict {
     pub first_difference: Option<(u64, String, String, String)>,
     /// The largest absolute difference of a value field, and the seq where it is.
     pub largest: Option<(f64, u64)>,
+    /// The largest difference relative to `max(1, |recorded|)`, and its seq.
+    pub largest_relative: Option<(f64, u64)>,
+    /// The seq of the last differing answer.
+    pub last_difference: Option<u64>,
+    /// Answers equal bit for bit after the last differing one.
+    pub equal_after_sync: u64,
+    /// A controller's recording that began mid-run (its first estimate's seq > 0).
+    pub mid_run: Option<MidRun>,
+}
+
+/// A recording that began mid-run: the controller's state before it (the warm start its
+/// solves left) is not in it, so the replay starts cold and converged answers may differ at
+/// the solver's tolerance until it meets the recorded ones again.
+#[derive(Clone, Debug)]
+pub struct MidRun {
+    /// The first recorded estimate's seq.
+    pub first_seq: u64,
+    /// How far an answer before the resynchronisation may be, relative: `√tolerance` of
+    /// `[controller]` (a converged minimiser is fixed to about the square root of the
+    /// objective's relative tolerance; 1e-6 for the default 1e-12).
+    pub tolerance: f64,
 }
 
 impl Verdict {
     /// Whether every recorded answer was reproduced bit for bit.
     pub fn identical(&self) -> bool {
         self.compared > 0 && self.compared == self.equal
+    }
+    /// For a mid-run recording: whether the replay met the recorded answers again (bit for
+    /// bit from some seq to the end) after differences all within the tolerance.
+    pub fn resynchronised(&self) -> bool {
+        self.mid_run.as_ref().is_some_and(|m| {
+            self.equal_after_sync > 0 && self.largest_relative.is_none_or(|(d, _)| d <= m.tolerance)
+        })
     }
     /// As JSON.
     pub fn to_json(&self) -> Value {
@@ -188,6 +256,14 @@ impl Verdict {
             "identical": self.identical(),
             "first_difference": self.first_difference.as_ref().map(|(seq, field, rec, rep)| json!({"seq": seq, "field": field, "recorded": rec, "replayed": rep})),
             "largest_difference": self.largest.map(|(d, seq)| json!({"abs": d, "seq": seq})),
+            "largest_relative_difference": self.largest_relative.map(|(d, seq)| json!({"relative": d, "seq": seq})),
+            "mid_run": self.mid_run.as_ref().map(|m| json!({
+                "first_seq": m.first_seq,
+                "tolerance_relative": m.tolerance,
+                "bit_for_bit_from_seq": self.last_difference.map_or(m.first_seq, |s| s + 1),
+                "equal_after": self.equal_after_sync,
+                "resynchronised": self.resynchronised(),
+            })),
         })
     }
 
@@ -201,6 +277,15 @@ impl Verdict {
                     let d = (a - b).abs();
                     if self.largest.is_none_or(|(l, _)| d > l) {
                         self.largest = Some((d, seq));
+                    }
+                    // NaN against a number: no tolerance covers it.
+                    let rel = if d.is_nan() {
+                        f64::INFINITY
+                    } else {
+                        d / a.abs().max(1.0)
+                    };
+                    if self.largest_relative.is_none_or(|(l, _)| rel > l) {
+                        self.largest_relative = Some((rel, seq));
                     }
                     if same && self.first_difference.is_none() {
                         self.first_difference = Some((
@@ -225,6 +310,10 @@ impl Verdict {
         }
         if same {
             self.equal += 1;
+            self.equal_after_sync += 1;
+        } else {
+            self.last_difference = Some(seq);
+            self.equal_after_sync = 0;
         }
     }
 }
@@ -318,6 +407,16 @@ pub fn replay(
         spawner.extra_args = vec!["--iteration-caps".into(), p.into()];
     }
     let mut verdict = Verdict::default();
+    if role == Role::Controller
+        && let Some(first_seq) = rec.estimates.first().map(|e| e.seq).filter(|s| *s > 0)
+    {
+        let tol = stance_common::Scenario::from_toml_str(&toml, "the replayed scenario")
+            .map_or(1e-12, |s| s.controller.tolerance);
+        verdict.mid_run = Some(MidRun {
+            first_seq,
+            tolerance: tol.sqrt(),
+        });
+    }
     let result = (|| -> Result<(), Failure> {
         match role {
             Role::Estimator => {
