@@ -318,7 +318,7 @@ impl PeersWatch {
     }
 
     fn look(&mut self, k: u64, tx: &Sender<Measurement>, rx: &Receiver<Torque>) {
-        if self.gone_at.is_some() || k == 0 || k % self.every != 0 {
+        if self.gone_at.is_some() || k == 0 || !k.is_multiple_of(self.every) {
             return;
         }
         let gone = match self.link.as_mut() {
