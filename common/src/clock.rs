@@ -41,24 +41,26 @@ impl Sleep for MonotonicClock {
     /// `clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)`: absolute, so ticks do not drift;
     /// resumed after a signal unless it asked the process to stop ([`crate::signals`]).
     fn sleep_until(&mut self, deadline_ns: u64) {
-        let ts = libc::timespec {
-            tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
-            tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
-        };
-        loop {
-            // SAFETY: valid timespec; a null remainder is allowed with TIMER_ABSTIME.
-            let r = unsafe {
-                libc::clock_nanosleep(
-                    libc::CLOCK_MONOTONIC,
-                    libc::TIMER_ABSTIME,
-                    &ts,
-                    std::ptr::null_mut(),
-                )
-            };
-            if r != libc::EINTR || crate::signals::stop_requested() {
-                break;
-            }
-        }
+        while sleep_until_once(deadline_ns) == libc::EINTR && !crate::signals::stop_requested() {}
+    }
+}
+
+/// One `clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)` until `deadline_ns`: 0 at the
+/// deadline (at once when it has passed), `EINTR` when a signal came first, another errno on
+/// a bad time.
+pub fn sleep_until_once(deadline_ns: u64) -> i32 {
+    let ts = libc::timespec {
+        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
+    };
+    // SAFETY: valid timespec; a null remainder is allowed with TIMER_ABSTIME.
+    unsafe {
+        libc::clock_nanosleep(
+            libc::CLOCK_MONOTONIC,
+            libc::TIMER_ABSTIME,
+            &ts,
+            std::ptr::null_mut(),
+        )
     }
 }
 

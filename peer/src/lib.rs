@@ -225,20 +225,7 @@ pub extern "C" fn stance_monotonic_ns() -> u64 {
 /// [`STANCE_INTERRUPTED`] when a signal came first.
 #[unsafe(no_mangle)]
 pub extern "C" fn stance_sleep_until(deadline_ns: u64) -> stance_result {
-    let ts = libc::timespec {
-        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
-        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
-    };
-    // SAFETY: a valid timespec; no remainder is asked for (TIMER_ABSTIME).
-    let r = unsafe {
-        libc::clock_nanosleep(
-            libc::CLOCK_MONOTONIC,
-            libc::TIMER_ABSTIME,
-            &ts,
-            std::ptr::null_mut(),
-        )
-    };
-    match r {
+    match stance_common::clock::sleep_until_once(deadline_ns) {
         0 => STANCE_OK,
         libc::EINTR => STANCE_INTERRUPTED,
         e => fail(

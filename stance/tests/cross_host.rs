@@ -146,21 +146,7 @@ impl Split {
             );
             std::thread::sleep(Duration::from_millis(20));
         }
-        let out = self.dir.join("a");
-        on_host(
-            &self.a,
-            &[
-                "plant",
-                sc.to_str().unwrap(),
-                "--instance",
-                &self.instance,
-                "--mode",
-                mode,
-                "--out",
-                out.to_str().unwrap(),
-            ],
-            &self.dir.join("plant-a.log"),
-        )
+        self.plant_a_with(&sc, &["--mode", mode])
     }
 
     /// `stance plant SCENARIO ...` on host A with a scenario of its own (`extra` after it).

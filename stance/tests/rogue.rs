@@ -162,6 +162,39 @@ fn run(label: &str, rogue_at: Rogue) -> (std::path::PathBuf, Option<Arc<Sent>>) 
     (dir, sent)
 }
 
+/// Every refusal on every channel is of the rogue's samples as foreign (at least `share` of
+/// those it sent, and at least one), none of any other kind: nothing of it reached the checks.
+fn only_foreign_refused(dir: &std::path::Path, sent: &Sent, share: f64) {
+    let e = json(&dir.join("estimator.json"));
+    let c = json(&dir.join("controller.json"));
+    let p = json(&dir.join("plant.json"));
+    let (m, est, t) = (
+        sent.measurement.load(Ordering::Relaxed),
+        sent.estimate.load(Ordering::Relaxed),
+        sent.torque.load(Ordering::Relaxed),
+    );
+    for (what, r, n) in [
+        ("estimator, measurements", &e["rejected_measurements"], m),
+        ("estimator, torques", &e["rejected_torques"], t),
+        ("controller, estimates", &c["rejected"], est),
+        ("plant, torques", &p["rejected"], t),
+    ] {
+        let foreign = r["foreign_publisher"].as_u64().unwrap();
+        assert!(
+            foreign > 0 && foreign as f64 >= share * n as f64 && foreign <= n,
+            "{what}: {foreign} foreign of {n} sent: {r}"
+        );
+        let others: u64 = r
+            .as_object()
+            .unwrap()
+            .iter()
+            .filter(|(k, _)| *k != "foreign_publisher")
+            .map(|(_, v)| v.as_u64().unwrap())
+            .sum();
+        assert_eq!(others, 0, "{what}: {r}");
+    }
+}
+
 fn trajectory_max(dir: &std::path::Path, col: &str) -> f64 {
     let text = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
     let mut lines = text.lines();
@@ -192,48 +225,11 @@ fn a_rogue_publisher_on_every_channel_changes_nothing_the_loop_does() {
     assert!(trajectory_max(&dir, "true_theta_rad") < 0.06);
     assert!(trajectory_max(&dir, "applied_ankle_torque_nm") < 100.0);
     // Every rogue sample that arrived was refused as foreign, and nothing else was refused.
+    // The subscriber's buffer keeps the latest 4 samples: between two drains (the plant
+    // drains only while it waits for a tick's answer) older ones are overwritten unread,
+    // never delivered and so never refused: at least a fifth arrive.
+    only_foreign_refused(&dir, &sent, 0.2);
     let e = json(&dir.join("estimator.json"));
-    let c = json(&dir.join("controller.json"));
-    let p = json(&dir.join("plant.json"));
-    for (what, r, n) in [
-        (
-            "estimator, measurements",
-            &e["rejected_measurements"],
-            sent.measurement.load(Ordering::Relaxed),
-        ),
-        (
-            "estimator, torques",
-            &e["rejected_torques"],
-            sent.torque.load(Ordering::Relaxed),
-        ),
-        (
-            "controller, estimates",
-            &c["rejected"],
-            sent.estimate.load(Ordering::Relaxed),
-        ),
-        (
-            "plant, torques",
-            &p["rejected"],
-            sent.torque.load(Ordering::Relaxed),
-        ),
-    ] {
-        let foreign = r["foreign_publisher"].as_u64().unwrap();
-        // The subscriber's buffer keeps the latest 4 samples: between two drains (the plant
-        // drains only while it waits for a tick's answer) older ones are overwritten unread,
-        // never delivered and so never refused. What arrives is all refused as foreign.
-        assert!(
-            foreign as f64 >= 0.2 * n as f64 && foreign <= n,
-            "{what}: {foreign} foreign of {n} sent: {r}"
-        );
-        let others: u64 = r
-            .as_object()
-            .unwrap()
-            .iter()
-            .filter(|(k, _)| *k != "foreign_publisher")
-            .map(|(_, v)| v.as_u64().unwrap())
-            .sum();
-        assert_eq!(others, 0, "{what}: {r}");
-    }
     // Spoofed dead-notifier events are not deaths.
     assert_eq!(e["peer_deaths_seen"], 0, "{e}");
     assert!(e["unconfirmed_dead_events"].as_u64().unwrap() > 0, "{e}");
@@ -254,48 +250,8 @@ fn a_rogue_publisher_that_starts_before_the_loop_is_refused_and_the_peers_bind_t
     assert_eq!(sr["samples"], 800, "{sr}");
     assert!(trajectory_max(&dir, "true_theta_rad") < 0.06);
     assert!(trajectory_max(&dir, "applied_ankle_torque_nm") < 100.0);
-    let e = json(&dir.join("estimator.json"));
-    let c = json(&dir.join("controller.json"));
-    let p = json(&dir.join("plant.json"));
-    for (what, r, n) in [
-        (
-            "estimator, measurements",
-            &e["rejected_measurements"],
-            sent.measurement.load(Ordering::Relaxed),
-        ),
-        (
-            "estimator, torques",
-            &e["rejected_torques"],
-            sent.torque.load(Ordering::Relaxed),
-        ),
-        (
-            "controller, estimates",
-            &c["rejected"],
-            sent.estimate.load(Ordering::Relaxed),
-        ),
-        (
-            "plant, torques",
-            &p["rejected"],
-            sent.torque.load(Ordering::Relaxed),
-        ),
-    ] {
-        let foreign = r["foreign_publisher"].as_u64().unwrap();
-        assert!(
-            foreign > 0 && foreign <= n,
-            "{what}: {foreign} foreign of {n} sent: {r}"
-        );
-        let others: u64 = r
-            .as_object()
-            .unwrap()
-            .iter()
-            .filter(|(k, _)| *k != "foreign_publisher")
-            .map(|(_, v)| v.as_u64().unwrap())
-            .sum();
-        assert_eq!(
-            others, 0,
-            "{what}: nothing of the rogue reached the checks: {r}"
-        );
-    }
+    // Before the loop's receivers existed the rogue's samples reached no one: some arrive.
+    only_foreign_refused(&dir, &sent, 0.0);
     // Every tick answered, and no solve saw a rogue's input.
     let st = &sr["controller_statuses"];
     for k in ["no_answer", "invalid_input", "numerical_failure"] {
