@@ -297,9 +297,11 @@ pub unsafe extern "C" fn stance_peer_close(peer: *mut stance_peer_t) {
 /// Waits until the role's peers are on the services, or until `deadline_ns`
 /// (`CLOCK_MONOTONIC`): every channel the role takes has a publisher and every channel it
 /// publishes has a subscriber. A plant calls it before its first tick (the estimator and the
-/// controller are then there). Sleeps 1 ms between looks (no busy wait). [`STANCE_OK`],
-/// [`STANCE_TIMEOUT`] or [`STANCE_INTERRUPTED`]. (Across a tunnel the ports are the
-/// tunnel's: see docs/cross-host.md.)
+/// controller are then there). Across a tunnel (`stance tunnel`), where the ports are the
+/// tunnel's as soon as it runs, a plant waits until the tunnel's link state says the far side
+/// offers the measurement and torque channels and both are bridged, as stance's plant does
+/// (docs/cross-host.md). Sleeps 1 ms between looks (no busy wait). [`STANCE_OK`],
+/// [`STANCE_TIMEOUT`] or [`STANCE_INTERRUPTED`].
 ///
 /// # Safety
 /// `peer` is a live peer.

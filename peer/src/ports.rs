@@ -5,6 +5,7 @@ use crate::stance_result::{self, *};
 use crate::{fail, stance_channel};
 use iceoryx2::prelude::PortFactory;
 use stance_common::clock::monotonic_ns;
+use stance_common::wire::link::{self, LinkWatch};
 use stance_common::wire::messages::{Estimate, MAX_INPUTS, MAX_STATES, Measurement, Torque};
 use stance_common::wire::role::Role;
 use stance_common::wire::services::{
@@ -117,11 +118,14 @@ impl Payload for Torque {
 /// One role's ports. Fields drop in order: the ports before their node.
 pub struct Peer {
     role: Role,
+    instance: String,
     measurement: Port<Measurement>,
     estimate: Port<Estimate>,
     torque: Port<Torque>,
+    /// A plant's view of the tunnel, when its peers are across one.
+    link: Option<LinkWatch>,
     ended: bool,
-    _node: NodeHandle,
+    node: NodeHandle,
 }
 
 fn ipc(e: IpcError) -> stance_result {
@@ -198,11 +202,13 @@ impl Peer {
         };
         Ok(Peer {
             role,
+            instance: instance.to_string(),
             measurement,
             estimate,
             torque,
+            link: None,
             ended: false,
-            _node: node,
+            node,
         })
     }
 
@@ -298,11 +304,15 @@ impl Peer {
         Ok(result)
     }
 
-    /// Waits until the role's channels have their peers.
+    /// Waits until the role's channels have their peers (across a tunnel: until its link
+    /// state says the far side offers the plant's channels and they are bridged, as stance's
+    /// plant waits).
     pub fn wait_for_peers(&mut self, deadline_ns: u64) -> stance_result {
         loop {
-            if self.peers_present() {
-                return STANCE_OK;
+            match self.peers_present() {
+                Ok(true) => return STANCE_OK,
+                Ok(false) => {}
+                Err(e) => return e,
             }
             if monotonic_ns() >= deadline_ns {
                 return STANCE_TIMEOUT;
@@ -313,7 +323,7 @@ impl Peer {
         }
     }
 
-    fn peers_present(&self) -> bool {
+    fn peers_present(&mut self) -> Result<bool, stance_result> {
         fn ok<T: ChannelPayload>(p: &Port<T>) -> bool {
             match p {
                 Port::Out(_) => p.count(false) >= Some(1),
@@ -321,7 +331,25 @@ impl Peer {
                 Port::None => true,
             }
         }
-        ok(&self.measurement) && ok(&self.estimate) && ok(&self.torque)
+        if !(ok(&self.measurement) && ok(&self.estimate) && ok(&self.torque)) {
+            return Ok(false);
+        }
+        // A plant whose torque publisher is a tunnel's: the ports are there as soon as the
+        // tunnel is; the estimator and controller are when its link state says so.
+        let Port::In { rx, .. } = &self.torque else {
+            return Ok(true);
+        };
+        if self.role != Role::Plant || services::tunnel_on(&rx.services.0).is_none() {
+            return Ok(true);
+        }
+        if self.link.is_none() {
+            self.link = Some(LinkWatch::new(&self.node, &self.instance).map_err(ipc)?);
+        }
+        Ok(self
+            .link
+            .as_mut()
+            .and_then(|l| l.fresh())
+            .is_some_and(|s| s.carries(link::PLANT)))
     }
 
     /// Sends the end-of-run event (plants only).

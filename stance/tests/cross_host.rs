@@ -427,3 +427,46 @@ fn a_remote_run_that_stops_before_its_plant_ends_cleanly_and_the_plant_says_so()
     );
     eprintln!("B: {log_b}\nA: {log_a}");
 }
+
+/// The C plant of the library (examples/c/plant.c) on host A, across the tunnel from
+/// `stance run --remote-plant` on B: the library's wait for peers waits for the tunnel's link
+/// state (not merely its ports), so the plant's clock starts once the far side is there and
+/// its ticks are answered.
+#[test]
+fn the_c_library_plant_runs_across_the_tunnel() {
+    let _one = serial();
+    let x = Split::new("cplant");
+    let exe = c_plant();
+    let mut b = x.run_b(&scenario("sip-2-2-transient.toml"), &["--duration", "4"]);
+    let sc = x.dir.join("b/scenario.toml");
+    let t = Instant::now();
+    while !sc.exists() {
+        assert!(
+            t.elapsed() < Duration::from_secs(20),
+            "B's run did not start"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(100));
+    let out_a = x.dir.join("a");
+    std::fs::create_dir_all(&out_a).unwrap();
+    let plant = Command::new(exe)
+        .env("STANCE_DOMAIN", &x.a)
+        .arg(&sc)
+        .args(["--instance", &x.instance, "--out"])
+        .arg(&out_a)
+        .output()
+        .unwrap();
+    ok(&plant);
+    let sb = wait_exit(&mut b, Duration::from_secs(30), &x.dir.join("run-b.log"));
+    assert!(sb.success(), "B: {}", x.log("run-b.log"));
+    let p = json(&out_a.join("external_plant.json"));
+    assert_eq!(p["ticks"], 200, "{p}");
+    // Answered ticks: all but tick 0 and those the host or the link lost (a few at most).
+    let answered = p["answered"].as_u64().unwrap();
+    assert!(
+        answered >= 190,
+        "{answered} of 199 answerable ticks answered: {p}"
+    );
+    assert!(p["max_abs_theta_rad"].as_f64().unwrap() < 0.06, "{p}");
+}

@@ -212,3 +212,38 @@ pub fn host_stall_ticks(dir: &Path, period_ns: u64) -> (u64, String) {
         .sum();
     (ticks, stalls)
 }
+
+/// The C library as this test's build made it (`stance-peer` is a dev-dependency: cargo
+/// builds its `staticlib` and `cdylib` beside the test binary).
+pub fn library(ext: &str) -> PathBuf {
+    let deps = std::env::current_exe()
+        .unwrap()
+        .parent()
+        .unwrap()
+        .to_path_buf();
+    let lib = deps.join(format!("libstance_peer.{ext}"));
+    assert!(lib.exists(), "{} was not built", lib.display());
+    lib
+}
+
+/// `cc` the example with the README's build line, once per test binary.
+pub fn c_plant() -> &'static Path {
+    static EXE: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    EXE.get_or_init(|| {
+        let dir = tmp("c-plant-build");
+        let exe = dir.join("plant");
+        let root = repo_root();
+        let out = Command::new("cc")
+            .args(["-O2", "-std=c11", "-Wall", "-Wextra", "-Werror", "-o"])
+            .arg(&exe)
+            .arg(root.join("examples/c/plant.c"))
+            .arg("-I")
+            .arg(root.join("peer/include"))
+            .arg(library("a"))
+            .args(["-lpthread", "-ldl", "-lm"])
+            .output()
+            .expect("a C compiler (cc): .ci/run installs one");
+        ok(&out);
+        exe
+    })
+}
