@@ -11,6 +11,7 @@
 //! * [`pacer`]: [`Pacer`], the clock: when a tick starts, which torque answers it, what a miss
 //!   is; tested with a fake clock and a fake channel.
 
+pub mod fmu;
 pub mod miss_policy;
 pub mod pacer;
 pub mod simulation;

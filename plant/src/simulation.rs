@@ -98,9 +98,32 @@ pub struct Plant<const NX: usize, const NU: usize> {
     rng: ChaCha8Rng,
     k: u64,
     current: Option<Tick<NX, NU>>,
+    /// The body as an FMU (`stance run --fmu`): it integrates each sample instead of RK4.
+    fmu: Option<crate::fmu::FmuBody<NX, NU>>,
+    /// Why the FMU could not go on (a failed step): the run stops there.
+    fmu_failure: Option<String>,
 }
 
 impl<const NX: usize, const NU: usize> Plant<NX, NU> {
+    /// [`Plant::new`] with the FMU at `path` as the body, checked against the scenario's
+    /// `[plant.fmu]` table (`Err` names what does not fit).
+    pub fn with_fmu(scenario: &Scenario, path: &std::path::Path) -> Result<Self, String> {
+        let cfg = scenario.plant.fmu.as_ref().ok_or_else(|| {
+            format!(
+                "--fmu {}: the scenario has no [plant.fmu] table mapping the FMU's variables to the model's inputs and states (docs/fmu.md)",
+                path.display()
+            )
+        })?;
+        let mut p = Plant::new(scenario);
+        p.fmu = Some(crate::fmu::FmuBody::open(path, cfg, &p.x)?);
+        Ok(p)
+    }
+
+    /// Why the FMU stopped the run, if it did.
+    pub fn fmu_failure(&self) -> Option<&str> {
+        self.fmu_failure.as_deref()
+    }
+
     /// A plant at the scenario's initial state, delays and noise; allocates its buffers.
     ///
     /// # Panics
@@ -163,6 +186,8 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
             k: 0,
             current: None,
             model,
+            fmu: None,
+            fmu_failure: None,
         }
     }
 
@@ -179,7 +204,7 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
     /// The body has fallen: a joint angle beyond ±90° or a non-finite state. A run stops
     /// there (the models are of quiet standing, not of a fall).
     pub fn fallen(&self) -> bool {
-        stance_common::body::fallen(self.x.as_slice(), NU)
+        self.fmu_failure.is_some() || stance_common::body::fallen(self.x.as_slice(), NU)
     }
 
     /// Starts tick `k`: takes the command answering tick `k-1` (`None`: missed, hold the last),
@@ -310,7 +335,27 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
     pub fn end_tick(&mut self) {
         let tick = self.current.take().expect("end_tick without begin_tick");
         let tau = tick.applied + tick.disturbance + tick.external;
-        self.x = match self.dynamics {
+        self.x = if let Some(f) = self.fmu.as_mut() {
+            match f.step(&tau, self.dt_s) {
+                Ok(x) => x,
+                Err(e) => {
+                    self.fmu_failure = Some(e);
+                    self.x
+                }
+            }
+        } else {
+            self.integrate(&tau)
+        };
+        // The deque holds x_{k-n_s} .. x_k: drop the oldest, add the newest.
+        self.history.pop_front();
+        self.history.push_back(self.x);
+        self.k += 1;
+    }
+
+    /// One sample of the scenario's own body: the discretised linearisation, or RK4.
+    fn integrate(&self, tau: &SVector<f64, NU>) -> SVector<f64, NX> {
+        let tau = *tau;
+        match self.dynamics {
             Dynamics::Linear => self.ad * self.x + self.bd * tau,
             Dynamics::Nonlinear => {
                 let h = self.dt_s / self.substeps as f64;
@@ -324,11 +369,7 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
                 }
                 x
             }
-        };
-        // The deque holds x_{k-n_s} .. x_k: drop the oldest, add the newest.
-        self.history.pop_front();
-        self.history.push_back(self.x);
-        self.k += 1;
+        }
     }
 }
 

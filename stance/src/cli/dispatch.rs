@@ -102,6 +102,7 @@ fn run_loop(a: RunCli) -> Result<(), Failure> {
         out: a.out,
         bare: a.bare,
         idle_poll: a.idle_poll,
+        fmu: a.fmu,
         external: a.external,
         remote_plant: a.remote_plant,
         record: a.record.then_some(
@@ -222,6 +223,7 @@ fn process(role: Role, p: ProcCli) -> Result<(), Failure> {
         iteration_caps: p.iteration_caps,
         remote_plant: p.remote_plant,
         last_tick_ends: p.last_tick_ends,
+        fmu: p.fmu,
     };
     procs::run(role, &args, &scenario)
 }

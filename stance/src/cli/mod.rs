@@ -173,6 +173,9 @@ pub struct ProcCli {
     /// (`--external plant`, `--remote-plant`): stop once the scenario's last tick is answered.
     #[arg(long)]
     pub last_tick_ends: bool,
+    /// Plant: the body is this FMI 2.0 co-simulation FMU (`[plant.fmu]` maps it).
+    #[arg(long)]
+    pub fmu: Option<PathBuf>,
 }
 
 /// The arguments of `stance model`.
@@ -243,6 +246,10 @@ pub struct RunCli {
     /// on it, so a wake-up never waits for a halted (virtual) CPU; it busy-waits a CPU.
     #[arg(long)]
     pub idle_poll: bool,
+    /// The plant's body is this FMI 2.0 co-simulation FMU, its variables mapped by the
+    /// scenario's `[plant.fmu]` table (docs/fmu.md); checked before the loop starts.
+    #[arg(long, conflicts_with_all = ["external", "remote_plant"])]
+    pub fmu: Option<PathBuf>,
     /// Leave this role to an external program (docs/protocol.md): start the other two
     /// and wait for it.
     #[arg(long, value_parser = role_parser())]

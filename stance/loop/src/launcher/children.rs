@@ -24,6 +24,8 @@ pub struct Spawner {
     pub bare: bool,
     /// Arguments added to every process's command line.
     pub extra_args: Vec<std::ffi::OsString>,
+    /// Arguments added to the plant's only (`--fmu MODEL.fmu`).
+    pub plant_args: Vec<std::ffi::OsString>,
 }
 
 impl Spawner {
@@ -45,6 +47,7 @@ impl Spawner {
             dir,
             bare,
             extra_args: Vec::new(),
+            plant_args: Vec::new(),
         })
     }
 
@@ -67,6 +70,9 @@ impl Spawner {
             .arg(&self.dir)
             .args(if self.bare { &["--bare"][..] } else { &[][..] })
             .args(&self.extra_args);
+        if role == Role::Plant {
+            c.args(&self.plant_args);
+        }
         // SAFETY: the closure calls only prctl(2), which is async-signal-safe.
         unsafe {
             c.pre_exec(|| {

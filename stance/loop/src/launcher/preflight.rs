@@ -62,3 +62,15 @@ fn check_sized<const NX: usize, const NU: usize>(
     })?;
     Ok(())
 }
+
+/// Loads the FMU at `path` against the scenario's `[plant.fmu]` table as the plant will,
+/// so a mismatch (a missing variable, a wrong causality, a model-exchange-only FMU, no binary
+/// for this platform) is refused before any process starts, naming what does not fit.
+pub fn check_fmu(scenario: &Scenario, path: &Path) -> Result<(), Failure> {
+    let model = scenario.model();
+    with_sizes!(model, |NX, NU| {
+        stance_plant::Plant::<NX, NU>::with_fmu(scenario, path)
+            .map(drop)
+            .map_err(Failure::usage)
+    })
+}

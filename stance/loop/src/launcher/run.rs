@@ -30,6 +30,8 @@ pub struct RunOptions {
     pub external: Option<Role>,
     /// Keep the loop's CPU awake (`--idle-poll`: `[realtime] idle_poll = true`).
     pub idle_poll: bool,
+    /// The plant's body as an FMU (`--fmu MODEL.fmu`, mapped by `[plant.fmu]`).
+    pub fmu: Option<PathBuf>,
     /// The plant is on another host, reached through a tunnel (`--remote-plant`).
     pub remote_plant: bool,
     /// What to do when the estimator or controller dies.
@@ -67,6 +69,10 @@ pub fn run(opts: RunOptions) -> Result<Finished, Failure> {
     let mut scenario = opts.overrides.resolve(&opts.scenario)?;
     scenario.realtime.idle_poll |= opts.idle_poll;
     super::preflight::check(&scenario, &opts.scenario)?;
+    if let Some(f) = &opts.fmu {
+        // Before anything is written or started: a mismatch is bad input (exit 2).
+        super::preflight::check_fmu(&scenario, f)?;
+    }
     let instance = opts
         .instance
         .clone()
@@ -90,6 +96,9 @@ pub fn run(opts: RunOptions) -> Result<Finished, Failure> {
     );
     if opts.remote_plant {
         spawner.extra_args.push("--remote-plant".into());
+    }
+    if let Some(f) = &opts.fmu {
+        spawner.plant_args = vec!["--fmu".into(), f.clone().into()];
     }
     if opts.remote_plant || opts.external == Some(Role::Plant) {
         // The plant is not ours: it may run past this run's last tick.

@@ -43,6 +43,8 @@ pub struct ProcArgs {
     /// is not the launcher's own, so it may run on: `stance run --external plant`,
     /// `--remote-plant`). `ended_at_last_tick` in the role's JSON says it did.
     pub last_tick_ends: bool,
+    /// Plant: the body is this FMI 2.0 co-simulation FMU (`[plant.fmu]` maps it).
+    pub fmu: Option<PathBuf>,
 }
 
 /// How long the estimator and controller block on their listener before looking at the

@@ -59,7 +59,10 @@ pub fn run<const NX: usize, const NU: usize>(
         )
     } else {
         let header: fn(&Model) -> Vec<String> = plant_header;
-        let plant = Plant::<NX, NU>::new(scenario);
+        let plant = match &args.fmu {
+            Some(path) => Plant::<NX, NU>::with_fmu(scenario, path).map_err(Failure::usage)?,
+            None => Plant::<NX, NU>::new(scenario),
+        };
         tick_loop::<NX, NU, _>(args, scenario, plant, header, push_plant::<NX, NU>)
     }
 }
