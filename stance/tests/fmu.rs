@@ -25,22 +25,43 @@ fn built_fmus() -> &'static Path {
     })
 }
 
-#[test]
-fn fmpy_steps_the_sip_fmu_through_a_runs_torques_to_the_runs_states() {
-    let _one = serial();
-    let fmu = built_fmus().join("sip.fmu");
-    let dir = tmp("fmu-fmpy");
-    // The built-in plant, lockstep, with its joint disturbance (1.13 N·m, seed 1).
-    ok(&stance(&[
+/// `stance run sip-2-2-transient.toml --mode lockstep --duration 5 [--fmu FMU] --out DIR`.
+fn lockstep_run(label: &str, fmu: Option<&Path>) -> PathBuf {
+    let dir = tmp(label);
+    let sc = scenario("sip-2-2-transient.toml");
+    let mut args = vec![
         "run",
-        scenario("sip-2-2-transient.toml").to_str().unwrap(),
+        sc.to_str().unwrap(),
         "--mode",
         "lockstep",
         "--duration",
         "5",
         "--out",
         dir.to_str().unwrap(),
-    ]));
+    ];
+    if let Some(f) = fmu {
+        args.extend(["--fmu", f.to_str().unwrap()]);
+    }
+    ok(&stance(&args));
+    dir
+}
+
+fn column(dir: &Path, name: &str) -> Vec<f64> {
+    let text = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let c = header.iter().position(|h| *h == name).unwrap();
+    lines
+        .map(|l| l.split(',').nth(c).unwrap().parse().unwrap())
+        .collect()
+}
+
+#[test]
+fn fmpy_steps_the_sip_fmu_through_a_runs_torques_to_the_runs_states() {
+    let _one = serial();
+    let fmu = built_fmus().join("sip.fmu");
+    // The FMU as the plant's body, lockstep, with the joint disturbance (1.13 N·m, seed 1).
+    let dir = lockstep_run("fmu-fmpy", Some(&fmu));
     let model = stance(&[
         "model",
         dir.join("scenario.toml").to_str().unwrap(),
@@ -61,4 +82,180 @@ fn fmpy_steps_the_sip_fmu_through_a_runs_torques_to_the_runs_states() {
     let d = v["max_abs_state_difference"].as_f64().unwrap();
     assert!(d <= 1e-12, "largest |x_FMU − x_stance| {d:e}");
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The FMU plant against stance's own plant on the same scenario and seed, lockstep: the
+/// integrators are the same RK4 with the same 20 sub-steps in C and in Rust, so every state of
+/// every tick is equal (tolerance 1e-12; measured: 0).
+#[test]
+fn the_fmu_plant_moves_the_body_as_the_built_in_plant_does() {
+    let _one = serial();
+    let fmu = built_fmus().join("sip.fmu");
+    let (with, own) = (
+        lockstep_run("fmu-plant", Some(&fmu)),
+        lockstep_run("fmu-own", None),
+    );
+    for col in [
+        "true_theta_rad",
+        "true_theta_rate_rad_s",
+        "applied_ankle_torque_nm",
+    ] {
+        let (a, b) = (column(&with, col), column(&own, col));
+        assert_eq!((a.len(), b.len()), (250, 250), "{col}");
+        let worst = a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+        assert!(worst <= 1e-12, "{col}: largest difference {worst:e}");
+    }
+    for d in [&with, &own] {
+        std::fs::remove_dir_all(d).ok();
+    }
+}
+
+/// The FMU, in real time at the scenario's 50 Hz: every tick, the run directory as for the
+/// built-in plant.
+#[test]
+fn the_fmu_plant_runs_in_real_time() {
+    let _one = serial();
+    let fmu = built_fmus().join("sip.fmu");
+    let dir = tmp("fmu-rt");
+    let out = stance(&[
+        "run",
+        scenario("sip-2-2-transient.toml").to_str().unwrap(),
+        "--fmu",
+        fmu.to_str().unwrap(),
+        "--duration",
+        "4",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    ok(&out);
+    let s = json(&dir.join("summary.json"));
+    assert_eq!(s["samples"], 200, "{s}");
+    assert!(dir.join("report.md").exists() && dir.join("plant.csv").exists());
+    let max = column(&dir, "true_theta_rad")
+        .iter()
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(max < 0.06, "upright: max |θ| {max} rad");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// A copy of the built SIP FMU with its modelDescription.xml changed by `edit`, or with its
+/// binary moved to another platform's folder.
+fn altered(label: &str, edit: impl Fn(&str) -> String, platform: &str) -> PathBuf {
+    let dir = tmp(&format!("fmu-alt-{label}"));
+    let unpacked = dir.join("unpacked");
+    let py = |args: &[&std::ffi::OsStr]| {
+        let out = Command::new("python3").args(args).output().unwrap();
+        ok(&out);
+    };
+    py(&[
+        "-m".as_ref(),
+        "zipfile".as_ref(),
+        "-e".as_ref(),
+        built_fmus().join("sip.fmu").as_os_str(),
+        unpacked.as_os_str(),
+    ]);
+    let md = unpacked.join("modelDescription.xml");
+    let text = std::fs::read_to_string(&md).unwrap();
+    std::fs::write(&md, edit(&text)).unwrap();
+    if platform != "linux64" {
+        std::fs::rename(
+            unpacked.join("binaries/linux64"),
+            unpacked.join(format!("binaries/{platform}")),
+        )
+        .unwrap();
+    }
+    let fmu = dir.join(format!("{label}.fmu"));
+    let out = Command::new("python3")
+        .current_dir(&unpacked)
+        .args(["-m", "zipfile", "-c"])
+        .arg(&fmu)
+        .args(["modelDescription.xml", "binaries"])
+        .output()
+        .unwrap();
+    ok(&out);
+    fmu
+}
+
+#[test]
+fn an_fmu_that_does_not_fit_the_table_is_refused_before_the_loop_starts_naming_what() {
+    let _one = serial();
+    let cases: [(&str, PathBuf, &[&str]); 4] = [
+        (
+            "missing",
+            altered(
+                "missing",
+                |t| t.replace("name=\"u_ankle\"", "name=\"tau\""),
+                "linux64",
+            ),
+            &[
+                "[plant.fmu] inputs: `u_ankle`: no such variable",
+                "its inputs: [\"tau\"]",
+            ],
+        ),
+        (
+            "causality",
+            altered(
+                "causality",
+                |t| {
+                    t.replace(
+                        "name=\"theta\" valueReference=\"1\" causality=\"output\"",
+                        "name=\"theta\" valueReference=\"1\" causality=\"local\"",
+                    )
+                },
+                "linux64",
+            ),
+            &["[plant.fmu] outputs: `theta` has causality local: expected output"],
+        ),
+        (
+            "model-exchange",
+            altered(
+                "model-exchange",
+                |t| {
+                    // The <CoSimulation .../> element replaced by a model-exchange one.
+                    let a = t.find("<CoSimulation").unwrap();
+                    let b = a + t[a..].find("/>").unwrap() + 2;
+                    format!(
+                        "{}<ModelExchange modelIdentifier=\"sip\"/>{}",
+                        &t[..a],
+                        &t[b..]
+                    )
+                },
+                "linux64",
+            ),
+            &["a model-exchange FMU without <CoSimulation>"],
+        ),
+        (
+            "platform",
+            altered("platform", |t| t.to_string(), "win64"),
+            &["cannot instantiate its co-simulation binary for this platform"],
+        ),
+    ];
+    for (label, fmu, says) in cases {
+        let dir = tmp(&format!("fmu-refused-{label}"));
+        let out = stance(&[
+            "run",
+            scenario("sip-2-2-transient.toml").to_str().unwrap(),
+            "--fmu",
+            fmu.to_str().unwrap(),
+            "--duration",
+            "1",
+            "--out",
+            dir.to_str().unwrap(),
+        ]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{label}: {err}");
+        assert!(
+            err.contains(fmu.to_str().unwrap()),
+            "{label}: names the file: {err}"
+        );
+        for s in says {
+            assert!(err.contains(s), "{label}: {err}");
+        }
+        // Refused before anything was written or started.
+        assert!(!dir.join("summary.json").exists(), "{label}");
+    }
 }
