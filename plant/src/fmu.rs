@@ -5,13 +5,37 @@
 //! Loaded with the `fmi` crate; everything the scenario's table names is checked against the
 //! FMU's `modelDescription.xml` before the loop starts.
 
+use crate::simulation::{ExternalBody, Plant};
 use fmi::fmi2::import::Fmi2Import;
 use fmi::fmi2::instance::{CoSimulation, Common, InstanceCS};
 use fmi::schema::fmi2::{Causality, ScalarVariable, ScalarVariableElement};
 use fmi::traits::FmiImport;
 use nalgebra::SVector;
+use stance_common::Scenario;
 use stance_common::scenario::FmuConfig;
 use std::path::Path;
+
+/// A plant whose body is the FMU at `path`, checked against the scenario's `[plant.fmu]`
+/// table (`Err` names what does not fit).
+pub fn plant_with_fmu<const NX: usize, const NU: usize>(
+    scenario: &Scenario,
+    path: &Path,
+) -> Result<Plant<NX, NU>, String> {
+    let cfg = scenario.plant.fmu.as_ref().ok_or_else(|| {
+        format!(
+            "--fmu {}: the scenario has no [plant.fmu] table mapping the FMU's variables to the model's inputs and states (docs/fmu.md)",
+            path.display()
+        )
+    })?;
+    let body = FmuBody::<NX, NU>::open(path, cfg, &Plant::<NX, NU>::initial_state(scenario))?;
+    Ok(Plant::with_body(scenario, Box::new(body)))
+}
+
+impl<const NX: usize, const NU: usize> ExternalBody<NX, NU> for FmuBody<NX, NU> {
+    fn step(&mut self, tau: &SVector<f64, NU>, dt_s: f64) -> Result<SVector<f64, NX>, String> {
+        FmuBody::step(self, tau, dt_s)
+    }
+}
 
 /// The body of an FMU, stepped once per sample.
 pub struct FmuBody<const NX: usize, const NU: usize> {

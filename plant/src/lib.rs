@@ -11,6 +11,7 @@
 //! * [`pacer`]: [`Pacer`], the clock: when a tick starts, which torque answers it, what a miss
 //!   is; tested with a fake clock and a fake channel.
 
+#[cfg(feature = "fmu")]
 pub mod fmu;
 pub mod miss_policy;
 pub mod pacer;
@@ -18,4 +19,4 @@ pub mod simulation;
 
 pub use miss_policy::MissPolicy;
 pub use pacer::{Pacer, TickPlan, TorqueSource};
-pub use simulation::{NoBody, Plant, Simulator, Tick};
+pub use simulation::{ExternalBody, NoBody, Plant, Simulator, Tick};

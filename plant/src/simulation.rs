@@ -98,28 +98,35 @@ pub struct Plant<const NX: usize, const NU: usize> {
     rng: ChaCha8Rng,
     k: u64,
     current: Option<Tick<NX, NU>>,
-    /// The body as an FMU (`stance run --fmu`): it integrates each sample instead of RK4.
-    fmu: Option<crate::fmu::FmuBody<NX, NU>>,
-    /// Why the FMU could not go on (a failed step): the run stops there.
+    /// A body of another make (an FMU, `stance run --fmu`): it integrates each sample
+    /// instead of the scenario's model.
+    other_body: Option<Box<dyn ExternalBody<NX, NU>>>,
+    /// Why the external body could not go on (a failed step): the run stops there.
     fmu_failure: Option<String>,
 }
 
+/// A body stepped by something else than the scenario's equations (an FMU): the torques
+/// held over one sample in, the state at its end out (SI, model order).
+pub trait ExternalBody<const NX: usize, const NU: usize> {
+    /// One sample of `dt_s` under `tau`; `Err` says why the body cannot go on.
+    fn step(&mut self, tau: &SVector<f64, NU>, dt_s: f64) -> Result<SVector<f64, NX>, String>;
+}
+
 impl<const NX: usize, const NU: usize> Plant<NX, NU> {
-    /// [`Plant::new`] with the FMU at `path` as the body, checked against the scenario's
-    /// `[plant.fmu]` table (`Err` names what does not fit).
-    pub fn with_fmu(scenario: &Scenario, path: &std::path::Path) -> Result<Self, String> {
-        let cfg = scenario.plant.fmu.as_ref().ok_or_else(|| {
-            format!(
-                "--fmu {}: the scenario has no [plant.fmu] table mapping the FMU's variables to the model's inputs and states (docs/fmu.md)",
-                path.display()
-            )
-        })?;
+    /// [`Plant::new`] with `body` integrating the samples (the scenario's noise, delays,
+    /// limits and clock stay the plant's); `body` starts at the scenario's initial state.
+    pub fn with_body(scenario: &Scenario, body: Box<dyn ExternalBody<NX, NU>>) -> Self {
         let mut p = Plant::new(scenario);
-        p.fmu = Some(crate::fmu::FmuBody::open(path, cfg, &p.x)?);
-        Ok(p)
+        p.other_body = Some(body);
+        p
     }
 
-    /// Why the FMU stopped the run, if it did.
+    /// The scenario's initial state.
+    pub fn initial_state(scenario: &Scenario) -> SVector<f64, NX> {
+        SVector::from_column_slice(&scenario.initial_state())
+    }
+
+    /// Why the external body stopped the run, if it did.
     pub fn fmu_failure(&self) -> Option<&str> {
         self.fmu_failure.as_deref()
     }
@@ -186,7 +193,7 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
             k: 0,
             current: None,
             model,
-            fmu: None,
+            other_body: None,
             fmu_failure: None,
         }
     }
@@ -335,7 +342,7 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
     pub fn end_tick(&mut self) {
         let tick = self.current.take().expect("end_tick without begin_tick");
         let tau = tick.applied + tick.disturbance + tick.external;
-        self.x = if let Some(f) = self.fmu.as_mut() {
+        self.x = if let Some(f) = self.other_body.as_mut() {
             match f.step(&tau, self.dt_s) {
                 Ok(x) => x,
                 Err(e) => {

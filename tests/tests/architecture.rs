@@ -187,6 +187,9 @@ fn the_stance_binary_builds_no_zenoh_crate() {
         assert!(tree.lines().count() > 20, "{pkg}: {tree}");
         let zenoh: Vec<&str> = tree.lines().filter(|l| l.starts_with("zenoh")).collect();
         assert!(zenoh.is_empty(), "{pkg} builds {zenoh:?}");
+        // Nor, by default, the FMU importer (its bindings need libclang): `--features fmu`.
+        let fmi: Vec<&str> = tree.lines().filter(|l| l.starts_with("fmi")).collect();
+        assert!(fmi.is_empty(), "{pkg} builds {fmi:?} by default");
     }
     // ... and the tunnel does (the test would pass vacuously if the name moved).
     assert!(

@@ -69,8 +69,6 @@ fn check_sized<const NX: usize, const NU: usize>(
 pub fn check_fmu(scenario: &Scenario, path: &Path) -> Result<(), Failure> {
     let model = scenario.model();
     with_sizes!(model, |NX, NU| {
-        stance_plant::Plant::<NX, NU>::with_fmu(scenario, path)
-            .map(drop)
-            .map_err(Failure::usage)
+        crate::procs::plant::fmu_plant::<NX, NU>(scenario, path).map(drop)
     })
 }

@@ -60,7 +60,7 @@ pub fn run<const NX: usize, const NU: usize>(
     } else {
         let header: fn(&Model) -> Vec<String> = plant_header;
         let plant = match &args.fmu {
-            Some(path) => Plant::<NX, NU>::with_fmu(scenario, path).map_err(Failure::usage)?,
+            Some(path) => fmu_plant::<NX, NU>(scenario, path)?,
             None => Plant::<NX, NU>::new(scenario),
         };
         tick_loop::<NX, NU, _>(args, scenario, plant, header, push_plant::<NX, NU>)
@@ -418,4 +418,25 @@ fn measurement<const NX: usize, const NU: usize>(
     m.set(&tick.y, &tick.applied);
     m.t_publish_ns = monotonic_ns();
     m
+}
+
+/// The plant with the FMU at `path` as its body (`--fmu`).
+#[cfg(feature = "fmu")]
+pub fn fmu_plant<const NX: usize, const NU: usize>(
+    scenario: &Scenario,
+    path: &std::path::Path,
+) -> Result<Plant<NX, NU>, Failure> {
+    stance_plant::fmu::plant_with_fmu(scenario, path).map_err(Failure::usage)
+}
+
+/// Without the `fmu` feature: says how to build the stance that has it.
+#[cfg(not(feature = "fmu"))]
+pub fn fmu_plant<const NX: usize, const NU: usize>(
+    _: &Scenario,
+    path: &std::path::Path,
+) -> Result<Plant<NX, NU>, Failure> {
+    Err(Failure::usage(format!(
+        "--fmu {}: this stance was built without FMU support (it needs libclang to build): `cargo build --release -p stance --features fmu` (docs/fmu.md)",
+        path.display()
+    )))
 }
