@@ -211,7 +211,7 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
     /// The body has fallen: a joint angle beyond ±90° or a non-finite state. A run stops
     /// there (the models are of quiet standing, not of a fall).
     pub fn fallen(&self) -> bool {
-        self.fmu_failure.is_some() || stance_common::body::fallen(self.x.as_slice(), NU)
+        stance_common::body::fallen(self.x.as_slice(), NU)
     }
 
     /// Starts tick `k`: takes the command answering tick `k-1` (`None`: missed, hold the last),
@@ -419,6 +419,10 @@ pub trait Simulator<const NX: usize, const NU: usize> {
     fn end_tick(&mut self);
     /// Whether the run must stop here (the body fell).
     fn fallen(&self) -> bool;
+    /// Why the body cannot go on, when that is not a fall (an FMU's failed step).
+    fn failure(&self) -> Option<&str> {
+        None
+    }
     /// Commands saturated to the torque limits so far.
     fn saturated(&self) -> u64;
 }
@@ -432,6 +436,9 @@ impl<const NX: usize, const NU: usize> Simulator<NX, NU> for Plant<NX, NU> {
     }
     fn fallen(&self) -> bool {
         Plant::fallen(self)
+    }
+    fn failure(&self) -> Option<&str> {
+        self.fmu_failure()
     }
     fn saturated(&self) -> u64 {
         Plant::saturated(self)

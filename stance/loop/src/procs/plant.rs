@@ -122,6 +122,10 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
         push_timing(&mut timing, k, t_sample_ns, &m, &plan);
         body.end_tick();
         ticks += 1;
+        if let Some(f) = body.failure() {
+            failure = Some(format!("plant: the body: {f}"));
+            break;
+        }
         if body.fallen() {
             fell_at_tick = Some(k + 1);
             break;
