@@ -27,8 +27,12 @@ fn built_fmus() -> &'static Path {
 
 /// `stance run sip-2-2-transient.toml --mode lockstep --duration 5 [--fmu FMU] --out DIR`.
 fn lockstep_run(label: &str, fmu: Option<&Path>) -> PathBuf {
+    lockstep_of(label, &scenario("sip-2-2-transient.toml"), fmu)
+}
+
+/// `stance run SCENARIO --mode lockstep --duration 5 [--fmu FMU] --out DIR`.
+fn lockstep_of(label: &str, sc: &Path, fmu: Option<&Path>) -> PathBuf {
     let dir = tmp(label);
-    let sc = scenario("sip-2-2-transient.toml");
     let mut args = vec![
         "run",
         sc.to_str().unwrap(),
@@ -110,6 +114,62 @@ fn the_fmu_plant_moves_the_body_as_the_built_in_plant_does() {
         assert!(worst <= 1e-12, "{col}: largest difference {worst:e}");
     }
     for d in [&with, &own] {
+        std::fs::remove_dir_all(d).ok();
+    }
+}
+
+/// The ankle-hip FMU (its mass matrix solved by the same Cholesky steps in C) against the
+/// built-in ankle-hip body, lockstep, 50 ticks of 0.1 s with 100 sub-steps each: equal to
+/// 1e-12 (measured: 0). With a 10 % heavier trunk set in `[plant.fmu]` (a body the controller
+/// does not plan on) the run stays up and its sway differs.
+#[test]
+fn the_ankle_hip_fmu_moves_as_the_built_in_body_and_a_heavier_trunk_does_not() {
+    let _one = serial();
+    let fmu = built_fmus().join("ankle_hip.fmu");
+    let sc = scenario("ankle-hip-ankle-strategy.toml");
+    let (with, own) = (
+        lockstep_of("fmu-ah", &sc, Some(&fmu)),
+        lockstep_of("fmu-ah-own", &sc, None),
+    );
+    let cols = [
+        "true_ankle_rad",
+        "true_hip_rad",
+        "true_ankle_rate_rad_s",
+        "true_hip_rate_rad_s",
+    ];
+    for col in cols {
+        let (a, b) = (column(&with, col), column(&own, col));
+        assert_eq!((a.len(), b.len()), (50, 50), "{col}");
+        let worst = a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+        assert!(worst <= 1e-12, "{col}: largest difference {worst:e}");
+    }
+    let text = std::fs::read_to_string(&sc).unwrap();
+    let heavy = text.replace(
+        "trunk_mass_kg = 50.666666666666664",
+        "trunk_mass_kg = 55.733333333333334",
+    );
+    assert_ne!(heavy, text);
+    let dir = tmp("fmu-ah-heavy-scenario");
+    let heavy_sc = dir.join("heavy-trunk.toml");
+    std::fs::write(&heavy_sc, heavy).unwrap();
+    let mismatch = lockstep_of("fmu-ah-heavy", &heavy_sc, Some(&fmu));
+    let (a, b) = (
+        column(&mismatch, "true_hip_rad"),
+        column(&own, "true_hip_rad"),
+    );
+    assert_eq!(a.len(), 50, "the heavier body stayed up for the whole run");
+    let worst = a
+        .iter()
+        .zip(&b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max);
+    assert!(worst > 1e-6, "a heavier trunk moves otherwise: {worst:e}");
+    eprintln!("heavier trunk: largest hip difference {worst:e} rad");
+    for d in [&with, &own, &mismatch, &dir] {
         std::fs::remove_dir_all(d).ok();
     }
 }
