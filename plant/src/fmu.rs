@@ -104,77 +104,13 @@ impl<const NX: usize, const NU: usize> FmuBody<NX, NU> {
                 "{file}: a model-exchange FMU without <CoSimulation>: stance steps the body with doStep, so it needs a co-simulation FMU (export it for co-simulation)"
             ));
         }
-        let vars = &md.model_variables.variables;
-        let find = |key: &str, name: &str, want: Wanted| -> Result<&ScalarVariable, String> {
-            let v = vars.iter().find(|v| v.name == name).ok_or_else(|| {
-                let names: Vec<&str> = vars
-                    .iter()
-                    .filter(|v| want.fits(&v.causality))
-                    .map(|v| v.name.as_str())
-                    .collect();
-                format!(
-                    "{file}: [plant.fmu] {key}: `{name}`: no such variable in its modelDescription.xml (its {}s: {names:?})",
-                    want.name()
-                )
-            })?;
-            if !want.fits(&v.causality) {
-                return Err(format!(
-                    "{file}: [plant.fmu] {key}: `{name}` has causality {}: expected {}",
-                    causality(&v.causality),
-                    want.name()
-                ));
-            }
-            Ok(v)
-        };
-        let real = |key: &str, name: &str, want: Wanted| -> Result<u32, String> {
-            let v = find(key, name, want)?;
-            match v.elem {
-                ScalarVariableElement::Real(_) => Ok(v.value_reference),
-                _ => Err(format!(
-                    "{file}: [plant.fmu] {key}: `{name}` is not a Real: expected a Real {}",
-                    want.name()
-                )),
-            }
-        };
-        let count = |key: &str, got: usize, want: usize, what: &str| {
-            (got == want).then_some(()).ok_or_else(|| {
-                format!("{file}: [plant.fmu] {key}: {got} names: expected {want}, one per {what}")
-            })
-        };
-        count("inputs", cfg.inputs.len(), NU, "joint torque")?;
-        count("outputs", cfg.outputs.len(), NX, "state")?;
-        let mut inputs = [0u32; NU];
-        for (i, n) in cfg.inputs.iter().enumerate() {
-            inputs[i] = real("inputs", n, Wanted::Input)?;
-        }
-        let mut outputs = [0u32; NX];
-        for (i, n) in cfg.outputs.iter().enumerate() {
-            outputs[i] = real("outputs", n, Wanted::Output)?;
-        }
-        if !cfg.initial.is_empty() {
-            count("initial", cfg.initial.len(), NX, "state")?;
-        }
-        let initial: Vec<u32> = cfg
-            .initial
-            .iter()
-            .map(|n| real("initial", n, Wanted::Parameter))
-            .collect::<Result<_, _>>()?;
-        let mut reals = Vec::new();
-        let mut integers = Vec::new();
-        for (n, value) in &cfg.parameters {
-            let v = find("parameters", n, Wanted::Parameter)?;
-            match v.elem {
-                ScalarVariableElement::Real(_) => reals.push((v.value_reference, *value)),
-                ScalarVariableElement::Integer(_) if value.fract() == 0.0 => {
-                    integers.push((v.value_reference, *value as i32))
-                }
-                _ => {
-                    return Err(format!(
-                        "{file}: [plant.fmu] parameters: `{n}` = {value}: expected a Real, or a whole number for an Integer"
-                    ));
-                }
-            }
-        }
+        let Mapping {
+            inputs,
+            outputs,
+            initial,
+            reals,
+            integers,
+        } = mapping::<NX, NU>(&file, &md.model_variables.variables, cfg)?;
         let mut instance = import
             .instantiate_cs("stance-plant", false, false)
             .map_err(|e| {
@@ -247,4 +183,98 @@ impl<const NX: usize, const NU: usize> FmuBody<NX, NU> {
         self.t_s += dt_s;
         self.state()
     }
+}
+
+/// The value references `[plant.fmu]` names, checked against the model description: the
+/// inputs, outputs and initial-state parameters, and the other parameters' values.
+struct Mapping<const NX: usize, const NU: usize> {
+    inputs: [u32; NU],
+    outputs: [u32; NX],
+    initial: Vec<u32>,
+    reals: Vec<(u32, f64)>,
+    integers: Vec<(u32, i32)>,
+}
+
+fn mapping<const NX: usize, const NU: usize>(
+    file: &std::path::Display<'_>,
+    vars: &[ScalarVariable],
+    cfg: &FmuConfig,
+) -> Result<Mapping<NX, NU>, String> {
+    let find = |key: &str, name: &str, want: Wanted| -> Result<&ScalarVariable, String> {
+        let v = vars.iter().find(|v| v.name == name).ok_or_else(|| {
+            let names: Vec<&str> = vars
+                .iter()
+                .filter(|v| want.fits(&v.causality))
+                .map(|v| v.name.as_str())
+                .collect();
+            format!(
+                "{file}: [plant.fmu] {key}: `{name}`: no such variable in its modelDescription.xml (its {}s: {names:?})",
+                want.name()
+            )
+        })?;
+        if !want.fits(&v.causality) {
+            return Err(format!(
+                "{file}: [plant.fmu] {key}: `{name}` has causality {}: expected {}",
+                causality(&v.causality),
+                want.name()
+            ));
+        }
+        Ok(v)
+    };
+    let real = |key: &str, name: &str, want: Wanted| -> Result<u32, String> {
+        let v = find(key, name, want)?;
+        match v.elem {
+            ScalarVariableElement::Real(_) => Ok(v.value_reference),
+            _ => Err(format!(
+                "{file}: [plant.fmu] {key}: `{name}` is not a Real: expected a Real {}",
+                want.name()
+            )),
+        }
+    };
+    let count = |key: &str, got: usize, want: usize, what: &str| {
+        (got == want).then_some(()).ok_or_else(|| {
+            format!("{file}: [plant.fmu] {key}: {got} names: expected {want}, one per {what}")
+        })
+    };
+    count("inputs", cfg.inputs.len(), NU, "joint torque")?;
+    count("outputs", cfg.outputs.len(), NX, "state")?;
+    let mut inputs = [0u32; NU];
+    for (i, n) in cfg.inputs.iter().enumerate() {
+        inputs[i] = real("inputs", n, Wanted::Input)?;
+    }
+    let mut outputs = [0u32; NX];
+    for (i, n) in cfg.outputs.iter().enumerate() {
+        outputs[i] = real("outputs", n, Wanted::Output)?;
+    }
+    if !cfg.initial.is_empty() {
+        count("initial", cfg.initial.len(), NX, "state")?;
+    }
+    let initial: Vec<u32> = cfg
+        .initial
+        .iter()
+        .map(|n| real("initial", n, Wanted::Parameter))
+        .collect::<Result<_, _>>()?;
+    let mut reals = Vec::new();
+    let mut integers = Vec::new();
+    for (n, value) in &cfg.parameters {
+        let v = find("parameters", n, Wanted::Parameter)?;
+        match v.elem {
+            ScalarVariableElement::Real(_) => reals.push((v.value_reference, *value)),
+            ScalarVariableElement::Integer(_) if value.fract() == 0.0 => {
+                integers.push((v.value_reference, *value as i32))
+            }
+            _ => {
+                return Err(format!(
+                    "{file}: [plant.fmu] parameters: `{n}` = {value}: expected a Real, or a whole number for an Integer"
+                ));
+            }
+        }
+    }
+    Ok(Mapping {
+        inputs,
+        outputs,
+        initial,
+        reals,
+        integers,
+    })
 }

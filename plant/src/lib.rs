@@ -11,12 +11,14 @@
 //! * [`pacer`]: [`Pacer`], the clock: when a tick starts, which torque answers it, what a miss
 //!   is; tested with a fake clock and a fake channel.
 
+pub mod bare;
 #[cfg(feature = "fmu")]
 pub mod fmu;
 pub mod miss_policy;
 pub mod pacer;
 pub mod simulation;
 
+pub use bare::NoBody;
 pub use miss_policy::MissPolicy;
 pub use pacer::{Pacer, TickPlan, TorqueSource};
-pub use simulation::{ExternalBody, NoBody, Plant, Simulator, Tick};
+pub use simulation::{ExternalBody, Plant, Simulator, Tick};

@@ -9,9 +9,11 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 mod derived;
+mod fmu;
 mod realtime;
 mod validate;
 
+pub use fmu::FmuConfig;
 pub use realtime::{ProcessRt, RealtimeConfig, RtProfile, RtRole, TWO_CORE_PRIORITIES, loop_cpu};
 
 /// Longest horizon (stages) a scenario may ask for.
@@ -175,24 +177,6 @@ pub struct PlantConfig {
     /// variables are the joints' torques and the measured states (docs/fmu.md).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fmu: Option<FmuConfig>,
-}
-
-/// `[plant.fmu]`: an FMU's variables mapped to the model's inputs and states, by name.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq, Default)]
-#[serde(deny_unknown_fields)]
-pub struct FmuConfig {
-    /// The FMU's Real inputs that take the joint torques, N·m, one per input in model order.
-    pub inputs: Vec<String>,
-    /// The FMU's Real outputs that are the states, SI, one per state in model order.
-    pub outputs: Vec<String>,
-    /// The FMU's parameters that take the scenario's initial state, one per state (none: the
-    /// FMU's own start values must be the scenario's initial state).
-    #[serde(default)]
-    pub initial: Vec<String>,
-    /// Other parameters set before initialisation, by name (a Real, or an Integer given as a
-    /// whole number).
-    #[serde(default)]
-    pub parameters: std::collections::BTreeMap<String, f64>,
 }
 
 /// The default joint torque limit, N·m: a round figure of the order of the maximal voluntary

@@ -114,38 +114,7 @@ pub fn service_name(instance: &str, channel: Channel) -> String {
     format!("stance/{instance}/{}", channel.as_str())
 }
 
-/// The role whose process publishes on `channel` (`None`: every loop process, or a tunnel).
-pub fn publishing_role(channel: Channel) -> Option<&'static str> {
-    match channel {
-        Channel::Measurement => Some("plant"),
-        Channel::Estimate => Some("estimator"),
-        Channel::Torque => Some("controller"),
-        Channel::Stats | Channel::Link => None,
-    }
-}
-
-/// Whether a node named `name` is a peer that may publish on `channel` of `instance`: its
-/// name is `<program>-<role>-<instance>` for the channel's publishing role (stance's own
-/// `stance-plant-lab`, the C library's `peer-plant-lab`, the examples' `python-plant-lab`),
-/// or it is the instance's tunnel or replay (`stance-tunnel-lab`, `stance-replay-lab`), which
-/// publish on behalf of the loop's processes. Any node for the stats and link channels.
-/// Allocation-free.
-pub fn may_publish(name: &str, channel: Channel, instance: &str) -> bool {
-    let Some(role) = publishing_role(channel) else {
-        return true;
-    };
-    let Some(head) = name
-        .strip_suffix(instance)
-        .and_then(|h| h.strip_suffix('-'))
-    else {
-        return false;
-    };
-    head == "stance-tunnel"
-        || head == "stance-replay"
-        || head
-            .strip_suffix(role)
-            .is_some_and(|p| p.len() > 1 && p.ends_with('-'))
-}
+pub use super::role::{may_publish, publishing_role};
 
 /// The node names of the publishers on a channel now (for the launcher's messages).
 pub fn publisher_nodes<T: ChannelPayload>(ps: &PubSub<T>) -> Vec<String> {
@@ -697,38 +666,5 @@ impl<T: ChannelPayload> Receiver<T> {
     /// Number of publishers connected.
     pub fn publishers(&self) -> usize {
         self.services.0.dynamic_config().number_of_publishers()
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_peer_is_named_for_the_channels_role_on_the_instance() {
-        use Channel::*;
-        for (name, ch, ok) in [
-            ("stance-plant-lab", Measurement, true),
-            ("peer-plant-lab", Measurement, true),
-            ("python-plant-lab", Measurement, true),
-            ("stance-hostile-plant-lab", Measurement, true),
-            ("stance-tunnel-lab", Measurement, true),
-            ("stance-replay-lab", Torque, true),
-            ("stance-controller-lab", Torque, true),
-            ("python-estimator-lab", Estimate, true),
-            // Another role, another instance, no program part, no name: not peers.
-            ("stance-controller-lab", Measurement, false),
-            ("stance-plant-lab2", Measurement, false),
-            ("stance-plant-xlab", Measurement, false),
-            ("plant-lab", Measurement, false),
-            ("-plant-lab", Measurement, false),
-            ("stance-rogue-lab", Torque, false),
-            ("", Estimate, false),
-            ("stance-tunnel-other", Torque, false),
-            // Every loop process publishes stats.
-            ("anything", Stats, true),
-        ] {
-            assert_eq!(may_publish(name, ch, "lab"), ok, "{name} on {ch:?}");
-        }
     }
 }

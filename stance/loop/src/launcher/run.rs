@@ -94,23 +94,8 @@ pub fn run(opts: RunOptions) -> Result<Finished, Failure> {
         scenario.duration_s,
         dir.display()
     );
-    if opts.remote_plant {
-        spawner.extra_args.push("--remote-plant".into());
-    }
-    if let Some(f) = &opts.fmu {
-        spawner.plant_args = vec!["--fmu".into(), f.clone().into()];
-    }
-    if opts.remote_plant || opts.external == Some(Role::Plant) {
-        // The plant is not ours: it may run past this run's last tick.
-        spawner.extra_args.push("--last-tick-ends".into());
-    }
-    let host = HostIdle::read();
-    let host_note = (opts.mode == Mode::Realtime)
-        .then(|| host.warning(1.0 / scenario.dt_s, scenario.realtime.idle_poll))
-        .flatten();
-    if let Some(line) = &host_note {
-        eprintln!("{line}");
-    }
+    process_args(&opts, &mut spawner);
+    let (host, host_note) = host_note(&scenario, opts.mode);
     let recorder = opts
         .record
         .map(|start| start(&instance, &dir))
@@ -189,6 +174,34 @@ pub fn run(opts: RunOptions) -> Result<Finished, Failure> {
         summarised,
         result,
     })
+}
+
+/// The processes' arguments the run's options add: the plant on another host, the FMU body,
+/// the last tick that ends a run around a plant not the launcher's own.
+fn process_args(opts: &RunOptions, spawner: &mut Spawner) {
+    if opts.remote_plant {
+        spawner.extra_args.push("--remote-plant".into());
+    }
+    if let Some(f) = &opts.fmu {
+        spawner.plant_args = vec!["--fmu".into(), f.clone().into()];
+    }
+    if opts.remote_plant || opts.external == Some(Role::Plant) {
+        // The plant is not ours: it may run past this run's last tick.
+        spawner.extra_args.push("--last-tick-ends".into());
+    }
+}
+
+/// The host's idle state, and the line a real-time run prints at its start when the host's
+/// own limit will show in its misses (printed here).
+fn host_note(scenario: &Scenario, mode: Mode) -> (HostIdle, Option<String>) {
+    let host = HostIdle::read();
+    let note = (mode == Mode::Realtime)
+        .then(|| host.warning(1.0 / scenario.dt_s, scenario.realtime.idle_poll))
+        .flatten();
+    if let Some(line) = &note {
+        eprintln!("{line}");
+    }
+    (host, note)
 }
 
 /// `Err` (exit code 3) when the plant did not reach the scenario's last tick: the body fell,
