@@ -164,6 +164,21 @@ impl Split {
         on_host(&self.a, &args, &self.dir.join("plant-a.log"))
     }
 
+    /// The SIP transient with the plant's `lqr` fallback (it balances on its own while no
+    /// torque comes), written into the test's folder.
+    fn lqr_fallback_scenario(&self) -> PathBuf {
+        let base = std::fs::read_to_string(scenario("sip-2-2-transient.toml")).unwrap();
+        let sc = self.dir.join("lqr-fallback.toml");
+        std::fs::write(
+            &sc,
+            format!(
+                "{base}\n[fallback]\nkind = \"lqr\"\nafter_misses = 2\n[fallback.lqr]\nstate_weights = [4.0e3, 1.0e2]\ninput_weights = [1.0e-2]\n"
+            ),
+        )
+        .unwrap();
+        sc
+    }
+
     fn log(&self, name: &str) -> String {
         std::fs::read_to_string(self.dir.join(name)).unwrap_or_default()
     }
@@ -290,15 +305,7 @@ fn a_killed_tunnel_is_an_outage_on_the_fallback_and_the_loop_resumes_on_its_rest
     let _one = serial();
     let mut x = Split::new("kill");
     // The plant balances on its own LQR fallback while the link is down (docs/scenarios.md).
-    let base = std::fs::read_to_string(scenario("sip-2-2-transient.toml")).unwrap();
-    let sc = x.dir.join("lqr-fallback.toml");
-    std::fs::write(
-        &sc,
-        format!(
-            "{base}\n[fallback]\nkind = \"lqr\"\nafter_misses = 2\n[fallback.lqr]\nstate_weights = [4.0e3, 1.0e2]\ninput_weights = [1.0e-2]\n"
-        ),
-    )
-    .unwrap();
+    let sc = x.lqr_fallback_scenario();
     let mut b = x.run_b(&sc, &["--duration", "10"]);
     let mut a = x.plant_a("realtime");
     // Until the plant ticks.
@@ -379,15 +386,7 @@ fn a_bad_domain_is_refused_naming_the_variable_and_the_value() {
 fn a_remote_run_that_stops_before_its_plant_ends_cleanly_and_the_plant_says_so() {
     let _one = serial();
     let x = Split::new("bfirst");
-    let base = std::fs::read_to_string(scenario("sip-2-2-transient.toml")).unwrap();
-    let sc = x.dir.join("lqr-fallback.toml");
-    std::fs::write(
-        &sc,
-        format!(
-            "{base}\n[fallback]\nkind = \"lqr\"\nafter_misses = 2\n[fallback.lqr]\nstate_weights = [4.0e3, 1.0e2]\ninput_weights = [1.0e-2]\n"
-        ),
-    )
-    .unwrap();
+    let sc = x.lqr_fallback_scenario();
     // The plant's own copy says 8 s (`stance plant` takes its length from its scenario).
     let plant_sc = x.dir.join("plant-8s.toml");
     let text = std::fs::read_to_string(&sc).unwrap();

@@ -50,6 +50,14 @@ fn lockstep_of(label: &str, sc: &Path, fmu: Option<&Path>) -> PathBuf {
     dir
 }
 
+/// The largest |a_i − b_i|.
+fn largest_difference(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
 fn column(dir: &Path, name: &str) -> Vec<f64> {
     let text = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
     let mut lines = text.lines();
@@ -106,11 +114,7 @@ fn the_fmu_plant_moves_the_body_as_the_built_in_plant_does() {
     ] {
         let (a, b) = (column(&with, col), column(&own, col));
         assert_eq!((a.len(), b.len()), (250, 250), "{col}");
-        let worst = a
-            .iter()
-            .zip(&b)
-            .map(|(x, y)| (x - y).abs())
-            .fold(0.0, f64::max);
+        let worst = largest_difference(&a, &b);
         assert!(worst <= 1e-12, "{col}: largest difference {worst:e}");
     }
     for d in [&with, &own] {
@@ -140,11 +144,7 @@ fn the_ankle_hip_fmu_moves_as_the_built_in_body_and_a_heavier_trunk_does_not() {
     for col in cols {
         let (a, b) = (column(&with, col), column(&own, col));
         assert_eq!((a.len(), b.len()), (50, 50), "{col}");
-        let worst = a
-            .iter()
-            .zip(&b)
-            .map(|(x, y)| (x - y).abs())
-            .fold(0.0, f64::max);
+        let worst = largest_difference(&a, &b);
         assert!(worst <= 1e-12, "{col}: largest difference {worst:e}");
     }
     let text = std::fs::read_to_string(&sc).unwrap();
@@ -162,11 +162,7 @@ fn the_ankle_hip_fmu_moves_as_the_built_in_body_and_a_heavier_trunk_does_not() {
         column(&own, "true_hip_rad"),
     );
     assert_eq!(a.len(), 50, "the heavier body stayed up for the whole run");
-    let worst = a
-        .iter()
-        .zip(&b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f64::max);
+    let worst = largest_difference(&a, &b);
     assert!(worst > 1e-6, "a heavier trunk moves otherwise: {worst:e}");
     eprintln!("heavier trunk: largest hip difference {worst:e} rad");
     for d in [&with, &own, &mismatch, &dir] {
