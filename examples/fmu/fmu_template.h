@@ -7,6 +7,8 @@
  *   static void model_defaults(double *r, int *i);            the start values
  *   static void model_start(double *r, const int *i);          at the end of initialisation
  *   static void model_step(double *r, const int *i, double h); one communication step
+ *   static void model_outputs(double *r, const int *i);        outputs computed from the
+ *                                                              state and inputs, before a read
  *
  * Co-simulation only: the model-exchange calls answer fmi2Error. Written against the FMI 2.0.4
  * headers in include/ (2-clause BSD, Modelica Association).
@@ -77,6 +79,7 @@ fmi2Status fmi2Reset(fmi2Component c) {
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) {
     instance_t *m = c;
+    model_outputs(m->r, m->i);
     for (size_t k = 0; k < n; k++) {
         if (vr[k] >= N_REALS) { say(m, fmi2Error, "unknown real value reference"); return fmi2Error; }
         v[k] = m->r[vr[k]];

@@ -110,6 +110,11 @@ pub struct Plant<const NX: usize, const NU: usize> {
 pub trait ExternalBody<const NX: usize, const NU: usize> {
     /// One sample of `dt_s` under `tau`; `Err` says why the body cannot go on.
     fn step(&mut self, tau: &SVector<f64, NU>, dt_s: f64) -> Result<SVector<f64, NX>, String>;
+    /// The centre of pressure under the torques `tau` at the state now, m, when the body
+    /// gives it (`None`: the plant computes it with the scenario's body).
+    fn cop_m(&mut self, _tau: &SVector<f64, NU>) -> Result<Option<f64>, String> {
+        Ok(None)
+    }
 }
 
 impl<const NX: usize, const NU: usize> Plant<NX, NU> {
@@ -251,6 +256,7 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
                 y[i] += self.drift[i];
             }
         }
+        let cop_m = self.body_cop(&(applied + w), &e);
         let tick = Tick {
             k: self.k,
             x: self.x,
@@ -258,11 +264,24 @@ impl<const NX: usize, const NU: usize> Plant<NX, NU> {
             applied,
             disturbance: w,
             external: e,
-            cop_m: Body::<NX, NU>::cop_under(&self.model, &self.x, &(applied + w), &e),
+            cop_m,
             com_m: Body::<NX, NU>::com_m(&self.model, &self.x),
         };
         self.current = Some(tick);
         tick
+    }
+
+    /// The COP under the foot's torque `u` and the external torque `e`: the external body's
+    /// when it gives one (it sees their sum), else the scenario's body's.
+    fn body_cop(&mut self, u: &SVector<f64, NU>, e: &SVector<f64, NU>) -> f64 {
+        if let Some(b) = self.other_body.as_mut() {
+            match b.cop_m(&(u + e)) {
+                Ok(Some(c)) => return c,
+                Ok(None) => {}
+                Err(err) => self.fmu_failure = Some(err),
+            }
+        }
+        Body::<NX, NU>::cop_under(&self.model, &self.x, u, e)
     }
 
     /// The external disturbance of this tick: AR(1) at its stationary law from the first tick

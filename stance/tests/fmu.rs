@@ -111,6 +111,8 @@ fn the_fmu_plant_moves_the_body_as_the_built_in_plant_does() {
         "true_theta_rad",
         "true_theta_rate_rad_s",
         "applied_ankle_torque_nm",
+        // The FMU's own COP output (`[plant.fmu] cop`) against the plant's from the state.
+        "cop_m",
     ] {
         let (a, b) = (column(&with, col), column(&own, col));
         assert_eq!((a.len(), b.len()), (250, 250), "{col}");
@@ -239,7 +241,7 @@ fn altered(label: &str, edit: impl Fn(&str) -> String, platform: &str) -> PathBu
 #[test]
 fn an_fmu_that_does_not_fit_the_table_is_refused_before_the_loop_starts_naming_what() {
     let _one = serial();
-    let cases: [(&str, PathBuf, &[&str]); 4] = [
+    let cases: [(&str, PathBuf, &[&str]); 5] = [
         (
             "missing",
             altered(
@@ -283,6 +285,22 @@ fn an_fmu_that_does_not_fit_the_table_is_refused_before_the_loop_starts_naming_w
                 "linux64",
             ),
             &["a model-exchange FMU without <CoSimulation>"],
+        ),
+        (
+            "unit",
+            altered(
+                "unit",
+                |t| {
+                    // θ in degrees: a unit of the right dimension, another scale.
+                    t.replace(
+                        "<Unit name=\"rad\"/>",
+                        "<Unit name=\"rad\"/><Unit name=\"deg\"><BaseUnit rad=\"1\" factor=\"0.017453292519943295\"/></Unit>",
+                    )
+                    .replacen("<Real unit=\"rad\" start=\"0.0\"/>", "<Real unit=\"deg\" start=\"0.0\"/>", 1)
+                },
+                "linux64",
+            ),
+            &["[plant.fmu] outputs: `theta`: unit `deg` is 0.017453292519943295 rad"],
         ),
         (
             "platform",

@@ -302,6 +302,7 @@ fn the_report_renders_from_a_recorded_run_directory_and_rate_override_rediscreti
         "controller.estimate_hop",
         "estimator.measurement_hop",
         "plant.torque_hop",
+        "plant.body_step",
     ] {
         assert!(
             rt.join(format!("{h}.hgrm")).exists() && rt.join(format!("{h}.hdr")).exists(),

@@ -10,6 +10,10 @@ pub struct FmuConfig {
     pub inputs: Vec<String>,
     /// The FMU's Real outputs that are the states, SI, one per state in model order.
     pub outputs: Vec<String>,
+    /// The FMU's Real output that is the centre of pressure, m, forward of the ankle (none:
+    /// the plant computes the COP from the states with the scenario's body, as for its own).
+    #[serde(default)]
+    pub cop: Option<String>,
     /// The FMU's parameters that take the scenario's initial state, one per state (none: the
     /// FMU's own start values must be the scenario's initial state).
     #[serde(default)]

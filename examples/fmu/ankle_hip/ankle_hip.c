@@ -39,6 +39,8 @@ static void model_start(double *r, const int *i) {
 }
 
 static void model_step(double *r, const int *i, double dt);
+/* No computed outputs: the COP is the plant's, from the states. */
+static void model_outputs(double *r, const int *i) { (void)r; (void)i; }
 
 #include "fmu_template.h"
 

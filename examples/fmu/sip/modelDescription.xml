@@ -41,6 +41,9 @@
     <ScalarVariable name="theta_rate0" valueReference="8" causality="parameter" variability="fixed" initial="exact">
       <Real unit="rad/s" start="0.0"/>
     </ScalarVariable>
+    <ScalarVariable name="cop" valueReference="9" causality="output" variability="continuous" initial="calculated" description="centre of pressure forward of the ankle">
+      <Real unit="m"/>
+    </ScalarVariable>
     <ScalarVariable name="substeps" valueReference="0" causality="parameter" variability="fixed" initial="exact" description="RK4 steps per communication step">
       <Integer start="20"/>
     </ScalarVariable>
@@ -49,6 +52,7 @@
     <Outputs>
       <Unknown index="2"/>
       <Unknown index="3"/>
+      <Unknown index="10" dependencies="1" dependenciesKind="dependent"/>
     </Outputs>
   </ModelStructure>
 </fmiModelDescription>

@@ -4,10 +4,10 @@
  * the two agree to the last bit. Value references: see modelDescription.xml.
  */
 #define MODEL_GUID "{5f1c2a4e-7b1d-4c61-9a3e-3d2f0c8e51a1}"
-#define N_REALS 9
+#define N_REALS 10
 #define N_INTEGERS 1
 
-enum { U = 0, THETA, OMEGA, MASS, INERTIA, COM_HEIGHT, GRAVITY, THETA0, OMEGA0 };
+enum { U = 0, THETA, OMEGA, MASS, INERTIA, COM_HEIGHT, GRAVITY, THETA0, OMEGA0, COP };
 enum { SUBSTEPS = 0 };
 
 static void model_defaults(double *r, int *i) {
@@ -24,6 +24,7 @@ static void model_defaults(double *r, int *i) {
 }
 
 static void model_step(double *r, const int *i, double dt);
+static void model_outputs(double *r, const int *i);
 
 /* The initial state (parameters theta0, omega0, set by the importer before or during
  * initialisation) becomes the state at its end. */
@@ -41,6 +42,16 @@ static void field(const double *r, double th, double w, double tau, double *dth,
     double mgl = r[MASS] * r[GRAVITY] * r[COM_HEIGHT];
     *dth = w;
     *dw = (mgl * sin(th) + tau) / r[INERTIA];
+}
+
+/* The centre of pressure forward of the ankle, m: -u / f_v with the vertical ground force
+ * f_v = m (g + ÿ_com), ÿ_com = -L (θ̈ sin θ + θ̇² cos θ) (common/src/body/sip.rs). */
+static void model_outputs(double *r, const int *i) {
+    (void)i;
+    double th = r[THETA], w = r[OMEGA], dth, dw;
+    field(r, th, w, r[U], &dth, &dw);
+    double y_dd = -r[COM_HEIGHT] * (dw * sin(th) + w * w * cos(th));
+    r[COP] = -r[U] / (r[MASS] * (r[GRAVITY] + y_dd));
 }
 
 static void model_step(double *r, const int *i, double dt) {

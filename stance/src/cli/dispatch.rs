@@ -87,6 +87,21 @@ pub fn execute(cli: Cli) -> Result<(), Failure> {
         }
         Command::Cleanup => cleanup(),
         Command::Plant(p) => process(Role::Plant, p),
+        Command::FmuPlant(f) => process(
+            Role::Plant,
+            ProcCli {
+                scenario: f.scenario,
+                instance: f.instance,
+                mode: f.mode,
+                out: f.out,
+                bare: false,
+                incarnation: 0,
+                iteration_caps: None,
+                remote_plant: false,
+                last_tick_ends: false,
+                fmu: Some(f.model),
+            },
+        ),
         Command::Estimator(p) => process(Role::Estimator, p),
         Command::Controller(p) => process(Role::Controller, p),
     }

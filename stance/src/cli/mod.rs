@@ -120,6 +120,10 @@ pub enum Command {
     Cleanup,
     /// The plant process (owns the clock).
     Plant(ProcCli),
+    /// The plant process with an FMI 2.0 co-simulation FMU as the body (`stance plant
+    /// --fmu`): start it by hand beside `stance run SCENARIO --external plant`, or on the
+    /// plant's host of a remote run (docs/fmu.md).
+    FmuPlant(FmuPlantCli),
     /// The estimator process.
     Estimator(ProcCli),
     /// The controller process.
@@ -134,6 +138,7 @@ impl Command {
             Command::Run(_)
                 | Command::Simulate(_)
                 | Command::Plant(_)
+                | Command::FmuPlant(_)
                 | Command::Estimator(_)
                 | Command::Controller(_)
         )
@@ -176,6 +181,24 @@ pub struct ProcCli {
     /// Plant: the body is this FMI 2.0 co-simulation FMU (`[plant.fmu]` maps it).
     #[arg(long)]
     pub fmu: Option<PathBuf>,
+}
+
+/// The arguments of `stance fmu-plant`.
+#[derive(clap::Args)]
+pub struct FmuPlantCli {
+    /// Scenario file (TOML) with a `[plant.fmu]` table mapping the FMU's variables.
+    pub scenario: PathBuf,
+    /// The FMU (FMI 2.0, co-simulation).
+    pub model: PathBuf,
+    /// Instance name shared with the estimator and controller.
+    #[arg(long)]
+    pub instance: String,
+    /// Run directory to write the plant's table and statistics into.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Pacing.
+    #[arg(long, default_value = "realtime", value_parser = mode_parser())]
+    pub mode: Mode,
 }
 
 /// The arguments of `stance model`.

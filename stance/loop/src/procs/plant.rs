@@ -120,7 +120,13 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
         tx.send(m)?;
         record(&mut table, &tick, scenario.dt_s, plan.miss, plan.latency_ns);
         push_timing(&mut timing, k, t_sample_ns, &m, &plan);
-        body.end_tick();
+        if args.bare {
+            body.end_tick();
+        } else {
+            let t = monotonic_ns();
+            body.end_tick();
+            hist.body.record(monotonic_ns().saturating_sub(t));
+        }
         ticks += 1;
         if let Some(f) = body.failure() {
             failure = Some(format!("plant: the body: {f}"));
@@ -156,7 +162,9 @@ fn tick_loop<const NX: usize, const NU: usize, S: Simulator<NX, NU>>(
         "realtime": rt_report,
     });
     describe_run(&mut stats, &c, args, scenario);
-    files.finish(failure, table, timing, &hist.all(), &stats)
+    let all = hist.all();
+    let recorded = if args.bare { &all[..4] } else { &all[..] };
+    files.finish(failure, table, timing, recorded, &stats)
 }
 
 /// The plant's clock: real-time or lockstep ticks of the scenario's period, with its
@@ -235,12 +243,14 @@ fn report_end(ticks: u64, misses: u64, fell_at_tick: Option<u64>, dt_s: f64) {
     }
 }
 
-/// The plant's histograms (`plant.<name>.hdr`), one per timing fact of a tick.
+/// The plant's histograms (`plant.<name>.hdr`), one per timing fact of a tick, and the
+/// body's step (not in the bare chain, which has no body).
 struct Histograms {
     wake: Recorder,
     hop: Recorder,
     e2e: Recorder,
     slack: Recorder,
+    body: Recorder,
 }
 
 impl Histograms {
@@ -270,6 +280,11 @@ impl Histograms {
                 "ns",
             )
             .windowed(),
+            body: Recorder::new(
+                "body_step",
+                "the body's step over one sample (the built-in RK4, or the FMU's doStep with its inputs and outputs), ns",
+                "ns",
+            ),
         }
     }
 
@@ -297,8 +312,8 @@ impl Histograms {
         ]
     }
 
-    fn all(&self) -> [&Recorder; 4] {
-        [&self.wake, &self.hop, &self.e2e, &self.slack]
+    fn all(&self) -> [&Recorder; 5] {
+        [&self.wake, &self.hop, &self.e2e, &self.slack, &self.body]
     }
 }
 

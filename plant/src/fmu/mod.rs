@@ -14,6 +14,9 @@ use nalgebra::SVector;
 use stance_common::Scenario;
 use stance_common::scenario::FmuConfig;
 use std::path::Path;
+use units::{Si, Units};
+
+pub mod units;
 
 /// A plant whose body is the FMU at `path`, checked against the scenario's `[plant.fmu]`
 /// table (`Err` names what does not fit).
@@ -27,13 +30,23 @@ pub fn plant_with_fmu<const NX: usize, const NU: usize>(
             path.display()
         )
     })?;
-    let body = FmuBody::<NX, NU>::open(path, cfg, &Plant::<NX, NU>::initial_state(scenario))?;
+    let units: Vec<Si> = scenario
+        .model()
+        .states()
+        .iter()
+        .map(|s| Si::of_signal(s.unit).expect("the models' states are in rad and rad/s"))
+        .collect();
+    let body =
+        FmuBody::<NX, NU>::open(path, cfg, &Plant::<NX, NU>::initial_state(scenario), &units)?;
     Ok(Plant::with_body(scenario, Box::new(body)))
 }
 
 impl<const NX: usize, const NU: usize> ExternalBody<NX, NU> for FmuBody<NX, NU> {
     fn step(&mut self, tau: &SVector<f64, NU>, dt_s: f64) -> Result<SVector<f64, NX>, String> {
         FmuBody::step(self, tau, dt_s)
+    }
+    fn cop_m(&mut self, tau: &SVector<f64, NU>) -> Result<Option<f64>, String> {
+        FmuBody::cop_m(self, tau)
     }
 }
 
@@ -42,6 +55,8 @@ pub struct FmuBody<const NX: usize, const NU: usize> {
     instance: InstanceCS,
     inputs: [u32; NU],
     outputs: [u32; NX],
+    /// The COP output, if `[plant.fmu] cop` names one.
+    cop: Option<u32>,
     t_s: f64,
     /// Keeps the unpacked FMU (and its shared library) while the instance lives.
     _import: Fmi2Import,
@@ -85,10 +100,16 @@ fn causality(c: &Causality) -> &'static str {
 }
 
 impl<const NX: usize, const NU: usize> FmuBody<NX, NU> {
-    /// Loads `path`, checks it against `cfg` and instantiates it at `x0` (set through
-    /// `cfg.initial`, then read back from its outputs). Every refusal names the file, the
-    /// `[plant.fmu]` key and variable, and what was expected.
-    pub fn open(path: &Path, cfg: &FmuConfig, x0: &SVector<f64, NX>) -> Result<Self, String> {
+    /// Loads `path`, checks it against `cfg` (the states in `state_units`, the torques in
+    /// N·m, the COP in m) and instantiates it at `x0` (set through `cfg.initial`, then read
+    /// back from its outputs). Every refusal names the file, the `[plant.fmu]` key and
+    /// variable, and what was expected.
+    pub fn open(
+        path: &Path,
+        cfg: &FmuConfig,
+        x0: &SVector<f64, NX>,
+        state_units: &[Si],
+    ) -> Result<Self, String> {
         let file = path.display();
         let import: Fmi2Import = fmi::import::from_path(path)
             .map_err(|e| format!("{file}: not a loadable FMI 2.0 FMU: {e}"))?;
@@ -107,10 +128,12 @@ impl<const NX: usize, const NU: usize> FmuBody<NX, NU> {
         let Mapping {
             inputs,
             outputs,
+            cop,
             initial,
             reals,
             integers,
         } = mapping::<NX, NU>(&file, &md.model_variables.variables, cfg)?;
+        check_units(&file, &import, cfg, state_units)?;
         let mut instance = import
             .instantiate_cs("stance-plant", false, false)
             .map_err(|e| {
@@ -148,6 +171,7 @@ impl<const NX: usize, const NU: usize> FmuBody<NX, NU> {
             instance,
             inputs,
             outputs,
+            cop,
             t_s: 0.0,
             _import: import,
         };
@@ -172,6 +196,25 @@ impl<const NX: usize, const NU: usize> FmuBody<NX, NU> {
         Ok(SVector::from(x))
     }
 
+    /// The COP under the torques `tau` now (set on the inputs, the COP output read), when
+    /// `[plant.fmu] cop` names one.
+    pub fn cop_m(&mut self, tau: &SVector<f64, NU>) -> Result<Option<f64>, String> {
+        let Some(vr) = self.cop else {
+            return Ok(None);
+        };
+        self.instance
+            .set_real(&self.inputs, tau.as_slice())
+            .map_err(|e| format!("the FMU's fmi2SetReal failed at t = {} s: {e:?}", self.t_s))?;
+        let mut c = [0.0];
+        self.instance.get_real(&[vr], &mut c).map_err(|e| {
+            format!(
+                "the FMU's fmi2GetReal (cop) failed at t = {} s: {e:?}",
+                self.t_s
+            )
+        })?;
+        Ok(Some(c[0]))
+    }
+
     /// One sample: the torques held over `dt_s`, then the state at its end.
     pub fn step(&mut self, tau: &SVector<f64, NU>, dt_s: f64) -> Result<SVector<f64, NX>, String> {
         self.instance
@@ -190,6 +233,7 @@ impl<const NX: usize, const NU: usize> FmuBody<NX, NU> {
 struct Mapping<const NX: usize, const NU: usize> {
     inputs: [u32; NU],
     outputs: [u32; NX],
+    cop: Option<u32>,
     initial: Vec<u32>,
     reals: Vec<(u32, f64)>,
     integers: Vec<(u32, i32)>,
@@ -246,6 +290,11 @@ fn mapping<const NX: usize, const NU: usize>(
     for (i, n) in cfg.outputs.iter().enumerate() {
         outputs[i] = real("outputs", n, Wanted::Output)?;
     }
+    let cop = cfg
+        .cop
+        .as_deref()
+        .map(|n| real("cop", n, Wanted::Output))
+        .transpose()?;
     if !cfg.initial.is_empty() {
         count("initial", cfg.initial.len(), NX, "state")?;
     }
@@ -273,8 +322,49 @@ fn mapping<const NX: usize, const NU: usize>(
     Ok(Mapping {
         inputs,
         outputs,
+        cop,
         initial,
         reals,
         integers,
     })
+}
+
+/// The units of the mapped variables against SI (`units`): a unit of another dimension or
+/// scale is refused; a variable without one is said on stderr to be taken as SI.
+fn check_units(
+    file: &std::path::Display<'_>,
+    import: &Fmi2Import,
+    cfg: &FmuConfig,
+    state_units: &[Si],
+) -> Result<(), String> {
+    let md = import.archive_path().join("modelDescription.xml");
+    let xml = std::fs::read_to_string(&md)
+        .map_err(|e| format!("{file}: cannot read its modelDescription.xml: {e}"))?;
+    let units = Units::parse(&xml).map_err(|e| format!("{file}: its modelDescription.xml: {e}"))?;
+    let wanted = cfg
+        .inputs
+        .iter()
+        .map(|n| ("inputs", n, Si::NewtonMetre))
+        .chain(
+            cfg.outputs
+                .iter()
+                .zip(state_units)
+                .map(|(n, u)| ("outputs", n, *u)),
+        )
+        .chain(cfg.cop.iter().map(|n| ("cop", n, Si::Metre)));
+    let mut unitless = Vec::new();
+    for (key, name, si) in wanted {
+        match units.check(name, si) {
+            Ok(Some(_)) => {}
+            Ok(None) => unitless.push(format!("{name} ({})", si.name())),
+            Err(e) => return Err(format!("{file}: [plant.fmu] {key}: `{name}`: {e}")),
+        }
+    }
+    if !unitless.is_empty() {
+        eprintln!(
+            "plant: {file}: no unit declared for {}: taken as SI, as stance exchanges them",
+            unitless.join(", ")
+        );
+    }
+    Ok(())
 }
