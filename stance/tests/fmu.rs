@@ -333,3 +333,123 @@ fn an_fmu_that_does_not_fit_the_table_is_refused_before_the_loop_starts_naming_w
         assert!(!dir.join("summary.json").exists(), "{label}");
     }
 }
+
+/// stance/tests/foreign_fmu: a pendulum FMU written as an outside user would, against the
+/// FMI 2.0 headers alone (its own names, value references, units through TypeDefinitions,
+/// semi-implicit Euler at 0.5 ms), compiled and zipped here as build.sh does.
+fn foreign_fmu() -> &'static Path {
+    static FMU: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    FMU.get_or_init(|| {
+        let src = repo_root().join("stance/tests/foreign_fmu");
+        let stage = tmp("fmu-foreign-stage");
+        std::fs::create_dir_all(stage.join("binaries/linux64")).unwrap();
+        let cc = Command::new("cc")
+            .args([
+                "-O2", "-std=c11", "-Wall", "-Wextra", "-Werror", "-fPIC", "-shared",
+            ])
+            .arg("-I")
+            .arg(repo_root().join("examples/fmu/include"))
+            .arg("-o")
+            .arg(stage.join("binaries/linux64/InvPend.so"))
+            .arg(src.join("pendulum.c"))
+            .arg("-lm")
+            .output()
+            .unwrap();
+        ok(&cc);
+        std::fs::copy(
+            src.join("modelDescription.xml"),
+            stage.join("modelDescription.xml"),
+        )
+        .unwrap();
+        let fmu = stage.with_extension("fmu");
+        let zip = Command::new("python3")
+            .current_dir(&stage)
+            .args(["-m", "zipfile", "-c"])
+            .arg(&fmu)
+            .args(["modelDescription.xml", "binaries"])
+            .output()
+            .unwrap();
+        ok(&zip);
+        fmu
+    })
+}
+
+/// sip-2-2-transient.toml with the `[plant.fmu]` table written for the foreign FMU.
+fn foreign_scenario() -> PathBuf {
+    let text = std::fs::read_to_string(scenario("sip-2-2-transient.toml")).unwrap();
+    let cut = text.find("[plant.fmu]").unwrap();
+    let table = r#"[plant.fmu]
+inputs = ["ankle.tau"]
+outputs = ["body.phi", "body.w"]
+initial = ["body.phi_start", "body.w_start"]
+parameters = { "body.m" = 76.0, "body.J" = 66.0, "body.h" = 0.87, g = 9.8 }
+"#;
+    let dir = tmp("fmu-foreign-scenario");
+    let sc = dir.join("sip-foreign-fmu.toml");
+    std::fs::write(&sc, format!("{}{table}", &text[..cut])).unwrap();
+    sc
+}
+
+/// The foreign FMU as the plant, lockstep, against the built-in body on the same scenario and
+/// seed: the difference is the integrators' (its semi-implicit Euler at 0.5 ms against RK4
+/// with 20 sub-steps per 20 ms), below 1e-4 rad and not zero (measured: 5.8e-6 rad).
+#[test]
+fn an_fmu_written_outside_the_project_runs_as_the_plant_with_its_own_table() {
+    let _one = serial();
+    let sc = foreign_scenario();
+    let (with, own) = (
+        lockstep_of("fmu-foreign", &sc, Some(foreign_fmu())),
+        lockstep_of("fmu-foreign-own", &sc, None),
+    );
+    let (a, b) = (
+        column(&with, "true_theta_rad"),
+        column(&own, "true_theta_rad"),
+    );
+    assert_eq!((a.len(), b.len()), (250, 250));
+    let worst = largest_difference(&a, &b);
+    eprintln!("foreign FMU against the built-in body: largest θ difference {worst:e} rad");
+    assert!(
+        worst > 0.0 && worst < 1e-4,
+        "largest θ difference {worst:e} rad"
+    );
+    for d in [&with, &own] {
+        std::fs::remove_dir_all(d).ok();
+    }
+}
+
+/// `stance fmu-plant` by hand beside `stance run --external plant`, in real time at 50 Hz:
+/// the FMU plant's own run directory, every tick, upright; the loop's exits 0.
+#[test]
+fn stance_fmu_plant_is_the_plant_of_a_run_with_an_external_plant() {
+    let _one = serial();
+    let sc = foreign_scenario();
+    let dir = tmp("fmu-plant-cmd");
+    let plant_dir = tmp("fmu-plant-cmd-plant");
+    let inst = format!("fmuplant{}", std::process::id());
+    let run = external_run(&sc, "plant", &inst, &dir, &["--duration", "4"]);
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let plant = stance(&[
+        "fmu-plant",
+        dir.join("scenario.toml").to_str().unwrap(),
+        foreign_fmu().to_str().unwrap(),
+        "--instance",
+        &inst,
+        "--out",
+        plant_dir.to_str().unwrap(),
+    ]);
+    ok(&plant);
+    ok(&run.wait_with_output().unwrap());
+    let p = json(&plant_dir.join("plant.json"));
+    assert_eq!(p["ticks"], 200, "{p}");
+    assert!(plant_dir.join("plant.body_step.hdr").exists());
+    let text = std::fs::read_to_string(plant_dir.join("plant.csv")).unwrap();
+    let max = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(2).unwrap().parse::<f64>().unwrap().abs())
+        .fold(0.0, f64::max);
+    assert!(max < 0.06, "upright: max |θ| {max} rad");
+    for d in [&dir, &plant_dir] {
+        std::fs::remove_dir_all(d).ok();
+    }
+}
