@@ -56,7 +56,7 @@ pub(crate) fn six(m: &SwayMeasures) -> [f64; 6] {
 
 /// Whether a fitted value is within the tolerance of the recording's: RMS, mean
 /// velocity and D_s within ±25 %, H_s within ±0.08, Δt_c within a factor 1.5 (H_l: none set).
-fn within(i: usize, model: f64, rec: f64) -> Option<bool> {
+pub(crate) fn within(i: usize, model: f64, rec: f64) -> Option<bool> {
     match i {
         0..=2 => Some((model / rec - 1.0).abs() <= 0.25),
         3 => Some((model - rec).abs() <= 0.08),

@@ -9,6 +9,7 @@ pub mod fit;
 pub mod human;
 pub mod model;
 pub mod plots;
+pub mod population;
 pub mod recording;
 pub mod report;
 pub mod reproduce;

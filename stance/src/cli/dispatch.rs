@@ -154,6 +154,9 @@ fn simulate_loop(a: SimulateCli) -> Result<(), Failure> {
 
 /// `stance fit`.
 fn fit_recording(a: FitCli) -> Result<(), Failure> {
+    if a.recording.is_dir() {
+        return fit_population(a);
+    }
     let out = a.out.unwrap_or_else(|| {
         let stem = recording::Recording::stem_of(&a.recording);
         rundir::default_dir(&format!("fit-{stem}"))
@@ -173,6 +176,38 @@ fn fit_recording(a: FitCli) -> Result<(), Failure> {
         fit::print(&r);
         println!("fit directory: {}", out.display());
     }
+    Ok(())
+}
+
+/// `stance fit DIR`: the population (stance_lab::population).
+fn fit_population(a: FitCli) -> Result<(), Failure> {
+    use stance_lab::population::{self, PopulationRequest, Settings};
+    let out = a
+        .out
+        .unwrap_or_else(|| rundir::default_dir("population"));
+    let table = population::run(&PopulationRequest {
+        settings: Settings {
+            data: a.recording,
+            template: a.template,
+            seeds: a.seeds,
+            max_evaluations: a.max_evaluations,
+        },
+        only: a.trials,
+        out: out.clone(),
+        jobs: a.jobs,
+        collect_only: a.collect,
+        table: a.table,
+        report: a.report.clone(),
+    })?;
+    let within = table.rows.iter().filter(|r| r.all_within()).count();
+    println!(
+        "{within} of {} trials fitted within every target; table: {}; report: {}",
+        table.rows.len(),
+        out.join("population.json").display(),
+        a.report
+            .unwrap_or_else(|| out.join("POPULATION.md"))
+            .display()
+    );
     Ok(())
 }
 

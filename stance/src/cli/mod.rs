@@ -315,7 +315,8 @@ pub struct AnalyzeCli {
 #[derive(clap::Args)]
 pub struct FitCli {
     /// A recording (CSV / CSV.gz with `t_s` and e.g. `cop_ap_mm`, or the Santos & Duarte
-    /// data set's text).
+    /// data set's text), or a data set: a directory with trials.csv and TRIAL.csv.gz files
+    /// (every trial fitted, the population's table and POPULATION.md; docs/POPULATION.md).
     pub recording: PathBuf,
     /// The template scenario.
     #[arg(long, default_value = "scenarios/quiet-standing.toml")]
@@ -338,6 +339,23 @@ pub struct FitCli {
     /// Print the result as JSON.
     #[arg(long)]
     pub json: bool,
+    /// A data set (RECORDING a directory with trials.csv): fits at a time, each fit's seeds
+    /// in threads of their own.
+    #[arg(long, default_value_t = 2)]
+    pub jobs: usize,
+    /// A data set: only these trials (comma-separated ids).
+    #[arg(long, value_delimiter = ',')]
+    pub trials: Option<Vec<String>>,
+    /// A data set: fit nothing, collect the fits already in --out into the table and report.
+    #[arg(long)]
+    pub collect: bool,
+    /// A data set: fit nothing, write the report of this population.json.
+    #[arg(long)]
+    pub table: Option<PathBuf>,
+    /// A data set: where POPULATION.md goes, with population.json / .csv and figures/ beside
+    /// it (default: in --out).
+    #[arg(long)]
+    pub report: Option<PathBuf>,
 }
 
 /// The arguments of `stance human`.

@@ -181,6 +181,16 @@ fn prepare(req: &FitRequest<'_>) -> Result<(Scenario, Recording), Failure> {
     Ok((template, rec))
 }
 
+/// The scenario a fit of `req` simulates at `values` (in [`PARAMS`] order): the template
+/// prepared as [`fit`] prepares it (the recording's duration, the body), the values applied.
+/// What `fitted.toml` holds, rebuilt from a fit's values alone.
+pub fn scenario_of(req: &FitRequest<'_>, values: &[f64]) -> Result<Scenario, Failure> {
+    let (template, rec) = prepare(req)?;
+    let mut s = apply(&template, values);
+    s.name = format!("fitted-{}", rec.stem());
+    Ok(s)
+}
+
 /// Mass and height overrides; the segment inertias scale with `M L²`.
 fn set_body(s: &mut Scenario, (mass, height): (Option<f64>, Option<f64>)) -> Result<(), Failure> {
     if mass.is_none() && height.is_none() {

@@ -1,0 +1,311 @@
+//! `POPULATION.md`: the report of a population table, written from the table alone (and the
+//! recordings' data set for the prediction's scenarios), byte for byte the same each time.
+
+use super::stats::{self, CONDITIONS, Effect, PREDICTED, PREDICTION_SEEDS, Prediction};
+use super::{Row, Settings, Table};
+use crate::fit::PARAMS;
+use crate::plots;
+use stance_loop::core::Failure;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// The six measures' headings.
+const HEADINGS: [&str; 6] = [
+    "RMS [mm]",
+    "mean vel. [mm/s]",
+    "D_s [mm²/s]",
+    "H_s",
+    "H_l",
+    "Δt_c [s]",
+];
+
+/// Writes `POPULATION.md` to `path` and its figures into `figures/` beside it.
+pub fn document(table: &Table, settings: &Settings, path: &Path) -> Result<(), Failure> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let figures = dir.join("figures");
+    std::fs::create_dir_all(&figures).map_err(Failure::io(&figures))?;
+    velocity_figure(&figures.join("population-velocity.svg"), &table.rows)?;
+    let prediction = stats::predict(settings, &table.rows)?;
+    let mut w = String::new();
+    intro(&mut w, table, &settings.data);
+    conditions_section(&mut w, &table.rows);
+    parameters_section(&mut w, &table.rows);
+    effects_section(&mut w, &table.rows);
+    prediction_section(&mut w, &prediction);
+    let _ = writeln!(w, "![Mean velocity: fitted model against recording, per trial](figures/population-velocity.svg)\n");
+    std::fs::write(path, w).map_err(Failure::io(path))
+}
+
+fn intro(w: &mut String, table: &Table, data: &Path) {
+    let n = table.rows.len();
+    let subjects: std::collections::BTreeSet<&str> =
+        table.rows.iter().map(|r| r.info.get("subject")).collect();
+    let _ = writeln!(
+        w,
+        "# The model against a population\n\n\
+         Written by `stance fit {} --report POPULATION.md` (do not edit: `--table population.json` rewrites it from the table alone, and a test compares). \
+         Recordings: {n} trials of {} subjects, 60 s at 100 Hz, eyes open or closed on a firm surface or on foam, \
+         from the public data set of Santos, D. A. & Duarte, M. (2016), *A public data set of human balance \
+         evaluations*, PeerJ 4:e2648, CC BY 4.0 (`{}`).\n\n\
+         Each trial is fitted by `stance fit` with the template `{}` ({} seeds per evaluation, at most {} evaluations), \
+         its body set to the subject's mass and height. Measures of the AP centre of pressure as in docs/HUMAN.md. \
+         Targets: RMS, mean velocity and D_s within ±25 %, H_s within ±0.08, Δt_c within a factor 1.5 (H_l: none).\n",
+        data.display(),
+        subjects.len(),
+        data.display(),
+        table.template,
+        table.seeds,
+        table.max_evaluations,
+    );
+}
+
+fn in_condition<'a>(rows: &'a [Row], c: &str) -> Vec<&'a Row> {
+    rows.iter().filter(|r| r.info.condition() == c).collect()
+}
+
+fn fmt(i: usize, v: f64) -> String {
+    if !v.is_finite() {
+        return "–".into();
+    }
+    match i {
+        3 | 4 => format!("{v:.3}"),
+        _ => format!("{v:.2}"),
+    }
+}
+
+fn conditions_section(w: &mut String, rows: &[Row]) {
+    let _ = writeln!(
+        w,
+        "## Fits within target, per condition\n\n\
+         | condition | trials | RMS | mean vel. | D_s | H_s | Δt_c | all five |\n|---|---|---|---|---|---|---|---|"
+    );
+    let mut total = (0, 0);
+    for c in CONDITIONS {
+        let rs = in_condition(rows, c);
+        let share = |f: &dyn Fn(&Row) -> bool| rs.iter().filter(|r| f(r)).count();
+        let mut line = format!("| {c} | {} |", rs.len());
+        for i in PREDICTED {
+            let _ = write!(line, " {} |", share(&|r| r.within()[i] == Some(true)));
+        }
+        let all = share(&|r| r.all_within());
+        total = (total.0 + all, total.1 + rs.len());
+        let _ = writeln!(
+            w,
+            "{line} **{all} of {} ({:.0} %)** |",
+            rs.len(),
+            100.0 * all as f64 / rs.len().max(1) as f64
+        );
+    }
+    let _ = writeln!(
+        w,
+        "| **all** | {} | | | | | | **{} of {} ({:.1} %)** |\n",
+        total.1,
+        total.0,
+        total.1,
+        100.0 * total.0 as f64 / total.1.max(1) as f64
+    );
+    let _ = writeln!(
+        w,
+        "Median of the recordings → median of the fitted models, per condition:\n\n| condition | {} |\n|---|---|---|---|---|---|---|",
+        HEADINGS.join(" | ")
+    );
+    for c in CONDITIONS {
+        let rs = in_condition(rows, c);
+        let mut line = format!("| {c} |");
+        for i in 0..6 {
+            let rec: Vec<f64> = rs.iter().map(|r| r.recording[i]).collect();
+            let model: Vec<f64> = rs.iter().map(|r| r.model[i]).collect();
+            let _ = write!(
+                line,
+                " {} → {} |",
+                fmt(i, stats::median(&rec)),
+                fmt(i, stats::median(&model))
+            );
+        }
+        let _ = writeln!(w, "{line}");
+    }
+    let misses: Vec<String> = rows
+        .iter()
+        .filter(|r| !r.all_within())
+        .map(|r| {
+            let names = ["RMS", "mean vel.", "D_s", "H_s", "H_l", "Δt_c"];
+            let off: Vec<String> = r
+                .within()
+                .iter()
+                .enumerate()
+                .filter(|(_, w)| **w == Some(false))
+                .map(|(i, _)| {
+                    format!(
+                        "{} {} → {}",
+                        names[i],
+                        fmt(i, r.recording[i]),
+                        fmt(i, r.model[i])
+                    )
+                })
+                .collect();
+            format!(
+                "{} ({}, subject {}): {}",
+                r.info.trial(),
+                r.info.condition(),
+                r.info.get("subject"),
+                off.join(", ")
+            )
+        })
+        .collect();
+    if !misses.is_empty() {
+        let _ = writeln!(w, "\nOutside a target:\n");
+        for m in misses {
+            let _ = writeln!(w, "- {m}");
+        }
+    }
+    w.push('\n');
+}
+
+fn significant(v: f64) -> String {
+    if !v.is_finite() {
+        return "–".into();
+    }
+    let digits = (3 - 1 - v.abs().log10().floor() as i32).max(0) as usize;
+    format!("{v:.digits$}")
+}
+
+fn parameters_section(w: &mut String, rows: &[Row]) {
+    let _ = writeln!(
+        w,
+        "## Fitted parameters per condition\n\nMedian [first quartile, third quartile] over the condition's trials.\n"
+    );
+    let _ = writeln!(w, "| parameter | {} |", CONDITIONS.join(" | "));
+    let _ = writeln!(w, "|---|---|---|---|---|");
+    for (k, p) in PARAMS.iter().enumerate() {
+        let mut line = format!("| {} [{}] |", p.name, p.unit);
+        for c in CONDITIONS {
+            let v: Vec<f64> = in_condition(rows, c).iter().map(|r| r.values[k]).collect();
+            let q = stats::quartiles(&v);
+            let _ = write!(
+                line,
+                " {} [{}, {}] |",
+                significant(q.median),
+                significant(q.q1),
+                significant(q.q3)
+            );
+        }
+        let _ = writeln!(w, "{line}");
+    }
+    w.push('\n');
+}
+
+fn effects_section(w: &mut String, rows: &[Row]) {
+    let _ = writeln!(
+        w,
+        "## Which parameters carry the conditions' effects\n\n\
+         Per subject, the mean of the parameter's natural log over their trials on each side (six a side); \
+         Student's paired t across subjects, two-sided (statrs); d_z the mean difference over its standard \
+         deviation; the ratio the geometric mean of the subjects' ratios.\n"
+    );
+    let _ = writeln!(
+        w,
+        "| parameter | {} ratio | p | d_z | {} ratio | p | d_z |\n|---|---|---|---|---|---|---|",
+        Effect::Vision.label(),
+        Effect::Surface.label()
+    );
+    for (k, p) in PARAMS.iter().enumerate() {
+        let mut line = format!("| {} |", p.name);
+        for e in Effect::ALL {
+            let t = stats::parameter_effect(rows, k, e);
+            let _ = write!(
+                line,
+                " {:.2} | {} | {:.2} |",
+                t.ratio,
+                if t.p < 0.001 {
+                    "< 0.001".to_string()
+                } else {
+                    format!("{:.3}", t.p)
+                },
+                t.dz
+            );
+        }
+        let _ = writeln!(w, "{line}");
+    }
+    let _ = writeln!(
+        w,
+        "\nThe conditions' effect on the mean velocity (median over subjects of each subject's ratio of mean velocities):\n\n\
+         | effect | recordings | fitted models | models / recordings |\n|---|---|---|---|"
+    );
+    for e in Effect::ALL {
+        let (r, m) = (
+            stats::velocity_ratio(rows, e, false),
+            stats::velocity_ratio(rows, e, true),
+        );
+        let _ = writeln!(w, "| {} | {r:.2} | {m:.2} | {:.3} |", e.label(), m / r);
+    }
+    w.push('\n');
+}
+
+fn prediction_section(w: &mut String, p: &Prediction) {
+    let _ = writeln!(
+        w,
+        "## Does the fit describe the person?\n\n\
+         The fit of each subject's first trial in a condition, simulated with seeds {PREDICTION_SEEDS:?} (not the fit's), \
+         against the person's second and third trials in that condition; the yardstick is the person's first trial \
+         against the same two. Distances in target units (1: the edge of a fit's target; `|ln ratio| / ln 1.25` for \
+         RMS, mean velocity and D_s, `|difference| / 0.08` for H_s, `|ln ratio| / ln 1.5` for Δt_c); medians over \
+         measures, subjects and conditions ({} groups).\n\n\
+         | | model → other trials | first trial → other trials | ratio |\n|---|---|---|---|\n\
+         | **all** | {:.3} | {:.3} | **{:.3}** |",
+        p.groups,
+        p.model,
+        p.person,
+        p.ratio()
+    );
+    let names = ["RMS", "mean vel.", "D_s", "H_s", "Δt_c"];
+    for (n, (m, q)) in names.iter().zip(&p.per_measure) {
+        let _ = writeln!(w, "| {n} | {m:.3} | {q:.3} | {:.3} |", m / q);
+    }
+    for (c, m, q) in &p.per_condition {
+        let _ = writeln!(w, "| {c} | {m:.3} | {q:.3} | {:.3} |", m / q);
+    }
+    w.push('\n');
+}
+
+/// Mean velocity of the fitted model against the recording's, one dot per trial, by
+/// condition, with the identity line.
+fn velocity_figure(path: &Path, rows: &[Row]) -> Result<(), Failure> {
+    let v: Vec<f64> = rows.iter().flat_map(|r| [r.recording[1], r.model[1]]).collect();
+    let (lo, hi) = v
+        .iter()
+        .filter(|x| x.is_finite() && **x > 0.0)
+        .fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(*x), b.max(*x)));
+    let identity = ("model = recording".to_string(), vec![(lo, lo), (hi, hi)]);
+    let markers: Vec<plots::Series> = CONDITIONS
+        .iter()
+        .map(|c| {
+            (
+                c.to_string(),
+                rows.iter()
+                    .filter(|r| r.info.condition() == *c)
+                    .map(|r| (r.recording[1], r.model[1]))
+                    .collect(),
+            )
+        })
+        .collect();
+    plots::xy_with_markers(
+        path,
+        "Mean velocity of the AP COP: fitted model against recording",
+        "recording [mm/s]",
+        "fitted model [mm/s]",
+        &[identity],
+        &markers,
+        true,
+    )
+}
+
+/// The settings a table was fitted with, for the report's prediction (the data set's
+/// directory is the caller's).
+pub fn settings_of(table: &Table, data: &Path) -> Settings {
+    Settings {
+        data: data.to_path_buf(),
+        template: table.template.clone().into(),
+        seeds: table.seeds,
+        max_evaluations: table.max_evaluations,
+    }
+}

@@ -1,0 +1,481 @@
+//! `stance fit DIR`: the fit of every recording of a data set (a directory with `trials.csv`
+//! and `TRIAL.csv.gz` files), in parallel, one folder per trial, then the population's table
+//! (`population.json`, `population.csv`) and its report (`POPULATION.md`).
+//!
+//! The three steps are apart so that each can run elsewhere: [`fit_trials`] fits (here with
+//! `--jobs N`, or one Slurm task per trial), [`collect`] reads the fits' `fit.json` back into
+//! the table, [`document`] writes the report from the table alone (it rebuilds each fitted
+//! scenario from its values, [`fit::scenario_of`]). A table is a deterministic function of
+//! the trials, the template and the fit's settings: the fits are (common random numbers,
+//! seeded), and nothing in it depends on the machine or the order the fits finished in (wall
+//! times go to `timings.csv` beside it, not into the table or the report).
+
+mod document;
+pub mod stats;
+
+pub use document::document;
+
+use super::fit::{self, FitRequest, PARAMS};
+use super::human::six;
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use stance_loop::core::Failure;
+use std::path::{Path, PathBuf};
+
+/// The columns of `trials.csv` a population needs; the others are carried through as text.
+pub const NEEDED: [&str; 6] = ["trial", "subject", "vision", "surface", "height_cm", "mass_kg"];
+
+/// The six measures' keys in `fit.json` (in [`six`]'s order) and the table's column names.
+pub const MEASURE_KEYS: [&str; 6] = [
+    "rms_mm",
+    "mean_velocity_mm_s",
+    "d_short_mm2_s",
+    "h_short",
+    "h_long",
+    "critical_dt_s",
+];
+
+/// One trial of the data set: `trials.csv`'s row.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct TrialInfo {
+    /// Every column of its `trials.csv` row, in the file's order.
+    pub columns: Vec<(String, String)>,
+}
+
+impl TrialInfo {
+    /// The value of column `name` (empty when absent).
+    pub fn get(&self, name: &str) -> &str {
+        self.columns
+            .iter()
+            .find(|(k, _)| k == name)
+            .map_or("", |(_, v)| v.as_str())
+    }
+    /// The trial id (the recording's file stem).
+    pub fn trial(&self) -> &str {
+        self.get("trial")
+    }
+    /// `Open/Firm`, `Closed/Foam`, ...
+    pub fn condition(&self) -> String {
+        format!("{}/{}", self.get("vision"), self.get("surface"))
+    }
+    /// Mass (kg) and height (m) for the fit's body.
+    fn body(&self) -> (Option<f64>, Option<f64>) {
+        (
+            self.get("mass_kg").parse().ok(),
+            self.get("height_cm").parse::<f64>().ok().map(|h| h / 100.0),
+        )
+    }
+}
+
+/// Reads `DIR/trials.csv`; with `only`, just those trials (each must be there).
+pub fn trials(data: &Path, only: Option<&[String]>) -> Result<Vec<TrialInfo>, Failure> {
+    let path = data.join("trials.csv");
+    let text = std::fs::read_to_string(&path).map_err(Failure::io(&path))?;
+    let mut lines = text.lines();
+    let header: Vec<String> = lines
+        .next()
+        .unwrap_or("")
+        .split(',')
+        .map(|h| h.trim().to_string())
+        .collect();
+    for n in NEEDED {
+        if !header.iter().any(|h| h == n) {
+            return Err(Failure::usage(format!(
+                "{}: no column `{n}`: expected the columns {NEEDED:?}",
+                path.display()
+            )));
+        }
+    }
+    let mut all = Vec::new();
+    for (i, line) in lines.enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let cells: Vec<&str> = line.split(',').map(str::trim).collect();
+        if cells.len() != header.len() {
+            return Err(Failure::usage(format!(
+                "{}:{}: {} cells: expected {}, one per column",
+                path.display(),
+                i + 2,
+                cells.len(),
+                header.len()
+            )));
+        }
+        let t = TrialInfo {
+            columns: header
+                .iter()
+                .cloned()
+                .zip(cells.iter().map(|c| c.to_string()))
+                .collect(),
+        };
+        for n in ["height_cm", "mass_kg"] {
+            if t.get(n).parse::<f64>().map_or(true, |v| !(v > 0.0)) {
+                return Err(Failure::usage(format!(
+                    "{}:{}: {n} = `{}`: expected a positive number",
+                    path.display(),
+                    i + 2,
+                    t.get(n)
+                )));
+            }
+        }
+        all.push(t);
+    }
+    let Some(only) = only else {
+        return Ok(all);
+    };
+    only.iter()
+        .map(|id| {
+            all.iter().find(|t| t.trial() == id).cloned().ok_or_else(|| {
+                Failure::usage(format!("--trials {id}: not in {}", path.display()))
+            })
+        })
+        .collect()
+}
+
+/// How the population's fits are made.
+#[derive(Clone, Debug)]
+pub struct Settings {
+    /// The data set's directory.
+    pub data: PathBuf,
+    /// The template scenario.
+    pub template: PathBuf,
+    /// Seeds per objective evaluation.
+    pub seeds: usize,
+    /// Most objective evaluations per fit.
+    pub max_evaluations: usize,
+}
+
+impl Settings {
+    /// The recording of `t`.
+    pub fn recording(&self, t: &TrialInfo) -> PathBuf {
+        self.data.join(format!("{}.csv.gz", t.trial()))
+    }
+    /// The fit of `t`'s request, into `out`.
+    pub fn request<'a>(&'a self, t: &TrialInfo, recording: &'a Path, out: &'a Path) -> FitRequest<'a> {
+        FitRequest {
+            recording,
+            template: &self.template,
+            out,
+            body: t.body(),
+            seeds: self.seeds,
+            max_evaluations: self.max_evaluations,
+            progress: false,
+        }
+    }
+}
+
+/// The folder of trial `id`'s fit under a population's output directory.
+pub fn trial_dir(out: &Path, id: &str) -> PathBuf {
+    out.join("trials").join(id)
+}
+
+/// Fits `trials` into `out/trials/<trial>/` with `jobs` fits at a time (each fit's seeds run
+/// in threads of their own); the wall time of each into `out/timings.csv`. A failed fit is
+/// reported and the others go on; the error lists the failed ones.
+pub fn fit_trials(
+    settings: &Settings,
+    trials: &[TrialInfo],
+    out: &Path,
+    jobs: usize,
+) -> Result<(), Failure> {
+    use rayon::prelude::*;
+    std::fs::create_dir_all(out).map_err(Failure::io(out))?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.max(1))
+        .build()
+        .map_err(|e| Failure::runtime(format!("--jobs {jobs}: {e}")))?;
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let results: Vec<(String, Result<f64, Failure>)> = pool.install(|| {
+        trials
+            .par_iter()
+            .map(|t| {
+                let rec = settings.recording(t);
+                let dir = trial_dir(out, t.trial());
+                let r = fit::fit(&settings.request(t, &rec, &dir)).map(|f| f.elapsed_s);
+                let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                match &r {
+                    Ok(s) => eprintln!(
+                        "stance fit: {} ({}) fitted in {s:.1} s ({n}/{})",
+                        t.trial(),
+                        t.condition(),
+                        trials.len()
+                    ),
+                    Err(e) => eprintln!("stance fit: {}: failed: {}", t.trial(), e.message),
+                }
+                (t.trial().to_string(), r)
+            })
+            .collect()
+    });
+    let mut timings = String::from("trial,fit_s\n");
+    let mut failed = Vec::new();
+    for (id, r) in &results {
+        match r {
+            Ok(s) => timings += &format!("{id},{s:.3}\n"),
+            Err(e) => failed.push(format!("{id}: {}", e.message)),
+        }
+    }
+    let path = out.join("timings.csv");
+    std::fs::write(&path, timings).map_err(Failure::io(&path))?;
+    if failed.is_empty() {
+        Ok(())
+    } else {
+        Err(Failure::runtime(format!(
+            "{} of {} fits failed: {}",
+            failed.len(),
+            trials.len(),
+            failed.join("; ")
+        )))
+    }
+}
+
+/// One row of the population's table: a trial, its recording's and its fitted model's
+/// measures, the fitted parameters.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Row {
+    /// The trial's `trials.csv` row.
+    pub info: TrialInfo,
+    /// The recording's six measures ([`MEASURE_KEYS`]; NaN, written null, where undefined).
+    #[serde(with = "nan_as_null")]
+    pub recording: [f64; 6],
+    /// The fitted model's (mean over the fit's seeds).
+    #[serde(with = "nan_as_null")]
+    pub model: [f64; 6],
+    /// The fitted values, in [`PARAMS`] order.
+    pub values: Vec<f64>,
+    /// The fit's objective.
+    pub objective: f64,
+    /// Objective evaluations the fit made.
+    pub evaluations: u64,
+}
+
+impl Row {
+    /// Whether each of the five targeted measures is within its target (H_l: `None`).
+    pub fn within(&self) -> [Option<bool>; 6] {
+        std::array::from_fn(|i| super::human::within(i, self.model[i], self.recording[i]))
+    }
+    /// All five within target.
+    pub fn all_within(&self) -> bool {
+        self.within().iter().all(|w| w.unwrap_or(true))
+    }
+}
+
+/// What `fit.json` of trial `t` under `out` says, as a table row; `Err` names the file.
+fn row_of(out: &Path, t: &TrialInfo) -> Result<Row, Failure> {
+    let path = trial_dir(out, t.trial()).join("fit.json");
+    let text = std::fs::read_to_string(&path).map_err(Failure::io(&path))?;
+    let v: Value = serde_json::from_str(&text)
+        .map_err(|e| Failure::runtime(format!("{}: {e}", path.display())))?;
+    let r = &v["result"];
+    let bad = |what: &str| Failure::runtime(format!("{}: no {what}", path.display()));
+    let measures = |side: &str| -> Result<[f64; 6], Failure> {
+        let m = &r[side]["measures"];
+        let mut out = [0.0; 6];
+        for (o, k) in out.iter_mut().zip(MEASURE_KEYS) {
+            // NaN is written as null.
+            *o = if m[k].is_null() {
+                f64::NAN
+            } else {
+                m[k].as_f64().ok_or_else(|| bad(&format!("{side}.measures.{k}")))?
+            };
+        }
+        Ok(out)
+    };
+    let values: Vec<f64> = r["values"]
+        .as_array()
+        .ok_or_else(|| bad("result.values"))?
+        .iter()
+        .map(|x| x.as_f64().ok_or_else(|| bad("result.values")))
+        .collect::<Result<_, _>>()?;
+    if values.len() != PARAMS.len() {
+        return Err(bad(&format!("{} values", PARAMS.len())));
+    }
+    Ok(Row {
+        info: t.clone(),
+        recording: measures("recording")?,
+        model: measures("model")?,
+        values,
+        objective: r["objective"].as_f64().unwrap_or(f64::NAN),
+        evaluations: r["evaluations"].as_u64().ok_or_else(|| bad("result.evaluations"))?,
+    })
+}
+
+/// The rows of `trials` from their fits under `out`, and the trials whose fit is missing or
+/// unreadable (with why).
+pub fn collect(out: &Path, trials: &[TrialInfo]) -> (Vec<Row>, Vec<(String, String)>) {
+    let mut rows = Vec::new();
+    let mut missing = Vec::new();
+    for t in trials {
+        match row_of(out, t) {
+            Ok(r) => rows.push(r),
+            Err(e) => missing.push((t.trial().to_string(), e.message)),
+        }
+    }
+    (rows, missing)
+}
+
+/// What a population table holds: how it was fitted, and its rows.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Table {
+    /// The template scenario, as given.
+    pub template: String,
+    /// Seeds per evaluation.
+    pub seeds: usize,
+    /// Most evaluations per fit.
+    pub max_evaluations: usize,
+    /// The parameters' names, in the rows' `values` order.
+    pub parameters: Vec<String>,
+    /// One per trial, in `trials.csv`'s order.
+    pub rows: Vec<Row>,
+}
+
+impl Table {
+    /// The table of `rows` fitted with `settings`.
+    pub fn new(settings: &Settings, rows: Vec<Row>) -> Table {
+        Table {
+            template: settings.template.display().to_string(),
+            seeds: settings.seeds,
+            max_evaluations: settings.max_evaluations,
+            parameters: PARAMS.iter().map(|p| p.name.to_string()).collect(),
+            rows,
+        }
+    }
+
+    /// Reads a `population.json`.
+    pub fn load(path: &Path) -> Result<Table, Failure> {
+        let text = std::fs::read_to_string(path).map_err(Failure::io(path))?;
+        serde_json::from_str(&text).map_err(|e| {
+            Failure::usage(format!("{}: not a population table: {e}", path.display()))
+        })
+    }
+
+    /// Writes `population.json` and `population.csv` into `dir`.
+    pub fn write(&self, dir: &Path) -> Result<(), Failure> {
+        std::fs::create_dir_all(dir).map_err(Failure::io(dir))?;
+        let path = dir.join("population.json");
+        let json = serde_json::to_string_pretty(self).expect("plain data") + "\n";
+        std::fs::write(&path, json).map_err(Failure::io(&path))?;
+        let path = dir.join("population.csv");
+        std::fs::write(&path, self.csv()).map_err(Failure::io(&path))
+    }
+
+    /// The table as CSV: `trials.csv`'s columns, then the recording's and the model's
+    /// measures, whether each is within target, the parameters, the objective.
+    pub fn csv(&self) -> String {
+        let Some(first) = self.rows.first() else {
+            return String::new();
+        };
+        let mut head: Vec<String> = first.info.columns.iter().map(|(k, _)| k.clone()).collect();
+        head.extend(MEASURE_KEYS.iter().map(|k| format!("recording_{k}")));
+        head.extend(MEASURE_KEYS.iter().map(|k| format!("model_{k}")));
+        head.extend(
+            MEASURE_KEYS
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| *i != 4)
+                .map(|(_, k)| format!("within_{k}")),
+        );
+        head.push("within_all".into());
+        head.extend(self.parameters.iter().cloned());
+        head.extend(["objective".to_string(), "evaluations".to_string()]);
+        let mut text = head.join(",") + "\n";
+        for r in &self.rows {
+            let mut c: Vec<String> = r.info.columns.iter().map(|(_, v)| v.clone()).collect();
+            c.extend(r.recording.iter().chain(&r.model).map(|v| v.to_string()));
+            c.extend(
+                r.within()
+                    .iter()
+                    .flatten()
+                    .map(|w| if *w { "1" } else { "0" }.to_string()),
+            );
+            c.push(if r.all_within() { "1" } else { "0" }.into());
+            c.extend(r.values.iter().map(|v| v.to_string()));
+            c.push(r.objective.to_string());
+            c.push(r.evaluations.to_string());
+            text += &(c.join(",") + "\n");
+        }
+        text
+    }
+}
+
+/// The six measures of a fit's `Target` (for callers that hold one).
+pub fn measures_of(t: &fit::Target) -> [f64; 6] {
+    six(&t.measures)
+}
+
+/// Six numbers with NaN written as JSON's null and read back as NaN.
+mod nan_as_null {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &[f64; 6], s: S) -> Result<S::Ok, S::Error> {
+        v.map(|x| x.is_finite().then_some(x)).serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<[f64; 6], D::Error> {
+        let v = <[Option<f64>; 6]>::deserialize(d)?;
+        Ok(v.map(|x| x.unwrap_or(f64::NAN)))
+    }
+}
+
+/// What `stance fit DIR` was asked.
+#[derive(Clone, Debug)]
+pub struct PopulationRequest {
+    /// How the fits are made.
+    pub settings: Settings,
+    /// Only these trials (`--trials`), else all of `trials.csv`.
+    pub only: Option<Vec<String>>,
+    /// The output directory: `trials/<trial>/`, `population.json` / `.csv`, `timings.csv`.
+    pub out: PathBuf,
+    /// Fits at a time.
+    pub jobs: usize,
+    /// Fit nothing: collect the fits already in `out` (`--collect`).
+    pub collect_only: bool,
+    /// Write no fits and read no fits: the report of this table (`--table`).
+    pub table: Option<PathBuf>,
+    /// Where `POPULATION.md` goes (and `population.json` / `.csv` and `figures/` beside it);
+    /// else into `out`.
+    pub report: Option<PathBuf>,
+}
+
+/// `stance fit DIR`: fits (unless `--collect` or `--table`), collects, writes the table and
+/// the report. Missing fits are named, and make it fail after the table of the others is
+/// written.
+pub fn run(req: &PopulationRequest) -> Result<Table, Failure> {
+    let table = if let Some(t) = &req.table {
+        Table::load(t)?
+    } else {
+        let trials = trials(&req.settings.data, req.only.as_deref())?;
+        if !req.collect_only {
+            fit_trials(&req.settings, &trials, &req.out, req.jobs)?;
+        }
+        let (rows, missing) = collect(&req.out, &trials);
+        let table = Table::new(&req.settings, rows);
+        table.write(&req.out)?;
+        if !missing.is_empty() {
+            return Err(Failure::runtime(format!(
+                "{} of {} trials have no fit in {}: {}",
+                missing.len(),
+                trials.len(),
+                req.out.display(),
+                missing
+                    .iter()
+                    .map(|(t, e)| format!("{t} ({e})"))
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            )));
+        }
+        table
+    };
+    let report = req
+        .report
+        .clone()
+        .unwrap_or_else(|| req.out.join("POPULATION.md"));
+    if req.table.is_none()
+        && let Some(dir) = report.parent()
+    {
+        table.write(dir)?;
+    }
+    // A table's report is of the settings it was fitted with.
+    let settings = match &req.table {
+        Some(_) => document::settings_of(&table, &req.settings.data),
+        None => req.settings.clone(),
+    };
+    document(&table, &settings, &report)?;
+    Ok(table)
+}

@@ -1,0 +1,323 @@
+//! The population's statistics: quartiles per condition, paired tests of the conditions'
+//! effects across subjects, and the prediction of a person's next trials.
+//!
+//! * **Paired tests.** For a parameter and an effect (eyes closed against open, foam against
+//!   firm), each subject gives the mean of the parameter's natural log over their trials on
+//!   each side (both levels of the other factor pooled: six trials a side); the test is
+//!   Student's paired t on those differences (`statrs`'s t distribution, two-sided), the
+//!   effect size Cohen's `d_z` (mean difference over its standard deviation), the ratio the
+//!   geometric mean of the subjects' ratios.
+//! * **Prediction.** For each subject and condition, the fit of the first trial is simulated
+//!   with [`PREDICTION_SEEDS`] (seeds the fit never saw) and each simulation's measures are
+//!   compared with the person's second and third trials; the yardstick is the person's first
+//!   trial against the same two. A distance is in target units: `|ln(a/b)| / ln 1.25` for RMS,
+//!   mean velocity and D_s, `|a − b| / 0.08` for H_s, `|ln(a/b)| / ln 1.5` for Δt_c (so 1 is
+//!   the edge of the fit's target). The ratio is the median of the model's distances over the
+//!   median of the person's, both over measures, subjects and conditions.
+
+use super::{Row, Settings};
+use crate::fit;
+use statrs::distribution::{ContinuousCDF, StudentsT};
+use statrs::statistics::{Data, Median, OrderStatistics};
+use stance_loop::core::Failure;
+use std::collections::BTreeMap;
+
+/// The four conditions, in the report's order.
+pub const CONDITIONS: [&str; 4] = ["Open/Firm", "Closed/Firm", "Open/Foam", "Closed/Foam"];
+
+/// The measures the prediction compares (indices into the six: all but H_l).
+pub const PREDICTED: [usize; 5] = [0, 1, 2, 3, 5];
+
+/// Seeds of the prediction's simulations (the fits use the template's seed and the next).
+pub const PREDICTION_SEEDS: [u64; 4] = [101, 102, 103, 104];
+
+/// First quartile, median, third quartile.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Quartiles {
+    /// 25 %.
+    pub q1: f64,
+    /// 50 %.
+    pub median: f64,
+    /// 75 %.
+    pub q3: f64,
+}
+
+/// The quartiles of the finite values of `v` (NaN when there are none).
+pub fn quartiles(v: &[f64]) -> Quartiles {
+    let finite: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    if finite.is_empty() {
+        return Quartiles {
+            q1: f64::NAN,
+            median: f64::NAN,
+            q3: f64::NAN,
+        };
+    }
+    let mut d = Data::new(finite);
+    Quartiles {
+        q1: d.lower_quartile(),
+        median: d.median(),
+        q3: d.upper_quartile(),
+    }
+}
+
+/// The median of the finite values of `v`.
+pub fn median(v: &[f64]) -> f64 {
+    quartiles(v).median
+}
+
+/// A factor of the design and its two levels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Effect {
+    /// Eyes closed against open.
+    Vision,
+    /// Foam against firm.
+    Surface,
+}
+
+impl Effect {
+    /// Both effects, in the report's order.
+    pub const ALL: [Effect; 2] = [Effect::Vision, Effect::Surface];
+
+    /// `eyes closed / open`, `foam / firm`.
+    pub fn label(self) -> &'static str {
+        match self {
+            Effect::Vision => "eyes closed / open",
+            Effect::Surface => "foam / firm",
+        }
+    }
+
+    /// `Some(true)` for the treated level (closed, foam), `Some(false)` for the other.
+    fn side(self, r: &Row) -> Option<bool> {
+        let (col, treated, control) = match self {
+            Effect::Vision => ("vision", "Closed", "Open"),
+            Effect::Surface => ("surface", "Foam", "Firm"),
+        };
+        match r.info.get(col) {
+            v if v == treated => Some(true),
+            v if v == control => Some(false),
+            _ => None,
+        }
+    }
+}
+
+/// A paired comparison across subjects.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Paired {
+    /// Subjects with trials on both sides.
+    pub n: usize,
+    /// Geometric mean of the subjects' ratios (treated over control).
+    pub ratio: f64,
+    /// Student's t.
+    pub t: f64,
+    /// Two-sided p-value.
+    pub p: f64,
+    /// Cohen's d_z.
+    pub dz: f64,
+}
+
+/// Per subject, the mean of `f` over their rows on each side of `effect`: (treated, control)
+/// for the subjects that have both, by subject.
+fn per_subject(
+    rows: &[Row],
+    effect: Effect,
+    f: &dyn Fn(&Row) -> f64,
+) -> BTreeMap<String, (f64, f64)> {
+    let mut acc: BTreeMap<String, [(f64, usize); 2]> = BTreeMap::new();
+    for r in rows {
+        let Some(side) = effect.side(r) else {
+            continue;
+        };
+        let v = f(r);
+        if !v.is_finite() {
+            continue;
+        }
+        let e = acc.entry(r.info.get("subject").to_string()).or_default();
+        let slot = &mut e[usize::from(!side)];
+        slot.0 += v;
+        slot.1 += 1;
+    }
+    acc.into_iter()
+        .filter(|(_, [a, b])| a.1 > 0 && b.1 > 0)
+        .map(|(s, [a, b])| (s, (a.0 / a.1 as f64, b.0 / b.1 as f64)))
+        .collect()
+}
+
+/// The paired t test of `ln(values[k])` between the sides of `effect`.
+pub fn parameter_effect(rows: &[Row], k: usize, effect: Effect) -> Paired {
+    let pairs = per_subject(rows, effect, &|r| r.values[k].ln());
+    let d: Vec<f64> = pairs.values().map(|(a, b)| a - b).collect();
+    paired_t(&d)
+}
+
+/// Student's paired t on the differences `d`.
+pub fn paired_t(d: &[f64]) -> Paired {
+    let n = d.len();
+    let mean = d.iter().sum::<f64>() / n.max(1) as f64;
+    let sd = if n > 1 {
+        (d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt()
+    } else {
+        f64::NAN
+    };
+    let t = mean / (sd / (n as f64).sqrt());
+    let p = if n > 1 && t.is_finite() {
+        let dist = StudentsT::new(0.0, 1.0, (n - 1) as f64).expect("n - 1 ≥ 1 degrees of freedom");
+        2.0 * (1.0 - dist.cdf(t.abs()))
+    } else {
+        f64::NAN
+    };
+    Paired {
+        n,
+        ratio: mean.exp(),
+        t,
+        p,
+        dz: mean / sd,
+    }
+}
+
+/// The median over subjects of their mean velocity ratio (treated over control): of the
+/// recordings (`model` false) or of the fitted models.
+pub fn velocity_ratio(rows: &[Row], effect: Effect, model: bool) -> f64 {
+    let pairs = per_subject(rows, effect, &|r| if model { r.model[1] } else { r.recording[1] });
+    let ratios: Vec<f64> = pairs.values().map(|(a, b)| a / b).collect();
+    median(&ratios)
+}
+
+/// The distance of measure `i` (in the six's order) between `a` and `b`, in target units.
+pub fn distance(i: usize, a: f64, b: f64) -> f64 {
+    match i {
+        0..=2 => (a / b).ln().abs() / 1.25f64.ln(),
+        3 => (a - b).abs() / 0.08,
+        5 => (a.max(1e-3) / b.max(1e-3)).ln().abs() / 1.5f64.ln(),
+        _ => f64::NAN,
+    }
+}
+
+/// The prediction of a person's other trials by the fit of their first.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Prediction {
+    /// Subject × condition groups with a first trial and at least one more.
+    pub groups: usize,
+    /// Median distance of the model's simulations to the other trials.
+    pub model: f64,
+    /// Median distance of the first trial to the other trials.
+    pub person: f64,
+    /// Per measure of [`PREDICTED`]: (model, person) medians.
+    pub per_measure: Vec<(f64, f64)>,
+    /// Per condition: (model, person) medians.
+    pub per_condition: Vec<(String, f64, f64)>,
+}
+
+impl Prediction {
+    /// `model / person`.
+    pub fn ratio(&self) -> f64 {
+        self.model / self.person
+    }
+}
+
+/// The distances of one group: per measure, the model's (every seed against every other
+/// trial) and the person's (the first trial against every other), each the mean.
+type GroupDistances = Vec<(f64, f64)>;
+
+/// Simulates the fit of each group's first trial with [`PREDICTION_SEEDS`] and measures it
+/// against the group's other trials (see the module's text).
+pub fn predict(settings: &Settings, rows: &[Row]) -> Result<Prediction, Failure> {
+    let mut groups: BTreeMap<(String, String), Vec<&Row>> = BTreeMap::new();
+    for r in rows {
+        groups
+            .entry((r.info.get("subject").to_string(), r.info.condition()))
+            .or_default()
+            .push(r);
+    }
+    let mut all: Vec<(String, GroupDistances)> = Vec::new();
+    for ((_, condition), g) in &groups {
+        if g.len() < 2 {
+            continue;
+        }
+        let (first, others) = (g[0], &g[1..]);
+        let rec = settings.recording(&first.info);
+        let dir = std::path::PathBuf::new();
+        let s = fit::scenario_of(&settings.request(&first.info, &rec, &dir), &first.values)?;
+        let Some((_, sims)) = fit::model_target(&s, &PREDICTION_SEEDS)? else {
+            return Err(Failure::runtime(format!(
+                "{}: the fitted model falls with a prediction seed",
+                first.info.trial()
+            )));
+        };
+        let sims: Vec<[f64; 6]> = sims.iter().map(super::measures_of).collect();
+        let d = PREDICTED
+            .iter()
+            .map(|&i| {
+                let mean = |v: Vec<f64>| v.iter().sum::<f64>() / v.len() as f64;
+                let model = mean(
+                    sims.iter()
+                        .flat_map(|m| others.iter().map(move |o| distance(i, m[i], o.recording[i])))
+                        .collect(),
+                );
+                let person = mean(
+                    others
+                        .iter()
+                        .map(|o| distance(i, first.recording[i], o.recording[i]))
+                        .collect(),
+                );
+                (model, person)
+            })
+            .collect();
+        all.push((condition.clone(), d));
+    }
+    let pick = |keep: &dyn Fn(&str, usize) -> bool| -> (f64, f64) {
+        let (mut m, mut p) = (Vec::new(), Vec::new());
+        for (c, d) in &all {
+            for (j, (a, b)) in d.iter().enumerate() {
+                if keep(c, j) {
+                    m.push(*a);
+                    p.push(*b);
+                }
+            }
+        }
+        (median(&m), median(&p))
+    };
+    let (model, person) = pick(&|_, _| true);
+    Ok(Prediction {
+        groups: all.len(),
+        model,
+        person,
+        per_measure: (0..PREDICTED.len()).map(|j| pick(&|_, jj| jj == j)).collect(),
+        per_condition: CONDITIONS
+            .iter()
+            .map(|c| {
+                let (m, p) = pick(&|cc, _| cc == *c);
+                (c.to_string(), m, p)
+            })
+            .collect(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_paired_t_test_is_students() {
+        // d = 1, 2, 3, 4: mean 2.5, sd sqrt(5/3), t = 2.5 / (sd / 2) = 3.8729833462,
+        // p two-sided with 3 degrees of freedom = 0.030466 (R: 2*pt(-3.8729833462, 3)).
+        let p = paired_t(&[1.0, 2.0, 3.0, 4.0]);
+        assert!((p.t - 3.872983346207417).abs() < 1e-12, "{p:?}");
+        assert!((p.p - 0.030466).abs() < 1e-6, "{p:?}");
+        assert!((p.dz - 2.5 / (5.0f64 / 3.0).sqrt()).abs() < 1e-12);
+        assert!((p.ratio - 2.5f64.exp()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn quartiles_are_the_data_sets() {
+        let q = quartiles(&[1.0, 2.0, 3.0, 4.0, 5.0, f64::NAN]);
+        assert_eq!(q.median, 3.0);
+        assert!(q.q1 < q.median && q.median < q.q3);
+    }
+
+    #[test]
+    fn distances_are_in_target_units() {
+        assert!((distance(0, 1.25, 1.0) - 1.0).abs() < 1e-12);
+        assert!((distance(3, 0.7, 0.78) - 1.0).abs() < 1e-12);
+        assert!((distance(5, 1.0, 1.5) - 1.0).abs() < 1e-12);
+    }
+}
