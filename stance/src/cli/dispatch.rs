@@ -10,7 +10,7 @@ use stance_loop::launcher::run::{RunOptions, run};
 use stance_loop::launcher::simulate::simulate;
 use stance_loop::launcher::supervise::{OnDeath, Supervision};
 use stance_loop::procs::{self, ProcArgs};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 /// Runs the command: each one handed to the crate that owns it.
@@ -154,15 +154,18 @@ fn simulate_loop(a: SimulateCli) -> Result<(), Failure> {
 
 /// `stance fit`.
 fn fit_recording(a: FitCli) -> Result<(), Failure> {
-    if a.recording.is_dir() {
-        return fit_population(a);
+    let Some(recording) = a.recording.clone() else {
+        return collect_population(&a);
+    };
+    if recording.is_dir() {
+        return fit_population(a, recording);
     }
     let out = a.out.unwrap_or_else(|| {
-        let stem = recording::Recording::stem_of(&a.recording);
+        let stem = recording::Recording::stem_of(&recording);
         rundir::default_dir(&format!("fit-{stem}"))
     });
     let r = fit::fit(&fit::FitRequest {
-        recording: &a.recording,
+        recording: &recording,
         template: &a.template,
         out: &out,
         body: (a.mass_kg, a.height_m),
@@ -180,14 +183,16 @@ fn fit_recording(a: FitCli) -> Result<(), Failure> {
 }
 
 /// `stance fit DIR`: the population (stance_lab::population).
-fn fit_population(a: FitCli) -> Result<(), Failure> {
-    use stance_lab::population::{self, PopulationRequest, Settings};
+fn fit_population(a: FitCli, data: PathBuf) -> Result<(), Failure> {
+    use stance_lab::population::{self, Outcome, PopulationRequest, Settings, slurm};
+    let from_table = a.table.clone();
     let out = a
         .out
+        .or_else(|| from_table.as_ref().and_then(|t| t.parent().map(Path::to_path_buf)))
         .unwrap_or_else(|| rundir::default_dir("population"));
-    let table = population::run(&PopulationRequest {
+    let outcome = population::run(&PopulationRequest {
         settings: Settings {
-            data: a.recording,
+            data,
             template: a.template,
             seeds: a.seeds,
             max_evaluations: a.max_evaluations,
@@ -195,20 +200,68 @@ fn fit_population(a: FitCli) -> Result<(), Failure> {
         only: a.trials,
         out: out.clone(),
         jobs: a.jobs,
-        collect_only: a.collect,
+        fits_only: a.fits_only,
         table: a.table,
         report: a.report.clone(),
+        slurm: a.slurm.then_some(slurm::SlurmOptions {
+            partition: a.partition,
+            time: a.time,
+            cpus_per_task: a.cpus_per_task,
+            chunk: a.chunk,
+            submit: a.submit,
+        }),
     })?;
-    let within = table.rows.iter().filter(|r| r.all_within()).count();
+    match outcome {
+        Outcome::Table(t) => print_population(&t, &out, a.report.as_deref()),
+        Outcome::Fitted(n) => println!("{n} trials fitted into {}", out.join("trials").display()),
+        Outcome::Submitted { script, job } => match job {
+            Some(j) => println!(
+                "submitted job {j} ({}); when it is done: stance fit --collect {}",
+                script.display(),
+                out.display()
+            ),
+            None => println!(
+                "wrote {}; submit it with `sbatch {}`, then: stance fit --collect {}",
+                script.display(),
+                script.display(),
+                out.display()
+            ),
+        },
+    }
+    Ok(())
+}
+
+/// `stance fit --collect OUT [--resubmit-failed]`.
+fn collect_population(a: &FitCli) -> Result<(), Failure> {
+    use stance_lab::population::{self, slurm};
+    let out = a.collect.clone().expect("clap: --collect when no RECORDING");
+    let c = population::collect_dir(&out, a.report.as_deref())?;
+    if c.missing.is_empty() {
+        print_population(&c.table, &out, a.report.as_deref());
+        return Ok(());
+    }
+    let said = population::describe_missing(&out, &c);
+    if !a.resubmit_failed {
+        return Err(Failure::runtime(said));
+    }
+    eprintln!("{said}");
+    let ids: Vec<String> = c.missing.iter().map(|(t, _)| t.clone()).collect();
+    let (job, tasks) = slurm::resubmit(&out, &ids)?;
     println!(
-        "{within} of {} trials fitted within every target; table: {}; report: {}",
-        table.rows.len(),
-        out.join("population.json").display(),
-        a.report
-            .unwrap_or_else(|| out.join("POPULATION.md"))
-            .display()
+        "resubmitted tasks {tasks:?} as job {job}; when it is done: stance fit --collect {}",
+        out.display()
     );
     Ok(())
+}
+
+fn print_population(t: &stance_lab::population::Table, out: &Path, report: Option<&Path>) {
+    let within = t.rows.iter().filter(|r| r.all_within()).count();
+    println!(
+        "{within} of {} trials fitted within every target; table: {}; report: {}",
+        t.rows.len(),
+        out.join("population.json").display(),
+        report.map_or_else(|| out.join("POPULATION.md"), Path::to_path_buf).display()
+    );
 }
 
 /// `stance report`: a run directory's report, or a `loop-bench` directory's.

@@ -317,7 +317,8 @@ pub struct FitCli {
     /// A recording (CSV / CSV.gz with `t_s` and e.g. `cop_ap_mm`, or the Santos & Duarte
     /// data set's text), or a data set: a directory with trials.csv and TRIAL.csv.gz files
     /// (every trial fitted, the population's table and POPULATION.md; docs/POPULATION.md).
-    pub recording: PathBuf,
+    #[arg(required_unless_present = "collect")]
+    pub recording: Option<PathBuf>,
     /// The template scenario.
     #[arg(long, default_value = "scenarios/quiet-standing.toml")]
     pub template: PathBuf,
@@ -346,9 +347,36 @@ pub struct FitCli {
     /// A data set: only these trials (comma-separated ids).
     #[arg(long, value_delimiter = ',')]
     pub trials: Option<Vec<String>>,
-    /// A data set: fit nothing, collect the fits already in --out into the table and report.
+    /// Fit nothing: the table and report of the fits in this output directory of a
+    /// `stance fit DIR` (its request.json), naming the trials without a fit (with their
+    /// Slurm task and log).
+    #[arg(long, value_name = "OUT", conflicts_with = "recording")]
+    pub collect: Option<PathBuf>,
+    /// With --collect: submit again the Slurm tasks of the trials without a fit.
+    #[arg(long, requires = "collect")]
+    pub resubmit_failed: bool,
+    /// A data set: fit, and write no table (what each Slurm task runs).
     #[arg(long)]
-    pub collect: bool,
+    pub fits_only: bool,
+    /// A data set: write a Slurm job array (OUT/slurm/fit.sbatch, one task per trial or per
+    /// --chunk trials) instead of fitting here (docs/cluster.md).
+    #[arg(long)]
+    pub slurm: bool,
+    /// --slurm: the partition.
+    #[arg(long, requires = "slurm")]
+    pub partition: Option<String>,
+    /// --slurm: each task's time limit (Slurm's format, e.g. 00:30:00).
+    #[arg(long, requires = "slurm")]
+    pub time: Option<String>,
+    /// --slurm: CPUs per task (also the task's --jobs).
+    #[arg(long, default_value_t = 1)]
+    pub cpus_per_task: usize,
+    /// --slurm: trials per task.
+    #[arg(long, default_value_t = 1)]
+    pub chunk: usize,
+    /// --slurm: submit the array with sbatch and print its job id.
+    #[arg(long, requires = "slurm")]
+    pub submit: bool,
     /// A data set: fit nothing, write the report of this population.json.
     #[arg(long)]
     pub table: Option<PathBuf>,

@@ -11,9 +11,12 @@
 //! times go to `timings.csv` beside it, not into the table or the report).
 
 mod document;
+mod run;
+pub mod slurm;
 pub mod stats;
 
 pub use document::document;
+pub use run::{Collected, Manifest, Outcome, PopulationRequest, collect_dir, describe_missing, run};
 
 use super::fit::{self, FitRequest, PARAMS};
 use super::human::six;
@@ -167,8 +170,8 @@ pub fn trial_dir(out: &Path, id: &str) -> PathBuf {
 }
 
 /// Fits `trials` into `out/trials/<trial>/` with `jobs` fits at a time (each fit's seeds run
-/// in threads of their own); the wall time of each into `out/timings.csv`. A failed fit is
-/// reported and the others go on; the error lists the failed ones.
+/// in threads of their own). A failed fit is reported and the others go on; the error lists
+/// the failed ones.
 pub fn fit_trials(
     settings: &Settings,
     trials: &[TrialInfo],
@@ -203,16 +206,10 @@ pub fn fit_trials(
             })
             .collect()
     });
-    let mut timings = String::from("trial,fit_s\n");
-    let mut failed = Vec::new();
-    for (id, r) in &results {
-        match r {
-            Ok(s) => timings += &format!("{id},{s:.3}\n"),
-            Err(e) => failed.push(format!("{id}: {}", e.message)),
-        }
-    }
-    let path = out.join("timings.csv");
-    std::fs::write(&path, timings).map_err(Failure::io(&path))?;
+    let failed: Vec<String> = results
+        .iter()
+        .filter_map(|(id, r)| r.as_ref().err().map(|e| format!("{id}: {}", e.message)))
+        .collect();
     if failed.is_empty() {
         Ok(())
     } else {
@@ -243,6 +240,9 @@ pub struct Row {
     pub objective: f64,
     /// Objective evaluations the fit made.
     pub evaluations: u64,
+    /// The fit's wall time, s: machine-dependent, so kept out of the table's files.
+    #[serde(skip)]
+    pub elapsed_s: f64,
 }
 
 impl Row {
@@ -293,6 +293,7 @@ fn row_of(out: &Path, t: &TrialInfo) -> Result<Row, Failure> {
         values,
         objective: r["objective"].as_f64().unwrap_or(f64::NAN),
         evaluations: r["evaluations"].as_u64().ok_or_else(|| bad("result.evaluations"))?,
+        elapsed_s: r["elapsed_s"].as_f64().unwrap_or(f64::NAN),
     })
 }
 
@@ -343,6 +344,16 @@ impl Table {
         serde_json::from_str(&text).map_err(|e| {
             Failure::usage(format!("{}: not a population table: {e}", path.display()))
         })
+    }
+
+    /// Writes `timings.csv` (each fit's wall time, s) into `dir`: beside the table, not in it.
+    pub fn write_timings(&self, dir: &Path) -> Result<(), Failure> {
+        let mut t = String::from("trial,fit_s\n");
+        for r in &self.rows {
+            t += &format!("{},{:.3}\n", r.info.trial(), r.elapsed_s);
+        }
+        let path = dir.join("timings.csv");
+        std::fs::write(&path, t).map_err(Failure::io(&path))
     }
 
     /// Writes `population.json` and `population.csv` into `dir`.
@@ -411,71 +422,4 @@ mod nan_as_null {
         let v = <[Option<f64>; 6]>::deserialize(d)?;
         Ok(v.map(|x| x.unwrap_or(f64::NAN)))
     }
-}
-
-/// What `stance fit DIR` was asked.
-#[derive(Clone, Debug)]
-pub struct PopulationRequest {
-    /// How the fits are made.
-    pub settings: Settings,
-    /// Only these trials (`--trials`), else all of `trials.csv`.
-    pub only: Option<Vec<String>>,
-    /// The output directory: `trials/<trial>/`, `population.json` / `.csv`, `timings.csv`.
-    pub out: PathBuf,
-    /// Fits at a time.
-    pub jobs: usize,
-    /// Fit nothing: collect the fits already in `out` (`--collect`).
-    pub collect_only: bool,
-    /// Write no fits and read no fits: the report of this table (`--table`).
-    pub table: Option<PathBuf>,
-    /// Where `POPULATION.md` goes (and `population.json` / `.csv` and `figures/` beside it);
-    /// else into `out`.
-    pub report: Option<PathBuf>,
-}
-
-/// `stance fit DIR`: fits (unless `--collect` or `--table`), collects, writes the table and
-/// the report. Missing fits are named, and make it fail after the table of the others is
-/// written.
-pub fn run(req: &PopulationRequest) -> Result<Table, Failure> {
-    let table = if let Some(t) = &req.table {
-        Table::load(t)?
-    } else {
-        let trials = trials(&req.settings.data, req.only.as_deref())?;
-        if !req.collect_only {
-            fit_trials(&req.settings, &trials, &req.out, req.jobs)?;
-        }
-        let (rows, missing) = collect(&req.out, &trials);
-        let table = Table::new(&req.settings, rows);
-        table.write(&req.out)?;
-        if !missing.is_empty() {
-            return Err(Failure::runtime(format!(
-                "{} of {} trials have no fit in {}: {}",
-                missing.len(),
-                trials.len(),
-                req.out.display(),
-                missing
-                    .iter()
-                    .map(|(t, e)| format!("{t} ({e})"))
-                    .collect::<Vec<_>>()
-                    .join("; ")
-            )));
-        }
-        table
-    };
-    let report = req
-        .report
-        .clone()
-        .unwrap_or_else(|| req.out.join("POPULATION.md"));
-    if req.table.is_none()
-        && let Some(dir) = report.parent()
-    {
-        table.write(dir)?;
-    }
-    // A table's report is of the settings it was fitted with.
-    let settings = match &req.table {
-        Some(_) => document::settings_of(&table, &req.settings.data),
-        None => req.settings.clone(),
-    };
-    document(&table, &settings, &report)?;
-    Ok(table)
 }

@@ -1,0 +1,127 @@
+//! `stance fit DIR` on the population data set (data/population): a subset of trials fits to
+//! exactly the rows of the committed table (docs/population.json, made by the README's
+//! command over all 108 trials), and docs/POPULATION.md regenerates byte for byte from that
+//! table; bad data sets are refused naming the file and what was expected.
+#![allow(missing_docs)]
+
+mod support;
+
+use serde_json::Value;
+use support::*;
+
+/// `stance ARGS` run from the repository's root, as the README's commands are (the template's
+/// default path, and so the table's, is relative to it).
+fn at_root(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_stance"))
+        .current_dir(repo_root())
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+/// The rows of a population.json, by trial.
+fn rows(path: &std::path::Path) -> std::collections::BTreeMap<String, Value> {
+    let v = json(path);
+    v["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            let id = r["info"]["columns"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .find(|c| c[0] == "trial")
+                .unwrap()[1]
+                .as_str()
+                .unwrap()
+                .to_string();
+            (id, r.clone())
+        })
+        .collect()
+}
+
+/// Two trials (eyes open on a firm surface, eyes closed on foam: the population's extremes)
+/// fitted here equal their rows of the committed table, value for value: the fits are
+/// deterministic, so the table is the README command's and not edited.
+#[test]
+fn a_subset_of_trials_fits_to_the_committed_tables_rows() {
+    let root = repo_root();
+    let out = tmp("population-subset");
+    let r = at_root(&[
+        "fit",
+        "data/population",
+        "--trials",
+        "BDS00001,BDS00010",
+        "--jobs",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    ok(&r);
+    let here = rows(&out.join("population.json"));
+    let committed = rows(&root.join("docs/population.json"));
+    assert_eq!(here.len(), 2);
+    for (id, row) in &here {
+        assert_eq!(Some(row), committed.get(id), "{id}");
+    }
+    for id in ["BDS00001", "BDS00010"] {
+        assert!(out.join(format!("trials/{id}/fit.json")).exists());
+        assert!(out.join(format!("trials/{id}/fitted.toml")).exists());
+    }
+    let csv = std::fs::read_to_string(out.join("population.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// docs/POPULATION.md and its figure, rewritten from docs/population.json alone (the
+/// prediction's simulations included), are the committed files byte for byte.
+#[test]
+fn the_population_report_regenerates_byte_for_byte_from_its_table() {
+    let root = repo_root();
+    let out = tmp("population-report");
+    let report = out.join("POPULATION.md");
+    let r = at_root(&[
+        "fit",
+        "data/population",
+        "--table",
+        "docs/population.json",
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    ok(&r);
+    let (a, b) = (
+        std::fs::read_to_string(&report).unwrap(),
+        std::fs::read_to_string(root.join("docs/POPULATION.md")).unwrap(),
+    );
+    assert!(a == b, "docs/POPULATION.md differs from its regeneration ({})", report.display());
+    let fig = "figures/population-velocity.svg";
+    assert_eq!(
+        std::fs::read(out.join(fig)).unwrap(),
+        std::fs::read(root.join("docs").join(fig)).unwrap(),
+        "{fig}"
+    );
+    std::fs::remove_dir_all(&out).ok();
+}
+
+#[test]
+fn a_data_set_without_its_columns_or_trials_is_refused_naming_what() {
+    let dir = tmp("population-bad");
+    std::fs::write(dir.join("trials.csv"), "trial,subject\nX1,1\n").unwrap();
+    let r = stance(&["fit", dir.to_str().unwrap(), "--out", dir.join("o").to_str().unwrap()]);
+    assert_eq!(r.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(err.contains("trials.csv: no column `vision`"), "{err}");
+    let r = stance(&[
+        "fit",
+        repo_root().join("data/population").to_str().unwrap(),
+        "--trials",
+        "BDS99999",
+        "--out",
+        dir.join("o").to_str().unwrap(),
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(err.contains("--trials BDS99999: not in"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}
