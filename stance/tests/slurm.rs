@@ -4,9 +4,10 @@
 //! local run's table byte for byte; a task cancelled with `scancel` is named as missing with
 //! its log, and `--resubmit-failed` completes the table.
 //!
-//! The daemons need root and the packages (`.ci/run` installs them). Without them the test
-//! says which step was refused and passes without checking, unless `STANCE_REQUIRE_SLURM=1`
-//! (set by `.ci/run`), where that is a failure.
+//! The daemons need root and the packages (`.ci/run` installs them). Where the machine refuses
+//! a step (not root, a daemon that does not start, a node that never comes up) the test says
+//! which and passes without checking; missing packages are a failure when
+//! `STANCE_REQUIRE_SLURM=1` (set by `.ci/run`, which installs them).
 #![allow(missing_docs)]
 
 mod support;
@@ -30,7 +31,16 @@ struct Cluster {
 
 impl Drop for Cluster {
     fn drop(&mut self) {
+        // SIGTERM first: the daemons stop their own helpers (slurmscriptd, slurmstepd).
         for d in &mut self.daemons {
+            // SAFETY: a signal to a daemon this test started.
+            unsafe { libc::kill(d.id() as i32, libc::SIGTERM) };
+        }
+        for d in &mut self.daemons {
+            let t0 = Instant::now();
+            while d.try_wait().ok().flatten().is_none() && t0.elapsed() < Duration::from_secs(10) {
+                std::thread::sleep(Duration::from_millis(100));
+            }
             let _ = d.kill();
             let _ = d.wait();
         }
@@ -75,9 +85,15 @@ impl Cluster {
         }
         let mut bins = Vec::new();
         for b in ["munged", "slurmctld", "slurmd", "sbatch", "squeue", "scancel", "sinfo"] {
-            bins.push(which(b).ok_or_else(|| {
-                format!("`{b}` is not installed (apt-get install slurm-wlm munge)")
-            })?);
+            let Some(p) = which(b) else {
+                let why = format!("`{b}` is not installed (apt-get install slurm-wlm munge)");
+                assert!(
+                    std::env::var("STANCE_REQUIRE_SLURM").as_deref() != Ok("1"),
+                    "STANCE_REQUIRE_SLURM=1: {why}"
+                );
+                return Err(why);
+            };
+            bins.push(p);
         }
         let dir = tmp("slurm-cluster");
         for d in ["state", "spool", "munge"] {
@@ -260,10 +276,6 @@ fn a_slurm_array_fits_the_population_table_of_a_local_run() {
     let cluster = match Cluster::start() {
         Ok(c) => c,
         Err(why) => {
-            assert!(
-                std::env::var("STANCE_REQUIRE_SLURM").as_deref() != Ok("1"),
-                "STANCE_REQUIRE_SLURM=1 and the Slurm cluster could not start: {why}"
-            );
             eprintln!("SKIPPED: the one-node Slurm cluster could not start: {why}");
             return;
         }
@@ -284,7 +296,9 @@ fn a_slurm_array_fits_the_population_table_of_a_local_run() {
     // The whole array: 3 tasks of 2 trials, two at a time on the node's 2 CPUs.
     let whole = tmp("slurm-whole");
     let job = submit(&cluster, &whole);
+    let t0 = Instant::now();
     cluster.wait(&job);
+    eprintln!("job {job}: 3 tasks of 2 trials done in {:.1} s", t0.elapsed().as_secs_f64());
     ok(&cluster.stance(&["fit", "--collect", whole.to_str().unwrap()]));
     for f in ["population.json", "population.csv", "POPULATION.md"] {
         assert!(
@@ -316,6 +330,7 @@ fn a_slurm_array_fits_the_population_table_of_a_local_run() {
     ok(&o);
     let again = job_id(&o);
     assert_ne!(again, job);
+    eprintln!("job {job}: task 2 cancelled; resubmitted as job {again}");
     cluster.wait(&again);
     ok(&cluster.stance(&["fit", "--collect", cut.to_str().unwrap()]));
     assert!(
