@@ -26,7 +26,7 @@ fn an_fmu_bodys_tick_allocates_nothing() {
         .output()
         .unwrap();
     ok(&out);
-    let sc = Scenario::load(&scenario("sip-2-2-transient.toml")).unwrap();
+    let sc = Scenario::load(scenario("sip-2-2-transient.toml")).unwrap();
     let mut plant = stance_plant::fmu::plant_with_fmu::<2, 1>(&sc, &dir.join("sip.fmu")).unwrap();
     // Start-up: the first ticks fill the delay lines.
     for _ in 0..5 {

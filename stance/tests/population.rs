@@ -94,7 +94,11 @@ fn the_population_report_regenerates_byte_for_byte_from_its_table() {
         std::fs::read_to_string(&report).unwrap(),
         std::fs::read_to_string(root.join("docs/POPULATION.md")).unwrap(),
     );
-    assert!(a == b, "docs/POPULATION.md differs from its regeneration ({})", report.display());
+    assert!(
+        a == b,
+        "docs/POPULATION.md differs from its regeneration ({})",
+        report.display()
+    );
     let fig = "figures/population-velocity.svg";
     assert_eq!(
         std::fs::read(out.join(fig)).unwrap(),
@@ -108,7 +112,12 @@ fn the_population_report_regenerates_byte_for_byte_from_its_table() {
 fn a_data_set_without_its_columns_or_trials_is_refused_naming_what() {
     let dir = tmp("population-bad");
     std::fs::write(dir.join("trials.csv"), "trial,subject\nX1,1\n").unwrap();
-    let r = stance(&["fit", dir.to_str().unwrap(), "--out", dir.join("o").to_str().unwrap()]);
+    let r = stance(&[
+        "fit",
+        dir.to_str().unwrap(),
+        "--out",
+        dir.join("o").to_str().unwrap(),
+    ]);
     assert_eq!(r.status.code(), Some(2));
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(err.contains("trials.csv: no column `vision`"), "{err}");

@@ -84,7 +84,15 @@ impl Cluster {
             return Err("not root: slurmctld, slurmd and munged run as root here".into());
         }
         let mut bins = Vec::new();
-        for b in ["munged", "slurmctld", "slurmd", "sbatch", "squeue", "scancel", "sinfo"] {
+        for b in [
+            "munged",
+            "slurmctld",
+            "slurmd",
+            "sbatch",
+            "squeue",
+            "scancel",
+            "sinfo",
+        ] {
             let Some(p) = which(b) else {
                 let why = format!("`{b}` is not installed (apt-get install slurm-wlm munge)");
                 assert!(
@@ -116,7 +124,10 @@ impl Cluster {
             .arg(format!("--socket={}", socket.display()))
             .arg(format!("--pid-file={}", dir.join("munged.pid").display()))
             .arg(format!("--log-file={}", dir.join("munged.log").display()))
-            .arg(format!("--seed-file={}", dir.join("munge/munge.seed").display()))
+            .arg(format!(
+                "--seed-file={}",
+                dir.join("munge/munge.seed").display()
+            ))
             .output()
             .map_err(|e| format!("munged: {e}"))?;
         if !munged.status.success() {
@@ -190,7 +201,11 @@ impl Cluster {
             .push(daemon(&bins[2], &[]).map_err(|e| format!("slurmd: {e}"))?);
         let t0 = Instant::now();
         loop {
-            let o = cluster.cmd("sinfo").args(["-h", "-o", "%t"]).output().unwrap();
+            let o = cluster
+                .cmd("sinfo")
+                .args(["-h", "-o", "%t"])
+                .output()
+                .unwrap();
             let state = String::from_utf8_lossy(&o.stdout).trim().to_string();
             if state == "idle" {
                 break;
@@ -217,7 +232,10 @@ impl Cluster {
     }
 
     fn stance(&self, args: &[&str]) -> Output {
-        self.cmd(env!("CARGO_BIN_EXE_stance")).args(args).output().unwrap()
+        self.cmd(env!("CARGO_BIN_EXE_stance"))
+            .args(args)
+            .output()
+            .unwrap()
     }
 
     /// Waits until job `job` has left the queue (bounded).
@@ -298,7 +316,10 @@ fn a_slurm_array_fits_the_population_table_of_a_local_run() {
     let job = submit(&cluster, &whole);
     let t0 = Instant::now();
     cluster.wait(&job);
-    eprintln!("job {job}: 3 tasks of 2 trials done in {:.1} s", t0.elapsed().as_secs_f64());
+    eprintln!(
+        "job {job}: 3 tasks of 2 trials done in {:.1} s",
+        t0.elapsed().as_secs_f64()
+    );
     ok(&cluster.stance(&["fit", "--collect", whole.to_str().unwrap()]));
     for f in ["population.json", "population.csv", "POPULATION.md"] {
         assert!(
@@ -310,7 +331,11 @@ fn a_slurm_array_fits_the_population_table_of_a_local_run() {
     // the table is complete and the local run's.
     let cut = tmp("slurm-cancel");
     let job = submit(&cluster, &cut);
-    let o = cluster.cmd("scancel").arg(format!("{job}_2")).output().unwrap();
+    let o = cluster
+        .cmd("scancel")
+        .arg(format!("{job}_2"))
+        .output()
+        .unwrap();
     ok(&o);
     cluster.wait(&job);
     let o = cluster.stance(&["fit", "--collect", cut.to_str().unwrap()]);

@@ -89,8 +89,11 @@ fn bench(a: &Args) -> Result<(), String> {
         .map(|(arm, r)| json!({"arm": arm.label, "fmu": arm.fmu, "rate_hz": arm.rate_hz, "rounds": r}))
         .collect();
     let path = a.out.join("fmu-bench.json");
-    std::fs::write(&path, serde_json::to_string_pretty(&all).expect("plain data"))
-        .map_err(|e| format!("{}: {e}", path.display()))?;
+    std::fs::write(
+        &path,
+        serde_json::to_string_pretty(&all).expect("plain data"),
+    )
+    .map_err(|e| format!("{}: {e}", path.display()))?;
     std::fs::write(a.out.join("fmu-bench.md"), &table).map_err(|e| e.to_string())?;
     Ok(())
 }
@@ -110,7 +113,10 @@ fn arms(a: &Args) -> Result<Vec<Arm>, String> {
     let heavy_ah = altered(
         &ah,
         &a.out.join("ankle-hip-heavier-trunk.toml"),
-        &[("trunk_mass_kg = 50.666666666666664", "trunk_mass_kg = 55.733333333333334")],
+        &[(
+            "trunk_mass_kg = 50.666666666666664",
+            "trunk_mass_kg = 55.733333333333334",
+        )],
     )?;
     // 1 kHz: the ankle-hip benchmark (its body is the ankle-strategy scenario's), whose
     // built-in body takes one RK4 step per sample there (`[plant] substeps` defaults to one
@@ -123,7 +129,11 @@ fn arms(a: &Args) -> Result<Vec<Arm>, String> {
     let bench_fmu = a.out.join("ankle-hip-benchmark-fmu.toml");
     let text = std::fs::read_to_string(&bench).map_err(|e| format!("{}: {e}", bench.display()))?;
     std::fs::write(&bench_fmu, format!("{text}\n{table}")).map_err(|e| e.to_string())?;
-    let bench_fmu = altered(&bench_fmu, &bench_fmu, &[("substeps = 100", "substeps = 1")])?;
+    let bench_fmu = altered(
+        &bench_fmu,
+        &bench_fmu,
+        &[("substeps = 100", "substeps = 1")],
+    )?;
     let d = Some(a.duration_s);
     let arm = |label, scenario: &Path, fmu, rate_hz, duration_s| Arm {
         label,
@@ -136,10 +146,22 @@ fn arms(a: &Args) -> Result<Vec<Arm>, String> {
         arm("sip-50hz-builtin", &sip, None, None, d),
         arm("sip-50hz-fmu", &sip, Some("sip.fmu"), None, d),
         arm("ah-1khz-builtin", &bench, None, Some(1000.0), d),
-        arm("ah-1khz-fmu", &bench_fmu, Some("ankle_hip.fmu"), Some(1000.0), d),
+        arm(
+            "ah-1khz-fmu",
+            &bench_fmu,
+            Some("ankle_hip.fmu"),
+            Some(1000.0),
+            d,
+        ),
         arm("sip-50hz-fmu-heavier", &heavy_sip, Some("sip.fmu"), None, d),
         arm("ah-10hz-fmu", &ah, Some("ankle_hip.fmu"), None, None),
-        arm("ah-10hz-fmu-heavier-trunk", &heavy_ah, Some("ankle_hip.fmu"), None, None),
+        arm(
+            "ah-10hz-fmu-heavier-trunk",
+            &heavy_ah,
+            Some("ankle_hip.fmu"),
+            None,
+            None,
+        ),
     ])
 }
 
@@ -173,7 +195,9 @@ fn run(a: &Args, arm: &Arm, dir: &Path) -> Result<Value, String> {
     if let Some(d) = arm.duration_s {
         c.args(["--duration", &d.to_string()]);
     }
-    let out = c.output().map_err(|e| format!("{}: {e}", a.stance.display()))?;
+    let out = c
+        .output()
+        .map_err(|e| format!("{}: {e}", a.stance.display()))?;
     let text = std::fs::read_to_string(dir.join("summary.json")).map_err(|e| {
         format!(
             "{}: no summary.json ({e}); stance said: {}",
@@ -202,7 +226,11 @@ fn run(a: &Args, arm: &Arm, dir: &Path) -> Result<Value, String> {
 
 /// The median and range of `key` over an arm's rounds: `m [lo, hi]`.
 fn spread(rounds: &[Value], key: &str, scale: f64, digits: usize) -> String {
-    let mut v: Vec<f64> = rounds.iter().filter_map(|r| r[key].as_f64()).map(|x| x * scale).collect();
+    let mut v: Vec<f64> = rounds
+        .iter()
+        .filter_map(|r| r[key].as_f64())
+        .map(|x| x * scale)
+        .collect();
     if v.is_empty() {
         return "–".into();
     }

@@ -188,7 +188,11 @@ fn fit_population(a: FitCli, data: PathBuf) -> Result<(), Failure> {
     let from_table = a.table.clone();
     let out = a
         .out
-        .or_else(|| from_table.as_ref().and_then(|t| t.parent().map(Path::to_path_buf)))
+        .or_else(|| {
+            from_table
+                .as_ref()
+                .and_then(|t| t.parent().map(Path::to_path_buf))
+        })
         .unwrap_or_else(|| rundir::default_dir("population"));
     let outcome = population::run(&PopulationRequest {
         settings: Settings {
@@ -234,7 +238,10 @@ fn fit_population(a: FitCli, data: PathBuf) -> Result<(), Failure> {
 /// `stance fit --collect OUT [--resubmit-failed]`.
 fn collect_population(a: &FitCli) -> Result<(), Failure> {
     use stance_lab::population::{self, slurm};
-    let out = a.collect.clone().expect("clap: --collect when no RECORDING");
+    let out = a
+        .collect
+        .clone()
+        .expect("clap: --collect when no RECORDING");
     let c = population::collect_dir(&out, a.report.as_deref())?;
     if c.missing.is_empty() {
         print_population(&c.table, &out, a.report.as_deref());
@@ -260,7 +267,9 @@ fn print_population(t: &stance_lab::population::Table, out: &Path, report: Optio
         "{within} of {} trials fitted within every target; table: {}; report: {}",
         t.rows.len(),
         out.join("population.json").display(),
-        report.map_or_else(|| out.join("POPULATION.md"), Path::to_path_buf).display()
+        report
+            .map_or_else(|| out.join("POPULATION.md"), Path::to_path_buf)
+            .display()
     );
 }
 

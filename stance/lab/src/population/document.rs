@@ -32,7 +32,10 @@ pub fn document(table: &Table, settings: &Settings, path: &Path) -> Result<(), F
     parameters_section(&mut w, &table.rows);
     effects_section(&mut w, &table.rows);
     prediction_section(&mut w, &prediction);
-    let _ = writeln!(w, "![Mean velocity: fitted model against recording, per trial](figures/population-velocity.svg)\n");
+    let _ = writeln!(
+        w,
+        "![Mean velocity: fitted model against recording, per trial](figures/population-velocity.svg)\n"
+    );
     std::fs::write(path, w).map_err(Failure::io(path))
 }
 
@@ -270,7 +273,10 @@ fn prediction_section(w: &mut String, p: &Prediction) {
 /// Mean velocity of the fitted model against the recording's, one dot per trial, by
 /// condition, with the identity line.
 fn velocity_figure(path: &Path, rows: &[Row]) -> Result<(), Failure> {
-    let v: Vec<f64> = rows.iter().flat_map(|r| [r.recording[1], r.model[1]]).collect();
+    let v: Vec<f64> = rows
+        .iter()
+        .flat_map(|r| [r.recording[1], r.model[1]])
+        .collect();
     let (lo, hi) = v
         .iter()
         .filter(|x| x.is_finite() && **x > 0.0)

@@ -16,7 +16,9 @@ pub mod slurm;
 pub mod stats;
 
 pub use document::document;
-pub use run::{Collected, Manifest, Outcome, PopulationRequest, collect_dir, describe_missing, run};
+pub use run::{
+    Collected, Manifest, Outcome, PopulationRequest, collect_dir, describe_missing, run,
+};
 
 use super::fit::{self, FitRequest, PARAMS};
 use super::human::six;
@@ -26,7 +28,14 @@ use stance_loop::core::Failure;
 use std::path::{Path, PathBuf};
 
 /// The columns of `trials.csv` a population needs; the others are carried through as text.
-pub const NEEDED: [&str; 6] = ["trial", "subject", "vision", "surface", "height_cm", "mass_kg"];
+pub const NEEDED: [&str; 6] = [
+    "trial",
+    "subject",
+    "vision",
+    "surface",
+    "height_cm",
+    "mass_kg",
+];
 
 /// The six measures' keys in `fit.json` (in [`six`]'s order) and the table's column names.
 pub const MEASURE_KEYS: [&str; 6] = [
@@ -109,7 +118,7 @@ pub fn trials(data: &Path, only: Option<&[String]>) -> Result<Vec<TrialInfo>, Fa
                 .collect(),
         };
         for n in ["height_cm", "mass_kg"] {
-            if t.get(n).parse::<f64>().map_or(true, |v| !(v > 0.0)) {
+            if !t.get(n).parse::<f64>().is_ok_and(|v| v > 0.0) {
                 return Err(Failure::usage(format!(
                     "{}:{}: {n} = `{}`: expected a positive number",
                     path.display(),
@@ -125,9 +134,10 @@ pub fn trials(data: &Path, only: Option<&[String]>) -> Result<Vec<TrialInfo>, Fa
     };
     only.iter()
         .map(|id| {
-            all.iter().find(|t| t.trial() == id).cloned().ok_or_else(|| {
-                Failure::usage(format!("--trials {id}: not in {}", path.display()))
-            })
+            all.iter()
+                .find(|t| t.trial() == id)
+                .cloned()
+                .ok_or_else(|| Failure::usage(format!("--trials {id}: not in {}", path.display())))
         })
         .collect()
 }
@@ -151,7 +161,12 @@ impl Settings {
         self.data.join(format!("{}.csv.gz", t.trial()))
     }
     /// The fit of `t`'s request, into `out`.
-    pub fn request<'a>(&'a self, t: &TrialInfo, recording: &'a Path, out: &'a Path) -> FitRequest<'a> {
+    pub fn request<'a>(
+        &'a self,
+        t: &TrialInfo,
+        recording: &'a Path,
+        out: &'a Path,
+    ) -> FitRequest<'a> {
         FitRequest {
             recording,
             template: &self.template,
@@ -272,7 +287,8 @@ fn row_of(out: &Path, t: &TrialInfo) -> Result<Row, Failure> {
             *o = if m[k].is_null() {
                 f64::NAN
             } else {
-                m[k].as_f64().ok_or_else(|| bad(&format!("{side}.measures.{k}")))?
+                m[k].as_f64()
+                    .ok_or_else(|| bad(&format!("{side}.measures.{k}")))?
             };
         }
         Ok(out)
@@ -292,7 +308,9 @@ fn row_of(out: &Path, t: &TrialInfo) -> Result<Row, Failure> {
         model: measures("model")?,
         values,
         objective: r["objective"].as_f64().unwrap_or(f64::NAN),
-        evaluations: r["evaluations"].as_u64().ok_or_else(|| bad("result.evaluations"))?,
+        evaluations: r["evaluations"]
+            .as_u64()
+            .ok_or_else(|| bad("result.evaluations"))?,
         elapsed_s: r["elapsed_s"].as_f64().unwrap_or(f64::NAN),
     })
 }
@@ -341,9 +359,8 @@ impl Table {
     /// Reads a `population.json`.
     pub fn load(path: &Path) -> Result<Table, Failure> {
         let text = std::fs::read_to_string(path).map_err(Failure::io(path))?;
-        serde_json::from_str(&text).map_err(|e| {
-            Failure::usage(format!("{}: not a population table: {e}", path.display()))
-        })
+        serde_json::from_str(&text)
+            .map_err(|e| Failure::usage(format!("{}: not a population table: {e}", path.display())))
     }
 
     /// Writes `timings.csv` (each fit's wall time, s) into `dir`: beside the table, not in it.

@@ -60,8 +60,7 @@ impl Manifest {
                 path.display()
             ))
         })?;
-        serde_json::from_str(&text)
-            .map_err(|e| Failure::usage(format!("{}: {e}", path.display())))
+        serde_json::from_str(&text).map_err(|e| Failure::usage(format!("{}: {e}", path.display())))
     }
     /// The settings it asks for.
     pub fn settings(&self) -> Settings {

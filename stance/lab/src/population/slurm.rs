@@ -79,7 +79,8 @@ pub fn write_array(
     }
     let path = d.join("tasks.csv");
     std::fs::write(&path, csv).map_err(Failure::io(&path))?;
-    let here = std::env::current_dir().map_err(|e| Failure::runtime(format!("the working directory: {e}")))?;
+    let here = std::env::current_dir()
+        .map_err(|e| Failure::runtime(format!("the working directory: {e}")))?;
     let stance = std::env::current_exe()
         .map_err(|e| Failure::runtime(format!("the stance executable: {e}")))?;
     let mut head = format!(
@@ -186,10 +187,14 @@ fn job_of(out: &Path, index: usize) -> Option<String> {
 
 /// The task of `trial`, with its log, when `out` has an array.
 pub fn task_of(out: &Path, trial: &str) -> Option<Task> {
-    let (index, trials) = tasks(out).into_iter().find(|(_, t)| t.iter().any(|x| x == trial))?;
+    let (index, trials) = tasks(out)
+        .into_iter()
+        .find(|(_, t)| t.iter().any(|x| x == trial))?;
     let log = match job_of(out, index) {
         Some(job) => dir(out).join("logs").join(format!("{job}_{index}.out")),
-        None => dir(out).join("logs").join(format!("<job>_{index}.out (never submitted)")),
+        None => dir(out)
+            .join("logs")
+            .join(format!("<job>_{index}.out (never submitted)")),
     };
     Some(Task {
         index,
@@ -212,7 +217,11 @@ pub fn resubmit(out: &Path, missing: &[String]) -> Result<(String, Vec<usize>), 
             out.display()
         )));
     }
-    let array = idx.iter().map(usize::to_string).collect::<Vec<_>>().join(",");
+    let array = idx
+        .iter()
+        .map(usize::to_string)
+        .collect::<Vec<_>>()
+        .join(",");
     let job = submit_array(&dir(out).join("fit.sbatch"), out, Some(&array))?;
     Ok((job, idx))
 }

@@ -17,9 +17,9 @@
 
 use super::{Row, Settings};
 use crate::fit;
+use stance_loop::core::Failure;
 use statrs::distribution::{ContinuousCDF, StudentsT};
 use statrs::statistics::{Data, Median, OrderStatistics};
-use stance_loop::core::Failure;
 use std::collections::BTreeMap;
 
 /// The four conditions, in the report's order.
@@ -177,7 +177,9 @@ pub fn paired_t(d: &[f64]) -> Paired {
 /// The median over subjects of their mean velocity ratio (treated over control): of the
 /// recordings (`model` false) or of the fitted models.
 pub fn velocity_ratio(rows: &[Row], effect: Effect, model: bool) -> f64 {
-    let pairs = per_subject(rows, effect, &|r| if model { r.model[1] } else { r.recording[1] });
+    let pairs = per_subject(rows, effect, &|r| {
+        if model { r.model[1] } else { r.recording[1] }
+    });
     let ratios: Vec<f64> = pairs.values().map(|(a, b)| a / b).collect();
     median(&ratios)
 }
@@ -250,7 +252,11 @@ pub fn predict(settings: &Settings, rows: &[Row]) -> Result<Prediction, Failure>
                 let mean = |v: Vec<f64>| v.iter().sum::<f64>() / v.len() as f64;
                 let model = mean(
                     sims.iter()
-                        .flat_map(|m| others.iter().map(move |o| distance(i, m[i], o.recording[i])))
+                        .flat_map(|m| {
+                            others
+                                .iter()
+                                .map(move |o| distance(i, m[i], o.recording[i]))
+                        })
                         .collect(),
                 );
                 let person = mean(
@@ -281,7 +287,9 @@ pub fn predict(settings: &Settings, rows: &[Row]) -> Result<Prediction, Failure>
         groups: all.len(),
         model,
         person,
-        per_measure: (0..PREDICTED.len()).map(|j| pick(&|_, jj| jj == j)).collect(),
+        per_measure: (0..PREDICTED.len())
+            .map(|j| pick(&|_, jj| jj == j))
+            .collect(),
         per_condition: CONDITIONS
             .iter()
             .map(|c| {
