@@ -13,15 +13,6 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 use support::*;
 
-/// A free TCP port on loopback (bound, then released for the tunnel to listen on).
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 /// `stance ARGS` on host `domain`, in the background, its output in `log`.
 fn on_host(domain: &str, args: &[&str], log: &Path) -> Child {
     let f = std::fs::File::create(log).unwrap();

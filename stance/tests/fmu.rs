@@ -15,12 +15,7 @@ fn built_fmus() -> &'static Path {
     static DIR: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
     DIR.get_or_init(|| {
         let dir = tmp("fmu-build");
-        let out = Command::new("sh")
-            .arg(repo_root().join("examples/fmu/build.sh"))
-            .arg(&dir)
-            .output()
-            .unwrap();
-        ok(&out);
+        build_example_fmus(&dir);
         dir
     })
 }

@@ -11,7 +11,6 @@ mod support;
 use alloc_counter::{Counting, count};
 use nalgebra::SVector;
 use stance_common::Scenario;
-use std::process::Command;
 use support::*;
 
 #[global_allocator]
@@ -20,12 +19,7 @@ static GLOBAL: Counting = Counting;
 #[test]
 fn an_fmu_bodys_tick_allocates_nothing() {
     let dir = tmp("fmu-no-alloc");
-    let out = Command::new("sh")
-        .arg(repo_root().join("examples/fmu/build.sh"))
-        .arg(&dir)
-        .output()
-        .unwrap();
-    ok(&out);
+    build_example_fmus(&dir);
     let sc = Scenario::load(scenario("sip-2-2-transient.toml")).unwrap();
     let mut plant = stance_plant::fmu::plant_with_fmu::<2, 1>(&sc, &dir.join("sip.fmu")).unwrap();
     // Start-up: the first ticks fill the delay lines.

@@ -62,15 +62,6 @@ fn which(name: &str) -> Option<PathBuf> {
         .find(|p| p.is_file())
 }
 
-/// A free TCP port on localhost.
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 fn hostname() -> String {
     let o = Command::new("hostname").arg("-s").output().unwrap();
     String::from_utf8_lossy(&o.stdout).trim().to_string()

@@ -247,3 +247,22 @@ pub fn c_plant() -> &'static Path {
         exe
     })
 }
+
+/// A free TCP port on loopback (bound, then released for a daemon to listen on).
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// `examples/fmu/build.sh DIR`: the example FMUs (`sip.fmu`, `ankle_hip.fmu`) into `dir`.
+pub fn build_example_fmus(dir: &Path) {
+    let out = Command::new("sh")
+        .arg(repo_root().join("examples/fmu/build.sh"))
+        .arg(dir)
+        .output()
+        .unwrap();
+    ok(&out);
+}
