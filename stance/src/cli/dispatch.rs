@@ -214,6 +214,7 @@ fn fit_population(a: FitCli, data: PathBuf) -> Result<(), Failure> {
             chunk: a.chunk,
             submit: a.submit,
         }),
+        compare: a.compare,
     })?;
     match outcome {
         Outcome::Table(t) => print_population(&t, &out, a.report.as_deref()),
@@ -242,7 +243,7 @@ fn collect_population(a: &FitCli) -> Result<(), Failure> {
         .collect
         .clone()
         .expect("clap: --collect when no RECORDING");
-    let c = population::collect_dir(&out, a.report.as_deref())?;
+    let c = population::collect_dir(&out, a.report.as_deref(), a.compare.as_deref())?;
     if c.missing.is_empty() {
         print_population(&c.table, &out, a.report.as_deref());
         return Ok(());

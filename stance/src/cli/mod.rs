@@ -384,6 +384,10 @@ pub struct FitCli {
     /// it (default: in --out).
     #[arg(long)]
     pub report: Option<PathBuf>,
+    /// A data set: the population.json of another template's fits (of some of the same
+    /// trials) to set beside these in the report.
+    #[arg(long)]
+    pub compare: Option<PathBuf>,
 }
 
 /// The arguments of `stance human`.

@@ -19,19 +19,29 @@ const HEADINGS: [&str; 6] = [
     "Δt_c [s]",
 ];
 
-/// Writes `POPULATION.md` to `path` and its figures into `figures/` beside it.
-pub fn document(table: &Table, settings: &Settings, path: &Path) -> Result<(), Failure> {
+/// Writes `POPULATION.md` to `path` and its figures into `figures/` beside it; with
+/// `compare`, a section setting the fits of another template on the same trials beside these.
+pub fn document(
+    table: &Table,
+    settings: &Settings,
+    path: &Path,
+    compare: Option<&Table>,
+) -> Result<(), Failure> {
     let dir = path.parent().unwrap_or(Path::new("."));
     let figures = dir.join("figures");
     std::fs::create_dir_all(&figures).map_err(Failure::io(&figures))?;
     velocity_figure(&figures.join("population-velocity.svg"), &table.rows)?;
     let prediction = stats::predict(settings, &table.rows)?;
+    let pooled = stats::predict_pooled(settings, &table.rows)?;
     let mut w = String::new();
-    intro(&mut w, table, &settings.data);
+    intro(&mut w, table, &settings.data, compare);
     conditions_section(&mut w, &table.rows);
     parameters_section(&mut w, &table.rows);
     effects_section(&mut w, &table.rows);
-    prediction_section(&mut w, &prediction);
+    prediction_section(&mut w, &prediction, &pooled);
+    if let Some(other) = compare {
+        compare_section(&mut w, table, &prediction, other, &settings_of(other, &settings.data))?;
+    }
     let _ = writeln!(
         w,
         "![Mean velocity: fitted model against recording, per trial](figures/population-velocity.svg)\n"
@@ -39,14 +49,14 @@ pub fn document(table: &Table, settings: &Settings, path: &Path) -> Result<(), F
     std::fs::write(path, w).map_err(Failure::io(path))
 }
 
-fn intro(w: &mut String, table: &Table, data: &Path) {
+fn intro(w: &mut String, table: &Table, data: &Path, compare: Option<&Table>) {
     let n = table.rows.len();
     let subjects: std::collections::BTreeSet<&str> =
         table.rows.iter().map(|r| r.info.get("subject")).collect();
     let _ = writeln!(
         w,
         "# The model against a population\n\n\
-         Written by `stance fit {} --report POPULATION.md` (do not edit: `--table population.json` rewrites it from the table alone, and a test compares). \
+         Written by `stance fit {} --report POPULATION.md{}`{} (do not edit: `--table population.json` rewrites it from the table alone, and a test compares). \
          Recordings: {n} trials of {} subjects, 60 s at 100 Hz, eyes open or closed on a firm surface or on foam, \
          from the public data set of Santos, D. A. & Duarte, M. (2016), *A public data set of human balance \
          evaluations*, PeerJ 4:e2648, CC BY 4.0 (`{}`).\n\n\
@@ -54,6 +64,11 @@ fn intro(w: &mut String, table: &Table, data: &Path) {
          its body set to the subject's mass and height. Measures of the AP centre of pressure as in docs/HUMAN.md. \
          Targets: RMS, mean velocity and D_s within ±25 %, H_s within ±0.08, Δt_c within a factor 1.5 (H_l: none).\n",
         data.display(),
+        if compare.is_some() { " --compare TABLE" } else { "" },
+        compare.map_or(String::new(), |c| format!(
+            ", TABLE the population.json of the same command with `--template {}`",
+            c.template
+        )),
         subjects.len(),
         data.display(),
         table.template,
@@ -244,7 +259,7 @@ fn effects_section(w: &mut String, rows: &[Row]) {
     w.push('\n');
 }
 
-fn prediction_section(w: &mut String, p: &Prediction) {
+fn prediction_section(w: &mut String, p: &Prediction, pooled: &Prediction) {
     let _ = writeln!(
         w,
         "## Does the fit describe the person?\n\n\
@@ -252,22 +267,134 @@ fn prediction_section(w: &mut String, p: &Prediction) {
          against the person's second and third trials in that condition; the yardstick is the person's first trial \
          against the same two. Distances in target units (1: the edge of a fit's target; `|ln ratio| / ln 1.25` for \
          RMS, mean velocity and D_s, `|difference| / 0.08` for H_s, `|ln ratio| / ln 1.5` for Δt_c); medians over \
-         measures, subjects and conditions ({} groups).\n\n\
-         | | model → other trials | first trial → other trials | ratio |\n|---|---|---|---|\n\
-         | **all** | {:.3} | {:.3} | **{:.3}** |",
+         measures, subjects and conditions ({} groups). *Pooled*: the first trial's fitted parameters shrunk toward \
+         the other subjects' fits in the same condition (each log parameter by `w = σ_b² / (σ_b² + σ_w²)`, the share \
+         of the between-subject variance, both from the other subjects' fits: an empirical-Bayes predictor that uses \
+         no trial of the person but the first).\n\n\
+         | | model → other trials | pooled model → other trials | first trial → other trials | ratio | pooled ratio |\n|---|---|---|---|---|---|\n\
+         | **all** | {:.3} | {:.3} | {:.3} | **{:.3}** | **{:.3}** |",
         p.groups,
         p.model,
+        pooled.model,
         p.person,
-        p.ratio()
+        p.ratio(),
+        pooled.ratio()
     );
     let names = ["RMS", "mean vel.", "D_s", "H_s", "Δt_c"];
-    for (n, (m, q)) in names.iter().zip(&p.per_measure) {
-        let _ = writeln!(w, "| {n} | {m:.3} | {q:.3} | {:.3} |", m / q);
+    for ((n, (m, q)), (pm, _)) in names.iter().zip(&p.per_measure).zip(&pooled.per_measure) {
+        let _ = writeln!(w, "| {n} | {m:.3} | {pm:.3} | {q:.3} | {:.3} | {:.3} |", m / q, pm / q);
     }
-    for (c, m, q) in &p.per_condition {
-        let _ = writeln!(w, "| {c} | {m:.3} | {q:.3} | {:.3} |", m / q);
+    for ((c, m, q), (_, pm, _)) in p.per_condition.iter().zip(&pooled.per_condition) {
+        let _ = writeln!(w, "| {c} | {m:.3} | {pm:.3} | {q:.3} | {:.3} | {:.3} |", m / q, pm / q);
     }
+    let _ = writeln!(
+        w,
+        "\nThe fitted models' own repeatability, the same distance between two of their simulations (every pair of the \
+         four seeds, median over measures and groups): **{:.3}**, against the person's {:.3} between their first trial \
+         and the others. With the two alike, a fit that reproduces its trial exactly also reproduces that trial's own \
+         deviation from the person, and its simulations add a deviation of their own: such a fit is about √(3/2) ≈ 1.22 \
+         times as far from the person's next trials as their first trial is.",
+        p.model_self, p.person
+    );
     w.push('\n');
+}
+
+/// The fits of `other` (another template) beside `table`'s, on the trials both have: the
+/// share within target per condition, the prediction of the person, the parameters' medians,
+/// the evaluations.
+fn compare_section(
+    w: &mut String,
+    table: &Table,
+    prediction: &Prediction,
+    other: &Table,
+    other_settings: &Settings,
+) -> Result<(), Failure> {
+    let ids: std::collections::BTreeSet<&str> =
+        other.rows.iter().map(|r| r.info.trial()).collect();
+    let mine: Vec<Row> = table
+        .rows
+        .iter()
+        .filter(|r| ids.contains(r.info.trial()))
+        .cloned()
+        .collect();
+    let theirs = &other.rows;
+    let p_mine = stats::predict(&settings_of(table, &other_settings.data), &mine)?;
+    let p_theirs = stats::predict(other_settings, theirs)?;
+    let _ = writeln!(
+        w,
+        "## Against the template `{}`
+
+         The same {} trials fitted with `{}` (at most {} evaluations), beside this report's fits of them          (`{}`; over all {} trials its prediction ratio is {:.3}).
+",
+        other.template,
+        theirs.len(),
+        other.template,
+        other.max_evaluations,
+        table.template,
+        table.rows.len(),
+        prediction.ratio()
+    );
+    let _ = writeln!(
+        w,
+        "| | `{}` | `{}` |
+|---|---|---|",
+        table.template, other.template
+    );
+    for c in CONDITIONS {
+        let share = |rows: &[Row]| {
+            let rs: Vec<&Row> = rows.iter().filter(|r| r.info.condition() == c).collect();
+            format!(
+                "{} of {}",
+                rs.iter().filter(|r| r.all_within()).count(),
+                rs.len()
+            )
+        };
+        let _ = writeln!(w, "| within every target, {c} | {} | {} |", share(&mine), share(theirs));
+    }
+    let _ = writeln!(
+        w,
+        "| prediction ratio ({} groups) | {:.3} | {:.3} |",
+        p_theirs.groups,
+        p_mine.ratio(),
+        p_theirs.ratio()
+    );
+    let mean_evals = |rows: &[Row]| {
+        rows.iter().map(|r| r.evaluations as f64).sum::<f64>() / rows.len().max(1) as f64
+    };
+    let _ = writeln!(
+        w,
+        "| objective evaluations per fit, mean | {:.0} | {:.0} |",
+        mean_evals(&mine),
+        mean_evals(theirs)
+    );
+    for (k, p) in PARAMS.iter().enumerate() {
+        let med = |rows: &[Row]| {
+            significant(stats::median(&rows.iter().map(|r| r.values[k]).collect::<Vec<_>>()))
+        };
+        let _ = writeln!(w, "| {} [{}], median | {} | {} |", p.name, p.unit, med(&mine), med(theirs));
+    }
+    let within = |rows: &[Row]| rows.iter().filter(|r| r.all_within()).count();
+    let (a, b) = (p_mine.ratio(), p_theirs.ratio());
+    let verdict = if (b / a - 1.0).abs() <= 0.05 {
+        "as well as (within 5 %)"
+    } else if b < a {
+        "better than"
+    } else {
+        "worse than"
+    };
+    let _ = writeln!(
+        w,
+        "\nIn words: on these {} trials the fits of `{}` are within every target in {} and those of `{}` in {}; \
+         the fitted `{}` predicts the person's next trials {verdict} the fitted `{}` (ratio {b:.3} against {a:.3}).\n",
+        theirs.len(),
+        table.template,
+        within(&mine),
+        other.template,
+        within(theirs),
+        other.template,
+        table.template,
+    );
+    Ok(())
 }
 
 /// Mean velocity of the fitted model against the recording's, one dot per trial, by

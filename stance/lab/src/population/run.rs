@@ -29,6 +29,8 @@ pub struct PopulationRequest {
     pub report: Option<PathBuf>,
     /// Write (and with `submit`, submit) a Slurm job array instead of fitting here.
     pub slurm: Option<SlurmOptions>,
+    /// A table of another template's fits to set beside these in the report (`--compare`).
+    pub compare: Option<PathBuf>,
 }
 
 /// `request.json` of a population's output directory: the data set, the template, the fit's
@@ -103,7 +105,8 @@ pub fn run(req: &PopulationRequest) -> Result<Outcome, Failure> {
             .report
             .clone()
             .unwrap_or_else(|| req.out.join("POPULATION.md"));
-        document(&table, &settings, &report)?;
+        let other = req.compare.as_deref().map(Table::load).transpose()?;
+        document(&table, &settings, &report, other.as_ref())?;
         return Ok(Outcome::Table(table));
     }
     let trials = trials(&req.settings.data, req.only.as_deref())?;
@@ -129,7 +132,7 @@ pub fn run(req: &PopulationRequest) -> Result<Outcome, Failure> {
         return Ok(Outcome::Submitted { script, job });
     }
     fit_trials(&req.settings, &trials, &req.out, req.jobs)?;
-    let c = collect_dir(&req.out, req.report.as_deref())?;
+    let c = collect_dir(&req.out, req.report.as_deref(), req.compare.as_deref())?;
     if !c.missing.is_empty() {
         return Err(Failure::runtime(describe_missing(&req.out, &c)));
     }
@@ -173,7 +176,11 @@ pub fn describe_missing(out: &Path, c: &Collected) -> String {
 /// `stance fit --collect OUT`: the table of the fits in `out` (the trials of its
 /// `request.json`), and, when every trial has its fit, the report (at `report`, else
 /// `OUT/POPULATION.md`, with the table beside it).
-pub fn collect_dir(out: &Path, report: Option<&Path>) -> Result<Collected, Failure> {
+pub fn collect_dir(
+    out: &Path,
+    report: Option<&Path>,
+    compare: Option<&Path>,
+) -> Result<Collected, Failure> {
     let manifest = Manifest::load(out)?;
     let settings = manifest.settings();
     let trials: Vec<TrialInfo> = trials(&manifest.data, Some(&manifest.trials))?;
@@ -190,7 +197,8 @@ pub fn collect_dir(out: &Path, report: Option<&Path>) -> Result<Collected, Failu
         if dir != out {
             table.write(&dir)?;
         }
-        document(&table, &settings, &report)?;
+        let other = compare.map(Table::load).transpose()?;
+        document(&table, &settings, &report, other.as_ref())?;
     }
     Ok(Collected {
         table,

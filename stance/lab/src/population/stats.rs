@@ -203,6 +203,9 @@ pub struct Prediction {
     pub model: f64,
     /// Median distance of the first trial to the other trials.
     pub person: f64,
+    /// Median distance between the model's own simulations (every pair of seeds): its
+    /// repeatability, beside the person's (`person`).
+    pub model_self: f64,
     /// Per measure of [`PREDICTED`]: (model, person) medians.
     pub per_measure: Vec<(f64, f64)>,
     /// Per condition: (model, person) medians.
@@ -223,6 +226,66 @@ type GroupDistances = Vec<(f64, f64)>;
 /// Simulates the fit of each group's first trial with [`PREDICTION_SEEDS`] and measures it
 /// against the group's other trials (see the module's text).
 pub fn predict(settings: &Settings, rows: &[Row]) -> Result<Prediction, Failure> {
+    predict_with(settings, rows, &|first, _| first.values.clone())
+}
+
+/// As [`predict`], the first trial's fitted parameters pooled with the other subjects' first:
+/// each parameter's log shrunk toward the mean of the other subjects' fits in the same
+/// condition (all their trials), by the share of the between-subject variance in the total,
+/// `w = σ_b² / (σ_b² + σ_w²)`, both estimated from the other subjects' fits (σ_w² the mean of
+/// their within-subject variances, σ_b² the variance of their means less σ_w² / trials). The
+/// empirical-Bayes predictor of a person's parameters from one trial (James-Stein); it uses no
+/// trial of the person but the first.
+pub fn predict_pooled(settings: &Settings, rows: &[Row]) -> Result<Prediction, Failure> {
+    predict_with(settings, rows, &|first, all| pooled_values(first, all))
+}
+
+/// `first`'s values shrunk toward the other subjects' in its condition (see [`predict_pooled`]).
+pub fn pooled_values(first: &Row, all: &[Row]) -> Vec<f64> {
+    let subject = first.info.get("subject");
+    let condition = first.info.condition();
+    let mut by_subject: BTreeMap<&str, Vec<&Row>> = BTreeMap::new();
+    for r in all {
+        if r.info.condition() == condition && r.info.get("subject") != subject {
+            by_subject.entry(r.info.get("subject")).or_default().push(r);
+        }
+    }
+    (0..first.values.len())
+        .map(|k| {
+            let groups: Vec<Vec<f64>> = by_subject
+                .values()
+                .map(|rs| rs.iter().map(|r| r.values[k].ln()).collect())
+                .collect();
+            let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+            let var = |v: &[f64]| {
+                let m = mean(v);
+                v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() as f64 - 1.0)
+            };
+            let usable: Vec<&Vec<f64>> = groups.iter().filter(|g| g.len() >= 2).collect();
+            if usable.len() < 2 {
+                return first.values[k];
+            }
+            let within = usable.iter().map(|g| var(g)).sum::<f64>() / usable.len() as f64;
+            let means: Vec<f64> = usable.iter().map(|g| mean(g)).collect();
+            let per = usable.iter().map(|g| g.len() as f64).sum::<f64>() / usable.len() as f64;
+            let between = (var(&means) - within / per).max(0.0);
+            let w = if between + within > 0.0 {
+                between / (between + within)
+            } else {
+                1.0
+            };
+            let mu = mean(&means);
+            (mu + w * (first.values[k].ln() - mu)).exp()
+        })
+        .collect()
+}
+
+/// The prediction with the first trial's parameters given by `values_of(first, rows)`.
+fn predict_with(
+    settings: &Settings,
+    rows: &[Row],
+    values_of: &dyn Fn(&Row, &[Row]) -> Vec<f64>,
+) -> Result<Prediction, Failure> {
     let mut groups: BTreeMap<(String, String), Vec<&Row>> = BTreeMap::new();
     for r in rows {
         groups
@@ -231,6 +294,7 @@ pub fn predict(settings: &Settings, rows: &[Row]) -> Result<Prediction, Failure>
             .push(r);
     }
     let mut all: Vec<(String, GroupDistances)> = Vec::new();
+    let mut model_self = Vec::new();
     for ((_, condition), g) in &groups {
         if g.len() < 2 {
             continue;
@@ -238,7 +302,8 @@ pub fn predict(settings: &Settings, rows: &[Row]) -> Result<Prediction, Failure>
         let (first, others) = (g[0], &g[1..]);
         let rec = settings.recording(&first.info);
         let dir = std::path::PathBuf::new();
-        let s = fit::scenario_of(&settings.request(&first.info, &rec, &dir), &first.values)?;
+        let values = values_of(first, rows);
+        let s = fit::scenario_of(&settings.request(&first.info, &rec, &dir), &values)?;
         let Some((_, sims)) = fit::model_target(&s, &PREDICTION_SEEDS)? else {
             return Err(Failure::runtime(format!(
                 "{}: the fitted model falls with a prediction seed",
@@ -246,6 +311,15 @@ pub fn predict(settings: &Settings, rows: &[Row]) -> Result<Prediction, Failure>
             )));
         };
         let sims: Vec<[f64; 6]> = sims.iter().map(super::measures_of).collect();
+        for &i in &PREDICTED {
+            let mut pairs = Vec::new();
+            for a in 0..sims.len() {
+                for b in a + 1..sims.len() {
+                    pairs.push(distance(i, sims[a][i], sims[b][i]));
+                }
+            }
+            model_self.push(pairs.iter().sum::<f64>() / pairs.len().max(1) as f64);
+        }
         let d = PREDICTED
             .iter()
             .map(|&i| {
@@ -287,6 +361,7 @@ pub fn predict(settings: &Settings, rows: &[Row]) -> Result<Prediction, Failure>
         groups: all.len(),
         model,
         person,
+        model_self: median(&model_self),
         per_measure: (0..PREDICTED.len())
             .map(|j| pick(&|_, jj| jj == j))
             .collect(),
