@@ -87,6 +87,8 @@ fn the_population_report_regenerates_byte_for_byte_from_its_table() {
         "data/population",
         "--table",
         "docs/population.json",
+        "--compare",
+        "docs/population-mpc.json",
         "--report",
         report.to_str().unwrap(),
     ]);
@@ -106,6 +108,27 @@ fn the_population_report_regenerates_byte_for_byte_from_its_table() {
         std::fs::read(root.join("docs").join(fig)).unwrap(),
         "{fig}"
     );
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// The MPC template's fit of one trial equals its row of docs/population-mpc.json.
+#[test]
+fn an_mpc_fit_equals_its_row_of_the_committed_mpc_table() {
+    let root = repo_root();
+    let out = tmp("population-mpc-subset");
+    ok(&at_root(&[
+        "fit",
+        "data/population",
+        "--template",
+        "scenarios/quiet-standing-mpc.toml",
+        "--trials",
+        "BDS00001",
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    let here = rows(&out.join("population.json"));
+    let committed = rows(&root.join("docs/population-mpc.json"));
+    assert_eq!(Some(&here["BDS00001"]), committed.get("BDS00001"));
     std::fs::remove_dir_all(&out).ok();
 }
 

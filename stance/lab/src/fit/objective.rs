@@ -40,7 +40,8 @@ pub struct Target {
 }
 
 impl Target {
-    pub(super) fn of(cop_m: &[f64], dt_s: f64) -> Target {
+    /// The target of a COP (m) sampled every `dt_s`.
+    pub fn of(cop_m: &[f64], dt_s: f64) -> Target {
         let mm: Vec<f64> = cop_m.iter().map(|v| v * 1000.0).collect();
         Target {
             measures: analysis::sway_measures_fixed_regions(cop_m, dt_s, Some(VELOCITY_RATE_HZ)),

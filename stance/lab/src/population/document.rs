@@ -40,7 +40,13 @@ pub fn document(
     effects_section(&mut w, &table.rows);
     prediction_section(&mut w, &prediction, &pooled);
     if let Some(other) = compare {
-        compare_section(&mut w, table, &prediction, other, &settings_of(other, &settings.data))?;
+        compare_section(
+            &mut w,
+            table,
+            &prediction,
+            other,
+            &settings_of(other, &settings.data),
+        )?;
     }
     let _ = writeln!(
         w,
@@ -64,7 +70,11 @@ fn intro(w: &mut String, table: &Table, data: &Path, compare: Option<&Table>) {
          its body set to the subject's mass and height. Measures of the AP centre of pressure as in docs/HUMAN.md. \
          Targets: RMS, mean velocity and D_s within ±25 %, H_s within ±0.08, Δt_c within a factor 1.5 (H_l: none).\n",
         data.display(),
-        if compare.is_some() { " --compare TABLE" } else { "" },
+        if compare.is_some() {
+            " --compare TABLE"
+        } else {
+            ""
+        },
         compare.map_or(String::new(), |c| format!(
             ", TABLE the population.json of the same command with `--template {}`",
             c.template
@@ -282,10 +292,20 @@ fn prediction_section(w: &mut String, p: &Prediction, pooled: &Prediction) {
     );
     let names = ["RMS", "mean vel.", "D_s", "H_s", "Δt_c"];
     for ((n, (m, q)), (pm, _)) in names.iter().zip(&p.per_measure).zip(&pooled.per_measure) {
-        let _ = writeln!(w, "| {n} | {m:.3} | {pm:.3} | {q:.3} | {:.3} | {:.3} |", m / q, pm / q);
+        let _ = writeln!(
+            w,
+            "| {n} | {m:.3} | {pm:.3} | {q:.3} | {:.3} | {:.3} |",
+            m / q,
+            pm / q
+        );
     }
     for ((c, m, q), (_, pm, _)) in p.per_condition.iter().zip(&pooled.per_condition) {
-        let _ = writeln!(w, "| {c} | {m:.3} | {pm:.3} | {q:.3} | {:.3} | {:.3} |", m / q, pm / q);
+        let _ = writeln!(
+            w,
+            "| {c} | {m:.3} | {pm:.3} | {q:.3} | {:.3} | {:.3} |",
+            m / q,
+            pm / q
+        );
     }
     let _ = writeln!(
         w,
@@ -295,6 +315,14 @@ fn prediction_section(w: &mut String, p: &Prediction, pooled: &Prediction) {
          deviation from the person, and its simulations add a deviation of their own: such a fit is about √(3/2) ≈ 1.22 \
          times as far from the person's next trials as their first trial is.",
         p.model_self, p.person
+    );
+    let _ = writeln!(
+        w,
+        "\nPrediction simulations that fell: {} of {} (pooled: {}); each counts as {} target units from every trial.",
+        p.fallen,
+        p.groups * PREDICTION_SEEDS.len(),
+        pooled.fallen,
+        stats::FALL_DISTANCE
     );
     w.push('\n');
 }
@@ -309,8 +337,7 @@ fn compare_section(
     other: &Table,
     other_settings: &Settings,
 ) -> Result<(), Failure> {
-    let ids: std::collections::BTreeSet<&str> =
-        other.rows.iter().map(|r| r.info.trial()).collect();
+    let ids: std::collections::BTreeSet<&str> = other.rows.iter().map(|r| r.info.trial()).collect();
     let mine: Vec<Row> = table
         .rows
         .iter()
@@ -322,10 +349,9 @@ fn compare_section(
     let p_theirs = stats::predict(other_settings, theirs)?;
     let _ = writeln!(
         w,
-        "## Against the template `{}`
-
-         The same {} trials fitted with `{}` (at most {} evaluations), beside this report's fits of them          (`{}`; over all {} trials its prediction ratio is {:.3}).
-",
+        "## Against the template `{}`\n\n\
+         The same {} trials fitted with `{}` (at most {} evaluations), beside this report's fits of them \
+         (`{}`; over all {} trials its prediction ratio is {:.3}).\n",
         other.template,
         theirs.len(),
         other.template,
@@ -349,7 +375,12 @@ fn compare_section(
                 rs.len()
             )
         };
-        let _ = writeln!(w, "| within every target, {c} | {} | {} |", share(&mine), share(theirs));
+        let _ = writeln!(
+            w,
+            "| within every target, {c} | {} | {} |",
+            share(&mine),
+            share(theirs)
+        );
     }
     let _ = writeln!(
         w,
@@ -357,6 +388,24 @@ fn compare_section(
         p_theirs.groups,
         p_mine.ratio(),
         p_theirs.ratio()
+    );
+    for e in Effect::ALL {
+        let _ = writeln!(
+            w,
+            "| mean velocity {} (recordings {:.2}) | {:.2} | {:.2} |",
+            e.label(),
+            stats::velocity_ratio(&mine, e, false),
+            stats::velocity_ratio(&mine, e, true),
+            stats::velocity_ratio(theirs, e, true)
+        );
+    }
+    let _ = writeln!(
+        w,
+        "| prediction simulations that fell | {} of {} | {} of {} |",
+        p_mine.fallen,
+        p_mine.groups * PREDICTION_SEEDS.len(),
+        p_theirs.fallen,
+        p_theirs.groups * PREDICTION_SEEDS.len()
     );
     let mean_evals = |rows: &[Row]| {
         rows.iter().map(|r| r.evaluations as f64).sum::<f64>() / rows.len().max(1) as f64
@@ -369,9 +418,18 @@ fn compare_section(
     );
     for (k, p) in PARAMS.iter().enumerate() {
         let med = |rows: &[Row]| {
-            significant(stats::median(&rows.iter().map(|r| r.values[k]).collect::<Vec<_>>()))
+            significant(stats::median(
+                &rows.iter().map(|r| r.values[k]).collect::<Vec<_>>(),
+            ))
         };
-        let _ = writeln!(w, "| {} [{}], median | {} | {} |", p.name, p.unit, med(&mine), med(theirs));
+        let _ = writeln!(
+            w,
+            "| {} [{}], median | {} | {} |",
+            p.name,
+            p.unit,
+            med(&mine),
+            med(theirs)
+        );
     }
     let within = |rows: &[Row]| rows.iter().filter(|r| r.all_within()).count();
     let (a, b) = (p_mine.ratio(), p_theirs.ratio());

@@ -28,6 +28,10 @@ pub const CONDITIONS: [&str; 4] = ["Open/Firm", "Closed/Firm", "Open/Foam", "Clo
 /// The measures the prediction compares (indices into the six: all but H_l).
 pub const PREDICTED: [usize; 5] = [0, 1, 2, 3, 5];
 
+/// The distance a prediction's simulation that falls counts for, in target units: farther than
+/// any standing one (a fall is no sway at all).
+pub const FALL_DISTANCE: f64 = 1000.0;
+
 /// Seeds of the prediction's simulations (the fits use the template's seed and the next).
 pub const PREDICTION_SEEDS: [u64; 4] = [101, 102, 103, 104];
 
@@ -203,9 +207,11 @@ pub struct Prediction {
     pub model: f64,
     /// Median distance of the first trial to the other trials.
     pub person: f64,
-    /// Median distance between the model's own simulations (every pair of seeds): its
-    /// repeatability, beside the person's (`person`).
+    /// Median distance between the model's own simulations (every pair of seeds that stood):
+    /// its repeatability, beside the person's (`person`).
     pub model_self: f64,
+    /// Simulations that fell (of `groups` × [`PREDICTION_SEEDS`]).
+    pub fallen: usize,
     /// Per measure of [`PREDICTED`]: (model, person) medians.
     pub per_measure: Vec<(f64, f64)>,
     /// Per condition: (model, person) medians.
@@ -295,6 +301,7 @@ fn predict_with(
     }
     let mut all: Vec<(String, GroupDistances)> = Vec::new();
     let mut model_self = Vec::new();
+    let mut fallen = 0;
     for ((_, condition), g) in &groups {
         if g.len() < 2 {
             continue;
@@ -304,13 +311,17 @@ fn predict_with(
         let dir = std::path::PathBuf::new();
         let values = values_of(first, rows);
         let s = fit::scenario_of(&settings.request(&first.info, &rec, &dir), &values)?;
-        let Some((_, sims)) = fit::model_target(&s, &PREDICTION_SEEDS)? else {
-            return Err(Failure::runtime(format!(
-                "{}: the fitted model falls with a prediction seed",
-                first.info.trial()
-            )));
-        };
-        let sims: Vec<[f64; 6]> = sims.iter().map(super::measures_of).collect();
+        // Each seed alone: a fitted model may fall with a seed it was not fitted on.
+        let mut sims: Vec<[f64; 6]> = Vec::new();
+        for seed in PREDICTION_SEEDS {
+            let mut one = s.clone();
+            one.seed = seed;
+            match fit::simulate_cop(&one)? {
+                Some(cop) => sims.push(super::measures_of(&fit::Target::of(&cop, one.dt_s))),
+                None => fallen += 1,
+            }
+        }
+        let falls = PREDICTION_SEEDS.len() - sims.len();
         for &i in &PREDICTED {
             let mut pairs = Vec::new();
             for a in 0..sims.len() {
@@ -331,6 +342,7 @@ fn predict_with(
                                 .iter()
                                 .map(move |o| distance(i, m[i], o.recording[i]))
                         })
+                        .chain(std::iter::repeat_n(FALL_DISTANCE, falls * others.len()))
                         .collect(),
                 );
                 let person = mean(
@@ -362,6 +374,7 @@ fn predict_with(
         model,
         person,
         model_self: median(&model_self),
+        fallen,
         per_measure: (0..PREDICTED.len())
             .map(|j| pick(&|_, jj| jj == j))
             .collect(),
