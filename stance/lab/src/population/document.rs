@@ -362,8 +362,7 @@ fn compare_section(
     );
     let _ = writeln!(
         w,
-        "| | `{}` | `{}` |
-|---|---|---|",
+        "| | `{}` | `{}` |\n|---|---|---|",
         table.template, other.template
     );
     for c in CONDITIONS {
@@ -407,13 +406,20 @@ fn compare_section(
         p_theirs.fallen,
         p_theirs.groups * PREDICTION_SEEDS.len()
     );
+    compare_parameters(w, &mine, theirs);
+    compare_verdict(w, table, other, &mine, (p_mine.ratio(), p_theirs.ratio()));
+    Ok(())
+}
+
+/// The rows of the comparison's table: evaluations and the parameters' medians.
+fn compare_parameters(w: &mut String, mine: &[Row], theirs: &[Row]) {
     let mean_evals = |rows: &[Row]| {
         rows.iter().map(|r| r.evaluations as f64).sum::<f64>() / rows.len().max(1) as f64
     };
     let _ = writeln!(
         w,
         "| objective evaluations per fit, mean | {:.0} | {:.0} |",
-        mean_evals(&mine),
+        mean_evals(mine),
         mean_evals(theirs)
     );
     for (k, p) in PARAMS.iter().enumerate() {
@@ -427,12 +433,16 @@ fn compare_section(
             "| {} [{}], median | {} | {} |",
             p.name,
             p.unit,
-            med(&mine),
+            med(mine),
             med(theirs)
         );
     }
+}
+
+/// The comparison in words: the shares within target, which predicts the person better
+/// (`a`: this report's template's prediction ratio, `b`: the other's).
+fn compare_verdict(w: &mut String, table: &Table, other: &Table, mine: &[Row], (a, b): (f64, f64)) {
     let within = |rows: &[Row]| rows.iter().filter(|r| r.all_within()).count();
-    let (a, b) = (p_mine.ratio(), p_theirs.ratio());
     let verdict = if (b / a - 1.0).abs() <= 0.05 {
         "as well as (within 5 %)"
     } else if b < a {
@@ -444,15 +454,14 @@ fn compare_section(
         w,
         "\nIn words: on these {} trials the fits of `{}` are within every target in {} and those of `{}` in {}; \
          the fitted `{}` predicts the person's next trials {verdict} the fitted `{}` (ratio {b:.3} against {a:.3}).\n",
-        theirs.len(),
+        other.rows.len(),
         table.template,
-        within(&mine),
+        within(mine),
         other.template,
-        within(theirs),
+        within(&other.rows),
         other.template,
         table.template,
     );
-    Ok(())
 }
 
 /// Mean velocity of the fitted model against the recording's, one dot per trial, by
