@@ -142,8 +142,19 @@ fn stance_solve_agrees_with_clarabel_on_every_shipped_scenario() {
         .collect();
     paths.sort();
     for path in paths {
-        let v = solve_json(&path, &[]);
+        let mut v = solve_json(&path, &[]);
         let name = path.file_name().unwrap().to_string_lossy().to_string();
+        // A scenario of quiet standing starts upright, where the optimum is 0 and a relative
+        // comparison means nothing: its problem is solved from a 1° lean of both joints instead.
+        let upright = v["x0"]
+            .as_array()
+            .is_some_and(|x| x.iter().all(|e| e.as_f64() == Some(0.0)));
+        if upright && v["model"] != "sip" {
+            v = solve_json(
+                &path,
+                &["--x0", "0.017453292519943295,0.017453292519943295,0,0"],
+            );
+        }
         // A scenario closed by an LQ law (quiet-standing: LQG on `[controller.lqr]`) has no
         // MPC stage cost: its printed problem is empty, with nothing to compare.
         if v["cost"]["terms"].as_array().is_some_and(|t| t.is_empty()) {
