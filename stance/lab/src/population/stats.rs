@@ -6,7 +6,8 @@
 //!   each side (both levels of the other factor pooled: six trials a side); the test is
 //!   Student's paired t on those differences (`statrs`'s t distribution, two-sided), the
 //!   effect size Cohen's `d_z` (mean difference over its standard deviation), the ratio the
-//!   geometric mean of the subjects' ratios.
+//!   geometric mean of the subjects' ratios. Medians and quartiles are the workspace's one
+//!   definition (`stance_common::measures::analysis`: the median, the nearest-rank percentile).
 //! * **Prediction.** For each subject and condition, the fit of the first trial is simulated
 //!   with [`PREDICTION_SEEDS`] (seeds the fit never saw) and each simulation's measures are
 //!   compared with the person's second and third trials; the yardstick is the person's first
@@ -17,9 +18,9 @@
 
 use super::{Row, Settings};
 use crate::fit;
+use stance_common::measures::analysis;
 use stance_loop::core::Failure;
 use statrs::distribution::{ContinuousCDF, StudentsT};
-use statrs::statistics::{Data, Median, OrderStatistics};
 use std::collections::BTreeMap;
 
 /// The four conditions, in the report's order.
@@ -46,21 +47,16 @@ pub struct Quartiles {
     pub q3: f64,
 }
 
-/// The quartiles of the finite values of `v` (NaN when there are none).
+/// The quartiles of the finite values of `v` (NaN when there are none): the workspace's one
+/// median and one percentile (nearest rank), `stance_common::measures::analysis`.
 pub fn quartiles(v: &[f64]) -> Quartiles {
-    let finite: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
-    if finite.is_empty() {
-        return Quartiles {
-            q1: f64::NAN,
-            median: f64::NAN,
-            q3: f64::NAN,
-        };
-    }
-    let mut d = Data::new(finite);
+    let mut finite: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    let mut at = |q: f64| analysis::percentile(&mut finite, q).unwrap_or(f64::NAN);
+    let (q1, q3) = (at(0.25), at(0.75));
     Quartiles {
-        q1: d.lower_quartile(),
-        median: d.median(),
-        q3: d.upper_quartile(),
+        q1,
+        median: analysis::median(&mut finite).unwrap_or(f64::NAN),
+        q3,
     }
 }
 
