@@ -14,4 +14,5 @@ pub mod recording;
 pub mod report;
 pub mod reproduce;
 pub mod solve;
+pub mod spectrum;
 pub mod torque_map;

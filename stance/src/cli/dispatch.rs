@@ -164,7 +164,7 @@ fn fit_recording(a: FitCli) -> Result<(), Failure> {
         let stem = recording::Recording::stem_of(&recording);
         rundir::default_dir(&format!("fit-{stem}"))
     });
-    let r = fit::fit(&fit::FitRequest {
+    let req = fit::FitRequest {
         recording: &recording,
         template: &a.template,
         out: &out,
@@ -172,11 +172,25 @@ fn fit_recording(a: FitCli) -> Result<(), Failure> {
         seeds: a.seeds,
         max_evaluations: a.max_evaluations,
         progress: !a.json && std::io::IsTerminal::is_terminal(&std::io::stderr()),
-    })?;
+    };
+    let (r, whittle) = match a.method {
+        fit::Method::Measures => (fit::fit(&req)?, None),
+        fit::Method::Whittle => {
+            let (r, w) = fit::whittle::fit(&req)?;
+            (r, Some(w))
+        }
+    };
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&r).expect("plain data"));
+        let mut v = serde_json::to_value(&r).expect("plain data");
+        if let Some(w) = &whittle {
+            v["whittle"] = serde_json::to_value(w).expect("plain data");
+        }
+        println!("{}", serde_json::to_string_pretty(&v).expect("plain data"));
     } else {
         fit::print(&r);
+        if let Some(w) = &whittle {
+            fit::whittle::print(w);
+        }
         println!("fit directory: {}", out.display());
     }
     Ok(())
@@ -200,6 +214,7 @@ fn fit_population(a: FitCli, data: PathBuf) -> Result<(), Failure> {
             template: a.template,
             seeds: a.seeds,
             max_evaluations: a.max_evaluations,
+            method: a.method,
         },
         only: a.trials,
         out: out.clone(),
@@ -215,6 +230,7 @@ fn fit_population(a: FitCli, data: PathBuf) -> Result<(), Failure> {
             submit: a.submit,
         }),
         compare: a.compare,
+        whittle: a.whittle,
     })?;
     match outcome {
         Outcome::Table(t) => print_population(&t, &out, a.report.as_deref()),
@@ -243,7 +259,12 @@ fn collect_population(a: &FitCli) -> Result<(), Failure> {
         .collect
         .clone()
         .expect("clap: --collect when no RECORDING");
-    let c = population::collect_dir(&out, a.report.as_deref(), a.compare.as_deref())?;
+    let c = population::collect_dir(
+        &out,
+        a.report.as_deref(),
+        a.compare.as_deref(),
+        a.whittle.as_deref(),
+    )?;
     if c.missing.is_empty() {
         print_population(&c.table, &out, a.report.as_deref());
         return Ok(());

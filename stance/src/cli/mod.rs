@@ -337,6 +337,11 @@ pub struct FitCli {
     /// Most objective evaluations (about; Nelder-Mead iterations are capped at half).
     #[arg(long, default_value_t = fit::DEFAULT_EVALUATIONS)]
     pub max_evaluations: usize,
+    /// How the model is matched: `measures` (the six sway measures and the SDF, by
+    /// simulation) or `whittle` (the likelihood of the COP's power spectrum in closed form,
+    /// with standard errors and refits; lqg and lqr templates; docs/POPULATION.md).
+    #[arg(long, default_value = "measures")]
+    pub method: fit::Method,
     /// Print the result as JSON.
     #[arg(long)]
     pub json: bool,
@@ -388,6 +393,10 @@ pub struct FitCli {
     /// trials) to set beside these in the report.
     #[arg(long)]
     pub compare: Option<PathBuf>,
+    /// A data set: the population.json of `--method whittle` fits of the same trials, for
+    /// the report's section on how well one minute pins each parameter.
+    #[arg(long)]
+    pub whittle: Option<PathBuf>,
 }
 
 /// The arguments of `stance human`.

@@ -43,6 +43,7 @@
 
 mod objective;
 mod params;
+pub mod whittle;
 
 pub use objective::{Errors, Target, curve_lags, model_target, simulate_cop, target_of};
 pub use params::{PARAMS, apply};
@@ -59,6 +60,43 @@ use stance_common::scenario::{BodyConfig, ControllerKind};
 use stance_loop::core::Failure;
 use std::path::Path;
 use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// How a fit matches the model to a recording.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// The six sway measures and the SDF curve, by simulation ([`fit`]).
+    #[default]
+    Measures,
+    /// The Whittle likelihood of the COP's spectrum, in closed form ([`whittle::fit`]; lqg
+    /// and lqr templates).
+    Whittle,
+}
+
+impl Method {
+    /// The default (which tables and requests leave out).
+    pub fn is_measures(&self) -> bool {
+        *self == Method::Measures
+    }
+    /// As `--method` spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Measures => "measures",
+            Method::Whittle => "whittle",
+        }
+    }
+}
+
+impl std::str::FromStr for Method {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "measures" => Ok(Method::Measures),
+            "whittle" => Ok(Method::Whittle),
+            _ => Err(format!("`{s}`: expected `measures` or `whittle`")),
+        }
+    }
+}
 
 /// Objective evaluations of a fit by default: 5-45 s on this 2-core machine (most fits stop
 /// far earlier, when a restart no longer pays).
@@ -309,11 +347,18 @@ pub fn fit(req: &FitRequest<'_>) -> Result<FitResult, Failure> {
         seeds,
         scenario,
     };
-    write(req, &rec, &result)?;
+    write(req, &rec, &result, None)?;
     Ok(result)
 }
 
-fn write(req: &FitRequest<'_>, rec: &Recording, r: &FitResult) -> Result<(), Failure> {
+/// Writes `fitted.toml`, `fit.json` (with `extra` under `"whittle"`, for a Whittle fit) and
+/// `sdf-overlay.svg` into `req.out`.
+fn write(
+    req: &FitRequest<'_>,
+    rec: &Recording,
+    r: &FitResult,
+    extra: Option<serde_json::Value>,
+) -> Result<(), Failure> {
     let out = req.out;
     std::fs::create_dir_all(out).map_err(Failure::io(out))?;
     let header = format!(
@@ -337,7 +382,7 @@ fn write(req: &FitRequest<'_>, rec: &Recording, r: &FitResult) -> Result<(), Fai
         .zip(&r.values)
         .map(|(p, v)| json!({"name": p.name, "unit": p.unit, "value": v, "bounds": [p.lo, p.hi]}))
         .collect();
-    let v = json!({
+    let mut v = json!({
         "recording": rec.path,
         "column": rec.column,
         "template": req.template,
@@ -345,6 +390,9 @@ fn write(req: &FitRequest<'_>, rec: &Recording, r: &FitResult) -> Result<(), Fai
         "result": r,
         "curve_lags_s": curve_lags(),
     });
+    if let Some(e) = extra {
+        v["whittle"] = e;
+    }
     let path = out.join("fit.json");
     std::fs::write(&path, serde_json::to_string_pretty(&v).expect("plain data"))
         .map_err(Failure::io(&path))?;

@@ -20,12 +20,14 @@ const HEADINGS: [&str; 6] = [
 ];
 
 /// Writes `POPULATION.md` to `path` and its figures into `figures/` beside it; with
-/// `compare`, a section setting the fits of another template on the same trials beside these.
+/// `compare`, a section setting the fits of another template on the same trials beside these;
+/// with `whittle`, the section on identifiability from the Whittle fits of the same trials.
 pub fn document(
     table: &Table,
     settings: &Settings,
     path: &Path,
     compare: Option<&Table>,
+    whittle: Option<&Table>,
 ) -> Result<(), Failure> {
     let dir = path.parent().unwrap_or(Path::new("."));
     let figures = dir.join("figures");
@@ -34,7 +36,7 @@ pub fn document(
     let prediction = stats::predict(settings, &table.rows)?;
     let pooled = stats::predict_pooled(settings, &table.rows)?;
     let mut w = String::new();
-    intro(&mut w, table, &settings.data, compare);
+    intro(&mut w, table, &settings.data, compare, whittle.is_some());
     conditions_section(&mut w, &table.rows);
     parameters_section(&mut w, &table.rows);
     effects_section(&mut w, &table.rows);
@@ -48,6 +50,9 @@ pub fn document(
             &settings_of(other, &settings.data),
         )?;
     }
+    if let Some(wt) = whittle {
+        super::identify::section(&mut w, table, &prediction, wt, settings)?;
+    }
     let _ = writeln!(
         w,
         "![Mean velocity: fitted model against recording, per trial](figures/population-velocity.svg)\n"
@@ -55,14 +60,14 @@ pub fn document(
     std::fs::write(path, w).map_err(Failure::io(path))
 }
 
-fn intro(w: &mut String, table: &Table, data: &Path, compare: Option<&Table>) {
+fn intro(w: &mut String, table: &Table, data: &Path, compare: Option<&Table>, whittle: bool) {
     let n = table.rows.len();
     let subjects: std::collections::BTreeSet<&str> =
         table.rows.iter().map(|r| r.info.get("subject")).collect();
     let _ = writeln!(
         w,
         "# The model against a population\n\n\
-         Written by `stance fit {} --report POPULATION.md{}`{} (do not edit: `--table population.json` rewrites it from the table alone, and a test compares). \
+         Written by `stance fit {} --report POPULATION.md{}{}`{}{} (do not edit: `--table population.json` rewrites it from the table alone, and a test compares). \
          Recordings: {n} trials of {} subjects, 60 s at 100 Hz, eyes open or closed on a firm surface or on foam, \
          from the public data set of Santos, D. A. & Duarte, M. (2016), *A public data set of human balance \
          evaluations*, PeerJ 4:e2648, CC BY 4.0 (`{}`).\n\n\
@@ -75,10 +80,16 @@ fn intro(w: &mut String, table: &Table, data: &Path, compare: Option<&Table>) {
         } else {
             ""
         },
+        if whittle { " --whittle WTABLE" } else { "" },
         compare.map_or(String::new(), |c| format!(
             ", TABLE the population.json of the same command with `--template {}`",
             c.template
         )),
+        if whittle {
+            ", WTABLE that of the same command with `--method whittle`"
+        } else {
+            ""
+        },
         subjects.len(),
         data.display(),
         table.template,
@@ -507,5 +518,6 @@ pub fn settings_of(table: &Table, data: &Path) -> Settings {
         template: table.template.clone().into(),
         seeds: table.seeds,
         max_evaluations: table.max_evaluations,
+        method: table.method,
     }
 }

@@ -11,6 +11,7 @@
 //! times go to `timings.csv` beside it, not into the table or the report).
 
 mod document;
+mod identify;
 mod run;
 pub mod slurm;
 pub mod stats;
@@ -153,6 +154,8 @@ pub struct Settings {
     pub seeds: usize,
     /// Most objective evaluations per fit.
     pub max_evaluations: usize,
+    /// How each trial is fitted.
+    pub method: fit::Method,
 }
 
 impl Settings {
@@ -206,7 +209,11 @@ pub fn fit_trials(
             .map(|t| {
                 let rec = settings.recording(t);
                 let dir = trial_dir(out, t.trial());
-                let r = fit::fit(&settings.request(t, &rec, &dir)).map(|f| f.elapsed_s);
+                let req = settings.request(t, &rec, &dir);
+                let r = match settings.method {
+                    fit::Method::Measures => fit::fit(&req).map(|f| f.elapsed_s),
+                    fit::Method::Whittle => fit::whittle::fit(&req).map(|(f, _)| f.elapsed_s),
+                };
                 let n = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
                 match &r {
                     Ok(s) => eprintln!(
@@ -258,6 +265,9 @@ pub struct Row {
     /// The fit's wall time, s: machine-dependent, so kept out of the table's files.
     #[serde(skip)]
     pub elapsed_s: f64,
+    /// A Whittle fit's standard errors, correlations and refits.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub identifiability: Option<fit::whittle::Identifiability>,
 }
 
 impl Row {
@@ -312,6 +322,13 @@ fn row_of(out: &Path, t: &TrialInfo) -> Result<Row, Failure> {
             .as_u64()
             .ok_or_else(|| bad("result.evaluations"))?,
         elapsed_s: r["elapsed_s"].as_f64().unwrap_or(f64::NAN),
+        identifiability: match v.get("whittle") {
+            Some(w) => Some(
+                serde_json::from_value(w["identifiability"].clone())
+                    .map_err(|e| bad(&format!("whittle.identifiability ({e})")))?,
+            ),
+            None => None,
+        },
     })
 }
 
@@ -338,6 +355,9 @@ pub struct Table {
     pub seeds: usize,
     /// Most evaluations per fit.
     pub max_evaluations: usize,
+    /// How the trials were fitted (left out for the measures fit).
+    #[serde(default, skip_serializing_if = "fit::Method::is_measures")]
+    pub method: fit::Method,
     /// The parameters' names, in the rows' `values` order.
     pub parameters: Vec<String>,
     /// One per trial, in `trials.csv`'s order.
@@ -351,6 +371,7 @@ impl Table {
             template: settings.template.display().to_string(),
             seeds: settings.seeds,
             max_evaluations: settings.max_evaluations,
+            method: settings.method,
             parameters: PARAMS.iter().map(|p| p.name.to_string()).collect(),
             rows,
         }

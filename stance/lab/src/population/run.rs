@@ -31,6 +31,9 @@ pub struct PopulationRequest {
     pub slurm: Option<SlurmOptions>,
     /// A table of another template's fits to set beside these in the report (`--compare`).
     pub compare: Option<PathBuf>,
+    /// A table of Whittle fits of the same trials, for the report's identifiability section
+    /// (`--whittle`).
+    pub whittle: Option<PathBuf>,
 }
 
 /// `request.json` of a population's output directory: the data set, the template, the fit's
@@ -45,6 +48,9 @@ pub struct Manifest {
     pub seeds: usize,
     /// Most evaluations per fit.
     pub max_evaluations: usize,
+    /// How each trial is fitted (left out for the measures fit).
+    #[serde(default, skip_serializing_if = "crate::fit::Method::is_measures")]
+    pub method: crate::fit::Method,
     /// The trials, in `trials.csv`'s order.
     pub trials: Vec<String>,
 }
@@ -71,6 +77,7 @@ impl Manifest {
             template: self.template.clone(),
             seeds: self.seeds,
             max_evaluations: self.max_evaluations,
+            method: self.method,
         }
     }
     fn write(&self, out: &Path) -> Result<(), Failure> {
@@ -106,7 +113,8 @@ pub fn run(req: &PopulationRequest) -> Result<Outcome, Failure> {
             .clone()
             .unwrap_or_else(|| req.out.join("POPULATION.md"));
         let other = req.compare.as_deref().map(Table::load).transpose()?;
-        document(&table, &settings, &report, other.as_ref())?;
+        let whittle = req.whittle.as_deref().map(Table::load).transpose()?;
+        document(&table, &settings, &report, other.as_ref(), whittle.as_ref())?;
         return Ok(Outcome::Table(table));
     }
     let trials = trials(&req.settings.data, req.only.as_deref())?;
@@ -119,6 +127,7 @@ pub fn run(req: &PopulationRequest) -> Result<Outcome, Failure> {
         template: req.settings.template.clone(),
         seeds: req.settings.seeds,
         max_evaluations: req.settings.max_evaluations,
+        method: req.settings.method,
         trials: trials.iter().map(|t| t.trial().to_string()).collect(),
     };
     manifest.write(&req.out)?;
@@ -132,7 +141,12 @@ pub fn run(req: &PopulationRequest) -> Result<Outcome, Failure> {
         return Ok(Outcome::Submitted { script, job });
     }
     fit_trials(&req.settings, &trials, &req.out, req.jobs)?;
-    let c = collect_dir(&req.out, req.report.as_deref(), req.compare.as_deref())?;
+    let c = collect_dir(
+        &req.out,
+        req.report.as_deref(),
+        req.compare.as_deref(),
+        req.whittle.as_deref(),
+    )?;
     if !c.missing.is_empty() {
         return Err(Failure::runtime(describe_missing(&req.out, &c)));
     }
@@ -180,6 +194,7 @@ pub fn collect_dir(
     out: &Path,
     report: Option<&Path>,
     compare: Option<&Path>,
+    whittle: Option<&Path>,
 ) -> Result<Collected, Failure> {
     let manifest = Manifest::load(out)?;
     let settings = manifest.settings();
@@ -198,7 +213,8 @@ pub fn collect_dir(
             table.write(&dir)?;
         }
         let other = compare.map(Table::load).transpose()?;
-        document(&table, &settings, &report, other.as_ref())?;
+        let whittle = whittle.map(Table::load).transpose()?;
+        document(&table, &settings, &report, other.as_ref(), whittle.as_ref())?;
     }
     Ok(Collected {
         table,

@@ -109,12 +109,17 @@ pub fn write_array(
     }
     let script = format!(
         "{head}set -eu\ncase \"$SLURM_ARRAY_TASK_ID\" in\n{cases}  *) echo \"no task $SLURM_ARRAY_TASK_ID\" >&2; exit 2 ;;\nesac\n\
-         exec {} fit {} --trials \"$TRIALS\" --template {} --seeds {} --max-evaluations {} --jobs {} --fits-only --out {}\n",
+         exec {} fit {} --trials \"$TRIALS\" --template {} --seeds {} --max-evaluations {}{} --jobs {} --fits-only --out {}\n",
         quoted(&stance),
         quoted(&manifest.data),
         quoted(&manifest.template),
         manifest.seeds,
         manifest.max_evaluations,
+        if manifest.method.is_measures() {
+            String::new()
+        } else {
+            format!(" --method {}", manifest.method.name())
+        },
         opts.cpus_per_task,
         quoted(out),
     );
