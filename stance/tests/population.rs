@@ -74,9 +74,9 @@ fn a_subset_of_trials_fits_to_the_committed_tables_rows() {
     std::fs::remove_dir_all(&out).ok();
 }
 
-/// docs/POPULATION.md and its figure, rewritten from docs/population.json and the MPC
-/// template's docs/population-mpc.json alone (the predictions' simulations included), are the
-/// committed files byte for byte.
+/// docs/POPULATION.md and its figure, rewritten from docs/population.json, the MPC
+/// template's docs/population-mpc.json and the Whittle fits' docs/population-whittle.json alone
+/// (the predictions' simulations included), are the committed files byte for byte.
 #[test]
 fn the_population_report_regenerates_byte_for_byte_from_its_table() {
     let root = repo_root();
@@ -89,6 +89,8 @@ fn the_population_report_regenerates_byte_for_byte_from_its_table() {
         "docs/population.json",
         "--compare",
         "docs/population-mpc.json",
+        "--whittle",
+        "docs/population-whittle.json",
         "--report",
         report.to_str().unwrap(),
     ]);
@@ -129,6 +131,54 @@ fn an_mpc_fit_equals_its_row_of_the_committed_mpc_table() {
     let here = rows(&out.join("population.json"));
     let committed = rows(&root.join("docs/population-mpc.json"));
     assert_eq!(Some(&here["BDS00001"]), committed.get("BDS00001"));
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// The Whittle fit of one trial (`--method whittle`: the spectrum's likelihood, its standard
+/// errors, correlations and refits) equals its row of docs/population-whittle.json, and its
+/// fit.json says so: the method's table is the README command's, not edited.
+#[test]
+fn a_whittle_fit_equals_its_row_of_the_committed_whittle_table() {
+    let root = repo_root();
+    let out = tmp("population-whittle-subset");
+    ok(&at_root(&[
+        "fit",
+        "data/population",
+        "--method",
+        "whittle",
+        "--trials",
+        "BDS00010",
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    let here = rows(&out.join("population.json"));
+    let committed = rows(&root.join("docs/population-whittle.json"));
+    assert_eq!(Some(&here["BDS00010"]), committed.get("BDS00010"));
+    let id = &here["BDS00010"]["identifiability"];
+    assert_eq!(id["se_log"].as_array().unwrap().len(), 7, "{id}");
+    assert_eq!(json(&out.join("population.json"))["method"], "whittle");
+    let fit = json(&out.join("trials/BDS00010/fit.json"));
+    assert!(fit["whittle"]["neg_log_likelihood"].is_f64(), "{fit}");
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// A Whittle fit of a template that is not linear is refused, naming the field.
+#[test]
+fn a_whittle_fit_of_an_mpc_template_is_refused_naming_the_field() {
+    let out = tmp("population-whittle-mpc");
+    let r = at_root(&[
+        "fit",
+        "data/population/BDS00010.csv.gz",
+        "--method",
+        "whittle",
+        "--template",
+        "scenarios/quiet-standing-mpc.toml",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(err.contains("[controller] kind = Mpc"), "{err}");
     std::fs::remove_dir_all(&out).ok();
 }
 
