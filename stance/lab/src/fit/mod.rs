@@ -145,6 +145,67 @@ impl CostFunction for &Problem<'_> {
     }
 }
 
+/// How [`restarted_nelder_mead`] searches.
+pub(crate) struct Restarts<'a> {
+    /// Most rounds (the first and its restarts).
+    pub rounds: usize,
+    /// Nelder-Mead's tolerance on the standard deviation of the simplex's costs.
+    pub sd_tolerance: f64,
+    /// Whether a round's gain, with the best cost after it, is too small for another.
+    pub enough: &'a dyn Fn(f64, f64) -> bool,
+}
+
+/// Nelder-Mead (argmin's) from `z0`, restarted from its best point with a simplex half as
+/// large (the first of side 0.7 in the log parameters) while a round still gains and
+/// evaluations remain (`remaining()`): a restart escapes a collapsed simplex. Each iteration
+/// costs one to (n + 2) evaluations, two on average. The best point and its cost.
+pub(crate) fn restarted_nelder_mead<P>(
+    problem: P,
+    z0: Vec<f64>,
+    how: &Restarts<'_>,
+    remaining: &dyn Fn() -> usize,
+) -> Result<(Vec<f64>, f64), Failure>
+where
+    P: CostFunction<Param = Vec<f64>, Output = f64> + Copy,
+{
+    let mut best = z0;
+    let mut best_cost = f64::INFINITY;
+    let mut step = 0.7;
+    for _round in 0..how.rounds {
+        let left = remaining();
+        if left < 4 * best.len() {
+            break;
+        }
+        let mut simplex = vec![best.clone()];
+        for i in 0..best.len() {
+            let mut v = best.clone();
+            v[i] += step;
+            simplex.push(v);
+        }
+        let solver = NelderMead::new(simplex)
+            .with_sd_tolerance(how.sd_tolerance)
+            .map_err(|e| Failure::runtime(format!("Nelder-Mead: {e}")))?;
+        let res = Executor::new(problem, solver)
+            .configure(|st| st.max_iters((left / 2) as u64))
+            .run()
+            .map_err(|e| Failure::runtime(format!("stance fit: {e}")))?;
+        let cost = res.state().get_best_cost();
+        let Some(p) = res.state().get_best_param().cloned() else {
+            break;
+        };
+        let gain = best_cost - cost;
+        if cost < best_cost {
+            best = p;
+            best_cost = cost;
+        }
+        if gain.is_finite() && (how.enough)(gain, best_cost) {
+            break;
+        }
+        step *= 0.5;
+    }
+    Ok((best, best_cost))
+}
+
 /// What `stance fit` was asked.
 pub struct FitRequest<'a> {
     /// The recording.
@@ -288,46 +349,20 @@ pub fn fit(req: &FitRequest<'_>) -> Result<FitResult, Failure> {
         evaluations: &evaluations,
         bar: &bar,
     };
-    // Nelder-Mead, restarted from its best point with a smaller simplex while that still
-    // pays and evaluations remain (a restart escapes a collapsed simplex).
-    let mut best: Vec<f64> = start(&template).iter().map(|v| v.ln()).collect();
-    let mut best_cost = f64::INFINITY;
-    let mut step = 0.7;
-    for _round in 0..4 {
-        let remaining = req
-            .max_evaluations
-            .saturating_sub(evaluations.load(Ordering::Relaxed));
-        if remaining < 4 * PARAMS.len() {
-            break;
-        }
-        let mut simplex = vec![best.clone()];
-        for i in 0..best.len() {
-            let mut v = best.clone();
-            v[i] += step;
-            simplex.push(v);
-        }
-        let solver = NelderMead::new(simplex)
-            .with_sd_tolerance(1e-4)
-            .map_err(|e| Failure::runtime(format!("Nelder-Mead: {e}")))?;
-        // Each iteration costs one to (n + 2) evaluations, two on average.
-        let res = Executor::new(&problem, solver)
-            .configure(|st| st.max_iters((remaining / 2) as u64))
-            .run()
-            .map_err(|e| Failure::runtime(format!("stance fit: {e}")))?;
-        let cost = res.state().get_best_cost();
-        let Some(p) = res.state().get_best_param().cloned() else {
-            break;
-        };
-        let gain = best_cost - cost;
-        if cost < best_cost {
-            best = p;
-            best_cost = cost;
-        }
-        if gain.is_finite() && gain < 1e-3 * best_cost.max(1e-9) {
-            break;
-        }
-        step *= 0.5;
-    }
+    let z0: Vec<f64> = start(&template).iter().map(|v| v.ln()).collect();
+    let (best, _) = restarted_nelder_mead(
+        &problem,
+        z0,
+        &Restarts {
+            rounds: 4,
+            sd_tolerance: 1e-4,
+            enough: &|gain, best| gain < 1e-3 * best.max(1e-9),
+        },
+        &|| {
+            req.max_evaluations
+                .saturating_sub(evaluations.load(Ordering::Relaxed))
+        },
+    )?;
     bar.finish_and_clear();
     let (values, _) = natural(&best);
     let mut scenario = apply(&template, &values);

@@ -21,8 +21,7 @@
 use super::params::start;
 use super::{PARAMS, apply, natural, prepare};
 use crate::spectrum::{ClosedLoop, periodogram};
-use argmin::core::{CostFunction, Executor, State};
-use argmin::solver::neldermead::NelderMead;
+use argmin::core::CostFunction;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 use stance_common::Scenario;
@@ -109,7 +108,22 @@ struct Problem<'a> {
     budget: usize,
 }
 
-impl Problem<'_> {
+impl<'a> Problem<'a> {
+    /// The problem of `cop_m` under `template`, at most `budget` evaluations per start.
+    fn new(template: &'a Scenario, cop_m: &[f64], budget: usize) -> Problem<'a> {
+        let omega_max = 2.0 * std::f64::consts::PI * WHITTLE_MAX_HZ * template.dt_s;
+        let (periodogram, kappa) = periodogram(cop_m, omega_max);
+        Problem {
+            template,
+            periodogram,
+            n: cop_m.len(),
+            omega_max,
+            kappa,
+            evaluations: std::cell::Cell::new(0),
+            budget,
+        }
+    }
+
     /// `ln S_j` at natural parameter values `p`; `None` where the loop has no finite spectrum
     /// or the template cannot be built (a DARE that does not converge).
     fn log_spectrum(&self, p: &[f64]) -> Option<Vec<f64>> {
@@ -144,46 +158,24 @@ impl CostFunction for &Problem<'_> {
     }
 }
 
-/// Nelder-Mead from `z0` with restarts from its best, as the measures fit runs it.
+/// Nelder-Mead from `z0` with restarts from its best, as the measures fit runs it (more
+/// rounds, a tighter tolerance: an evaluation costs milliseconds).
 fn minimise(problem: &Problem<'_>, z0: Vec<f64>) -> Result<(Vec<f64>, f64), Failure> {
-    let mut best = z0;
-    let mut best_cost = f64::INFINITY;
-    let mut step = 0.7;
     let first = problem.evaluations.get();
-    for _round in 0..6 {
-        let used = problem.evaluations.get() - first;
-        let remaining = problem.budget.saturating_sub(used);
-        if remaining < 4 * PARAMS.len() {
-            break;
-        }
-        let mut simplex = vec![best.clone()];
-        for i in 0..best.len() {
-            let mut v = best.clone();
-            v[i] += step;
-            simplex.push(v);
-        }
-        let solver = NelderMead::new(simplex)
-            .with_sd_tolerance(1e-6)
-            .map_err(|e| Failure::runtime(format!("Nelder-Mead: {e}")))?;
-        let res = Executor::new(problem, solver)
-            .configure(|st| st.max_iters((remaining / 2) as u64))
-            .run()
-            .map_err(|e| Failure::runtime(format!("stance fit --method whittle: {e}")))?;
-        let cost = res.state().get_best_cost();
-        let Some(p) = res.state().get_best_param().cloned() else {
-            break;
-        };
-        let gain = best_cost - cost;
-        if cost < best_cost {
-            best = p;
-            best_cost = cost;
-        }
-        if gain.is_finite() && gain < 1e-3 {
-            break;
-        }
-        step *= 0.5;
-    }
-    Ok((best, best_cost))
+    super::restarted_nelder_mead(
+        problem,
+        z0,
+        &super::Restarts {
+            rounds: 6,
+            sd_tolerance: 1e-6,
+            enough: &|gain, _| gain < 1e-3,
+        },
+        &|| {
+            problem
+                .budget
+                .saturating_sub(problem.evaluations.get() - first)
+        },
+    )
 }
 
 /// The other starts: the first start's logs moved by ±1, parameter `i` of refit `r` with the
@@ -212,17 +204,7 @@ pub fn fit_spectrum(
     opts: &WhittleOptions,
 ) -> Result<WhittleFit, Failure> {
     ClosedLoop::new(template)?;
-    let omega_max = 2.0 * std::f64::consts::PI * WHITTLE_MAX_HZ * template.dt_s;
-    let (pg, kappa) = periodogram(cop_m, omega_max);
-    let problem = Problem {
-        template,
-        periodogram: pg,
-        n: cop_m.len(),
-        omega_max,
-        kappa,
-        evaluations: std::cell::Cell::new(0),
-        budget: opts.evaluations,
-    };
+    let problem = Problem::new(template, cop_m, opts.evaluations);
     let z0: Vec<f64> = start(template).iter().map(|v| v.ln()).collect();
     let mut runs = vec![minimise(&problem, z0.clone())?];
     for z in other_starts(&z0, opts.refits) {
@@ -239,7 +221,7 @@ pub fn fit_spectrum(
         values,
         neg_log_likelihood: lb,
         frequencies: problem.periodogram.len(),
-        kappa,
+        kappa: problem.kappa,
         evaluations: problem.evaluations.get(),
         identifiability,
     })
@@ -434,18 +416,7 @@ pub fn print(w: &WhittleFit) {
 
 /// `ℓ` of `cop_m` under `template` at natural values `p` (what the fit minimises).
 pub fn neg_log_likelihood(template: &Scenario, cop_m: &[f64], p: &[f64]) -> f64 {
-    let omega_max = 2.0 * std::f64::consts::PI * WHITTLE_MAX_HZ * template.dt_s;
-    let (pg, kappa) = periodogram(cop_m, omega_max);
-    let problem = Problem {
-        template,
-        periodogram: pg,
-        n: cop_m.len(),
-        omega_max,
-        kappa,
-        evaluations: std::cell::Cell::new(0),
-        budget: 0,
-    };
-    problem.objective(&p.iter().map(|v| v.ln()).collect::<Vec<_>>())
+    Problem::new(template, cop_m, 0).objective(&p.iter().map(|v| v.ln()).collect::<Vec<_>>())
 }
 
 #[cfg(test)]

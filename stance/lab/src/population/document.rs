@@ -376,6 +376,22 @@ fn compare_section(
         "| | `{}` | `{}` |\n|---|---|---|",
         table.template, other.template
     );
+    side_by_side(w, &mine, theirs, (&p_mine, &p_theirs));
+    compare_parameters(w, &mine, theirs);
+    compare_verdict(w, table, other, &mine, (p_mine.ratio(), p_theirs.ratio()));
+    Ok(())
+}
+
+/// The rows two sets of fits of the same trials share in a side-by-side table (`mine` and
+/// their prediction `pm` in the first column, `theirs` and `pt` in the second): the share
+/// within every target per condition, the prediction ratio, the condition effects on mean
+/// velocity beside the recordings', the prediction runs that fell.
+pub(super) fn side_by_side(
+    w: &mut String,
+    mine: &[Row],
+    theirs: &[Row],
+    (pm, pt): (&Prediction, &Prediction),
+) {
     for c in CONDITIONS {
         let share = |rows: &[Row]| {
             let rs: Vec<&Row> = rows.iter().filter(|r| r.info.condition() == c).collect();
@@ -388,38 +404,35 @@ fn compare_section(
         let _ = writeln!(
             w,
             "| within every target, {c} | {} | {} |",
-            share(&mine),
+            share(mine),
             share(theirs)
         );
     }
     let _ = writeln!(
         w,
         "| prediction ratio ({} groups) | {:.3} | {:.3} |",
-        p_theirs.groups,
-        p_mine.ratio(),
-        p_theirs.ratio()
+        pt.groups,
+        pm.ratio(),
+        pt.ratio()
     );
     for e in Effect::ALL {
         let _ = writeln!(
             w,
             "| mean velocity {} (recordings {:.2}) | {:.2} | {:.2} |",
             e.label(),
-            stats::velocity_ratio(&mine, e, false),
-            stats::velocity_ratio(&mine, e, true),
+            stats::velocity_ratio(mine, e, false),
+            stats::velocity_ratio(mine, e, true),
             stats::velocity_ratio(theirs, e, true)
         );
     }
     let _ = writeln!(
         w,
         "| prediction simulations that fell | {} of {} | {} of {} |",
-        p_mine.fallen,
-        p_mine.groups * PREDICTION_SEEDS.len(),
-        p_theirs.fallen,
-        p_theirs.groups * PREDICTION_SEEDS.len()
+        pm.fallen,
+        pm.groups * PREDICTION_SEEDS.len(),
+        pt.fallen,
+        pt.groups * PREDICTION_SEEDS.len()
     );
-    compare_parameters(w, &mine, theirs);
-    compare_verdict(w, table, other, &mine, (p_mine.ratio(), p_theirs.ratio()));
-    Ok(())
 }
 
 /// The rows of the comparison's table: evaluations and the parameters' medians.

@@ -3,7 +3,7 @@
 //! one minute of sway pins of each parameter (Fisher standard errors, refits from other
 //! starts, correlations), and which of the two methods predicts the person better.
 
-use super::stats::{self, CONDITIONS, Effect, PREDICTION_SEEDS, Prediction};
+use super::stats::{self, Prediction};
 use super::{Row, Settings, Table};
 use crate::fit::PARAMS;
 use crate::fit::whittle::{REFITS, WHITTLE_MAX_HZ};
@@ -78,47 +78,7 @@ fn methods_table(
     (pm, pw): (&Prediction, &Prediction),
 ) {
     let _ = writeln!(w, "| | measures fit | Whittle fit |\n|---|---|---|");
-    for c in CONDITIONS {
-        let share = |rows: &[Row]| {
-            let rs: Vec<&Row> = rows.iter().filter(|r| r.info.condition() == c).collect();
-            format!(
-                "{} of {}",
-                rs.iter().filter(|r| r.all_within()).count(),
-                rs.len()
-            )
-        };
-        let _ = writeln!(
-            w,
-            "| within every target, {c} | {} | {} |",
-            share(mine),
-            share(theirs)
-        );
-    }
-    let _ = writeln!(
-        w,
-        "| prediction ratio ({} groups) | {:.3} | {:.3} |",
-        pw.groups,
-        pm.ratio(),
-        pw.ratio()
-    );
-    for e in Effect::ALL {
-        let _ = writeln!(
-            w,
-            "| mean velocity {} (recordings {:.2}) | {:.2} | {:.2} |",
-            e.label(),
-            stats::velocity_ratio(mine, e, false),
-            stats::velocity_ratio(mine, e, true),
-            stats::velocity_ratio(theirs, e, true)
-        );
-    }
-    let _ = writeln!(
-        w,
-        "| prediction simulations that fell | {} of {} | {} of {} |",
-        pm.fallen,
-        pm.groups * PREDICTION_SEEDS.len(),
-        pw.fallen,
-        pw.groups * PREDICTION_SEEDS.len()
-    );
+    super::document::side_by_side(w, mine, theirs, (pm, pw));
     let mean_evals = |rows: &[Row]| {
         rows.iter().map(|r| r.evaluations as f64).sum::<f64>() / rows.len().max(1) as f64
     };
