@@ -95,6 +95,7 @@ const RULE: [(&str, &[&str]); 12] = [
         &[
             "stance-common",
             "stance-plant",
+            "stance-estimator",
             "stance-controller",
             "stance-loop",
         ],
