@@ -435,16 +435,18 @@ pub(super) fn side_by_side(
     );
 }
 
+/// The mean of the fits' evaluations.
+pub(super) fn mean_evaluations(rows: &[Row]) -> f64 {
+    rows.iter().map(|r| r.evaluations as f64).sum::<f64>() / rows.len().max(1) as f64
+}
+
 /// The rows of the comparison's table: evaluations and the parameters' medians.
 fn compare_parameters(w: &mut String, mine: &[Row], theirs: &[Row]) {
-    let mean_evals = |rows: &[Row]| {
-        rows.iter().map(|r| r.evaluations as f64).sum::<f64>() / rows.len().max(1) as f64
-    };
     let _ = writeln!(
         w,
         "| objective evaluations per fit, mean | {:.0} | {:.0} |",
-        mean_evals(mine),
-        mean_evals(theirs)
+        mean_evaluations(mine),
+        mean_evaluations(theirs)
     );
     for (k, p) in PARAMS.iter().enumerate() {
         let med = |rows: &[Row]| {

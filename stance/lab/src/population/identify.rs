@@ -79,14 +79,11 @@ fn methods_table(
 ) {
     let _ = writeln!(w, "| | measures fit | Whittle fit |\n|---|---|---|");
     super::document::side_by_side(w, mine, theirs, (pm, pw));
-    let mean_evals = |rows: &[Row]| {
-        rows.iter().map(|r| r.evaluations as f64).sum::<f64>() / rows.len().max(1) as f64
-    };
     let _ = writeln!(
         w,
         "| evaluations per fit, mean (a simulation of 2 seeds; a spectrum) | {:.0} | {:.0} |\n",
-        mean_evals(mine),
-        mean_evals(theirs)
+        super::document::mean_evaluations(mine),
+        super::document::mean_evaluations(theirs)
     );
 }
 
