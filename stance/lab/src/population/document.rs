@@ -288,48 +288,58 @@ fn prediction_section(w: &mut String, p: &Prediction, pooled: &Prediction) {
          against the person's second and third trials in that condition; the yardstick is the person's first trial \
          against the same two. Distances in target units (1: the edge of a fit's target; `|ln ratio| / ln 1.25` for \
          RMS, mean velocity and D_s, `|difference| / 0.08` for H_s, `|ln ratio| / ln 1.5` for Δt_c); medians over \
-         measures, subjects and conditions ({} groups). *Pooled*: the first trial's fitted parameters shrunk toward \
-         the other subjects' fits in the same condition (each log parameter by `w = σ_b² / (σ_b² + σ_w²)`, the share \
-         of the between-subject variance, both from the other subjects' fits: an empirical-Bayes predictor that uses \
-         no trial of the person but the first).\n\n\
-         | | model → other trials | pooled model → other trials | first trial → other trials | ratio | pooled ratio |\n|---|---|---|---|---|---|\n\
-         | **all** | {:.3} | {:.3} | {:.3} | **{:.3}** | **{:.3}** |",
+         measures, subjects and conditions ({} groups). *The model's expectation*: its measures averaged over the \
+         seeds (the geometric mean for the ratios, the mean for H_s), the model's prediction of a trial. *Each \
+         simulation*: every seed's measures on their own, a trial of the model against a trial of the person. \
+         *Pooled*: the first trial's fitted parameters shrunk toward the other subjects' fits in the same condition \
+         (each log parameter by `w = σ_b² / (σ_b² + σ_w²)`, the share of the between-subject variance, both from the \
+         other subjects' fits: an empirical-Bayes predictor that uses no trial of the person but the first), its \
+         expectation.\n\n\
+         | | first trial → other trials | model's expectation → | ratio | each simulation → | ratio | pooled expectation → | ratio |\n\
+         |---|---|---|---|---|---|---|---|",
         p.groups,
-        p.model,
-        pooled.model,
-        p.person,
-        p.ratio(),
-        pooled.ratio()
     );
+    let row =
+        |w: &mut String, name: &str, d: &stats::Distances, q: &stats::Distances, bold: bool| {
+            let b = if bold { "**" } else { "" };
+            let _ = writeln!(
+                w,
+                "| {b}{name}{b} | {:.3} | {:.3} | {b}{:.3}{b} | {:.3} | {:.3} | {:.3} | {:.3} |",
+                d.person,
+                d.expected,
+                d.expected_ratio(),
+                d.model,
+                d.ratio(),
+                q.expected,
+                q.expected / d.person
+            );
+        };
+    row(w, "all", &p.all, &pooled.all, true);
     let names = ["RMS", "mean vel.", "D_s", "H_s", "Δt_c"];
-    for ((n, (m, q)), (pm, _)) in names.iter().zip(&p.per_measure).zip(&pooled.per_measure) {
-        let _ = writeln!(
-            w,
-            "| {n} | {m:.3} | {pm:.3} | {q:.3} | {:.3} | {:.3} |",
-            m / q,
-            pm / q
-        );
+    for ((n, d), q) in names.iter().zip(&p.per_measure).zip(&pooled.per_measure) {
+        row(w, n, d, q, false);
     }
-    for ((c, m, q), (_, pm, _)) in p.per_condition.iter().zip(&pooled.per_condition) {
-        let _ = writeln!(
-            w,
-            "| {c} | {m:.3} | {pm:.3} | {q:.3} | {:.3} | {:.3} |",
-            m / q,
-            pm / q
-        );
+    for ((c, d), (_, q)) in p.per_condition.iter().zip(&pooled.per_condition) {
+        row(w, c, d, q, false);
     }
     let _ = writeln!(
         w,
         "\nThe fitted models' own repeatability, the same distance between two of their simulations (every pair of the \
          four seeds, median over measures and groups): **{:.3}**, against the person's {:.3} between their first trial \
          and the others. With the two alike, a fit that reproduces its trial exactly also reproduces that trial's own \
-         deviation from the person, and its simulations add a deviation of their own: such a fit is about √(3/2) ≈ 1.22 \
-         times as far from the person's next trials as their first trial is.",
-        p.model_self, p.person
+         deviation from the person, and each simulation adds a deviation of its own: such a fit's simulations are \
+         about √(3/2) ≈ 1.22 times as far from the person's next trials as the first trial is, whatever the model. \
+         Averaging over the seeds removes most of the second deviation: the expectation of such a fit is about as far \
+         as the first trial (√((2 + 1/{}) / 2) ≈ {:.2} times).",
+        p.model_self,
+        p.all.person,
+        PREDICTION_SEEDS.len(),
+        ((2.0 + 1.0 / PREDICTION_SEEDS.len() as f64) / 2.0).sqrt()
     );
     let _ = writeln!(
         w,
-        "\nPrediction simulations that fell: {} of {} (pooled: {}); each counts as {} target units from every trial.",
+        "\nPrediction simulations that fell: {} of {} (pooled: {}); each counts as {} target units from every trial, and \
+         a model that falls with any seed has no expectation (the same distance).",
         p.fallen,
         p.groups * PREDICTION_SEEDS.len(),
         pooled.fallen,
@@ -362,13 +372,14 @@ fn compare_section(
         w,
         "## Against the template `{}`\n\n\
          The same {} trials fitted with `{}` (at most {} evaluations), beside this report's fits of them \
-         (`{}`; over all {} trials its prediction ratio is {:.3}).\n",
+         (`{}`; over all {} trials its prediction ratio is {:.3}, its simulations' {:.3}).\n",
         other.template,
         theirs.len(),
         other.template,
         other.max_evaluations,
         table.template,
         table.rows.len(),
+        prediction.expected_ratio(),
         prediction.ratio()
     );
     let _ = writeln!(
@@ -378,7 +389,13 @@ fn compare_section(
     );
     side_by_side(w, &mine, theirs, (&p_mine, &p_theirs));
     compare_parameters(w, &mine, theirs);
-    compare_verdict(w, table, other, &mine, (p_mine.ratio(), p_theirs.ratio()));
+    compare_verdict(
+        w,
+        table,
+        other,
+        &mine,
+        (p_mine.expected_ratio(), p_theirs.expected_ratio()),
+    );
     Ok(())
 }
 
@@ -410,8 +427,11 @@ pub(super) fn side_by_side(
     }
     let _ = writeln!(
         w,
-        "| prediction ratio ({} groups) | {:.3} | {:.3} |",
+        "| prediction ratio ({} groups), the model's expectation | {:.3} | {:.3} |\n\
+         | prediction ratio, each simulation | {:.3} | {:.3} |",
         pt.groups,
+        pm.expected_ratio(),
+        pt.expected_ratio(),
         pm.ratio(),
         pt.ratio()
     );
@@ -479,7 +499,7 @@ fn compare_verdict(w: &mut String, table: &Table, other: &Table, mine: &[Row], (
     let _ = writeln!(
         w,
         "\nIn words: on these {} trials the fits of `{}` are within every target in {} and those of `{}` in {}; \
-         the fitted `{}` predicts the person's next trials {verdict} the fitted `{}` (ratio {b:.3} against {a:.3}).\n",
+         the fitted `{}` predicts the person's next trials {verdict} the fitted `{}` (ratio of the expectations {b:.3} against {a:.3}).\n",
         other.rows.len(),
         table.template,
         within(mine),

@@ -199,9 +199,10 @@ fn verdict(w: &mut String, theirs: &[Row], (pm, pw): (&Prediction, &Prediction))
         .iter()
         .filter(|i| i.refits_at_best == i.refits.len())
         .count();
-    let better = if (pw.ratio() / pm.ratio() - 1.0).abs() <= 0.05 {
+    let (a, b) = (pm.expected_ratio(), pw.expected_ratio());
+    let better = if (b / a - 1.0).abs() <= 0.05 {
         "as well as (within 5 %)"
-    } else if pw.ratio() < pm.ratio() {
+    } else if b < a {
         "better than"
     } else {
         "worse than"
@@ -219,14 +220,12 @@ fn verdict(w: &mut String, theirs: &[Row], (pm, pw): (&Prediction, &Prediction))
         w,
         "In words: one minute of AP sway pins {} to a factor {PINNED_FACTOR} in most fits{rest}. \
          In {single} of {} fits every refit from another start reaches the same likelihood. The Whittle fit predicts \
-         the person's next trials {better} the measures fit (ratio {:.3} against {:.3}).\n",
+         the person's next trials {better} the measures fit (ratio of the expectations {b:.3} against {a:.3}).\n",
         if well.is_empty() {
             "no parameter".to_string()
         } else {
             well.join(", ")
         },
         ids.len(),
-        pw.ratio(),
-        pm.ratio()
     );
 }

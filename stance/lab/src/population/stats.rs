@@ -14,7 +14,10 @@
 //!   trial against the same two. A distance is in target units: `|ln(a/b)| / ln 1.25` for RMS,
 //!   mean velocity and D_s, `|a − b| / 0.08` for H_s, `|ln(a/b)| / ln 1.5` for Δt_c (so 1 is
 //!   the edge of the fit's target). The ratio is the median of the model's distances over the
-//!   median of the person's, both over measures, subjects and conditions.
+//!   median of the person's, both over measures, subjects and conditions: of the model's
+//!   expectation (its measures averaged over the seeds, [`expectation`]: its prediction of a
+//!   trial) and of each simulation on its own (a trial of the model against one of the person,
+//!   which even an exact fit of the first trial puts near √(3/2) of the person's distance).
 
 use super::{Row, Settings};
 use crate::fit;
@@ -194,36 +197,75 @@ pub fn distance(i: usize, a: f64, b: f64) -> f64 {
     }
 }
 
+/// Medians of distances to the person's other trials, in target units.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Distances {
+    /// The model's simulations, each on its own (every seed against every other trial).
+    pub model: f64,
+    /// The model's expectation: its measures averaged over the seeds (in the distance's own
+    /// scale: the geometric mean for the ratios, the mean for H_s) against every other trial.
+    pub expected: f64,
+    /// The person's first trial against every other.
+    pub person: f64,
+}
+
+impl Distances {
+    /// `model / person`: a simulation against a trial, beside a trial against a trial.
+    pub fn ratio(&self) -> f64 {
+        self.model / self.person
+    }
+
+    /// `expected / person`: the model's prediction of a trial, beside the person's first trial
+    /// as that prediction.
+    pub fn expected_ratio(&self) -> f64 {
+        self.expected / self.person
+    }
+}
+
 /// The prediction of a person's other trials by the fit of their first.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Prediction {
     /// Subject × condition groups with a first trial and at least one more.
     pub groups: usize,
-    /// Median distance of the model's simulations to the other trials.
-    pub model: f64,
-    /// Median distance of the first trial to the other trials.
-    pub person: f64,
+    /// Over measures, subjects and conditions.
+    pub all: Distances,
     /// Median distance between the model's own simulations (every pair of seeds that stood):
-    /// its repeatability, beside the person's (`person`).
+    /// its repeatability, beside the person's (`all.person`).
     pub model_self: f64,
     /// Simulations that fell (of `groups` × [`PREDICTION_SEEDS`]).
     pub fallen: usize,
-    /// Per measure of [`PREDICTED`]: (model, person) medians.
-    pub per_measure: Vec<(f64, f64)>,
-    /// Per condition: (model, person) medians.
-    pub per_condition: Vec<(String, f64, f64)>,
+    /// Per measure of [`PREDICTED`].
+    pub per_measure: Vec<Distances>,
+    /// Per condition.
+    pub per_condition: Vec<(String, Distances)>,
 }
 
 impl Prediction {
-    /// `model / person`.
+    /// `all.model / all.person`.
     pub fn ratio(&self) -> f64 {
-        self.model / self.person
+        self.all.ratio()
+    }
+
+    /// `all.expected / all.person`.
+    pub fn expected_ratio(&self) -> f64 {
+        self.all.expected_ratio()
     }
 }
 
-/// The distances of one group: per measure, the model's (every seed against every other
-/// trial) and the person's (the first trial against every other), each the mean.
-type GroupDistances = Vec<(f64, f64)>;
+/// The measures `xs` of one kind `i` averaged in the scale of [`distance`]: the geometric mean
+/// for the ratios (RMS, mean velocity, D_s, Δt_c, the last floored as there), the mean for H_s.
+pub fn expectation(i: usize, xs: &[f64]) -> f64 {
+    let n = xs.len() as f64;
+    match i {
+        3 => xs.iter().sum::<f64>() / n,
+        5 => (xs.iter().map(|x| x.max(1e-3).ln()).sum::<f64>() / n).exp(),
+        _ => (xs.iter().map(|x| x.ln()).sum::<f64>() / n).exp(),
+    }
+}
+
+/// The distances of one group, per measure, each the mean over the other trials (see
+/// [`Distances`]).
+type GroupDistances = Vec<Distances>;
 
 /// Simulates the fit of each group's first trial with [`PREDICTION_SEEDS`] and measures it
 /// against the group's other trials (see the module's text).
@@ -327,48 +369,54 @@ fn predict_with(
             }
             model_self.push(pairs.iter().sum::<f64>() / pairs.len().max(1) as f64);
         }
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
         let d = PREDICTED
             .iter()
             .map(|&i| {
-                let mean = |v: Vec<f64>| v.iter().sum::<f64>() / v.len() as f64;
-                let model = mean(
-                    sims.iter()
-                        .flat_map(|m| {
-                            others
-                                .iter()
-                                .map(move |o| distance(i, m[i], o.recording[i]))
-                        })
-                        .chain(std::iter::repeat_n(FALL_DISTANCE, falls * others.len()))
-                        .collect(),
-                );
-                let person = mean(
+                let others_of = |x: f64| -> Vec<f64> {
                     others
                         .iter()
-                        .map(|o| distance(i, first.recording[i], o.recording[i]))
-                        .collect(),
-                );
-                (model, person)
+                        .map(|o| distance(i, x, o.recording[i]))
+                        .collect()
+                };
+                let mut model: Vec<f64> = sims.iter().flat_map(|m| others_of(m[i])).collect();
+                model.extend(std::iter::repeat_n(FALL_DISTANCE, falls * others.len()));
+                // A model that falls with any seed predicts no sway at all for that trial.
+                let expected = if falls == 0 {
+                    let xs: Vec<f64> = sims.iter().map(|m| m[i]).collect();
+                    mean(&others_of(expectation(i, &xs)))
+                } else {
+                    FALL_DISTANCE
+                };
+                Distances {
+                    model: mean(&model),
+                    expected,
+                    person: mean(&others_of(first.recording[i])),
+                }
             })
             .collect();
         all.push((condition.clone(), d));
     }
-    let pick = |keep: &dyn Fn(&str, usize) -> bool| -> (f64, f64) {
-        let (mut m, mut p) = (Vec::new(), Vec::new());
+    let pick = |keep: &dyn Fn(&str, usize) -> bool| -> Distances {
+        let (mut m, mut e, mut p) = (Vec::new(), Vec::new(), Vec::new());
         for (c, d) in &all {
-            for (j, (a, b)) in d.iter().enumerate() {
+            for (j, x) in d.iter().enumerate() {
                 if keep(c, j) {
-                    m.push(*a);
-                    p.push(*b);
+                    m.push(x.model);
+                    e.push(x.expected);
+                    p.push(x.person);
                 }
             }
         }
-        (median(&m), median(&p))
+        Distances {
+            model: median(&m),
+            expected: median(&e),
+            person: median(&p),
+        }
     };
-    let (model, person) = pick(&|_, _| true);
     Ok(Prediction {
         groups: all.len(),
-        model,
-        person,
+        all: pick(&|_, _| true),
         model_self: median(&model_self),
         fallen,
         per_measure: (0..PREDICTED.len())
@@ -376,10 +424,7 @@ fn predict_with(
             .collect(),
         per_condition: CONDITIONS
             .iter()
-            .map(|c| {
-                let (m, p) = pick(&|cc, _| cc == *c);
-                (c.to_string(), m, p)
-            })
+            .map(|c| (c.to_string(), pick(&|cc, _| cc == *c)))
             .collect(),
     })
 }
@@ -404,6 +449,17 @@ mod tests {
         let q = quartiles(&[1.0, 2.0, 3.0, 4.0, 5.0, f64::NAN]);
         assert_eq!(q.median, 3.0);
         assert!(q.q1 < q.median && q.median < q.q3);
+    }
+
+    #[test]
+    fn a_models_expectation_averages_in_the_distances_scale() {
+        assert!((expectation(0, &[1.0, 4.0]) - 2.0).abs() < 1e-12);
+        assert!((expectation(3, &[0.6, 0.8]) - 0.7).abs() < 1e-12);
+        assert!((expectation(5, &[0.0, 1.0]) - 1e-3f64.sqrt()).abs() < 1e-12);
+        // Equidistant in the scale: the expectation of 1 and 1.25² is 1.25, one unit from each.
+        let e = expectation(1, &[1.0, 1.5625]);
+        assert!((distance(1, e, 1.0) - 1.0).abs() < 1e-12);
+        assert!((distance(1, e, 1.5625) - 1.0).abs() < 1e-12);
     }
 
     #[test]
