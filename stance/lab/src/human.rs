@@ -207,6 +207,7 @@ pub fn human(
             body: (Some(t.mass_kg), Some(t.height_m)),
             seeds: 2,
             max_evaluations,
+            start: 0,
             progress: false,
         })?);
     }

@@ -171,6 +171,7 @@ fn fit_recording(a: FitCli) -> Result<(), Failure> {
         body: (a.mass_kg, a.height_m),
         seeds: a.seeds,
         max_evaluations: a.max_evaluations,
+        start: a.start,
         progress: !a.json && std::io::IsTerminal::is_terminal(&std::io::stderr()),
     };
     let (r, whittle) = match a.method {
@@ -215,6 +216,7 @@ fn fit_population(a: FitCli, data: PathBuf) -> Result<(), Failure> {
             seeds: a.seeds,
             max_evaluations: a.max_evaluations,
             method: a.method,
+            start: a.start,
         },
         only: a.trials,
         out: out.clone(),
@@ -231,6 +233,7 @@ fn fit_population(a: FitCli, data: PathBuf) -> Result<(), Failure> {
         }),
         compare: a.compare,
         whittle: a.whittle,
+        refits: a.refit,
     })?;
     match outcome {
         Outcome::Table(t) => print_population(&t, &out, a.report.as_deref()),
@@ -264,6 +267,7 @@ fn collect_population(a: &FitCli) -> Result<(), Failure> {
         a.report.as_deref(),
         a.compare.as_deref(),
         a.whittle.as_deref(),
+        &a.refit,
     )?;
     if c.missing.is_empty() {
         print_population(&c.table, &out, a.report.as_deref());

@@ -342,6 +342,11 @@ pub struct FitCli {
     /// with standard errors and refits; lqg and lqr templates; docs/POPULATION.md).
     #[arg(long, default_value = "measures")]
     pub method: fit::Method,
+    /// The measures fit's start: 0 the template's values and seeds; K ≥ 1 a refit, from the
+    /// template's values with every log parameter moved by ±1 (a fixed design per K) and
+    /// seeds from the template's + 1000 K (docs/POPULATION.md's refits).
+    #[arg(long, default_value_t = 0)]
+    pub start: usize,
     /// Print the result as JSON.
     #[arg(long)]
     pub json: bool,
@@ -397,6 +402,10 @@ pub struct FitCli {
     /// the report's section on how well one minute pins each parameter.
     #[arg(long)]
     pub whittle: Option<PathBuf>,
+    /// A data set: the population.json of a `--start K` fit of the same trials, for the
+    /// report's section on the measures fit's refits (repeat for several K).
+    #[arg(long)]
+    pub refit: Vec<PathBuf>,
 }
 
 /// The arguments of `stance human`.

@@ -46,7 +46,7 @@ mod params;
 pub mod whittle;
 
 pub use objective::{Errors, Target, curve_lags, model_target, simulate_cop, target_of};
-pub use params::{PARAMS, apply};
+pub use params::{PARAMS, apply, other_start};
 
 use super::plots;
 use super::recording::{self, Recording};
@@ -97,6 +97,10 @@ impl std::str::FromStr for Method {
         }
     }
 }
+
+/// How far apart the seeds of a refit (`--start k`) lie from the fit's: refit `k` simulates
+/// seeds from `template.seed + REFIT_SEED_STRIDE · k`.
+pub const REFIT_SEED_STRIDE: u64 = 1000;
 
 /// Objective evaluations of a fit by default: 5-45 s on this 2-core machine (most fits stop
 /// far earlier, when a restart no longer pays).
@@ -220,6 +224,10 @@ pub struct FitRequest<'a> {
     pub seeds: usize,
     /// Most objective evaluations.
     pub max_evaluations: usize,
+    /// Which start (the measures fit): 0 the template's values and seeds from the template's
+    /// seed; `k ≥ 1` a refit, from [`other_start`] `k − 1` with the seeds from
+    /// `template.seed + REFIT_SEED_STRIDE · k` (another start and other random numbers).
+    pub start: usize,
     /// Show a progress bar.
     pub progress: bool,
 }
@@ -331,9 +339,8 @@ pub fn fit(req: &FitRequest<'_>) -> Result<FitResult, Failure> {
         )));
     }
     let target = Target::of(&rec.cop_m, rec.dt_s);
-    let seeds: Vec<u64> = (0..req.seeds.max(1) as u64)
-        .map(|i| template.seed + i)
-        .collect();
+    let first = template.seed + REFIT_SEED_STRIDE * req.start as u64;
+    let seeds: Vec<u64> = (0..req.seeds.max(1) as u64).map(|i| first + i).collect();
     let t0 = std::time::Instant::now();
     let evaluations = AtomicUsize::new(0);
     let bar = if req.progress {
@@ -349,7 +356,10 @@ pub fn fit(req: &FitRequest<'_>) -> Result<FitResult, Failure> {
         evaluations: &evaluations,
         bar: &bar,
     };
-    let z0: Vec<f64> = start(&template).iter().map(|v| v.ln()).collect();
+    let mut z0: Vec<f64> = start(&template).iter().map(|v| v.ln()).collect();
+    if req.start > 0 {
+        z0 = other_start(&z0, req.start - 1);
+    }
     let (best, _) = restarted_nelder_mead(
         &problem,
         z0,

@@ -157,3 +157,41 @@ pub(super) fn start(template: &Scenario) -> Vec<f64> {
         })
         .collect()
 }
+
+/// Another start of the search: the log start `z0` with every parameter moved by ±1 (a factor
+/// e), parameter `i` of start `r` (from 0) with the sign of bit `(i + r) mod 3` of `r + 1`: a
+/// fixed design, no two starts alike, every parameter moved both ways over the first three.
+/// The Whittle fit's refits and `stance fit --start` both use it.
+pub fn other_start(z0: &[f64], r: usize) -> Vec<f64> {
+    z0.iter()
+        .enumerate()
+        .map(|(i, z)| {
+            let bit = ((r + 1) >> ((i + r) % 3)) & 1;
+            z + if bit == 1 { 1.0 } else { -1.0 }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::other_start;
+
+    #[test]
+    fn the_other_starts_differ_and_move_every_parameter_both_ways() {
+        let z0 = [0.0; 7];
+        let starts: Vec<Vec<f64>> = (0..4).map(|r| other_start(&z0, r)).collect();
+        for (a, sa) in starts.iter().enumerate() {
+            assert!(sa.iter().all(|z| z.abs() == 1.0), "{sa:?}");
+            for sb in &starts[a + 1..] {
+                assert_ne!(sa, sb);
+            }
+        }
+        for i in 0..7 {
+            let signs: Vec<f64> = starts[..3].iter().map(|s| s[i]).collect();
+            assert!(
+                signs.contains(&1.0) && signs.contains(&-1.0),
+                "parameter {i}: {signs:?}"
+            );
+        }
+    }
+}

@@ -19,7 +19,7 @@
 //! correlation, and refits that end far apart at the same likelihood.
 
 use super::params::start;
-use super::{PARAMS, apply, natural, prepare};
+use super::{PARAMS, apply, natural, other_start, prepare};
 use crate::spectrum::{ClosedLoop, periodogram};
 use argmin::core::CostFunction;
 use nalgebra::DMatrix;
@@ -178,23 +178,6 @@ fn minimise(problem: &Problem<'_>, z0: Vec<f64>) -> Result<(Vec<f64>, f64), Fail
     )
 }
 
-/// The other starts: the first start's logs moved by ±1, parameter `i` of refit `r` with the
-/// sign of bit `(i + r) mod 3` of `r + 1` (a fixed design: no two refits alike, every
-/// parameter moved both ways).
-fn other_starts(z0: &[f64], refits: usize) -> Vec<Vec<f64>> {
-    (0..refits)
-        .map(|r| {
-            z0.iter()
-                .enumerate()
-                .map(|(i, z)| {
-                    let bit = ((r + 1) >> ((i + r) % 3)) & 1;
-                    z + if bit == 1 { 1.0 } else { -1.0 }
-                })
-                .collect()
-        })
-        .collect()
-}
-
 /// Fits the template's parameters to `cop_m` (sampled every `template.dt_s`) by the Whittle
 /// likelihood, from the template's start and `opts.refits` others; the template must be
 /// linear (lqg or lqr).
@@ -207,8 +190,8 @@ pub fn fit_spectrum(
     let problem = Problem::new(template, cop_m, opts.evaluations);
     let z0: Vec<f64> = start(template).iter().map(|v| v.ln()).collect();
     let mut runs = vec![minimise(&problem, z0.clone())?];
-    for z in other_starts(&z0, opts.refits) {
-        runs.push(minimise(&problem, z)?);
+    for r in 0..opts.refits {
+        runs.push(minimise(&problem, other_start(&z0, r))?);
     }
     // The best of all starts is the fit (the first on a tie), the others its refits.
     let ib = (0..runs.len())
@@ -337,6 +320,12 @@ fn fisher(
 /// fit's do); writes `fitted.toml`, `fit.json` (the Whittle fit and its identifiability
 /// under `"whittle"`) and `sdf-overlay.svg` into `req.out`.
 pub fn fit(req: &super::FitRequest<'_>) -> Result<(super::FitResult, WhittleFit), Failure> {
+    if req.start != 0 {
+        return Err(Failure::usage(format!(
+            "--start {}: the Whittle fit makes its own {REFITS} refits from other starts; --start is the measures fit's (expected 0 with --method whittle)",
+            req.start
+        )));
+    }
     let t0 = std::time::Instant::now();
     let (template, rec) = prepare(req)?;
     let w = fit_spectrum(&template, &rec.cop_m, &WhittleOptions::default())?;

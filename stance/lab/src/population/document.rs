@@ -19,16 +19,32 @@ const HEADINGS: [&str; 6] = [
     "Δt_c [s]",
 ];
 
+/// The tables a report sets beside its own.
+#[derive(Clone, Copy, Default)]
+pub struct Beside<'a> {
+    /// Another template's fits of (some of) the same trials (`--compare`).
+    pub compare: Option<&'a Table>,
+    /// The Whittle fits of the same trials (`--whittle`).
+    pub whittle: Option<&'a Table>,
+    /// Refits of the same trials from other starts and seeds (`--refit`, each from `--start k`).
+    pub refits: &'a [Table],
+}
+
 /// Writes `POPULATION.md` to `path` and its figures into `figures/` beside it; with
 /// `compare`, a section setting the fits of another template on the same trials beside these;
-/// with `whittle`, the section on identifiability from the Whittle fits of the same trials.
+/// with `whittle`, the section on identifiability from the Whittle fits of the same trials;
+/// with `refits`, the section on the spread of the measures fit's refits.
 pub fn document(
     table: &Table,
     settings: &Settings,
     path: &Path,
-    compare: Option<&Table>,
-    whittle: Option<&Table>,
+    beside: Beside<'_>,
 ) -> Result<(), Failure> {
+    let Beside {
+        compare,
+        whittle,
+        refits,
+    } = beside;
     let dir = path.parent().unwrap_or(Path::new("."));
     let figures = dir.join("figures");
     std::fs::create_dir_all(&figures).map_err(Failure::io(&figures))?;
@@ -36,7 +52,7 @@ pub fn document(
     let prediction = stats::predict(settings, &table.rows)?;
     let pooled = stats::predict_pooled(settings, &table.rows)?;
     let mut w = String::new();
-    intro(&mut w, table, &settings.data, compare, whittle.is_some());
+    intro(&mut w, table, &settings.data, beside);
     conditions_section(&mut w, &table.rows);
     parameters_section(&mut w, &table.rows);
     effects_section(&mut w, &table.rows);
@@ -50,6 +66,9 @@ pub fn document(
             &settings_of(other, &settings.data),
         )?;
     }
+    if !refits.is_empty() {
+        super::refits::section(&mut w, table, &prediction, refits, settings)?;
+    }
     if let Some(wt) = whittle {
         super::identify::section(&mut w, table, &prediction, wt, settings)?;
     }
@@ -60,14 +79,25 @@ pub fn document(
     std::fs::write(path, w).map_err(Failure::io(path))
 }
 
-fn intro(w: &mut String, table: &Table, data: &Path, compare: Option<&Table>, whittle: bool) {
+fn intro(w: &mut String, table: &Table, data: &Path, beside: Beside<'_>) {
+    let (compare, whittle) = (beside.compare, beside.whittle.is_some());
+    let refits = if beside.refits.is_empty() {
+        String::new()
+    } else {
+        let starts: Vec<String> = beside.refits.iter().map(|t| t.start.to_string()).collect();
+        format!(
+            ", RTABLE{} those with `--start {}`",
+            if starts.len() > 1 { "s" } else { "" },
+            starts.join("`, `--start ")
+        )
+    };
     let n = table.rows.len();
     let subjects: std::collections::BTreeSet<&str> =
         table.rows.iter().map(|r| r.info.get("subject")).collect();
     let _ = writeln!(
         w,
         "# The model against a population\n\n\
-         Written by `stance fit {} --report POPULATION.md{}{}`{}{} (do not edit: `--table population.json` rewrites it from the table alone, and a test compares). \
+         Written by `stance fit {} --report POPULATION.md{}{}{}`{}{}{refits} (do not edit: `--table population.json` rewrites it from the table alone, and a test compares). \
          Recordings: {n} trials of {} subjects, 60 s at 100 Hz, eyes open or closed on a firm surface or on foam, \
          from the public data set of Santos, D. A. & Duarte, M. (2016), *A public data set of human balance \
          evaluations*, PeerJ 4:e2648, CC BY 4.0 (`{}`).\n\n\
@@ -81,6 +111,7 @@ fn intro(w: &mut String, table: &Table, data: &Path, compare: Option<&Table>, wh
             ""
         },
         if whittle { " --whittle WTABLE" } else { "" },
+        " --refit RTABLE".repeat(beside.refits.len()),
         compare.map_or(String::new(), |c| format!(
             ", TABLE the population.json of the same command with `--template {}`",
             c.template
@@ -554,5 +585,6 @@ pub fn settings_of(table: &Table, data: &Path) -> Settings {
         seeds: table.seeds,
         max_evaluations: table.max_evaluations,
         method: table.method,
+        start: table.start,
     }
 }

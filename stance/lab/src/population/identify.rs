@@ -160,6 +160,16 @@ fn correlations(w: &mut String, theirs: &[Row]) {
             .collect::<Vec<_>>()
             .join(", ")
     );
+    triangle(w, &|i, j| {
+        let v: Vec<f64> = mats.iter().filter_map(|m| m[i * k + j]).collect();
+        stats::median(&v)
+    });
+}
+
+/// A lower-triangular matrix of the parameters (short names), `cell(i, j)` below the
+/// diagonal.
+pub(super) fn triangle(w: &mut String, cell: &dyn Fn(usize, usize) -> f64) {
+    let k = PARAMS.len();
     let _ = writeln!(w, "| | {} |", SHORT.join(" | "));
     let _ = writeln!(w, "|---|{}", "---|".repeat(k));
     for i in 0..k {
@@ -169,8 +179,7 @@ fn correlations(w: &mut String, theirs: &[Row]) {
                 line += " |";
                 continue;
             }
-            let v: Vec<f64> = mats.iter().filter_map(|m| m[i * k + j]).collect();
-            let _ = write!(line, " {} |", significant(stats::median(&v)));
+            let _ = write!(line, " {} |", significant(cell(i, j)));
         }
         let _ = writeln!(w, "{line}");
     }

@@ -12,11 +12,12 @@
 
 mod document;
 mod identify;
+mod refits;
 mod run;
 pub mod slurm;
 pub mod stats;
 
-pub use document::document;
+pub use document::{Beside, document};
 pub use run::{
     Collected, Manifest, Outcome, PopulationRequest, collect_dir, describe_missing, run,
 };
@@ -156,6 +157,8 @@ pub struct Settings {
     pub max_evaluations: usize,
     /// How each trial is fitted.
     pub method: fit::Method,
+    /// The measures fit's start (`--start`; 0 the fit, k ≥ 1 refit k: [`fit::FitRequest::start`]).
+    pub start: usize,
 }
 
 impl Settings {
@@ -177,6 +180,7 @@ impl Settings {
             body: t.body(),
             seeds: self.seeds,
             max_evaluations: self.max_evaluations,
+            start: self.start,
             progress: false,
         }
     }
@@ -358,6 +362,9 @@ pub struct Table {
     /// How the trials were fitted (left out for the measures fit).
     #[serde(default, skip_serializing_if = "fit::Method::is_measures")]
     pub method: fit::Method,
+    /// The measures fit's start (left out for the fit itself, 0; k ≥ 1: refit k).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub start: usize,
     /// The parameters' names, in the rows' `values` order.
     pub parameters: Vec<String>,
     /// One per trial, in `trials.csv`'s order.
@@ -372,6 +379,7 @@ impl Table {
             seeds: settings.seeds,
             max_evaluations: settings.max_evaluations,
             method: settings.method,
+            start: settings.start,
             parameters: PARAMS.iter().map(|p| p.name.to_string()).collect(),
             rows,
         }
@@ -460,4 +468,9 @@ mod nan_as_null {
         let v = <[Option<f64>; 6]>::deserialize(d)?;
         Ok(v.map(|x| x.unwrap_or(f64::NAN)))
     }
+}
+
+/// Whether a count is 0 (what tables and manifests leave out).
+pub(crate) fn is_zero(n: &usize) -> bool {
+    *n == 0
 }

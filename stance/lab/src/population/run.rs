@@ -2,6 +2,7 @@
 //! directory (`request.json`: what was asked, so that a collect needs nothing else), the
 //! local fits or the Slurm array that makes them, and the table and report from the fits.
 
+use super::document::Beside;
 use super::slurm::{self, SlurmOptions};
 use super::{Settings, Table, TrialInfo, collect, document, fit_trials, trials};
 use serde::{Deserialize, Serialize};
@@ -34,6 +35,9 @@ pub struct PopulationRequest {
     /// A table of Whittle fits of the same trials, for the report's identifiability section
     /// (`--whittle`).
     pub whittle: Option<PathBuf>,
+    /// Tables of refits of the same trials from other starts and seeds (`--refit`, from
+    /// `--start k`), for the report's section on the measures fit's spread.
+    pub refits: Vec<PathBuf>,
 }
 
 /// `request.json` of a population's output directory: the data set, the template, the fit's
@@ -51,6 +55,9 @@ pub struct Manifest {
     /// How each trial is fitted (left out for the measures fit).
     #[serde(default, skip_serializing_if = "crate::fit::Method::is_measures")]
     pub method: crate::fit::Method,
+    /// The measures fit's start (left out for 0, the fit itself).
+    #[serde(default, skip_serializing_if = "super::is_zero")]
+    pub start: usize,
     /// The trials, in `trials.csv`'s order.
     pub trials: Vec<String>,
 }
@@ -78,6 +85,7 @@ impl Manifest {
             seeds: self.seeds,
             max_evaluations: self.max_evaluations,
             method: self.method,
+            start: self.start,
         }
     }
     fn write(&self, out: &Path) -> Result<(), Failure> {
@@ -112,9 +120,9 @@ pub fn run(req: &PopulationRequest) -> Result<Outcome, Failure> {
             .report
             .clone()
             .unwrap_or_else(|| req.out.join("POPULATION.md"));
-        let other = req.compare.as_deref().map(Table::load).transpose()?;
-        let whittle = req.whittle.as_deref().map(Table::load).transpose()?;
-        document(&table, &settings, &report, other.as_ref(), whittle.as_ref())?;
+        let beside =
+            BesideTables::load(req.compare.as_deref(), req.whittle.as_deref(), &req.refits)?;
+        document(&table, &settings, &report, beside.borrow())?;
         return Ok(Outcome::Table(table));
     }
     let trials = trials(&req.settings.data, req.only.as_deref())?;
@@ -128,6 +136,7 @@ pub fn run(req: &PopulationRequest) -> Result<Outcome, Failure> {
         seeds: req.settings.seeds,
         max_evaluations: req.settings.max_evaluations,
         method: req.settings.method,
+        start: req.settings.start,
         trials: trials.iter().map(|t| t.trial().to_string()).collect(),
     };
     manifest.write(&req.out)?;
@@ -146,11 +155,55 @@ pub fn run(req: &PopulationRequest) -> Result<Outcome, Failure> {
         req.report.as_deref(),
         req.compare.as_deref(),
         req.whittle.as_deref(),
+        &req.refits,
     )?;
     if !c.missing.is_empty() {
         return Err(Failure::runtime(describe_missing(&req.out, &c)));
     }
     Ok(Outcome::Table(c.table))
+}
+
+/// The tables a report sets beside its own, read.
+struct BesideTables {
+    compare: Option<Table>,
+    whittle: Option<Table>,
+    refits: Vec<Table>,
+}
+
+impl BesideTables {
+    fn load(
+        compare: Option<&Path>,
+        whittle: Option<&Path>,
+        refits: &[PathBuf],
+    ) -> Result<BesideTables, Failure> {
+        let refits = refits
+            .iter()
+            .map(|p| {
+                let t = Table::load(p)?;
+                if t.start == 0 || !t.method.is_measures() {
+                    return Err(Failure::usage(format!(
+                        "--refit {}: start = {}, method = {}: expected the table of a `stance fit DIR --start K` (K ≥ 1) measures fit",
+                        p.display(),
+                        t.start,
+                        t.method.name()
+                    )));
+                }
+                Ok(t)
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(BesideTables {
+            compare: compare.map(Table::load).transpose()?,
+            whittle: whittle.map(Table::load).transpose()?,
+            refits,
+        })
+    }
+    fn borrow(&self) -> Beside<'_> {
+        Beside {
+            compare: self.compare.as_ref(),
+            whittle: self.whittle.as_ref(),
+            refits: &self.refits,
+        }
+    }
 }
 
 /// What a collect found: the table of the fits there, the trials without one (and why).
@@ -195,6 +248,7 @@ pub fn collect_dir(
     report: Option<&Path>,
     compare: Option<&Path>,
     whittle: Option<&Path>,
+    refits: &[PathBuf],
 ) -> Result<Collected, Failure> {
     let manifest = Manifest::load(out)?;
     let settings = manifest.settings();
@@ -212,9 +266,8 @@ pub fn collect_dir(
         if dir != out {
             table.write(&dir)?;
         }
-        let other = compare.map(Table::load).transpose()?;
-        let whittle = whittle.map(Table::load).transpose()?;
-        document(&table, &settings, &report, other.as_ref(), whittle.as_ref())?;
+        let beside = BesideTables::load(compare, whittle, refits)?;
+        document(&table, &settings, &report, beside.borrow())?;
     }
     Ok(Collected {
         table,

@@ -109,7 +109,7 @@ pub fn write_array(
     }
     let script = format!(
         "{head}set -eu\ncase \"$SLURM_ARRAY_TASK_ID\" in\n{cases}  *) echo \"no task $SLURM_ARRAY_TASK_ID\" >&2; exit 2 ;;\nesac\n\
-         exec {} fit {} --trials \"$TRIALS\" --template {} --seeds {} --max-evaluations {}{} --jobs {} --fits-only --out {}\n",
+         exec {} fit {} --trials \"$TRIALS\" --template {} --seeds {} --max-evaluations {}{}{} --jobs {} --fits-only --out {}\n",
         quoted(&stance),
         quoted(&manifest.data),
         quoted(&manifest.template),
@@ -119,6 +119,11 @@ pub fn write_array(
             String::new()
         } else {
             format!(" --method {}", manifest.method.name())
+        },
+        if manifest.start == 0 {
+            String::new()
+        } else {
+            format!(" --start {}", manifest.start)
         },
         opts.cpus_per_task,
         quoted(out),
