@@ -1,5 +1,6 @@
 //! Human-like sway: the recordings' measures against the data set's own reference values, bad
-//! recordings refused, `stance human` reproducing `docs/HUMAN.md` (and so every fit in it),
+//! recordings refused, `stance human` reproducing `docs/HUMAN.md` from its committed fits (one
+//! of them fitted again),
 //! a fitted scenario re-running to its fit, and the quiet-standing scenario inside the
 //! recordings' range through the three-process loop.
 
@@ -189,12 +190,15 @@ fn bad_recordings_are_refused_with_the_line_and_the_reason() {
     }
 }
 
-/// `stance human` reproduces `docs/HUMAN.md` byte for byte (so every measure, fit and
-/// parameter in it), the quiet-standing scenario is inside the recordings' range on all six
-/// measures, and a fitted scenario re-run by `stance simulate` gives the measures its fit
-/// reported for its first seed.
+/// `stance human` reproduces `docs/HUMAN.md` and `docs/human.json` byte for byte from the
+/// committed fits (every measure of the recordings, the quiet-standing and thesis runs, the
+/// sensitivities computed anew), one of those fits made again equals its committed result,
+/// the fits are within every target, and a fitted scenario re-run by `stance simulate` gives
+/// the measures its fit reported for its first seed. (All twelve fits again: `stance human`,
+/// 3-4 minutes; this test refits one so that CI stays short.)
 #[test]
 fn stance_human_reproduces_the_document_and_a_fit_reruns_to_its_result() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let dir = tmp("human-doc");
     let out = stance(&[
         "human",
@@ -208,6 +212,8 @@ fn stance_human_reproduces_the_document_and_a_fit_reruns_to_its_result() {
         dir.join("doc").to_str().unwrap(),
         "--work",
         dir.join("work").to_str().unwrap(),
+        "--fits",
+        root.join("docs/human.json").to_str().unwrap(),
     ]);
     assert!(
         out.status.success(),
@@ -215,9 +221,7 @@ fn stance_human_reproduces_the_document_and_a_fit_reruns_to_its_result() {
         String::from_utf8_lossy(&out.stderr)
     );
     let fresh = std::fs::read_to_string(dir.join("doc/HUMAN.md")).unwrap();
-    let committed =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/HUMAN.md"))
-            .unwrap();
+    let committed = std::fs::read_to_string(root.join("docs/HUMAN.md")).unwrap();
     // The template path is printed as given: compare past it.
     let strip = |s: &str| {
         s.lines()
@@ -229,9 +233,12 @@ fn stance_human_reproduces_the_document_and_a_fit_reruns_to_its_result() {
         strip(&fresh) == strip(&committed),
         "docs/HUMAN.md is stale: rerun `stance human`"
     );
-    let h: Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("doc/human.json")).unwrap())
-            .unwrap();
+    let committed_json = std::fs::read_to_string(root.join("docs/human.json")).unwrap();
+    assert!(
+        std::fs::read_to_string(dir.join("doc/human.json")).unwrap() == committed_json,
+        "docs/human.json is stale: rerun `stance human`"
+    );
+    let h: Value = serde_json::from_str(&committed_json).unwrap();
     let inside = h["quiet_standing_inside"].as_array().unwrap();
     assert_eq!(inside.len(), 6);
     assert!(
@@ -253,16 +260,37 @@ fn stance_human_reproduces_the_document_and_a_fit_reruns_to_its_result() {
         })
         .collect();
     assert!(within.iter().all(|w| *w), "fits within target: {within:?}");
-    // Re-run one fit's scenario: its first seed's measures come back.
-    let fitted = dir.join("work/fit-BDS00141/fitted.toml");
-    let fit: Value = serde_json::from_str(
-        &std::fs::read_to_string(dir.join("work/fit-BDS00141/fit.json")).unwrap(),
-    )
-    .unwrap();
+    // One fit made again, as `stance human` makes it: the same result but its wall time.
+    let k = TRIALS.iter().position(|t| *t == "BDS00141").unwrap();
+    let trial = &h["trials"][k];
+    assert_eq!(trial["trial"], "BDS00141");
+    let fit_dir = dir.join("fit-BDS00141");
+    let o = stance(&[
+        "fit",
+        data().join("BDS00141.csv.gz").to_str().unwrap(),
+        "--template",
+        scenario("quiet-standing.toml").to_str().unwrap(),
+        "--mass-kg",
+        &trial["mass_kg"].as_f64().unwrap().to_string(),
+        "--height-m",
+        &trial["height_m"].as_f64().unwrap().to_string(),
+        "--out",
+        fit_dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let fit: Value =
+        serde_json::from_str(&std::fs::read_to_string(fit_dir.join("fit.json")).unwrap()).unwrap();
+    let without_time = |v: &Value| {
+        let mut v = v.clone();
+        v.as_object_mut().unwrap().remove("elapsed_s");
+        v
+    };
+    assert_eq!(without_time(&fit["result"]), without_time(&fits[k]));
+    // Re-run its scenario: its first seed's measures come back.
     let run = dir.join("rerun");
     let o = stance(&[
         "simulate",
-        fitted.to_str().unwrap(),
+        fit_dir.join("fitted.toml").to_str().unwrap(),
         "--out",
         run.to_str().unwrap(),
     ]);

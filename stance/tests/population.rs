@@ -41,9 +41,10 @@ fn rows(path: &std::path::Path) -> std::collections::BTreeMap<String, Value> {
         .collect()
 }
 
-/// Two trials (eyes open on a firm surface, eyes closed on foam: the population's extremes)
-/// fitted here equal their rows of the committed table, value for value: the fits are
-/// deterministic, so the table is the README command's and not edited.
+/// Two trials (eyes open on a firm surface, eyes closed on foam: the population's extremes;
+/// of each, the trial whose fit takes fewest evaluations, to keep CI short) fitted here equal
+/// their rows of the committed table, value for value: the fits are deterministic, so the
+/// table is the README command's and not edited.
 #[test]
 fn a_subset_of_trials_fits_to_the_committed_tables_rows() {
     let root = repo_root();
@@ -52,7 +53,7 @@ fn a_subset_of_trials_fits_to_the_committed_tables_rows() {
         "fit",
         "data/population",
         "--trials",
-        "BDS00001,BDS00010",
+        "BDS00141,BDS00065",
         "--jobs",
         "2",
         "--out",
@@ -65,7 +66,7 @@ fn a_subset_of_trials_fits_to_the_committed_tables_rows() {
     for (id, row) in &here {
         assert_eq!(Some(row), committed.get(id), "{id}");
     }
-    for id in ["BDS00001", "BDS00010"] {
+    for id in ["BDS00141", "BDS00065"] {
         assert!(out.join(format!("trials/{id}/fit.json")).exists());
         assert!(out.join(format!("trials/{id}/fitted.toml")).exists());
     }
@@ -113,7 +114,8 @@ fn the_population_report_regenerates_byte_for_byte_from_its_table() {
     std::fs::remove_dir_all(&out).ok();
 }
 
-/// The MPC template's fit of one trial equals its row of docs/population-mpc.json.
+/// The MPC template's fit of one trial (the one that takes fewest evaluations) equals its row
+/// of docs/population-mpc.json.
 #[test]
 fn an_mpc_fit_equals_its_row_of_the_committed_mpc_table() {
     let root = repo_root();
@@ -124,13 +126,13 @@ fn an_mpc_fit_equals_its_row_of_the_committed_mpc_table() {
         "--template",
         "scenarios/quiet-standing-mpc.toml",
         "--trials",
-        "BDS00001",
+        "BDS00135",
         "--out",
         out.to_str().unwrap(),
     ]));
     let here = rows(&out.join("population.json"));
     let committed = rows(&root.join("docs/population-mpc.json"));
-    assert_eq!(Some(&here["BDS00001"]), committed.get("BDS00001"));
+    assert_eq!(Some(&here["BDS00135"]), committed.get("BDS00135"));
     std::fs::remove_dir_all(&out).ok();
 }
 

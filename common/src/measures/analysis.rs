@@ -6,7 +6,7 @@
 //! units it is given (SI from the run directory); the thesis's own numbers are in units it
 //! does not state (erratum 12), so only orderings compare with them.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// `E_ab = Σ_{a ≤ t_k < b} u_k · ω_k` (thesis §4.7.2: the torque energy, with the applied
 /// torque `u` in N·m and the joint's rate `ω` in rad/s; times `dt_s` it is the work in J).
@@ -141,23 +141,35 @@ pub fn sdf(x: &[f64], dt_s: f64, max_lag_s: f64) -> Vec<(f64, f64)> {
         .collect()
 }
 
+/// A number read back from JSON where serde_json wrote NaN, as it does, as `null`: the
+/// measures of a signal without a critical point, say, round-trip through a saved table.
+pub fn nan_or_number<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
 /// The Collins-De Luca two-region description of an SDF.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SdfFit {
     /// Short-term diffusion coefficient `D_s` (units of x² per s): half the slope of the
     /// linear fit of `<Δx²>` against `Δt` over the short region (for one coordinate,
     /// `<Δx²> = 2 D Δt`).
+    #[serde(deserialize_with = "nan_or_number")]
     pub d_short: f64,
     /// Long-term diffusion coefficient `D_l`, the same over the long region.
+    #[serde(deserialize_with = "nan_or_number")]
     pub d_long: f64,
     /// Short-term scaling exponent `H_s`: half the slope of `log <Δx²>` against `log Δt`
     /// over the short region (0.5 for a random walk; > 0.5 persistent).
+    #[serde(deserialize_with = "nan_or_number")]
     pub h_short: f64,
     /// Long-term scaling exponent `H_l` (< 0.5: anti-persistent).
+    #[serde(deserialize_with = "nan_or_number")]
     pub h_long: f64,
     /// Critical time interval `Δt_c`, s: where the two lines meet (see the fit used).
+    #[serde(deserialize_with = "nan_or_number")]
     pub critical_dt_s: f64,
     /// `<Δx²>` at the critical point (`x_c²`).
+    #[serde(deserialize_with = "nan_or_number")]
     pub critical_msd: f64,
 }
 
@@ -344,29 +356,39 @@ pub fn mean_velocity(x: &[f64], dt_s: f64, rate_hz: Option<f64>) -> (f64, f64) {
 /// literature reports them: RMS about the mean, mean velocity, and the SDF's fixed-region fit
 /// (the default, [`SHORT_REGION_S`] / [`LONG_REGION_S`]) beside the breakpoint fit in
 /// [`BREAKPOINT_WINDOW_S`].
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SwayMeasures {
     /// Samples used.
     pub samples: usize,
     /// Sampling rate of the signal, Hz.
+    #[serde(deserialize_with = "nan_or_number")]
     pub rate_hz: f64,
     /// RMS about the mean, mm.
+    #[serde(deserialize_with = "nan_or_number")]
     pub rms_mm: f64,
     /// Mean velocity, mm/s, at `velocity_rate_hz`.
+    #[serde(deserialize_with = "nan_or_number")]
     pub mean_velocity_mm_s: f64,
     /// The rate the mean velocity was computed at, Hz.
+    #[serde(deserialize_with = "nan_or_number")]
     pub velocity_rate_hz: f64,
     /// Fixed-region `D_s`, mm²/s.
+    #[serde(deserialize_with = "nan_or_number")]
     pub d_short_mm2_s: f64,
     /// Fixed-region `D_l`, mm²/s.
+    #[serde(deserialize_with = "nan_or_number")]
     pub d_long_mm2_s: f64,
     /// Fixed-region `H_s`.
+    #[serde(deserialize_with = "nan_or_number")]
     pub h_short: f64,
     /// Fixed-region `H_l`.
+    #[serde(deserialize_with = "nan_or_number")]
     pub h_long: f64,
     /// Fixed-region `Δt_c` (the lin-lin lines' crossing), s.
+    #[serde(deserialize_with = "nan_or_number")]
     pub critical_dt_s: f64,
     /// `x_c²` at the fixed-region critical point, mm².
+    #[serde(deserialize_with = "nan_or_number")]
     pub critical_msd_mm2: f64,
     /// The breakpoint fit (in mm², mm²/s) in [`BREAKPOINT_WINDOW_S`], if it has points.
     pub breakpoint: Option<SdfFit>,

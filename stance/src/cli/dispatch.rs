@@ -38,6 +38,7 @@ pub fn execute(cli: Cli) -> Result<(), Failure> {
                 &a.out,
                 &work,
                 a.max_evaluations,
+                a.fits.as_deref(),
             )?;
             println!("{}", a.out.join("HUMAN.md").display());
             Ok(())

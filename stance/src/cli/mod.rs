@@ -429,6 +429,11 @@ pub struct HumanCli {
     /// Most objective evaluations per fit.
     #[arg(long, default_value_t = fit::DEFAULT_EVALUATIONS)]
     pub max_evaluations: usize,
+    /// Take the fits from this human.json (of an earlier `stance human` on the same data)
+    /// instead of fitting again: the same document from the same fits, every other number
+    /// computed anew (what the test of docs/HUMAN.md runs; one fit is refitted there).
+    #[arg(long)]
+    pub fits: Option<PathBuf>,
 }
 
 /// The arguments of `stance torque-map`.

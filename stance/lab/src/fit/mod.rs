@@ -232,9 +232,9 @@ pub struct FitRequest<'a> {
     pub progress: bool,
 }
 
-/// The result of a fit.
-#[derive(Clone, Debug, Serialize)]
-pub struct FitResult {
+/// What a fit found, as `fit.json`'s `"result"` and `human.json` keep it (and read back).
+#[derive(Clone, Debug, Serialize, serde::Deserialize, PartialEq)]
+pub struct FitOutcome {
     /// Fitted values, in [`PARAMS`] order.
     pub values: Vec<f64>,
     /// The recording's measures.
@@ -253,9 +253,25 @@ pub struct FitResult {
     pub elapsed_s: f64,
     /// The seeds.
     pub seeds: Vec<u64>,
+}
+
+/// The result of a fit: what it found, and the scenario it fitted (rebuilt from a saved
+/// outcome by [`scenario_of`]).
+#[derive(Clone, Debug, Serialize)]
+pub struct FitResult {
+    /// What the fit found.
+    #[serde(flatten)]
+    pub outcome: FitOutcome,
     /// The fitted scenario.
     #[serde(skip)]
     pub scenario: Scenario,
+}
+
+impl std::ops::Deref for FitResult {
+    type Target = FitOutcome;
+    fn deref(&self) -> &FitOutcome {
+        &self.outcome
+    }
 }
 
 /// The template with the recording's duration, the body override, and the recording
@@ -381,15 +397,17 @@ pub fn fit(req: &FitRequest<'_>) -> Result<FitResult, Failure> {
         .ok_or_else(|| Failure::runtime("stance fit: the body falls at the fitted parameters"))?;
     let errors = Errors::between(&model, &target);
     let result = FitResult {
-        values,
-        objective: errors.objective(),
-        errors,
-        recording: target,
-        model,
-        model_per_seed: per_seed,
-        evaluations: evaluations.load(Ordering::Relaxed),
-        elapsed_s: t0.elapsed().as_secs_f64(),
-        seeds,
+        outcome: FitOutcome {
+            values,
+            objective: errors.objective(),
+            errors,
+            recording: target,
+            model,
+            model_per_seed: per_seed,
+            evaluations: evaluations.load(Ordering::Relaxed),
+            elapsed_s: t0.elapsed().as_secs_f64(),
+            seeds,
+        },
         scenario,
     };
     write(req, &rec, &result, None)?;

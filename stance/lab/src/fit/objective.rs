@@ -4,8 +4,9 @@
 
 use super::super::analyze::VELOCITY_RATE_HZ;
 use super::super::recording::Recording;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use stance_common::Scenario;
+use stance_common::measures::analysis::nan_or_number;
 use stance_common::measures::analysis::{self, SwayMeasures};
 use stance_loop::core::Failure;
 use stance_loop::core::sizes::with_sizes;
@@ -31,7 +32,7 @@ fn sdf_at(x_mm: &[f64], dt_s: f64, lags: &[f64]) -> Vec<f64> {
 
 /// What the fit compares: the measures and the SDF curve of one COP (or their mean over
 /// seeds).
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct Target {
     /// The sway measures.
     pub measures: SwayMeasures,
@@ -55,21 +56,28 @@ impl Target {
 const CURVE_WEIGHT: f64 = 0.25;
 
 /// Each term of the objective, divided by its tolerance.
-#[derive(Clone, Copy, Debug, Serialize)]
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
 pub struct Errors {
     /// ln(model / recording) of the RMS, over ln 1.25.
+    #[serde(deserialize_with = "nan_or_number")]
     pub rms: f64,
     /// The same for the mean velocity.
+    #[serde(deserialize_with = "nan_or_number")]
     pub mean_velocity: f64,
     /// The same for D_s.
+    #[serde(deserialize_with = "nan_or_number")]
     pub d_short: f64,
     /// H_s difference over 0.08.
+    #[serde(deserialize_with = "nan_or_number")]
     pub h_short: f64,
     /// H_l difference over 0.1.
+    #[serde(deserialize_with = "nan_or_number")]
     pub h_long: f64,
     /// ln of the Δt_c ratio over ln 1.5.
+    #[serde(deserialize_with = "nan_or_number")]
     pub critical_dt: f64,
     /// RMS of the SDF curves' log ratio, over ln 1.25.
+    #[serde(deserialize_with = "nan_or_number")]
     pub curve: f64,
 }
 

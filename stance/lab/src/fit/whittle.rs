@@ -340,15 +340,17 @@ pub fn fit(req: &super::FitRequest<'_>) -> Result<(super::FitResult, WhittleFit)
     })?;
     let errors = super::Errors::between(&model, &target);
     let result = super::FitResult {
-        values: w.values.clone(),
-        objective: errors.objective(),
-        errors,
-        recording: target,
-        model,
-        model_per_seed: per_seed,
-        evaluations: w.evaluations,
-        elapsed_s: t0.elapsed().as_secs_f64(),
-        seeds,
+        outcome: super::FitOutcome {
+            values: w.values.clone(),
+            objective: errors.objective(),
+            errors,
+            recording: target,
+            model,
+            model_per_seed: per_seed,
+            evaluations: w.evaluations,
+            elapsed_s: t0.elapsed().as_secs_f64(),
+            seeds,
+        },
         scenario,
     };
     let extra = serde_json::to_value(&w).expect("plain data");
