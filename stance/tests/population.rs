@@ -76,8 +76,9 @@ fn a_subset_of_trials_fits_to_the_committed_tables_rows() {
 }
 
 /// docs/POPULATION.md and its figure, rewritten from docs/population.json, the MPC
-/// template's docs/population-mpc.json and the Whittle fits' docs/population-whittle.json alone
-/// (the predictions' simulations included), are the committed files byte for byte.
+/// template's docs/population-mpc.json, the Whittle fits' docs/population-whittle.json and
+/// the refits' docs/population-start1.json and -start2.json alone (the predictions'
+/// simulations included), are the committed files byte for byte.
 #[test]
 fn the_population_report_regenerates_byte_for_byte_from_its_table() {
     let root = repo_root();
@@ -92,6 +93,10 @@ fn the_population_report_regenerates_byte_for_byte_from_its_table() {
         "docs/population-mpc.json",
         "--whittle",
         "docs/population-whittle.json",
+        "--refit",
+        "docs/population-start1.json",
+        "--refit",
+        "docs/population-start2.json",
         "--report",
         report.to_str().unwrap(),
     ]);
@@ -133,6 +138,36 @@ fn an_mpc_fit_equals_its_row_of_the_committed_mpc_table() {
     let here = rows(&out.join("population.json"));
     let committed = rows(&root.join("docs/population-mpc.json"));
     assert_eq!(Some(&here["BDS00135"]), committed.get("BDS00135"));
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// A refit of one trial from another start and with other seeds (`--start 1`, the trial whose
+/// refit takes fewest evaluations) equals its row of docs/population-start1.json, and says
+/// which start it is.
+#[test]
+fn a_refit_from_another_start_equals_its_row_of_the_committed_refit_table() {
+    let root = repo_root();
+    let out = tmp("population-start1-subset");
+    ok(&at_root(&[
+        "fit",
+        "data/population",
+        "--start",
+        "1",
+        "--trials",
+        "BDS00040",
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    let here = rows(&out.join("population.json"));
+    let committed = rows(&root.join("docs/population-start1.json"));
+    assert_eq!(Some(&here["BDS00040"]), committed.get("BDS00040"));
+    assert_eq!(json(&out.join("population.json"))["start"], 1);
+    let fit = json(&out.join("trials/BDS00040/fit.json"));
+    assert_eq!(
+        fit["result"]["seeds"],
+        serde_json::json!([1001, 1002]),
+        "{fit}"
+    );
     std::fs::remove_dir_all(&out).ok();
 }
 
@@ -181,6 +216,47 @@ fn a_whittle_fit_of_an_mpc_template_is_refused_naming_the_field() {
     assert_eq!(r.status.code(), Some(2));
     let err = String::from_utf8_lossy(&r.stderr);
     assert!(err.contains("[controller] kind = Mpc"), "{err}");
+    std::fs::remove_dir_all(&out).ok();
+}
+
+/// A table that is no refit (`--start 0`) as `--refit`, and `--start` with the Whittle fit
+/// (which makes its own refits), are refused naming what was expected.
+#[test]
+fn a_refit_table_that_is_none_and_a_whittle_start_are_refused() {
+    let out = tmp("population-refit-bad");
+    let r = at_root(&[
+        "fit",
+        "data/population",
+        "--table",
+        "docs/population.json",
+        "--refit",
+        "docs/population.json",
+        "--report",
+        out.join("POPULATION.md").to_str().unwrap(),
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("--refit docs/population.json: start = 0")
+            && err.contains("expected the table of a `stance fit DIR --start K` (K ≥ 1)"),
+        "{err}"
+    );
+    let r = at_root(&[
+        "fit",
+        "data/population/BDS00010.csv.gz",
+        "--method",
+        "whittle",
+        "--start",
+        "2",
+        "--out",
+        out.join("w").to_str().unwrap(),
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("--start 2: the Whittle fit makes its own"),
+        "{err}"
+    );
     std::fs::remove_dir_all(&out).ok();
 }
 
