@@ -9,14 +9,13 @@
 //! subjects. Every number in the document comes from this run; nothing is timed in it, so a
 //! fresh run reproduces it byte for byte.
 
-use super::fit::{self, FitOutcome, FitRequest, FitResult, PARAMS, Target};
+use super::fit::{self, FitRequest, FitResult, PARAMS, Target};
 use super::plots;
 use super::recording;
 use serde::Serialize;
 use stance_common::Scenario;
 use stance_common::measures::analysis::{self, SwayMeasures};
 use stance_loop::core::Failure;
-use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -196,7 +195,7 @@ pub fn human(
         Failure::runtime(format!("{}: the body falls in a seed", template.display()))
     })?;
     let quiet_standing_seeds = each.into_iter().map(|t| t.measures).collect();
-    let saved = fits_from.map(saved_fits).transpose()?;
+    let saved = fits_from.map(fit::saved_fits).transpose()?;
     let mut fits = Vec::new();
     for (n, t) in trials.iter().enumerate() {
         let req = FitRequest {
@@ -267,28 +266,6 @@ pub fn human(
     let path = out.join("HUMAN.md");
     std::fs::write(&path, document(&h, template)).map_err(Failure::io(&path))?;
     Ok(())
-}
-
-/// The fits of a `human.json`, by trial (its `trials` and `fits` side by side).
-fn saved_fits(path: &Path) -> Result<(&Path, BTreeMap<String, FitOutcome>), Failure> {
-    let bad = |e: String| Failure::usage(format!("{}: {e}", path.display()));
-    let text = std::fs::read_to_string(path).map_err(Failure::io(path))?;
-    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
-    let (Some(trials), Some(fits)) = (v["trials"].as_array(), v["fits"].as_array()) else {
-        return Err(bad(
-            "expected the human.json of a `stance human` (its `trials` and `fits`)".into(),
-        ));
-    };
-    let mut map = BTreeMap::new();
-    for (k, (t, f)) in trials.iter().zip(fits).enumerate() {
-        let id = t["trial"]
-            .as_str()
-            .ok_or_else(|| bad(format!("trials[{k}].trial: expected a trial id")))?;
-        let outcome: FitOutcome =
-            serde_json::from_value(f.clone()).map_err(|e| bad(format!("fits[{k}]: {e}")))?;
-        map.insert(id.to_string(), outcome);
-    }
-    Ok((path, map))
 }
 
 /// The smallest and largest of measure `i` (in [`six`] order) over `recs`.

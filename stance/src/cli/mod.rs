@@ -61,6 +61,10 @@ fn line_search_parser() -> impl clap::builder::TypedValueParser<Value = LineSear
 
 /// The commands.
 #[derive(Subcommand)]
+#[allow(
+    clippy::large_enum_variant,
+    reason = "parsed once per process and matched at once: boxing `fit`'s arguments buys nothing"
+)]
 pub enum Command {
     /// Print the scenario's body model: parameters, linearisation, discretisation.
     Model(ModelCli),

@@ -467,6 +467,31 @@ fn write(
     )
 }
 
+/// The fits a `human.json` (`stance human`) holds, by trial: its `trials` and `fits` side by
+/// side.
+pub fn saved_fits(
+    path: &Path,
+) -> Result<(&Path, std::collections::BTreeMap<String, FitOutcome>), Failure> {
+    let bad = |e: String| Failure::usage(format!("{}: {e}", path.display()));
+    let text = std::fs::read_to_string(path).map_err(Failure::io(path))?;
+    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
+    let (Some(trials), Some(fits)) = (v["trials"].as_array(), v["fits"].as_array()) else {
+        return Err(bad(
+            "expected the human.json of a `stance human` (its `trials` and `fits`)".into(),
+        ));
+    };
+    let mut map = std::collections::BTreeMap::new();
+    for (k, (t, f)) in trials.iter().zip(fits).enumerate() {
+        let id = t["trial"]
+            .as_str()
+            .ok_or_else(|| bad(format!("trials[{k}].trial: expected a trial id")))?;
+        let outcome: FitOutcome =
+            serde_json::from_value(f.clone()).map_err(|e| bad(format!("fits[{k}]: {e}")))?;
+        map.insert(id.to_string(), outcome);
+    }
+    Ok((path, map))
+}
+
 /// Draws the SDF curves of a recording (named `name`) and of its fitted model on log axes.
 pub fn overlay(path: &Path, name: &str, rec: &Target, model: &Target) -> Result<(), Failure> {
     let lags = curve_lags();
