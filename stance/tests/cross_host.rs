@@ -57,6 +57,22 @@ fn wait_exit(child: &mut Child, limit: Duration, log: &Path) -> std::process::Ex
 }
 
 /// Two hosts and the tunnel between them, for one loop instance.
+/// Whether the tunnel `child` (logging to `log`) opened its Zenoh session, its listener bound
+/// (it says so with its peer id), rather than exiting; 20 s at most.
+fn listening(child: &mut Child, log: &Path) -> bool {
+    let t0 = Instant::now();
+    while t0.elapsed() < Duration::from_secs(20) {
+        if std::fs::read_to_string(log).is_ok_and(|l| l.contains("zenoh peer")) {
+            return true;
+        }
+        if child.try_wait().ok().flatten().is_some() {
+            return false;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    false
+}
+
 struct Split {
     dir: PathBuf,
     instance: String,
@@ -80,7 +96,22 @@ impl Split {
             tunnel_a: None,
             tunnel_b: None,
         };
-        s.tunnel_b = Some(s.start_tunnel_b());
+        // `free_port` releases the port it found, and a port another test's connection left in
+        // TIME_WAIT binds for std's listener (SO_REUSEADDR) but not for Zenoh's: tunnel B then
+        // exits with "Address already in use" (seen once in a cold CI run). Try other ports.
+        for _ in 0..5 {
+            let mut b = s.start_tunnel_b();
+            if listening(&mut b, &s.dir.join("tunnel-b.log")) {
+                s.tunnel_b = Some(b);
+                break;
+            }
+            s.port = free_port();
+        }
+        assert!(
+            s.tunnel_b.is_some(),
+            "tunnel B listened on none of 5 ports: {}",
+            s.log("tunnel-b.log")
+        );
         s.tunnel_a = Some(s.start_tunnel_a("tunnel-a.log"));
         s
     }
