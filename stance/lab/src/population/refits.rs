@@ -76,6 +76,7 @@ pub(super) fn section(
         refits.len(),
         starts.join(", "),
     );
+    same_starts(w, refits);
     spread_table(w, &trials);
     correlations(w, &trials);
     let predictions = refits
@@ -85,6 +86,25 @@ pub(super) fn section(
     targets_table(w, table, prediction, refits, &predictions);
     verdict(w, &trials, table, prediction, refits, &predictions);
     Ok(())
+}
+
+/// Says which refit tables start from the same point (the design's defect, documented on
+/// [`crate::fit::other_start`]): they differ in their seeds only.
+fn same_starts(w: &mut String, refits: &[Table]) {
+    let z0 = vec![0.0; PARAMS.len()];
+    let at = |t: &Table| crate::fit::other_start(&z0, t.start - 1);
+    for (a, ta) in refits.iter().enumerate() {
+        for tb in &refits[a + 1..] {
+            if at(ta) == at(tb) {
+                let _ = writeln!(
+                    w,
+                    "`--start {}` and `--start {}` start from the same point (a defect of the design of other starts, \
+                     `fit::other_start`: its starts 0 and 1 coincide), so these two refits differ in their seeds only.\n",
+                    ta.start, tb.start
+                );
+            }
+        }
+    }
 }
 
 /// Per trial and parameter, the largest |log move| over the refits.
