@@ -199,7 +199,7 @@ mod tests {
         // The design's defect, as documented on `other_start`: starts 0 and 1 coincide; 2 is
         // their mirror and 3 differs from all three.
         assert_eq!(starts[0], starts[1]);
-        assert!(starts[0].iter().zip(&starts[2]).all(|(a, b)| a == &-b));
+        assert!(starts[0].iter().zip(&starts[2]).all(|(a, b)| *a == -*b));
         assert!((0..3).all(|r| starts[3] != starts[r]));
     }
 }
