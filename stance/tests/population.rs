@@ -7,6 +7,7 @@
 mod support;
 
 use serde_json::Value;
+use std::path::PathBuf;
 use support::*;
 
 /// `stance ARGS` run from the repository's root, as the README's commands are (the template's
@@ -119,25 +120,39 @@ fn the_population_report_regenerates_byte_for_byte_from_its_table() {
     std::fs::remove_dir_all(&out).ok();
 }
 
+/// Fits `trial` of data/population with `flags` into a fresh `label` directory, asserts that
+/// its row equals the committed `table`'s row of it, and returns the directory and the row.
+fn fits_to_its_committed_row(
+    label: &str,
+    flags: &[&str],
+    trial: &str,
+    table: &str,
+) -> (PathBuf, Value) {
+    let out = tmp(label);
+    let mut args = vec!["fit", "data/population"];
+    args.extend_from_slice(flags);
+    args.extend_from_slice(&["--trials", trial, "--out", out.to_str().unwrap()]);
+    ok(&at_root(&args));
+    let here = rows(&out.join("population.json"));
+    let committed = rows(&repo_root().join(table));
+    assert_eq!(
+        Some(&here[trial]),
+        committed.get(trial),
+        "{trial} of {table}"
+    );
+    (out, here[trial].clone())
+}
+
 /// The MPC template's fit of one trial (the one that takes fewest evaluations) equals its row
 /// of docs/population-mpc.json.
 #[test]
 fn an_mpc_fit_equals_its_row_of_the_committed_mpc_table() {
-    let root = repo_root();
-    let out = tmp("population-mpc-subset");
-    ok(&at_root(&[
-        "fit",
-        "data/population",
-        "--template",
-        "scenarios/quiet-standing-mpc.toml",
-        "--trials",
+    let (out, _) = fits_to_its_committed_row(
+        "population-mpc-subset",
+        &["--template", "scenarios/quiet-standing-mpc.toml"],
         "BDS00135",
-        "--out",
-        out.to_str().unwrap(),
-    ]));
-    let here = rows(&out.join("population.json"));
-    let committed = rows(&root.join("docs/population-mpc.json"));
-    assert_eq!(Some(&here["BDS00135"]), committed.get("BDS00135"));
+        "docs/population-mpc.json",
+    );
     std::fs::remove_dir_all(&out).ok();
 }
 
@@ -146,21 +161,12 @@ fn an_mpc_fit_equals_its_row_of_the_committed_mpc_table() {
 /// which start it is.
 #[test]
 fn a_refit_from_another_start_equals_its_row_of_the_committed_refit_table() {
-    let root = repo_root();
-    let out = tmp("population-start1-subset");
-    ok(&at_root(&[
-        "fit",
-        "data/population",
-        "--start",
-        "1",
-        "--trials",
+    let (out, _) = fits_to_its_committed_row(
+        "population-start1-subset",
+        &["--start", "1"],
         "BDS00040",
-        "--out",
-        out.to_str().unwrap(),
-    ]));
-    let here = rows(&out.join("population.json"));
-    let committed = rows(&root.join("docs/population-start1.json"));
-    assert_eq!(Some(&here["BDS00040"]), committed.get("BDS00040"));
+        "docs/population-start1.json",
+    );
     assert_eq!(json(&out.join("population.json"))["start"], 1);
     let fit = json(&out.join("trials/BDS00040/fit.json"));
     assert_eq!(
@@ -176,22 +182,13 @@ fn a_refit_from_another_start_equals_its_row_of_the_committed_refit_table() {
 /// fit.json says so: the method's table is the README command's, not edited.
 #[test]
 fn a_whittle_fit_equals_its_row_of_the_committed_whittle_table() {
-    let root = repo_root();
-    let out = tmp("population-whittle-subset");
-    ok(&at_root(&[
-        "fit",
-        "data/population",
-        "--method",
-        "whittle",
-        "--trials",
+    let (out, row) = fits_to_its_committed_row(
+        "population-whittle-subset",
+        &["--method", "whittle"],
         "BDS00010",
-        "--out",
-        out.to_str().unwrap(),
-    ]));
-    let here = rows(&out.join("population.json"));
-    let committed = rows(&root.join("docs/population-whittle.json"));
-    assert_eq!(Some(&here["BDS00010"]), committed.get("BDS00010"));
-    let id = &here["BDS00010"]["identifiability"];
+        "docs/population-whittle.json",
+    );
+    let id = &row["identifiability"];
     assert_eq!(id["se_log"].as_array().unwrap().len(), 7, "{id}");
     assert_eq!(json(&out.join("population.json"))["method"], "whittle");
     let fit = json(&out.join("trials/BDS00010/fit.json"));
