@@ -430,6 +430,16 @@ fn compare_section(
     Ok(())
 }
 
+/// `"k of n"`: of the `n` rows of `rows` in condition `c`, the `k` within every target.
+pub(super) fn share_within(rows: &[Row], c: &str) -> String {
+    let rs: Vec<&Row> = rows.iter().filter(|r| r.info.condition() == c).collect();
+    format!(
+        "{} of {}",
+        rs.iter().filter(|r| r.all_within()).count(),
+        rs.len()
+    )
+}
+
 /// The rows two sets of fits of the same trials share in a side-by-side table (`mine` and
 /// their prediction `pm` in the first column, `theirs` and `pt` in the second): the share
 /// within every target per condition, the prediction ratio, the condition effects on mean
@@ -441,14 +451,7 @@ pub(super) fn side_by_side(
     (pm, pt): (&Prediction, &Prediction),
 ) {
     for c in CONDITIONS {
-        let share = |rows: &[Row]| {
-            let rs: Vec<&Row> = rows.iter().filter(|r| r.info.condition() == c).collect();
-            format!(
-                "{} of {}",
-                rs.iter().filter(|r| r.all_within()).count(),
-                rs.len()
-            )
-        };
+        let share = |rows: &[Row]| share_within(rows, c);
         let _ = writeln!(
             w,
             "| within every target, {c} | {} | {} |",

@@ -172,14 +172,7 @@ fn targets_table(
         header.join(" | "),
         "---|".repeat(refits.len())
     );
-    let share = |rows: &[Row], c: &str| {
-        let rs: Vec<&Row> = rows.iter().filter(|r| r.info.condition() == c).collect();
-        format!(
-            "{} of {}",
-            rs.iter().filter(|r| r.all_within()).count(),
-            rs.len()
-        )
-    };
+    let share = super::document::share_within;
     for c in CONDITIONS {
         let cells: Vec<String> = refits.iter().map(|t| share(&t.rows, c)).collect();
         let _ = writeln!(
