@@ -216,10 +216,11 @@ fn a_whittle_fit_of_an_mpc_template_is_refused_naming_the_field() {
     std::fs::remove_dir_all(&out).ok();
 }
 
-/// A table that is no refit (`--start 0`) as `--refit`, and `--start` with the Whittle fit
-/// (which makes its own refits), are refused naming what was expected.
+/// A table that is no refit (`--start 0`) as `--refit`, `--start` with the Whittle fit
+/// (which makes its own refits) and a start beyond the design's 14 are refused naming what
+/// was expected.
 #[test]
-fn a_refit_table_that_is_none_and_a_whittle_start_are_refused() {
+fn a_refit_table_that_is_none_a_whittle_start_and_a_start_beyond_the_design_are_refused() {
     let out = tmp("population-refit-bad");
     let r = at_root(&[
         "fit",
@@ -254,6 +255,21 @@ fn a_refit_table_that_is_none_and_a_whittle_start_are_refused() {
         err.contains("--start 2: the Whittle fit makes its own"),
         "{err}"
     );
+    let r = at_root(&[
+        "fit",
+        "data/population",
+        "--start",
+        "15",
+        "--out",
+        out.join("s").to_str().unwrap(),
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("--start 15: the design of other starts has 14 (expected 0, the fit, or 1 to 14, a refit)"),
+        "{err}"
+    );
+    assert!(!out.join("s").join("population.json").exists());
     std::fs::remove_dir_all(&out).ok();
 }
 

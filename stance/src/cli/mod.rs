@@ -347,8 +347,8 @@ pub struct FitCli {
     #[arg(long, default_value = "measures")]
     pub method: fit::Method,
     /// The measures fit's start: 0 the template's values and seeds; K ≥ 1 a refit, from the
-    /// template's values with every log parameter moved by ±1 (a fixed design per K) and
-    /// seeds from the template's + 1000 K (docs/POPULATION.md's refits).
+    /// template's values with every log parameter moved by ±1 (a fixed design of 14 starts;
+    /// K = 2j − 1 and 2j mirror each other) and seeds from the template's + 1000 K (docs/POPULATION.md's refits).
     #[arg(long, default_value_t = 0)]
     pub start: usize,
     /// Print the result as JSON.

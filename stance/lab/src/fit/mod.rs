@@ -46,7 +46,7 @@ mod params;
 pub mod whittle;
 
 pub use objective::{Errors, Target, curve_lags, model_target, simulate_cop, target_of};
-pub use params::{PARAMS, apply, other_start};
+pub use params::{OTHER_STARTS, PARAMS, apply, other_start};
 
 use super::plots;
 use super::recording::{self, Recording};
@@ -341,8 +341,19 @@ fn set_body(s: &mut Scenario, (mass, height): (Option<f64>, Option<f64>)) -> Res
     }
 }
 
+/// Refuses a `--start K` beyond [`other_start`]'s design (K ≤ [`OTHER_STARTS`]).
+pub fn check_start(start: usize) -> Result<(), Failure> {
+    if start > OTHER_STARTS {
+        return Err(Failure::usage(format!(
+            "--start {start}: the design of other starts has {OTHER_STARTS} (expected 0, the fit, or 1 to {OTHER_STARTS}, a refit)"
+        )));
+    }
+    Ok(())
+}
+
 /// Fits, writes `fitted.toml`, `fit.json` and `sdf-overlay.svg` into `req.out`.
 pub fn fit(req: &FitRequest<'_>) -> Result<FitResult, Failure> {
+    check_start(req.start)?;
     let (template, rec) = prepare(req)?;
     if !matches!(
         template.controller.kind,

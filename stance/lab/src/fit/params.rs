@@ -158,48 +158,103 @@ pub(super) fn start(template: &Scenario) -> Vec<f64> {
         .collect()
 }
 
+/// How many distinct starts [`other_start`] has: 7 patterns, each with its mirror.
+pub const OTHER_STARTS: usize = 2 * LINES.len();
+
+/// The parameters [`other_start`] moves up, per pattern: the 7 lines of a Fano plane on the 7
+/// parameters (every two lines share exactly one parameter; the first line, 0, 3 and 6, is the
+/// design's first start before 2026-12-24, so the `--start 1` table stayed valid).
+const LINES: [[usize; 3]; 7] = [
+    [0, 3, 6],
+    [1, 2, 3],
+    [1, 4, 6],
+    [2, 5, 6],
+    [0, 2, 4],
+    [3, 4, 5],
+    [0, 1, 5],
+];
+
 /// Another start of the search: the log start `z0` with every parameter moved by ±1 (a factor
-/// e), parameter `i` of start `r` (from 0) with the sign of bit `(i + r) mod 3` of `r + 1`: a
-/// fixed design, every parameter moved both ways over the first three starts. The Whittle fit's
-/// refits and `stance fit --start` both use it.
+/// e). A fixed fold-over design: start `2k` moves the three parameters of line `k` of
+/// [`LINES`] up and the other four down, start `2k + 1` is its mirror. So each pair of starts
+/// moves every parameter both ways, and any two of the [`OTHER_STARTS`] starts differ in at
+/// least 3 of the 7 parameters (they are the 14 words of the [7, 4] Hamming code other than
+/// all-up and all-down). The Whittle fit's refits and `stance fit --start` both use it
+/// (`--start K` is start `K − 1`).
 ///
-/// Known defect: starts 0 and 1 are the same (for both, `+1` where `i mod 3 = 0`, `−1`
-/// elsewhere; start 2 is their mirror, start 3 another). So `--start 2` differs from
-/// `--start 1` only in its seeds, and the Whittle fit's first two refits coincide. A design
-/// whose starts all differ changes the committed refit and Whittle tables, which must then be
-/// made again (docs/POPULATION.md says so).
+/// Start 0 is the design's start 0 before 2026-12-24. That design's starts 1 and 2 were start
+/// 0 again and its mirror, a defect; they are now the mirror and the second line.
+///
+/// # Panics
+/// If `z0` does not hold one value per parameter of [`PARAMS`], or `r ≥ OTHER_STARTS`
+/// (`stance fit --start` refuses such a `K` first).
 pub fn other_start(z0: &[f64], r: usize) -> Vec<f64> {
+    assert_eq!(z0.len(), PARAMS.len(), "one log value per fitted parameter");
+    assert!(
+        r < OTHER_STARTS,
+        "other start {r}: the design has {OTHER_STARTS}"
+    );
+    let (line, mirror) = (LINES[r / 2], r % 2 == 1);
     z0.iter()
         .enumerate()
         .map(|(i, z)| {
-            let bit = ((r + 1) >> ((i + r) % 3)) & 1;
-            z + if bit == 1 { 1.0 } else { -1.0 }
+            let up = line.contains(&i) != mirror;
+            z + if up { 1.0 } else { -1.0 }
         })
         .collect()
 }
 
 #[cfg(test)]
 mod tests {
-    use super::other_start;
+    use super::{LINES, OTHER_STARTS, other_start};
 
     #[test]
-    fn the_other_starts_move_every_parameter_by_one_and_both_ways() {
+    fn the_other_starts_move_every_parameter_by_one_and_all_differ() {
         let z0 = [0.0; 7];
-        let starts: Vec<Vec<f64>> = (0..4).map(|r| other_start(&z0, r)).collect();
+        let starts: Vec<Vec<f64>> = (0..OTHER_STARTS).map(|r| other_start(&z0, r)).collect();
+        assert_eq!(starts.len(), 14);
         for s in &starts {
             assert!(s.iter().all(|z| z.abs() == 1.0), "{s:?}");
         }
-        for i in 0..7 {
-            let signs: Vec<f64> = starts[..3].iter().map(|s| s[i]).collect();
+        // Each fold-over pair moves every parameter both ways.
+        for pair in starts.chunks(2) {
             assert!(
-                signs.contains(&1.0) && signs.contains(&-1.0),
-                "parameter {i}: {signs:?}"
+                pair[0].iter().zip(&pair[1]).all(|(a, b)| *a == -*b),
+                "{pair:?}"
             );
         }
-        // The design's defect, as documented on `other_start`: starts 0 and 1 coincide; 2 is
-        // their mirror and 3 differs from all three.
-        assert_eq!(starts[0], starts[1]);
-        assert!(starts[0].iter().zip(&starts[2]).all(|(a, b)| *a == -*b));
-        assert!((0..3).all(|r| starts[3] != starts[r]));
+        // Every two lines of the design share exactly one parameter.
+        for (a, la) in LINES.iter().enumerate() {
+            assert!(la.iter().all(|i| *i < 7), "{la:?}");
+            for lb in &LINES[a + 1..] {
+                assert_eq!(
+                    la.iter().filter(|i| lb.contains(i)).count(),
+                    1,
+                    "{la:?} {lb:?}"
+                );
+            }
+        }
+        // All starts differ, in at least 3 of the 7 parameters.
+        for (a, sa) in starts.iter().enumerate() {
+            for sb in &starts[a + 1..] {
+                let differ = sa.iter().zip(sb).filter(|(x, y)| x != y).count();
+                assert!(differ >= 3, "{sa:?} and {sb:?} differ in {differ}");
+            }
+        }
+        // Start 0 is the design's start 0 before the fold-over (the committed
+        // `--start 1` table was fitted from it).
+        assert_eq!(starts[0], [1.0, -1.0, -1.0, 1.0, -1.0, -1.0, 1.0]);
+        // It moves the log start, not replaces it.
+        let z = [0.5, -2.0, 0.0, 1.0, 3.0, -1.0, 2.0];
+        let moved = other_start(&z, 3);
+        for i in 0..7 {
+            assert_eq!(moved[i] - z[i], starts[3][i]);
+        }
+    }
+
+    #[test]
+    #[should_panic(expected = "the design has 14")]
+    fn a_start_beyond_the_design_is_refused() {
+        other_start(&[0.0; 7], OTHER_STARTS);
     }
 }

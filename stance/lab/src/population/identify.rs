@@ -58,8 +58,8 @@ pub(super) fn section(
          {WHITTLE_MAX_HZ} Hz) under the analytic spectrum of the linearised closed loop (body, delays, activation, \
          Kalman filter with prediction, LQ gain and every noise source, in the z-domain; no simulation). Its Fisher \
          information gives each parameter's standard error, as a factor on the parameter (×1.2: one standard error \
-         is 20 %), and their correlations; {REFITS} refits from other starts (each log parameter moved by ±1; the \
-         first two from the same start, a defect of the design, `fit::other_start`) show whether the likelihood has one \
+         is 20 %), and their correlations; {REFITS} refits from other starts (each log parameter moved by ±1, in \
+         mirrored pairs) show whether the likelihood has one \
          optimum. The Whittle fit's model is then simulated with the measures fit's \
          seeds and judged on the same targets, and its first-trial fits predict the person as above.\n",
         theirs.len()

@@ -14,7 +14,9 @@ use std::fmt::Write as _;
 const PINNED_FACTOR: f64 = 2.0;
 
 /// Per trial of `table` that every refit table has: the log moves `ln(refit / fit)` of each
-/// refit, in the refit tables' order.
+/// refit that is within every target, in the refit tables' order. A refit outside the targets
+/// has not found the fit's optimum again (its search stopped elsewhere): its distance from the
+/// fit measures the search, not what the trial pins, so it is left out (and counted).
 fn moves<'a>(table: &'a Table, refits: &[Table]) -> Vec<(&'a Row, Vec<Vec<f64>>)> {
     let by_trial: Vec<BTreeMap<&str, &Row>> = refits
         .iter()
@@ -28,15 +30,19 @@ fn moves<'a>(table: &'a Table, refits: &[Table]) -> Vec<(&'a Row, Vec<Vec<f64>>)
                 .iter()
                 .map(|t| {
                     t.get(fit.info.trial()).map(|r| {
-                        r.values
-                            .iter()
-                            .zip(&fit.values)
-                            .map(|(a, b)| (a / b).ln())
-                            .collect()
+                        r.all_within().then(|| {
+                            r.values
+                                .iter()
+                                .zip(&fit.values)
+                                .map(|(a, b)| (a / b).ln())
+                                .collect()
+                        })
                     })
                 })
-                .collect();
-            Some((fit, ms?))
+                .collect::<Option<Vec<Option<Vec<f64>>>>>()
+                .map(|m| m.into_iter().flatten().collect());
+            ms.filter(|m: &Vec<Vec<f64>>| !m.is_empty())
+                .map(|m| (fit, m))
         })
         .collect()
 }
@@ -64,19 +70,25 @@ pub(super) fn section(
 ) -> Result<(), Failure> {
     let trials = moves(table, refits);
     let starts: Vec<String> = refits.iter().map(|t| t.start.to_string()).collect();
+    let kept: usize = trials.iter().map(|(_, m)| m.len()).sum();
     let _ = writeln!(
         w,
         "## The measures fit from other starts and other seeds\n\n\
          The same {} trials fitted again {} times, `stance fit DIR --start k` (k = {}): each search starts from the \
-         template's values with every log parameter moved by ±1 (a factor e; the design of the Whittle fit's other \
-         starts) and simulates other random numbers (seeds from the template's + {REFIT_SEED_STRIDE} k). A parameter's \
-         spread in a trial is the largest factor between the fit's value and a refit's; a trial pins it when that is at \
-         most ×{PINNED_FACTOR}.\n",
-        trials.len(),
+         template's values with every log parameter moved by ±1 (a factor e; `--start 2j − 1` and `--start 2j` are each other's mirror, \
+         so together they move every parameter both ways; the design of the Whittle fit's other starts) and simulates other random numbers (seeds from the template's + {REFIT_SEED_STRIDE} k). A parameter's \
+         spread in a trial is the largest factor between the fit's value and a refit's, over the refits within every \
+         target (a refit outside them has not found the fit's optimum again: its search stopped elsewhere, which says \
+         how far the search reaches, not what the trial pins; the table below counts them); a trial pins it when that \
+         is at most ×{PINNED_FACTOR}. {kept} of the {} refits are within every target, and {} of the {} trials have at \
+         least one.\n",
+        table.rows.len(),
         refits.len(),
         starts.join(", "),
+        refits.iter().map(|t| t.rows.len()).sum::<usize>(),
+        trials.len(),
+        table.rows.len(),
     );
-    same_starts(w, refits);
     spread_table(w, &trials);
     correlations(w, &trials);
     let predictions = refits
@@ -86,25 +98,6 @@ pub(super) fn section(
     targets_table(w, table, prediction, refits, &predictions);
     verdict(w, &trials, table, prediction, refits, &predictions);
     Ok(())
-}
-
-/// Says which refit tables start from the same point (the design's defect, documented on
-/// [`crate::fit::other_start`]): they differ in their seeds only.
-fn same_starts(w: &mut String, refits: &[Table]) {
-    let z0 = vec![0.0; PARAMS.len()];
-    let at = |t: &Table| crate::fit::other_start(&z0, t.start - 1);
-    for (a, ta) in refits.iter().enumerate() {
-        for tb in &refits[a + 1..] {
-            if at(ta) == at(tb) {
-                let _ = writeln!(
-                    w,
-                    "`--start {}` and `--start {}` start from the same point (a defect of the design of other starts, \
-                     `fit::other_start`: its starts 0 and 1 coincide), so these two refits differ in their seeds only.\n",
-                    ta.start, tb.start
-                );
-            }
-        }
-    }
 }
 
 /// Per trial and parameter, the largest |log move| over the refits.
@@ -198,6 +191,17 @@ fn targets_table(
         prediction.ratio(),
         ratios(&|p| p.ratio()),
     );
+    let objective = |rows: &[Row]| {
+        let o: Vec<f64> = rows.iter().map(|r| r.objective).collect();
+        format!("{:.3}", stats::median(&o))
+    };
+    let objectives: Vec<String> = refits.iter().map(|t| objective(&t.rows)).collect();
+    let _ = writeln!(
+        w,
+        "| objective at the end of the search, median | {} | {} |",
+        objective(&table.rows),
+        objectives.join(" | ")
+    );
     let means: Vec<String> = refits
         .iter()
         .map(|t| format!("{:.0}", super::document::mean_evaluations(&t.rows)))
@@ -260,6 +264,26 @@ fn verdict(
         refit_ratios.join(", "),
         prediction.expected_ratio(),
     );
+    let fits: BTreeMap<&str, &Row> = table.rows.iter().map(|r| (r.info.trial(), r)).collect();
+    let missed: Vec<(&Row, &Row)> = refits
+        .iter()
+        .flat_map(|t| &t.rows)
+        .filter(|r| !r.all_within())
+        .filter_map(|r| fits.get(r.info.trial()).map(|f| (r, *f)))
+        .collect();
+    if !missed.is_empty() {
+        let higher = missed
+            .iter()
+            .filter(|(r, f)| r.objective > f.objective)
+            .count();
+        let _ = writeln!(
+            w,
+            "Of the {} refits outside the targets, {higher} ended at a higher objective than the fit's of the same \
+             trial: their searches stopped short of the fit's optimum, so the measures fit's search is local and where \
+             it starts matters.\n",
+            missed.len()
+        );
+    }
 }
 
 #[cfg(test)]

@@ -125,6 +125,7 @@ pub fn run(req: &PopulationRequest) -> Result<Outcome, Failure> {
         document(&table, &settings, &report, beside.borrow())?;
         return Ok(Outcome::Table(table));
     }
+    crate::fit::check_start(req.settings.start)?;
     let trials = trials(&req.settings.data, req.only.as_deref())?;
     if req.fits_only {
         fit_trials(&req.settings, &trials, &req.out, req.jobs)?;
