@@ -19,7 +19,7 @@
 //! correlation, and refits that end far apart at the same likelihood.
 
 use super::params::start;
-use super::{PARAMS, apply, natural, other_start, prepare};
+use super::{OTHER_STARTS, PARAMS, apply, natural, other_start, prepare};
 use crate::spectrum::{ClosedLoop, periodogram};
 use argmin::core::CostFunction;
 use nalgebra::DMatrix;
@@ -76,6 +76,11 @@ pub struct Identifiability {
     pub refit_spread_log: Vec<f64>,
     /// How many refits reached the best within ½.
     pub refits_at_best: usize,
+    /// The design's starts ([`other_start`]) the refits began from, in order: the first ones
+    /// at which the linearised loop has a spectrum (a start where it has none would leave its
+    /// search on the likelihood's penalty, unmoved). Empty in tables made before 2026-12-24.
+    #[serde(default)]
+    pub other_starts: Vec<usize>,
 }
 
 /// A Whittle fit.
@@ -190,8 +195,9 @@ pub fn fit_spectrum(
     let problem = Problem::new(template, cop_m, opts.evaluations);
     let z0: Vec<f64> = start(template).iter().map(|v| v.ln()).collect();
     let mut runs = vec![minimise(&problem, z0.clone())?];
-    for r in 0..opts.refits {
-        runs.push(minimise(&problem, other_start(&z0, r))?);
+    let starts = refit_starts(&problem, &z0, opts.refits);
+    for r in &starts {
+        runs.push(minimise(&problem, other_start(&z0, *r))?);
     }
     // The best of all starts is the fit (the first on a tie), the others its refits.
     let ib = (0..runs.len())
@@ -199,7 +205,8 @@ pub fn fit_spectrum(
         .expect("at least one start");
     let (zb, lb) = runs.remove(ib);
     let (values, _) = natural(&zb);
-    let identifiability = identify(&problem, &values, lb, &runs);
+    let mut identifiability = identify(&problem, &values, lb, &runs);
+    identifiability.other_starts = starts;
     Ok(WhittleFit {
         values,
         neg_log_likelihood: lb,
@@ -262,7 +269,20 @@ fn identify(
         refits_at_best: close.len(),
         refits,
         refit_spread_log,
+        other_starts: Vec::new(),
     }
+}
+
+/// The first `n` starts of [`other_start`]'s design from `z0` at which the linearised loop has
+/// a spectrum (fewer when the design runs out).
+fn refit_starts(problem: &Problem<'_>, z0: &[f64], n: usize) -> Vec<usize> {
+    (0..OTHER_STARTS)
+        .filter(|r| {
+            let (p, _) = natural(&other_start(z0, *r));
+            problem.log_spectrum(&p).is_some()
+        })
+        .take(n)
+        .collect()
 }
 
 /// Standard errors and correlations from the gradients `g[i][j] = ∂ ln S_j / ∂ ln θ_i`: the
@@ -414,6 +434,43 @@ pub fn neg_log_likelihood(template: &Scenario, cop_m: &[f64], p: &[f64]) -> f64 
 mod tests {
     use super::*;
     use stance_common::scenario::Dynamics;
+
+    #[test]
+    fn the_refits_start_only_where_the_loop_has_a_spectrum() {
+        // quiet-standing's template: the design's start 3 (stiffness and damping down by e,
+        // the other five up) leaves the linearised loop without a spectrum, so its search
+        // would sit on the penalty; the refits take the next start instead.
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../scenarios/quiet-standing.toml"
+        );
+        let template = Scenario::load(std::path::Path::new(path)).unwrap();
+        let cop: Vec<f64> = (0..6000).map(|i| 1e-3 * (0.01 * i as f64).sin()).collect();
+        let problem = Problem::new(&template, &cop, 10);
+        let z0: Vec<f64> = start(&template).iter().map(|v| v.ln()).collect();
+        let has_spectrum = |r: usize| {
+            problem
+                .log_spectrum(&natural(&other_start(&z0, r)).0)
+                .is_some()
+        };
+        let starts = refit_starts(&problem, &z0, REFITS);
+        assert_eq!(starts.len(), REFITS, "{starts:?}");
+        assert!(!has_spectrum(3));
+        assert!(!starts.contains(&3), "{starts:?}");
+        let last = *starts.last().unwrap();
+        for r in 0..=last {
+            assert_eq!(
+                starts.contains(&r),
+                has_spectrum(r),
+                "start {r}: {starts:?}"
+            );
+        }
+        assert_eq!(
+            problem.evaluations.get(),
+            0,
+            "choosing the starts is no evaluation"
+        );
+    }
 
     #[test]
     fn the_fit_recovers_the_parameters_of_a_simulated_record_within_its_standard_errors() {

@@ -58,17 +58,34 @@ pub(super) fn section(
          {WHITTLE_MAX_HZ} Hz) under the analytic spectrum of the linearised closed loop (body, delays, activation, \
          Kalman filter with prediction, LQ gain and every noise source, in the z-domain; no simulation). Its Fisher \
          information gives each parameter's standard error, as a factor on the parameter (×1.2: one standard error \
-         is 20 %), and their correlations; {REFITS} refits from other starts (each log parameter moved by ±1, in \
-         mirrored pairs) show whether the likelihood has one \
-         optimum. The Whittle fit's model is then simulated with the measures fit's \
+         is 20 %), and their correlations; {REFITS} refits from other starts (each log parameter moved by ±1: the \
+         first {REFITS} starts of `--start`'s design at which the linearised loop has a spectrum{}) show whether the \
+         likelihood has one optimum. The Whittle fit's model is then simulated with the measures fit's \
          seeds and judged on the same targets, and its first-trial fits predict the person as above.\n",
-        theirs.len()
+        theirs.len(),
+        skipped_starts(theirs),
     );
     methods_table(w, &mine, theirs, (&p_mine, &p_whittle));
     parameters_table(w, &mine, theirs);
     correlations(w, theirs);
     verdict(w, theirs, (&p_mine, &p_whittle));
     Ok(())
+}
+
+/// Which of the design's first starts the refits skipped (the loop has no spectrum there), and
+/// in how many trials: `", start 3 skipped in 108 trials"`, or nothing.
+fn skipped_starts(rows: &[Row]) -> String {
+    let mut skipped = std::collections::BTreeMap::<usize, usize>::new();
+    for r in rows.iter().filter_map(|r| r.identifiability.as_ref()) {
+        let last = r.other_starts.last().map_or(0, |l| l + 1);
+        for s in (0..last).filter(|s| !r.other_starts.contains(s)) {
+            *skipped.entry(s).or_default() += 1;
+        }
+    }
+    skipped
+        .iter()
+        .map(|(s, n)| format!(", start {} skipped in {n} trials", s + 1))
+        .collect()
 }
 
 /// The two methods side by side.
