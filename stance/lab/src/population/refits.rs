@@ -288,7 +288,78 @@ fn verdict(
 
 #[cfg(test)]
 mod tests {
-    use super::correlation;
+    use super::{Row, Table, correlation, moves};
+    use crate::population::TrialInfo;
+
+    fn row(trial: &str, values: [f64; 7], model_rms: f64) -> Row {
+        let recording = [10.0, 20.0, 100.0, 0.8, 0.05, 1.0];
+        let mut model = recording;
+        model[0] = model_rms;
+        Row {
+            info: TrialInfo {
+                columns: vec![("trial".into(), trial.into())],
+            },
+            recording,
+            model,
+            values: values.to_vec(),
+            objective: 0.0,
+            evaluations: 0,
+            elapsed_s: 0.0,
+            identifiability: None,
+        }
+    }
+
+    fn table(start: usize, rows: Vec<Row>) -> Table {
+        Table {
+            template: String::new(),
+            seeds: 2,
+            max_evaluations: 10,
+            method: Default::default(),
+            start,
+            parameters: Vec::new(),
+            rows,
+        }
+    }
+
+    #[test]
+    fn the_moves_leave_out_refits_outside_the_targets_and_trials_without_any() {
+        let one = [1.0; 7];
+        let fit = table(
+            0,
+            vec![
+                row("A", one, 10.0),
+                row("B", one, 10.0),
+                row("C", one, 10.0),
+            ],
+        );
+        let e = std::f64::consts::E;
+        // A: both refits within (RMS 11 of 10, inside ±25 %); B: the second outside (RMS 20);
+        // C: both outside; a trial missing from a refit table is left out too.
+        let r1 = table(
+            1,
+            vec![
+                row("A", [e; 7], 11.0),
+                row("B", [e; 7], 9.0),
+                row("C", one, 20.0),
+            ],
+        );
+        let r2 = table(
+            2,
+            vec![
+                row("A", [1.0 / e; 7], 10.0),
+                row("B", [e * e; 7], 20.0),
+                row("C", one, 2.0),
+            ],
+        );
+        let m = moves(&fit, &[r1, r2]);
+        let trials: Vec<&str> = m.iter().map(|(r, _)| r.info.trial()).collect();
+        assert_eq!(trials, ["A", "B"]);
+        assert_eq!(m[0].1.len(), 2);
+        assert!(m[0].1[0].iter().all(|z| (z - 1.0).abs() < 1e-12));
+        assert!(m[0].1[1].iter().all(|z| (z + 1.0).abs() < 1e-12));
+        assert_eq!(m[1].1.len(), 1, "B's second refit is outside the targets");
+        assert!(m[1].1[0].iter().all(|z| (z - 1.0).abs() < 1e-12));
+    }
 
     #[test]
     fn pearsons_correlation_of_lines_and_of_noise() {
