@@ -205,8 +205,7 @@ pub fn fit_spectrum(
         .expect("at least one start");
     let (zb, lb) = runs.remove(ib);
     let (values, _) = natural(&zb);
-    let mut identifiability = identify(&problem, &values, lb, &runs);
-    identifiability.other_starts = starts;
+    let identifiability = identify(&problem, &values, lb, &runs, starts);
     Ok(WhittleFit {
         values,
         neg_log_likelihood: lb,
@@ -217,12 +216,14 @@ pub fn fit_spectrum(
     })
 }
 
-/// The Fisher information at `values` and what the refits `runs` (log values, `ℓ`) show.
+/// The Fisher information at `values` and what the refits `runs` (log values, `ℓ`) from the
+/// design's `other_starts` show.
 fn identify(
     problem: &Problem<'_>,
     values: &[f64],
     best: f64,
     runs: &[(Vec<f64>, f64)],
+    other_starts: Vec<usize>,
 ) -> Identifiability {
     let k = PARAMS.len();
     let z: Vec<f64> = values.iter().map(|v| v.ln()).collect();
@@ -269,7 +270,7 @@ fn identify(
         refits_at_best: close.len(),
         refits,
         refit_spread_log,
-        other_starts: Vec::new(),
+        other_starts,
     }
 }
 
