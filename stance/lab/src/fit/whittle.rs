@@ -438,9 +438,10 @@ mod tests {
 
     #[test]
     fn the_refits_start_only_where_the_loop_has_a_spectrum() {
-        // quiet-standing's template: the design's start 3 (stiffness and damping down by e,
-        // the other five up) leaves the linearised loop without a spectrum, so its search
-        // would sit on the penalty; the refits take the next start instead.
+        // quiet-standing's template: the design's start 3 (the disturbance's time constant,
+        // stiffness and damping down by e, the other four up) leaves the linearised loop
+        // without a spectrum, so its search would sit on the penalty; the refits take the next
+        // start instead.
         let path = concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/../../scenarios/quiet-standing.toml"

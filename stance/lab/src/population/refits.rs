@@ -13,11 +13,14 @@ use std::fmt::Write as _;
 /// A parameter is pinned in a trial when no refit moves it by more than this factor.
 const PINNED_FACTOR: f64 = 2.0;
 
-/// Per trial of `table` that every refit table has: the log moves `ln(refit / fit)` of each
-/// refit that is within every target, in the refit tables' order. A refit outside the targets
-/// has not found the fit's optimum again (its search stopped elsewhere): its distance from the
-/// fit measures the search, not what the trial pins, so it is left out (and counted).
-fn moves<'a>(table: &'a Table, refits: &[Table]) -> Vec<(&'a Row, Vec<Vec<f64>>)> {
+/// A trial's fit and its refits, in the refit tables' order.
+type Paired<'a> = (&'a Row, Vec<&'a Row>);
+
+/// A trial's fit and the log moves of its refits within every target.
+type Moves<'a> = (&'a Row, Vec<Vec<f64>>);
+
+/// Per trial of `table` that every refit table has: the fit and its refits.
+fn pairs<'a>(table: &'a Table, refits: &'a [Table]) -> Vec<Paired<'a>> {
     let by_trial: Vec<BTreeMap<&str, &Row>> = refits
         .iter()
         .map(|t| t.rows.iter().map(|r| (r.info.trial(), r)).collect())
@@ -26,23 +29,35 @@ fn moves<'a>(table: &'a Table, refits: &[Table]) -> Vec<(&'a Row, Vec<Vec<f64>>)
         .rows
         .iter()
         .filter_map(|fit| {
-            let ms: Option<Vec<Vec<f64>>> = by_trial
+            let rs: Option<Vec<&Row>> = by_trial
                 .iter()
-                .map(|t| {
-                    t.get(fit.info.trial()).map(|r| {
-                        r.all_within().then(|| {
-                            r.values
-                                .iter()
-                                .zip(&fit.values)
-                                .map(|(a, b)| (a / b).ln())
-                                .collect()
-                        })
-                    })
+                .map(|t| t.get(fit.info.trial()).copied())
+                .collect();
+            Some((fit, rs?))
+        })
+        .collect()
+}
+
+/// Per trial of [`pairs`] with a refit within every target: the log moves `ln(refit / fit)`
+/// of each such refit. A refit outside the targets has not found the fit's optimum again (its
+/// search stopped elsewhere): its distance from the fit measures the search, not what the
+/// trial pins, so it is left out (and counted).
+fn moves<'a>(pairs: &[Paired<'a>]) -> Vec<Moves<'a>> {
+    pairs
+        .iter()
+        .filter_map(|(fit, refits)| {
+            let ms: Vec<Vec<f64>> = refits
+                .iter()
+                .filter(|r| r.all_within())
+                .map(|r| {
+                    r.values
+                        .iter()
+                        .zip(&fit.values)
+                        .map(|(a, b)| (a / b).ln())
+                        .collect()
                 })
-                .collect::<Option<Vec<Option<Vec<f64>>>>>()
-                .map(|m| m.into_iter().flatten().collect());
-            ms.filter(|m: &Vec<Vec<f64>>| !m.is_empty())
-                .map(|m| (fit, m))
+                .collect();
+            (!ms.is_empty()).then_some((*fit, ms))
         })
         .collect()
 }
@@ -68,7 +83,8 @@ pub(super) fn section(
     refits: &[Table],
     settings: &Settings,
 ) -> Result<(), Failure> {
-    let trials = moves(table, refits);
+    let paired = pairs(table, refits);
+    let trials = moves(&paired);
     let starts: Vec<String> = refits.iter().map(|t| t.start.to_string()).collect();
     let kept: usize = trials.iter().map(|(_, m)| m.len()).sum();
     let _ = writeln!(
@@ -96,7 +112,14 @@ pub(super) fn section(
         .map(|t| stats::predict(&super::document::settings_of(t, &settings.data), &t.rows))
         .collect::<Result<Vec<_>, _>>()?;
     targets_table(w, table, prediction, refits, &predictions);
-    verdict(w, &trials, table, prediction, refits, &predictions);
+    verdict(
+        w,
+        (&paired, &trials),
+        table,
+        prediction,
+        refits,
+        &predictions,
+    );
     Ok(())
 }
 
@@ -105,7 +128,7 @@ fn spread(moves: &[Vec<f64>], k: usize) -> f64 {
     moves.iter().map(|m| m[k].abs()).fold(0.0, f64::max)
 }
 
-fn spread_table(w: &mut String, trials: &[(&Row, Vec<Vec<f64>>)]) {
+fn spread_table(w: &mut String, trials: &[Moves<'_>]) {
     let _ = writeln!(
         w,
         "| parameter | spread, median factor | first quartile | third quartile | trials pinned to ×{PINNED_FACTOR} |\n\
@@ -130,7 +153,7 @@ fn spread_table(w: &mut String, trials: &[(&Row, Vec<Vec<f64>>)]) {
 }
 
 /// Correlations of the log moves, pooled over trials and refits.
-fn correlations(w: &mut String, trials: &[(&Row, Vec<Vec<f64>>)]) {
+fn correlations(w: &mut String, trials: &[Moves<'_>]) {
     let k = PARAMS.len();
     let column = |i: usize| -> Vec<f64> {
         trials
@@ -214,9 +237,10 @@ fn targets_table(
     );
 }
 
+/// `paired` and `trials` are [`pairs`] and [`moves`] of `table` and `refits`.
 fn verdict(
     w: &mut String,
-    trials: &[(&Row, Vec<Vec<f64>>)],
+    (paired, trials): (&[Paired<'_>], &[Moves<'_>]),
     table: &Table,
     prediction: &Prediction,
     refits: &[Table],
@@ -264,12 +288,10 @@ fn verdict(
         refit_ratios.join(", "),
         prediction.expected_ratio(),
     );
-    let fits: BTreeMap<&str, &Row> = table.rows.iter().map(|r| (r.info.trial(), r)).collect();
-    let missed: Vec<(&Row, &Row)> = refits
+    let missed: Vec<(&Row, &Row)> = paired
         .iter()
-        .flat_map(|t| &t.rows)
-        .filter(|r| !r.all_within())
-        .filter_map(|r| fits.get(r.info.trial()).map(|f| (r, *f)))
+        .flat_map(|(f, rs)| rs.iter().map(move |r| (*r, *f)))
+        .filter(|(r, _)| !r.all_within())
         .collect();
     if !missed.is_empty() {
         let higher = missed
@@ -288,7 +310,7 @@ fn verdict(
 
 #[cfg(test)]
 mod tests {
-    use super::{Row, Table, correlation, moves};
+    use super::{Row, Table, correlation, moves, pairs};
     use crate::population::TrialInfo;
 
     fn row(trial: &str, values: [f64; 7], model_rms: f64) -> Row {
@@ -330,11 +352,12 @@ mod tests {
                 row("A", one, 10.0),
                 row("B", one, 10.0),
                 row("C", one, 10.0),
+                row("D", one, 10.0),
             ],
         );
         let e = std::f64::consts::E;
         // A: both refits within (RMS 11 of 10, inside ±25 %); B: the second outside (RMS 20);
-        // C: both outside; a trial missing from a refit table is left out too.
+        // C: both outside; D, missing from the first refit table, is left out too.
         let r1 = table(
             1,
             vec![
@@ -349,9 +372,13 @@ mod tests {
                 row("A", [1.0 / e; 7], 10.0),
                 row("B", [e * e; 7], 20.0),
                 row("C", one, 2.0),
+                row("D", [e; 7], 10.0),
             ],
         );
-        let m = moves(&fit, &[r1, r2]);
+        let refits = [r1, r2];
+        let paired = pairs(&fit, &refits);
+        assert_eq!(paired.len(), 3, "D is in one refit table only");
+        let m = moves(&paired);
         let trials: Vec<&str> = m.iter().map(|(r, _)| r.info.trial()).collect();
         assert_eq!(trials, ["A", "B"]);
         assert_eq!(m[0].1.len(), 2);
