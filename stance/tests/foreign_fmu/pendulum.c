@@ -3,7 +3,7 @@
  * as Modelica tools write them), non-contiguous value references, units through
  * <TypeDefinitions>, memory from the importer's callbacks, its own integrator (semi-implicit
  * Euler at a fixed internal step of 0.5 ms), the initial state from parameters set before
- * initialisation. stance/tests/fmu.rs runs it as the plant with a [plant.fmu] table written
+ * initialisation. stance/tests/integration/fmu.rs runs it as the plant with a [plant.fmu] table written
  * for it.
  *
  *   J phi'' = m g h sin(phi) + tau        (phi: lean from upright, positive forward)

@@ -20,8 +20,18 @@ pub fn scenario(name: &str) -> PathBuf {
         .join(name)
 }
 
-/// A fresh temporary directory for one test.
+/// A fresh temporary directory for one test. A label names one directory of the test binary's
+/// run: the tests of `tests/integration` share a binary (and a process id) and run two at a
+/// time, so a label taken twice is two tests writing one directory, refused here.
 pub fn tmp(label: &str) -> PathBuf {
+    static TAKEN: std::sync::Mutex<Vec<String>> = std::sync::Mutex::new(Vec::new());
+    let mut taken = TAKEN.lock().unwrap_or_else(|e| e.into_inner());
+    assert!(
+        !taken.iter().any(|t| t == label),
+        "tmp({label:?}) is taken by another test of this binary: give each test its own label"
+    );
+    taken.push(label.to_string());
+    drop(taken);
     let d = std::env::temp_dir().join(format!("stance-test-{label}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();

@@ -1,6 +1,6 @@
 //! The tunnel's binary refuses what it cannot run before it opens anything: a tunnel without
 //! an endpoint and an out-of-range discovery period are errors that say what was expected.
-//! (The tunnel at work, two hosts and a loop across it, is `stance/tests/cross_host.rs`; this
+//! (The tunnel at work, two hosts and a loop across it, is `stance/tests/integration/cross_host.rs`; this
 //! file also makes `cargo test --workspace` build the binary that `stance tunnel` runs.)
 
 use std::process::Command;

@@ -8,9 +8,8 @@
 //! the same plant: the loop never publishes a non-finite torque or one beyond the limit, the
 //! body stays upright, the torques are the calm run's again within 1 s of the last bad sample,
 //! and no fall is reported (issue: one absurd sample had jammed the controller for good).
-#![allow(missing_docs)]
 
-mod support;
+use crate::support;
 
 use nalgebra::SVector;
 use rand::{Rng, SeedableRng};
@@ -288,7 +287,7 @@ fn rms_from(log: &PlantLog, from: u64) -> f64 {
 #[test]
 fn a_hostile_plant_never_jams_the_controller_nor_fells_the_body() {
     let _guard = serial();
-    let (calm, ce, cc, cs, cdir) = run("calm", None);
+    let (calm, ce, cc, cs, cdir) = run("hostilecalm", None);
     assert!(calm.sent.is_empty());
     assert!(ce["fell_at_tick"].is_null() && cs["processes"]["fell_at_s"].is_null());
     let limit = stance_common::scenario::DEFAULT_TORQUE_LIMIT_NM;

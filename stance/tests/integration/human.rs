@@ -4,7 +4,7 @@
 //! a fitted scenario re-running to its fit, and the quiet-standing scenario inside the
 //! recordings' range through the three-process loop.
 
-mod support;
+use crate::support;
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};

@@ -8,9 +8,8 @@
 //! own filter (`stance_estimator::DelayKalman`, the type the process runs) for a chosen
 //! pattern of wakes. The replayed answers must equal them bit for bit; with either field
 //! taken away (as a v2 recording has them) the replay must report a difference.
-#![allow(missing_docs)]
 
-mod support;
+use crate::support;
 
 use nalgebra::SVector;
 use serde_json::{Value, json};

@@ -1,9 +1,8 @@
 //! The MuJoCo plant (examples/mujoco, PyPI `mujoco`, installed into the test venv when
 //! missing): an independent check of stance's equations of motion, and the loop closed
 //! through a simulated body whose foot rests on the ground.
-#![allow(missing_docs)]
 
-mod support;
+use crate::support;
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};

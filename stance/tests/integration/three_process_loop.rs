@@ -1,7 +1,6 @@
 //! The three-process loop, with the real `stance` processes over real iceoryx2 services.
-#![allow(missing_docs)]
 
-mod support;
+use crate::support;
 
 use support::*;
 

@@ -1,5 +1,4 @@
 //! The `stance model` and `stance solve` command lines, run as a user runs them.
-#![allow(missing_docs)]
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};

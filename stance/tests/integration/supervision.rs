@@ -1,8 +1,7 @@
 //! A process dies mid-run: restart supervision, the plant's fallback law, the recorded gap,
 //! tables recovered from their spools, a full disk, and who may open the loop's shared memory.
-#![allow(missing_docs)]
 
-mod support;
+use crate::support;
 
 use nalgebra::{DMatrix, DVector};
 use std::path::Path;
@@ -348,28 +347,30 @@ fn the_loops_shared_memory_is_open_to_its_user_only() {
         assert_eq!(mode & 0o077, 0, "{} has mode {mode:o}", p.display());
     }
     if me == 0 {
-        // Root reads anything: show the effect of the mode through another user.
+        // Root reads anything: show the effect of the mode through another user. The files are
+        // the machine's (the tests beside this one run loops too, whose files come and go), so
+        // the first segment still there when read is the one shown.
         use std::os::unix::process::CommandExt;
-        let (p, _) = files
+        let denied = files
             .iter()
-            .find(|(p, md)| p.starts_with("/dev/shm") && md.is_file())
+            .filter(|(p, md)| p.starts_with("/dev/shm") && md.is_file())
+            .find_map(|(p, _)| {
+                let other = std::process::Command::new("cat")
+                    .arg(p)
+                    .uid(65534)
+                    .gid(65534)
+                    .output()
+                    .unwrap();
+                assert!(
+                    !other.status.success(),
+                    "uid 65534 could read {}",
+                    p.display()
+                );
+                let err = String::from_utf8_lossy(&other.stderr).to_string();
+                (!err.contains("No such file")).then_some(err)
+            })
             .expect("a shared-memory segment");
-        let other = std::process::Command::new("cat")
-            .arg(p)
-            .uid(65534)
-            .gid(65534)
-            .output()
-            .unwrap();
-        assert!(
-            !other.status.success(),
-            "uid 65534 could read {}",
-            p.display()
-        );
-        assert!(
-            String::from_utf8_lossy(&other.stderr).contains("Permission denied"),
-            "{}",
-            String::from_utf8_lossy(&other.stderr)
-        );
+        assert!(denied.contains("Permission denied"), "{denied}");
     }
     ok(&finish(run));
     std::fs::remove_dir_all(&dir).ok();

@@ -1,8 +1,7 @@
 //! `stance report` on run directories with values no plot can show (±1.7e308, ±inf, NaN, as a
 //! rogue sample on the wire can leave them in a process's table): it reports and exits.
-#![allow(missing_docs)]
 
-mod support;
+use crate::support;
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};

@@ -1,8 +1,7 @@
 //! External programs in Python (examples/python, the `iceoryx2` package from PyPI, pinned to
 //! the Rust crate's 0.10) against the real Rust processes.
-#![allow(missing_docs)]
 
-mod support;
+use crate::support;
 
 use support::*;
 

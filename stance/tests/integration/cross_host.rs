@@ -3,9 +3,8 @@
 //! over Zenoh on loopback. Host A runs `stance plant`, host B `stance run --remote-plant`.
 //! (Network namespaces with a veth pair would separate the hosts further; these tests do not
 //! use them: the domains already share no iceoryx2 resource, and loopback is the link.)
-#![allow(missing_docs)]
 
-mod support;
+use crate::support;
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};

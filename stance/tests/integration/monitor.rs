@@ -2,9 +2,8 @@
 //! and its live view driven under tmux), `stance record` and `stance run --record` (MCAP),
 //! `stance replay` (bit for bit, and a changed scenario caught), and iceoryx2's own
 //! `iox2 service list` naming the loop's services.
-#![allow(missing_docs)]
 
-mod support;
+use crate::support;
 
 use support::*;
 

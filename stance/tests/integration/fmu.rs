@@ -2,9 +2,8 @@
 //! an independent importer: FMPy (PyPI `fmpy`, in the tests' venv) validates the FMU's
 //! modelDescription.xml against the FMI 2.0 schema, loads its binary and steps it through the
 //! torques a lockstep stance run applied; its states equal the run's body tick by tick.
-#![allow(missing_docs)]
 
-mod support;
+use crate::support;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -369,8 +368,14 @@ fn foreign_fmu() -> &'static Path {
     })
 }
 
-/// sip-2-2-transient.toml with the `[plant.fmu]` table written for the foreign FMU.
-fn foreign_scenario() -> PathBuf {
+/// sip-2-2-transient.toml with the `[plant.fmu]` table written for the foreign FMU, once per
+/// test binary (two tests read it).
+fn foreign_scenario() -> &'static Path {
+    static SCENARIO: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    SCENARIO.get_or_init(write_foreign_scenario)
+}
+
+fn write_foreign_scenario() -> PathBuf {
     let text = std::fs::read_to_string(scenario("sip-2-2-transient.toml")).unwrap();
     let cut = text.find("[plant.fmu]").unwrap();
     let table = r#"[plant.fmu]
@@ -393,8 +398,8 @@ fn an_fmu_written_outside_the_project_runs_as_the_plant_with_its_own_table() {
     let _one = serial();
     let sc = foreign_scenario();
     let (with, own) = (
-        lockstep_of("fmu-foreign", &sc, Some(foreign_fmu())),
-        lockstep_of("fmu-foreign-own", &sc, None),
+        lockstep_of("fmu-foreign", sc, Some(foreign_fmu())),
+        lockstep_of("fmu-foreign-own", sc, None),
     );
     let (a, b) = (
         column(&with, "true_theta_rad"),
@@ -421,7 +426,7 @@ fn stance_fmu_plant_is_the_plant_of_a_run_with_an_external_plant() {
     let dir = tmp("fmu-plant-cmd");
     let plant_dir = tmp("fmu-plant-cmd-plant");
     let inst = format!("fmuplant{}", std::process::id());
-    let run = external_run(&sc, "plant", &inst, &dir, &["--duration", "4"]);
+    let run = external_run(sc, "plant", &inst, &dir, &["--duration", "4"]);
     std::thread::sleep(std::time::Duration::from_millis(300));
     let plant = stance(&[
         "fmu-plant",

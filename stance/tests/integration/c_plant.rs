@@ -1,9 +1,8 @@
 //! An external plant in C (examples/c/plant.c), built with only the C library of the
 //! protocol (`libstance_peer.a`) and its header, against the real Rust processes; and a
 //! second language through the same library (Python ctypes, examples/ctypes).
-#![allow(missing_docs)]
 
-mod support;
+use crate::support;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};

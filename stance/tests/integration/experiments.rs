@@ -2,9 +2,8 @@
 //! and the qualitative claims the model carries hold on the runs (each test cites its
 //! section). Claims that do not hold in this implementation are `#[ignore]`d tests that state
 //! the thesis's claim unweakened; `docs/EXPERIMENTS.md` reports them with the evidence.
-#![allow(missing_docs)]
 
-mod support;
+use crate::support;
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};

@@ -1,8 +1,7 @@
 //! Bad input and faults: malformed scenarios, rogue samples, instance clashes, a loop killed
 //! whole.
-#![allow(missing_docs)]
 
-mod support;
+use crate::support;
 
 use support::*;
 
@@ -339,8 +338,8 @@ fn an_instance_in_use_is_refused_and_a_loop_killed_whole_is_cleaned_up_by_the_ne
 
 #[test]
 fn samples_of_a_second_publisher_are_dropped_as_foreign_and_the_loop_goes_on() {
-    let dir = tmp("rogue");
-    let inst = format!("rogue{}", std::process::id());
+    let dir = tmp("foreign");
+    let inst = format!("foreign{}", std::process::id());
     let s = scenario("sip-2-2-transient.toml");
     let run = run_bg(&s, "3", &inst, &dir, &[]);
     wait_for_plant(&inst);

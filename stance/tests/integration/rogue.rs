@@ -4,9 +4,8 @@
 //! hour ahead, absurd but finite values: 1e20, −f64::MAX) and
 //! spoofed dead-notifier events, for 4.5 s of an 8 s, 100 Hz real-time run. The loop is
 //! compared with the same run without the rogue.
-#![allow(missing_docs)]
 
-mod support;
+use crate::support;
 
 use iceoryx2::prelude::EventId;
 use serde_json::Value;
