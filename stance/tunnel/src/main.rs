@@ -279,9 +279,14 @@ fn run(cli: Cli) -> Result<()> {
                         t0.elapsed().as_micros()
                     );
                 }
-                // What the round changed shows in the next fingerprint (the bridges' own
-                // ports): look again on the next period.
-                discovery.seen = Some((channels.fingerprint(), watch.generation(), watch.peers()));
+                // Seen is what this round started from, not what it left: a round's own
+                // changes (the bridges' ports it opened or closed) and a port that came or
+                // went while it listed then differ on the next look, which runs another round,
+                // until one changes nothing. (Taking the fingerprint after the round swallowed
+                // both: a far side whose estimator left during the round still offered its
+                // measurement mirror until the 5-s safety net, after a plant's 8-s run had
+                // ended; seen once in a cold CI run of tests/integration's cross_host.)
+                discovery.seen = Some(now_seen);
             }
             let s = watch.publish(&link, last.as_ref())?;
             if last.is_none_or(|l| state::changed(&l, &s)) {
