@@ -172,6 +172,35 @@ impl Discovery {
         }
         due
     }
+
+    /// A discovery round when this look, finding `now_seen`, calls for one. Seen is what the
+    /// round started from, not what it left: a round's own changes (the bridges' ports it
+    /// opened or closed) and a port that came or went while it listed then differ on the next
+    /// look, which runs another round, until one changes nothing. (Taking the fingerprint after
+    /// the round swallowed both: a far side whose estimator left during the round still offered
+    /// its measurement mirror until the 5-s safety net, after a plant's 8-s run had ended; seen
+    /// once in a cold CI run of tests/integration's cross_host.)
+    fn round(
+        &mut self,
+        now_seen: (u64, u64, u32),
+        link: &mut Link<ipc::Service, Tunnel<ZenohCarrier>>,
+        show: bool,
+    ) {
+        if !self.round_due(now_seen) {
+            return;
+        }
+        let t0 = Instant::now();
+        if let Err(e) = link.discover() {
+            eprintln!("stance tunnel: discovery: {e}");
+        }
+        if show {
+            eprintln!(
+                "stance tunnel: discovery took {} us",
+                t0.elapsed().as_micros()
+            );
+        }
+        self.seen = Some(now_seen);
+    }
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -268,26 +297,7 @@ fn run(cli: Cli) -> Result<()> {
             // is propagated): run it when a port came or went on either side, and every
             // FULL_DISCOVERY as a safety net, not on every period.
             let now_seen = (channels.fingerprint(), watch.generation(), watch.peers());
-            if discovery.round_due(now_seen) {
-                let t0 = Instant::now();
-                if let Err(e) = link.discover() {
-                    eprintln!("stance tunnel: discovery: {e}");
-                }
-                if cli.show_discovery {
-                    eprintln!(
-                        "stance tunnel: discovery took {} us",
-                        t0.elapsed().as_micros()
-                    );
-                }
-                // Seen is what this round started from, not what it left: a round's own
-                // changes (the bridges' ports it opened or closed) and a port that came or
-                // went while it listed then differ on the next look, which runs another round,
-                // until one changes nothing. (Taking the fingerprint after the round swallowed
-                // both: a far side whose estimator left during the round still offered its
-                // measurement mirror until the 5-s safety net, after a plant's 8-s run had
-                // ended; seen once in a cold CI run of tests/integration's cross_host.)
-                discovery.seen = Some(now_seen);
-            }
+            discovery.round(now_seen, &mut link, cli.show_discovery);
             let s = watch.publish(&link, last.as_ref())?;
             if last.is_none_or(|l| state::changed(&l, &s)) {
                 eprintln!("stance tunnel: {s}");
