@@ -315,18 +315,7 @@ fn an_instance_in_use_is_refused_and_a_loop_killed_whole_is_cleaned_up_by_the_ne
         assert!(t.elapsed() < Duration::from_secs(5));
         std::thread::sleep(Duration::from_millis(20));
     }
-    let out = stance(&[
-        "run",
-        s.to_str().unwrap(),
-        "--mode",
-        "lockstep",
-        "--duration",
-        "1",
-        "--instance",
-        &inst,
-        "--out",
-        dir.join("c").to_str().unwrap(),
-    ]);
+    let out = lockstep(&s, "1", &inst, &dir.join("c"));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
     assert!(

@@ -5,7 +5,7 @@ use crate::support;
 
 use support::*;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -15,6 +15,37 @@ fn example(script: &str, args: &[&str]) -> Command {
         .arg(script)
         .args(args);
     c
+}
+
+/// A 5-s run of sip-2-2-transient with `role` external, played by the Python example `script`
+/// (started first, stopped with SIGTERM once the run ends); the run must succeed.
+fn run_beside_python(dir: &Path, inst: &str, script: &str, role: &str) {
+    let sc = scenario("sip-2-2-transient.toml");
+    let mut peer = example(
+        script,
+        &["--instance", inst, "--out", dir.to_str().unwrap()],
+    )
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .spawn()
+    .unwrap();
+    let run = external_run(&sc, role, inst, dir, &["--duration", "5"]);
+    let run = run.wait_with_output().unwrap();
+    // SAFETY: kill(2) on our own child.
+    unsafe { libc::kill(peer.id() as i32, libc::SIGTERM) };
+    let t = Instant::now();
+    while peer.try_wait().unwrap().is_none() {
+        assert!(
+            t.elapsed() < Duration::from_secs(10),
+            "{script} did not stop"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(
+        run.status.success(),
+        "stance run: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
 }
 
 #[test]
@@ -108,32 +139,7 @@ fn a_python_pd_controller_keeps_the_pendulum_upright() {
     let _one_at_a_time = serial();
     let dir = tmp("ctl");
     let inst = format!("pyctl{}", std::process::id());
-    let sc = scenario("sip-2-2-transient.toml");
-    let mut ctl = example(
-        "pd_controller.py",
-        &["--instance", &inst, "--out", dir.to_str().unwrap()],
-    )
-    .stdout(Stdio::piped())
-    .stderr(Stdio::piped())
-    .spawn()
-    .unwrap();
-    let run = external_run(&sc, "controller", &inst, &dir, &["--duration", "5"]);
-    let run = run.wait_with_output().unwrap();
-    // SAFETY: kill(2) on our own child.
-    unsafe { libc::kill(ctl.id() as i32, libc::SIGTERM) };
-    let t = Instant::now();
-    while ctl.try_wait().unwrap().is_none() {
-        assert!(
-            t.elapsed() < Duration::from_secs(10),
-            "pd_controller.py did not stop"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    assert!(
-        run.status.success(),
-        "stance run: {}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    run_beside_python(&dir, &inst, "pd_controller.py", "controller");
     let text = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
@@ -321,32 +327,7 @@ fn a_python_estimator_passes_measurements_on_and_the_loop_holds_the_pendulum() {
     let _one_at_a_time = serial();
     let dir = tmp("est");
     let inst = format!("pyest{}", std::process::id());
-    let sc = scenario("sip-2-2-transient.toml");
-    let mut est = example(
-        "estimator.py",
-        &["--instance", &inst, "--out", dir.to_str().unwrap()],
-    )
-    .stdout(Stdio::piped())
-    .stderr(Stdio::piped())
-    .spawn()
-    .unwrap();
-    let run = external_run(&sc, "estimator", &inst, &dir, &["--duration", "5"]);
-    let run = run.wait_with_output().unwrap();
-    // SAFETY: kill(2) on our own child.
-    unsafe { libc::kill(est.id() as i32, libc::SIGTERM) };
-    let t = Instant::now();
-    while est.try_wait().unwrap().is_none() {
-        assert!(
-            t.elapsed() < Duration::from_secs(10),
-            "estimator.py did not stop"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    assert!(
-        run.status.success(),
-        "stance run: {}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    run_beside_python(&dir, &inst, "estimator.py", "estimator");
     let s = json(&dir.join("summary.json"));
     assert_eq!(s["processes"]["external"]["role"], "estimator");
     assert_eq!(s["processes"]["external"]["connected"], true);

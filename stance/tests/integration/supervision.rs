@@ -265,18 +265,7 @@ fn a_full_disk_keeps_the_loop_running_and_every_error_names_the_rows_it_lost() {
     let _guard = Unmount(&mnt);
     let inst = format!("full{}", std::process::id());
     let s = scenario("sip-2-2-transient.toml");
-    let out = stance(&[
-        "run",
-        s.to_str().unwrap(),
-        "--mode",
-        "lockstep",
-        "--duration",
-        "60",
-        "--instance",
-        &inst,
-        "--out",
-        mnt.join("run").to_str().unwrap(),
-    ]);
+    let out = lockstep(&s, "60", &inst, &mnt.join("run"));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success(), "{err}");
     // The plant kept going to the end of the run (3000 ticks in lockstep).

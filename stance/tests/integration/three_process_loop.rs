@@ -78,18 +78,7 @@ fn lockstep_run_equals_in_process_simulation_bit_for_bit() {
             sim.to_str().unwrap(),
         ]));
         let inst = format!("bitwise{}", std::process::id());
-        ok(&stance(&[
-            "run",
-            s.to_str().unwrap(),
-            "--mode",
-            "lockstep",
-            "--duration",
-            duration,
-            "--instance",
-            &inst,
-            "--out",
-            ls.to_str().unwrap(),
-        ]));
+        ok(&lockstep(&s, duration, &inst, &ls));
         assert_same_trajectory(&sim, &ls);
         let sum: Value =
             serde_json::from_str(&std::fs::read_to_string(ls.join("summary.json")).unwrap())
@@ -333,18 +322,7 @@ fn real_time_settings_are_recorded_and_a_refused_one_is_a_warning_not_a_failure(
     std::fs::write(&sc, text).unwrap();
     let out_dir = dir.join("run");
     let inst = format!("rts{}", std::process::id());
-    let out = stance(&[
-        "run",
-        sc.to_str().unwrap(),
-        "--mode",
-        "lockstep",
-        "--duration",
-        "1",
-        "--instance",
-        &inst,
-        "--out",
-        out_dir.to_str().unwrap(),
-    ]);
+    let out = lockstep(&sc, "1", &inst, &out_dir);
     ok(&out);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(

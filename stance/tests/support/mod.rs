@@ -155,6 +155,22 @@ pub fn run_bg(
     stance_bg(&args)
 }
 
+/// `stance run SCENARIO --mode lockstep --duration S --instance I --out DIR`, to completion.
+pub fn lockstep(scenario: &Path, duration_s: &str, instance: &str, out: &Path) -> Output {
+    stance(&[
+        "run",
+        scenario.to_str().unwrap(),
+        "--mode",
+        "lockstep",
+        "--duration",
+        duration_s,
+        "--instance",
+        instance,
+        "--out",
+        out.to_str().unwrap(),
+    ])
+}
+
 /// The repository's root.
 pub fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
