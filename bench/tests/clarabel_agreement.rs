@@ -85,7 +85,11 @@ fn spec(v: &Value) -> CostSpec {
             power,
         });
     }
-    CostSpec { terms, terminal }
+    CostSpec {
+        terms,
+        terminal,
+        terminal_terms: Vec::new(),
+    }
 }
 
 fn agree<const NX: usize, const NU: usize>(name: &str, out: &Value) {

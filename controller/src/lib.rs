@@ -11,6 +11,7 @@
 
 pub mod dense;
 pub mod from_scenario;
+pub mod local;
 pub mod map;
 pub mod policy;
 pub mod problem;

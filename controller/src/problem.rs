@@ -118,6 +118,11 @@ impl<const NX: usize, const NU: usize> StageTerm<NX, NU> {
         }
     }
 
+    /// The term's value `v` at `(x, u)` (tests' diagnostics).
+    pub fn value_of_pub(&self, x: &SVector<f64, NX>, u: &SVector<f64, NU>) -> f64 {
+        self.value_of(x, Some(u)).unwrap_or(f64::NAN)
+    }
+
     /// `w v^p` at `(x, u)`; at `x_N` (`u = None`) zero for a term that needs an input.
     #[inline]
     pub(crate) fn cost_at(&self, x: &SVector<f64, NX>, u: Option<&SVector<f64, NU>>) -> f64 {
@@ -247,6 +252,8 @@ pub struct Problem<const NX: usize, const NU: usize> {
     pub terms: Vec<StageTerm<NX, NU>>,
     /// Terminal `P` (symmetric), if any.
     pub terminal: Option<SMatrix<f64, NX, NX>>,
+    /// Terms of `x_N` alone (states, linear forms with `e = 0`), added to the terminal cost.
+    pub terminal_terms: Vec<StageTerm<NX, NU>>,
     /// Horizon N.
     pub horizon: usize,
 }
@@ -279,6 +286,18 @@ impl<const NX: usize, const NU: usize> Problem<NX, NU> {
         for (index, t) in cost.terms.iter().enumerate() {
             terms.push(Self::term_of(index, t)?);
         }
+        let mut terminal_terms = Vec::with_capacity(cost.terminal_terms.len());
+        for (i, t) in cost.terminal_terms.iter().enumerate() {
+            let index = cost.terms.len() + i;
+            let term = Self::term_of(index, t)?;
+            if term.value_of(&SVector::zeros(), None).is_none() {
+                return Err(ProblemError::Term {
+                    index,
+                    why: "a terminal term must not involve an input".into(),
+                });
+            }
+            terminal_terms.push(term);
+        }
         let terminal = match &cost.terminal {
             None => None,
             Some(p) => {
@@ -291,6 +310,7 @@ impl<const NX: usize, const NU: usize> Problem<NX, NU> {
             b: SMatrix::from_iterator(b.iter().copied()),
             terms,
             terminal,
+            terminal_terms,
             horizon,
         })
     }
@@ -330,26 +350,24 @@ impl<const NX: usize, const NU: usize> Problem<NX, NU> {
 
     /// Back to the dynamic, serialisable form (for `stance solve --json`).
     pub fn to_spec(&self) -> CostSpec {
+        let spec = |t: &StageTerm<NX, NU>| Term {
+            kind: match &t.kind {
+                StageTermKind::State(i) => TermKind::State { index: *i },
+                StageTermKind::Input(i) => TermKind::Input { index: *i },
+                StageTermKind::Linear(c, e) => TermKind::Linear {
+                    c: c.as_slice().to_vec(),
+                    e: e.as_slice().to_vec(),
+                },
+            },
+            weight: t.weight,
+            power: t.power,
+        };
         CostSpec {
-            terms: self
-                .terms
-                .iter()
-                .map(|t| Term {
-                    kind: match &t.kind {
-                        StageTermKind::State(i) => TermKind::State { index: *i },
-                        StageTermKind::Input(i) => TermKind::Input { index: *i },
-                        StageTermKind::Linear(c, e) => TermKind::Linear {
-                            c: c.as_slice().to_vec(),
-                            e: e.as_slice().to_vec(),
-                        },
-                    },
-                    weight: t.weight,
-                    power: t.power,
-                })
-                .collect(),
+            terms: self.terms.iter().map(spec).collect(),
             terminal: self
                 .terminal
                 .map(|p| DMatrix::from_iterator(NX, NX, p.iter().copied())),
+            terminal_terms: self.terminal_terms.iter().map(spec).collect(),
         }
     }
 
@@ -360,7 +378,12 @@ impl<const NX: usize, const NU: usize> Problem<NX, NU> {
 
     /// Terminal cost `ℓ_N(x)`.
     pub fn terminal_cost(&self, x: &SVector<f64, NX>) -> f64 {
-        let stage: f64 = self.terms.iter().map(|t| t.cost_at(x, None)).sum();
+        let stage: f64 = self
+            .terms
+            .iter()
+            .chain(&self.terminal_terms)
+            .map(|t| t.cost_at(x, None))
+            .sum();
         stage + self.terminal.map_or(0.0, |p| (x.transpose() * p * x)[0])
     }
 
@@ -397,7 +420,7 @@ impl<const NX: usize, const NU: usize> Problem<NX, NU> {
     ) {
         q.fill(0.0);
         Q.fill(0.0);
-        for t in &self.terms {
+        for t in self.terms.iter().chain(&self.terminal_terms) {
             t.add_terminal_derivatives(x, q, Q);
         }
         add_terminal_matrix(self.terminal.as_ref(), x, q, Q);

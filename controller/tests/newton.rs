@@ -187,6 +187,7 @@ fn with_all_powers_two_one_newton_step_reaches_finite_horizon_lqr() {
             b,
             terms,
             terminal: Some(pt),
+            terminal_terms: Vec::new(),
             horizon: n,
         };
         let mut solver = Solver::new(pb, Settings::default()).unwrap();

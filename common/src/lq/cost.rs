@@ -10,7 +10,9 @@
 //!    + Σ state terms(x_N) + Σ linear terms with e = 0 (x_N) + x_N' P x_N`.
 //!
 //! A linear form that involves an input is not defined at the terminal state and is left out
-//! there.
+//! there. A cost may add terms of the terminal state alone (`terminal_terms`, states and linear
+//! forms with `e = 0`), each `w v^p` as the stage terms are: `J` then adds `Σ terminal
+//! terms(x_N)`.
 
 /// Highest power a cost term may have (even powers from 2 to this): the scenario validates it
 /// and the solver's problem refuses any above it.
@@ -54,11 +56,15 @@ pub struct Term {
     pub power: u32,
 }
 
-/// A resolved cost: stage terms and an optional terminal quadratic `x_N' P x_N`.
+/// A resolved cost: stage terms, an optional terminal quadratic `x_N' P x_N` and terms of the
+/// terminal state alone.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CostSpec {
     /// Stage terms (also applied at `x_N` unless they involve an input; see the module docs).
     pub terms: Vec<Term>,
     /// Terminal weight `P` (symmetric, nx × nx), if any.
     pub terminal: Option<DMatrix<f64>>,
+    /// Terms applied at `x_N` only, each a state or a linear form of the state alone (`e = 0`):
+    /// the higher-order part of a `[terminal] kind = "tail"` cost. Empty otherwise.
+    pub terminal_terms: Vec<Term>,
 }

@@ -86,6 +86,56 @@ pub fn dare(
     Ok(hk)
 }
 
+/// Solves the DARE of the cost `Σ x'Qx + 2 x'N u + u'Ru` (a state-input cross term `N`,
+/// nx × nu) for the stabilising `P`:
+/// `P = Q + A'PA - (A'PB + N)(R + B'PB)⁻¹(B'PA + N')`.
+/// By the usual change of input `u = v - R⁻¹N'x` it is [`dare`] of `Ā = A - B R⁻¹ N'`,
+/// `Q̄ = Q - N R⁻¹ N'` (the Schur complement of `R` in the joint weight, PSD when the joint
+/// weight is); the residual is checked against the equation with `N` itself. With `N = 0` the
+/// arithmetic is [`dare`]'s bit for bit.
+pub fn dare_cross(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    n: &DMatrix<f64>,
+) -> Result<DMatrix<f64>, DareError> {
+    if n.iter().all(|v| *v == 0.0) {
+        return dare(a, b, q, r);
+    }
+    let ri = r.clone().try_inverse().ok_or(DareError::Singular("R"))?;
+    let a_bar = a - b * &ri * n.transpose();
+    let q_bar = q - n * &ri * n.transpose();
+    let q_bar = (&q_bar + q_bar.transpose()) * 0.5;
+    let p = dare(&a_bar, b, &q_bar, r)?;
+    let residual = dare_cross_residual(a, b, q, r, n, &p);
+    if !residual.is_finite() || residual > 1e-9 {
+        return Err(DareError::NoConvergence {
+            iterations: 200,
+            residual,
+        });
+    }
+    Ok(p)
+}
+
+/// Relative residual at `P` of the DARE with cross term ([`dare_cross`]).
+pub fn dare_cross_residual(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    n: &DMatrix<f64>,
+    p: &DMatrix<f64>,
+) -> f64 {
+    let g = b.transpose() * p * a + n.transpose();
+    let s = r + b.transpose() * p * b;
+    let Some(si) = s.try_inverse() else {
+        return f64::INFINITY;
+    };
+    let rhs = q + a.transpose() * p * a - g.transpose() * si * &g;
+    (rhs - p).amax() / p.amax().max(1e-300)
+}
+
 /// The LQR gain `K = (R + B'PB)⁻¹ B'PA` (control `u = -K x`) and the DARE solution `P`.
 pub fn lqr(
     a: &DMatrix<f64>,
@@ -166,6 +216,39 @@ mod tests {
             let p = dare(&m(a), &m(b), &m(q), &m(r)).unwrap()[(0, 0)];
             assert!((p - p_exact).abs() < 1e-12 * p_exact, "{p} vs {p_exact}");
         }
+    }
+
+    /// The cross-term DARE against its own definition, iterated: the finite-horizon Riccati
+    /// recursion with the cross term written out (`K = (R + B'PB)⁻¹(B'PA + N')`,
+    /// `P ← Q + A'PA - (A'PB + N) K`), run to its fixed point, and the closed loop it gives
+    /// stable. The weight is the joint `[c; e] w [c; e]'` of a linear form (rank one in
+    /// `(x, u)`), plus a small input weight, as a COP term gives.
+    #[test]
+    fn the_cross_term_dare_is_the_fixed_point_of_the_recursion_with_the_cross_term() {
+        let a = DMatrix::from_row_slice(2, 2, &[1.0, 0.01, 0.098, 1.0]);
+        let b = DMatrix::from_row_slice(2, 1, &[0.0, 0.01]);
+        let (c, e, w) = ([0.3, 0.05], -0.2, 40.0);
+        let q = DMatrix::from_fn(2, 2, |i, j| w * c[i] * c[j])
+            + DMatrix::from_diagonal_element(2, 2, 1.0);
+        let n = DMatrix::from_fn(2, 1, |i, _| w * c[i] * e);
+        let r = DMatrix::from_element(1, 1, w * e * e + 1e-3);
+        let p = dare_cross(&a, &b, &q, &r, &n).unwrap();
+        let mut it = DMatrix::<f64>::zeros(2, 2);
+        for _ in 0..200_000 {
+            let g = b.transpose() * &it * &a + n.transpose();
+            let k = (&r + b.transpose() * &it * &b).try_inverse().unwrap() * &g;
+            let next = &q + a.transpose() * &it * &a - g.transpose() * &k;
+            it = (&next + next.transpose()) * 0.5;
+        }
+        assert!((&p - &it).amax() < 1e-9 * p.amax(), "{p} vs {it}");
+        assert!(dare_cross_residual(&a, &b, &q, &r, &n, &p) < 1e-12);
+        // Without the cross term the answer differs (the test can tell them apart).
+        let p0 = dare(&a, &b, &q, &r).unwrap();
+        assert!((&p0 - &p).amax() > 1e-3 * p.amax());
+        let g = b.transpose() * &p * &a + n.transpose();
+        let k = (&r + b.transpose() * &p * &b).try_inverse().unwrap() * g;
+        let ev = (&a - &b * k).complex_eigenvalues();
+        assert!(ev.iter().all(|e| e.norm() < 1.0), "{ev}");
     }
 
     #[test]

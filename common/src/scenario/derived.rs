@@ -148,49 +148,144 @@ impl Scenario {
         self.cost
             .iter()
             .map(|t| {
-                let (kind, weight, power, scale) = match t {
-                    CostTermConfig::State {
-                        index,
-                        weight,
-                        power,
-                        scale,
-                    } => (TermKind::State { index: *index }, *weight, *power, *scale),
-                    CostTermConfig::Input {
-                        index,
-                        weight,
-                        power,
-                        scale,
-                    } => (TermKind::Input { index: *index }, *weight, *power, *scale),
-                    CostTermConfig::Cop {
-                        weight,
-                        power,
-                        scale,
-                    } => {
-                        let (c, e) = model.cop_linear();
-                        (TermKind::Linear { c, e }, *weight, *power, *scale)
-                    }
-                    CostTermConfig::Linear {
-                        c,
-                        e,
-                        weight,
-                        power,
-                        scale,
-                    } => (
-                        TermKind::Linear {
-                            c: c.clone(),
-                            e: e.clone(),
-                        },
-                        *weight,
-                        *power,
-                        *scale,
-                    ),
-                };
+                let (kind, weight, power, scale) = resolve_term(t, &model);
                 Term {
                     kind,
                     weight: weight / scale.powi(power as i32),
                     power,
                 }
             })
+            .collect()
+    }
+
+    /// The stage cost's quadratic counterpart `Σ x'Qx + 2 x'N u + u'Ru` (SI): every term
+    /// `weight (v / scale)^p` taken as `weight (v / scale)²`, equal to it where `|v|` is the
+    /// term's scale (and the term itself when `p = 2`). A linear form `v = c·x + e·u` (the
+    /// COP) gives `Q += w c c'`, `N += w c e'`, `R += w e e'`, `w = weight / scale²`.
+    /// `(Q, R, N)`: nx × nx, nu × nu, nx × nu. Its LQR law is the law of `[terminal]
+    /// kind = "tail"` ([`Scenario::tail_terminal`]).
+    pub fn quadratic_counterpart(&self) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>) {
+        let model = self.model();
+        let (nx, nu) = (model.nx(), model.nu());
+        let (mut q, mut r, mut n) = (
+            DMatrix::zeros(nx, nx),
+            DMatrix::zeros(nu, nu),
+            DMatrix::zeros(nx, nu),
+        );
+        for t in &self.cost {
+            let (kind, weight, _, scale) = resolve_term(t, &model);
+            let w = weight / (scale * scale);
+            match kind {
+                TermKind::State { index } => q[(index, index)] += w,
+                TermKind::Input { index } => r[(index, index)] += w,
+                TermKind::Linear { c, e } => {
+                    for i in 0..nx {
+                        for j in 0..nx {
+                            q[(i, j)] += w * c[i] * c[j];
+                        }
+                        for j in 0..nu {
+                            n[(i, j)] += w * c[i] * e[j];
+                        }
+                    }
+                    for i in 0..nu {
+                        for j in 0..nu {
+                            r[(i, j)] += w * e[i] * e[j];
+                        }
+                    }
+                }
+            }
+        }
+        (q, r, n)
+    }
+
+    /// The terminal cost of `[terminal] kind = "tail"` on `d`: the stage cost summed over every
+    /// stage after the horizon along the LQR law `u = −K x` of the stage cost's quadratic
+    /// counterpart ([`Scenario::quadratic_counterpart`], its DARE with the cross term),
+    /// `V_f(x) = Σ_{k≥0} ℓ(x_k, −K x_k)`, `x_{k+1} = (A − B K) x_k`, less the terms the
+    /// objective already applies at `x_N` (states, input-free linear forms). It satisfies
+    /// `V_f((A − BK) x) = V_f(x) − ℓ(x, −Kx)` at every `x`, the terminal condition under which the
+    /// MPC's optimal cost falls along the nominal closed loop at every horizon (Mayne et al.
+    /// 2000, "Constrained model predictive control: stability and optimality", Automatica
+    /// 36, assumption A4 with equality; no constraints here, so it holds at every state).
+    ///
+    /// The quadratic terms give `P` (the Lyapunov sum `Σ A_K'^k Q_K A_K^k`, `Q_K` their
+    /// weight under the law); each term `w v^p` with `p ≥ 4`, `v = a_x·x + a_u·u`, gives the
+    /// linear forms `w (g_k·x)^p`, `g_k' = (a_x' − a_u' K) A_K^k`, for `k` until
+    /// `‖g_k‖^p ≤ 1e-13 Σ_{j<k} ‖g_j‖^p` (the rest of a geometric tail), at most 20000 of them.
+    pub fn tail_terminal(&self, d: &Discrete) -> Result<(DMatrix<f64>, Vec<Term>), DareError> {
+        let (q, r, n) = self.quadratic_counterpart();
+        let p = lqr::dare_cross(&d.a, &d.b, &q, &r, &n)?;
+        let (a, b) = (&d.a, &d.b);
+        let g = b.transpose() * &p * a + n.transpose();
+        let k = (&r + b.transpose() * &p * b)
+            .try_inverse()
+            .ok_or(DareError::Singular("R + B'PB"))?
+            * g;
+        let acl = a - b * &k;
+        let nx = a.nrows();
+        // The quadratic terms' weight under the law, and what the objective applies at x_N.
+        let (mut q2, mut at_n) = (DMatrix::<f64>::zeros(nx, nx), DMatrix::<f64>::zeros(nx, nx));
+        let mut terms = Vec::new();
+        for t in self.stage_terms() {
+            let (ax, au) = term_map(&t.kind, nx, b.ncols());
+            let gx = &ax - k.transpose() * &au; // v = gx·x under u = −K x
+            let input_free = au.iter().all(|v| *v == 0.0);
+            if t.power == 2 {
+                q2 += &gx * gx.transpose() * t.weight;
+                if input_free {
+                    at_n += &ax * ax.transpose() * t.weight;
+                }
+                continue;
+            }
+            let mut gk = gx.transpose();
+            let (mut sum, mut count) = (0.0, 0usize);
+            for step in 0..20_000usize {
+                let size = gk.norm().powi(t.power as i32);
+                if step > 0 && size <= 1e-13 * sum {
+                    break;
+                }
+                if step > 0 || !input_free {
+                    terms.push(Term {
+                        kind: TermKind::Linear {
+                            c: gk.iter().copied().collect(),
+                            e: vec![0.0; b.ncols()],
+                        },
+                        weight: t.weight,
+                        power: t.power,
+                    });
+                }
+                sum += size;
+                count += 1;
+                gk = &gk * &acl;
+            }
+            if count == 20_000 {
+                return Err(DareError::NoConvergence {
+                    iterations: count,
+                    residual: gk.norm(),
+                });
+            }
+        }
+        // P = Σ_k A_K'^k q2 A_K^k by doubling (the sum of 2^j terms after j steps).
+        let (mut sum, mut m) = (q2, acl.clone());
+        for _ in 0..64 {
+            let next = &sum + m.transpose() * &sum * &m;
+            let change = (&next - &sum).amax() / next.amax().max(1e-300);
+            sum = (&next + next.transpose()) * 0.5;
+            m = &m * &m;
+            if change < 1e-16 {
+                break;
+            }
+        }
+        Ok((sum - at_n, terms))
+    }
+
+    /// Each stage term's reference scale (its unit of `v`: rad, rad/s, N·m, m), in the order
+    /// of [`Scenario::stage_terms`].
+    pub fn stage_term_scales(&self) -> Vec<f64> {
+        let model = self.model();
+        self.cost
+            .iter()
+            .map(|t| resolve_term(t, &model).3)
             .collect()
     }
 
@@ -205,6 +300,7 @@ impl Scenario {
     /// built once (an explicit matrix, or the DARE of the stated quadratic cost on `d`, so a
     /// re-discretised scenario gets the DARE of its own interval).
     pub fn cost(&self, d: &Discrete) -> Result<CostSpec, DareError> {
+        let mut terminal_terms = Vec::new();
         let terminal = match &self.terminal {
             None => None,
             Some(TerminalConfig::Matrix { p }) => {
@@ -220,16 +316,77 @@ impl Scenario {
                     input_weights: input_weights.clone(),
                 },
             )?),
+            Some(TerminalConfig::Tail) => {
+                let (p, terms) = self.tail_terminal(d)?;
+                terminal_terms = terms;
+                Some(p)
+            }
         };
         Ok(CostSpec {
             terms: self.stage_terms(),
             terminal,
+            terminal_terms,
         })
     }
 
     /// The weights of the `lqr` fallback: `[fallback.lqr]`, else `[controller.lqr]`.
     pub fn fallback_weights(&self) -> Option<&QuadraticWeights> {
         self.fallback.lqr.as_ref().or(self.controller.lqr.as_ref())
+    }
+}
+
+/// A resolved term's `v = a_x·x + a_u·u` as the column vectors `(a_x, a_u)`.
+fn term_map(kind: &TermKind, nx: usize, nu: usize) -> (DMatrix<f64>, DMatrix<f64>) {
+    let (mut ax, mut au) = (DMatrix::zeros(nx, 1), DMatrix::zeros(nu, 1));
+    match kind {
+        TermKind::State { index } => ax[*index] = 1.0,
+        TermKind::Input { index } => au[*index] = 1.0,
+        TermKind::Linear { c, e } => {
+            ax.copy_from_slice(c);
+            au.copy_from_slice(e);
+        }
+    }
+    (ax, au)
+}
+
+/// A cost term's kind (the COP's linear form from `model`), weight, power and scale as written.
+fn resolve_term(t: &CostTermConfig, model: &Model) -> (TermKind, f64, u32, f64) {
+    match t {
+        CostTermConfig::State {
+            index,
+            weight,
+            power,
+            scale,
+        } => (TermKind::State { index: *index }, *weight, *power, *scale),
+        CostTermConfig::Input {
+            index,
+            weight,
+            power,
+            scale,
+        } => (TermKind::Input { index: *index }, *weight, *power, *scale),
+        CostTermConfig::Cop {
+            weight,
+            power,
+            scale,
+        } => {
+            let (c, e) = model.cop_linear();
+            (TermKind::Linear { c, e }, *weight, *power, *scale)
+        }
+        CostTermConfig::Linear {
+            c,
+            e,
+            weight,
+            power,
+            scale,
+        } => (
+            TermKind::Linear {
+                c: c.clone(),
+                e: e.clone(),
+            },
+            *weight,
+            *power,
+            *scale,
+        ),
     }
 }
 

@@ -415,6 +415,12 @@ pub enum TerminalConfig {
         /// Diagonal of R, SI, each > 0.
         input_weights: Vec<f64>,
     },
+    /// The stage cost's own tail: every `[[cost]]` term summed over the stages after the
+    /// horizon along the LQR law of the stage cost's quadratic counterpart (each term
+    /// `weight (v / scale)^p` taken as `weight (v / scale)²`, a linear form such as the COP
+    /// with its state-input cross term), so the cost after the horizon prices what the stage
+    /// cost prices inside it at every amplitude ([`Scenario::tail_terminal`]). No fields.
+    Tail,
     /// `P` given (symmetric positive semidefinite, SI).
     Matrix {
         /// Rows of P.

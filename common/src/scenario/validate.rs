@@ -451,6 +451,9 @@ fn terminal(s: &Scenario, ck: &Checker<'_>) -> Result<(), ScenarioError> {
             nx,
             nu,
         )?,
+        // Its weights are the `[[cost]]` terms' (checked above); whether their DARE has a
+        // stabilising solution is the run's pre-flight check.
+        Some(TerminalConfig::Tail) => {}
         Some(TerminalConfig::Matrix { p }) => {
             if p.len() != nx || p.iter().any(|r| r.len() != nx) {
                 return Err(ck.fail("terminal.p", p, &format!("a {nx}x{nx} matrix")));

@@ -27,6 +27,8 @@ pub struct Costs<const NX: usize, const NU: usize> {
     u4: [f64; NU],
     /// Every other term, as the problem states it.
     other: Vec<StageTerm<NX, NU>>,
+    /// The terms of `x_N` alone ([`Problem::terminal_terms`]).
+    terminal_terms: Vec<StageTerm<NX, NU>>,
     /// The terminal `P`.
     terminal: Option<SMatrix<f64, NX, NX>>,
 }
@@ -40,6 +42,7 @@ impl<const NX: usize, const NU: usize> Costs<NX, NU> {
             u2: [0.0; NU],
             u4: [0.0; NU],
             other: Vec::new(),
+            terminal_terms: pb.terminal_terms.clone(),
             terminal: pb.terminal,
         };
         for t in &pb.terms {
@@ -67,7 +70,7 @@ impl<const NX: usize, const NU: usize> Costs<NX, NU> {
     /// Terminal cost `ℓ_N(x)` (the state terms, input-free linear forms and `x' P x`).
     pub fn terminal_cost(&self, x: &SVector<f64, NX>) -> f64 {
         let mut j = diagonal_cost(&self.x2, &self.x4, x);
-        for t in &self.other {
+        for t in self.other.iter().chain(&self.terminal_terms) {
             j += t.cost_at(x, None);
         }
         j + self.terminal.map_or(0.0, |p| (x.transpose() * p * x)[0])
@@ -140,6 +143,12 @@ impl<const NX: usize, const NU: usize> Costs<NX, NU> {
             t.add_terminal_derivatives(x0, &mut q, &mut qn);
             *QN += qn * f;
         }
+        for t in &self.terminal_terms {
+            let f = 2.0 / (t.power * (t.power - 1)) as f64;
+            let mut qn = SMatrix::zeros();
+            t.add_terminal_derivatives(x0, &mut q, &mut qn);
+            *QN += qn * f;
+        }
         add_terminal_matrix(self.terminal.as_ref(), x0, &mut q, QN);
         (d.q, d.r) = (SVector::zeros(), SVector::zeros());
     }
@@ -155,7 +164,7 @@ impl<const NX: usize, const NU: usize> Costs<NX, NU> {
         Q: &mut SMatrix<f64, NX, NX>,
     ) {
         diagonal_derivatives(&self.x2, &self.x4, x, q, Q);
-        for t in &self.other {
+        for t in self.other.iter().chain(&self.terminal_terms) {
             t.add_terminal_derivatives(x, q, Q);
         }
         add_terminal_matrix(self.terminal.as_ref(), x, q, Q);
@@ -239,7 +248,7 @@ impl<const NX: usize, const NU: usize> Costs<NX, NU> {
         c: &mut Polynomial<NX, NU>,
     ) {
         diagonal_polynomial(&self.x2, &self.x4, x, dx, &mut c.x);
-        for t in &self.other {
+        for t in self.other.iter().chain(&self.terminal_terms) {
             if let (Some(v), Some(d)) = (t.value_of(x, None), t.value_of(dx, None)) {
                 add_power_polynomial(&mut c.c, t.weight, v, d, t.power);
             }
@@ -454,6 +463,18 @@ mod tests {
             terminal: Some(DMatrix::from_fn(4, 4, |i, j| {
                 if i == j { 2.0 + i as f64 } else { 0.1 }
             })),
+            // Terms of x_N alone (a `[terminal] kind = "tail"` cost's higher-order part).
+            terminal_terms: vec![
+                t(
+                    TermKind::Linear {
+                        c: vec![0.4, -0.1, 0.2, 0.0],
+                        e: vec![0.0, 0.0],
+                    },
+                    30.0,
+                    4,
+                ),
+                t(TermKind::State { index: 2 }, 4.0, 6),
+            ],
         };
         let a = DMatrix::<f64>::identity(4, 4);
         let b = DMatrix::<f64>::from_element(4, 2, 0.1);
@@ -471,6 +492,7 @@ mod tests {
                 power,
             }],
             terminal: None,
+            terminal_terms: Vec::new(),
         };
         for bad in [0, 1, 3, MAX_POWER as u32 + 2] {
             let e = Problem::<4, 2>::from_spec(&a, &b, &with(bad), 3).unwrap_err();
@@ -586,6 +608,13 @@ mod tests {
                 if let (Some(v0), Some(v)) = (t.value_of(&x0, None), t.value_of(&dx, None)) {
                     want_n += t.weight * v0.abs().powi(t.power as i32 - 2) * v * v;
                 }
+            }
+            for t in &pb.terminal_terms {
+                let (v0, v) = (
+                    t.value_of(&x0, None).unwrap(),
+                    t.value_of(&dx, None).unwrap(),
+                );
+                want_n += t.weight * v0.abs().powi(t.power as i32 - 2) * v * v;
             }
             want_n += (dx.transpose() * pb.terminal.unwrap() * dx)[0];
             let model_n = 0.5 * (dx.transpose() * qn * dx)[0];

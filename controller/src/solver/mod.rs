@@ -31,7 +31,7 @@ pub use settings::{LineSearch, Settings, SettingsError};
 pub use status::{SolveInfo, Status};
 
 use crate::problem::{MAX_POWER, Problem};
-use nalgebra::SVector;
+use nalgebra::{SMatrix, SVector};
 use std::time::Instant;
 
 /// Where the iterations start.
@@ -145,6 +145,23 @@ impl<const NX: usize, const NU: usize> Solver<NX, NU> {
             f64::NEG_INFINITY,
         )
         .unwrap_or_else(|l| l)
+    }
+
+    /// The plan's local feedback gain `K_0` (`du_0 = K_0 dx_0`): the first stage's gain of a
+    /// Newton step's Riccati pass at the current plan. At a solution (gradient zero) it is the
+    /// derivative of the solved first input with respect to the initial state (the implicit
+    /// function theorem on the KKT conditions), so `A + B K_0` is the MPC's closed loop
+    /// linearised about the plan's initial state. Runs one backward pass (no allocation).
+    pub fn feedback_gain(&mut self) -> SMatrix<f64, NU, NX> {
+        riccati::newton_gains_unless_converged(
+            &self.problem,
+            &self.x,
+            &self.u,
+            &mut self.ws,
+            f64::NEG_INFINITY,
+        )
+        .unwrap_or_else(|l| l);
+        self.ws.gains().0[0]
     }
 
     /// Solves from `x0` with no deadline.

@@ -75,6 +75,7 @@ pub fn random_problem<const NX: usize, const NU: usize>(
         b,
         terms,
         terminal,
+        terminal_terms: Vec::new(),
         horizon,
     }
 }

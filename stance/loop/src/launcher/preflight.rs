@@ -7,7 +7,7 @@ use crate::core::Failure;
 use crate::core::sizes::with_sizes;
 use stance_common::Scenario;
 use stance_common::lq::lqr;
-use stance_common::scenario::{ControllerKind, FallbackKind};
+use stance_common::scenario::{ControllerKind, FallbackKind, TerminalConfig};
 use stance_estimator::{DelayKalman, Filtering};
 use stance_plant::MissPolicy;
 use std::path::Path;
@@ -31,10 +31,14 @@ fn check_sized<const NX: usize, const NU: usize>(
         ))
     };
     let d = scenario.discrete_model(scenario.dt_s);
-    if scenario.terminal.is_some() {
-        scenario
-            .cost(&d)
-            .map_err(|e| fail("`[terminal]` state_weights, input_weights", &e))?;
+    if let Some(t) = &scenario.terminal {
+        let keys = match t {
+            TerminalConfig::Tail => {
+                "`[terminal] kind = \"tail\"` (the DARE of the `[[cost]]` terms' quadratic counterpart, with its cross term)"
+            }
+            _ => "`[terminal]` state_weights, input_weights",
+        };
+        scenario.cost(&d).map_err(|e| fail(keys, &e))?;
     }
     if let (ControllerKind::Lqr | ControllerKind::Lqg, Some(w)) =
         (scenario.controller.kind, &scenario.controller.lqr)
