@@ -10,8 +10,10 @@
 //! disturbance that holds the loop there makes it leave upright (issue 48: `quiet-standing-mpc`
 //! with a COP⁴ term fell 9 s in, the lean doubling every 0.5 s, which is the spectral radius
 //! 1.012-1.014 per 10-ms sample found here at the run's own states). [`sweep`] solves from leans
-//! of [`LEANS_RAD`] in every direction of the joint angles (rates zero) and names the terms
-//! whose removal makes the worst one stable. It is a local statement at states of the model,
+//! of [`LEANS_RAD`] in every direction of the joint angles (rates zero), tells a loop unstable
+//! from 1° on ([`FALL_LEAN_RAD`]: it falls) from one unstable only near upright (it drifts
+//! within a bounded lean, the thesis's quartic costs do) and names the terms whose removal
+//! makes the first falling lean stable. It is a local statement at states of the model,
 //! with no delay, estimator or activation, not a simulation.
 
 use crate::problem::Problem;
@@ -102,6 +104,14 @@ pub struct Point {
     pub spectral_radius: f64,
 }
 
+/// The lean from which an unstable local loop means a fall: 1°. Below it a cost of higher
+/// order alone is nearly flat (the thesis's "main effects for |x1| < 0.5°", erratum 3), and a
+/// loop unstable there but stable beyond drifts about upright within a bounded lean rather
+/// than returning to it (the thesis's "cluster, drift, cluster", §4.7.2; erratum 4): the
+/// chapter-4 to chapter-6 scenarios with quartic angle costs and no terminal cost do, by
+/// design. A loop unstable at 1° or more has nothing left to bring it back.
+pub const FALL_LEAN_RAD: f64 = std::f64::consts::PI / 180.0;
+
 /// The local closed loop over [`LEANS_RAD`].
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Sweep {
@@ -109,8 +119,11 @@ pub struct Sweep {
     pub points: Vec<Point>,
     /// Index into `points` of the smallest lean whose loop is unstable (spectral radius ≥ 1).
     pub first_unstable: Option<usize>,
-    /// There, the terms (indices into the cost) of power ≥ 4 without which the loop at that
-    /// state is stable.
+    /// Index into `points` of the smallest lean of at least [`FALL_LEAN_RAD`] whose loop is
+    /// unstable: the scenario is likely to fall.
+    pub falls_from: Option<usize>,
+    /// At `falls_from`, the terms (indices into the cost) of power ≥ 4 without which the loop
+    /// at that state is stable.
     pub culprits: Vec<usize>,
 }
 
@@ -118,6 +131,11 @@ impl Sweep {
     /// The point of the smallest unstable lean.
     pub fn unstable(&self) -> Option<&Point> {
         self.first_unstable.map(|i| &self.points[i])
+    }
+
+    /// The point of the smallest unstable lean of at least [`FALL_LEAN_RAD`].
+    pub fn falls(&self) -> Option<&Point> {
+        self.falls_from.map(|i| &self.points[i])
     }
 }
 
@@ -131,7 +149,8 @@ fn radius_at<const NX: usize, const NU: usize>(
 }
 
 /// The local closed loop of `pb` at every lean of [`LEANS_RAD`] in every direction of
-/// [`directions`], and the terms to blame at the smallest unstable lean.
+/// [`directions`], and the terms to blame at the smallest unstable lean from
+/// [`FALL_LEAN_RAD`].
 pub fn sweep<const NX: usize, const NU: usize>(pb: &Problem<NX, NU>, settings: &Settings) -> Sweep {
     let settings = converged(settings);
     let mut solver = Solver::new(pb.clone(), settings.clone()).expect("valid settings");
@@ -157,8 +176,12 @@ pub fn sweep<const NX: usize, const NU: usize>(pb: &Problem<NX, NU>, settings: &
             }
         })
         .collect();
-    let first_unstable = points.iter().position(|p| !(p.spectral_radius < 1.0));
-    let culprits = match first_unstable {
+    let unstable = |p: &Point| !(p.spectral_radius < 1.0);
+    let first_unstable = points.iter().position(unstable);
+    let falls_from = points
+        .iter()
+        .position(|p| p.lean_rad >= FALL_LEAN_RAD * (1.0 - 1e-12) && unstable(p));
+    let culprits = match falls_from {
         Some(i) => {
             let x = SVector::<f64, NX>::from_column_slice(&points[i].state);
             (0..pb.terms.len())
@@ -176,6 +199,7 @@ pub fn sweep<const NX: usize, const NU: usize>(pb: &Problem<NX, NU>, settings: &
     Sweep {
         points,
         first_unstable,
+        falls_from,
         culprits,
     }
 }

@@ -83,3 +83,20 @@ fn explore() {
         );
     }
 }
+
+#[test]
+fn explore_all() {
+    for dir in ["../scenarios", "../scenarios/thesis"] {
+        let d = concat!(env!("CARGO_MANIFEST_DIR"), "/");
+        for e in std::fs::read_dir(format!("{d}{dir}")).unwrap() {
+            let p = e.unwrap().path();
+            if p.extension().is_none_or(|x| x != "toml") { continue; }
+            let s = Scenario::load(&p).unwrap();
+            let m = s.model();
+            let sw = if m.nx() == 4 { scenario_sweep::<4, 2>(&s).unwrap() } else { scenario_sweep::<2, 1>(&s).unwrap() };
+            if let Some(sw) = sw {
+                println!("{}: {:?} first {:?} culprits {:?}", p.file_name().unwrap().to_string_lossy(), sw.points.iter().map(|p| (p.spectral_radius * 1e4).round() / 1e4).collect::<Vec<_>>(), sw.first_unstable, sw.culprits);
+            }
+        }
+    }
+}

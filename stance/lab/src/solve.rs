@@ -87,6 +87,12 @@ fn solve<const NX: usize, const NU: usize>(
     if let Some(p) = &spec.terminal {
         terms.push(json!({"kind": "terminal_quadratic", "p": rows(p)}));
     }
+    // The terms of x_N alone (a `[terminal] kind = "tail"` cost), marked as such.
+    for t in &spec.terminal_terms {
+        let mut v = serde_json::to_value(t).expect("plain data");
+        v["at"] = json!("terminal");
+        terms.push(v);
+    }
     let mut out = json!({
         "model": scenario.model().name(),
         "dt_s": scenario.dt_s,

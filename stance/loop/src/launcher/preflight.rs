@@ -64,7 +64,103 @@ fn check_sized<const NX: usize, const NU: usize>(
             &e,
         )
     })?;
+    if let Some(w) = local_loop_warning::<NX, NU>(scenario, file) {
+        eprintln!("{w}");
+    }
     Ok(())
+}
+
+/// The warning for an `mpc` scenario whose closed loop, linearised at a lean of 1° to 4°
+/// (`stance_controller::local::sweep`: `A + B K_0` with the Riccati pass's gain at the solved
+/// plan, in every direction of the joints), is unstable: the smallest such lean, the
+/// spectral radius and the time a deviation takes to double there, the terms to blame and the
+/// horizon. `None` when it is stable from 1° on (a loop unstable only nearer upright drifts
+/// within a bounded lean, as the thesis's quartic costs do by design), or the controller is not
+/// `mpc`.
+pub fn local_loop_warning<const NX: usize, const NU: usize>(
+    scenario: &Scenario,
+    file: &Path,
+) -> Option<String> {
+    let sweep = stance_controller::local::scenario_sweep::<NX, NU>(scenario).ok()??;
+    let point = sweep.falls()?;
+    let dt = scenario.dt_s;
+    let horizon = scenario.controller.horizon;
+    let deg = point.lean_rad.to_degrees();
+    let state: Vec<String> = point.state.iter().map(|v| format!("{v:.4}")).collect();
+    let doubling = if point.spectral_radius > 1.0 {
+        format!(
+            ": a deviation there doubles every {:.2} s",
+            dt * std::f64::consts::LN_2 / point.spectral_radius.ln()
+        )
+    } else {
+        String::new()
+    };
+    let worst = sweep
+        .points
+        .iter()
+        .max_by(|a, b| a.spectral_radius.total_cmp(&b.spectral_radius))
+        .expect("points");
+    let worst = if worst.spectral_radius > point.spectral_radius && worst.spectral_radius > 1.0 {
+        format!(
+            " (the worst, {:.4} at a lean of {:.3}°: doubling every {:.2} s)",
+            worst.spectral_radius,
+            worst.lean_rad.to_degrees(),
+            dt * std::f64::consts::LN_2 / worst.spectral_radius.ln()
+        )
+    } else {
+        String::new()
+    };
+    let from = sweep.unstable().expect("a falling lean is unstable");
+    let from = if from.lean_rad < point.lean_rad {
+        format!(" (and from {:.3}° on)", from.lean_rad.to_degrees())
+    } else {
+        String::new()
+    };
+    let blame = if sweep.culprits.is_empty() {
+        "no single term of power ≥ 4 is to blame: the quadratic terms and the terminal cost at \
+         this horizon"
+            .to_string()
+    } else {
+        let names: Vec<String> = sweep
+            .culprits
+            .iter()
+            .map(|&i| describe_term(scenario, i))
+            .collect();
+        format!(
+            "without {} it is stable there",
+            names.join(" or without ")
+        )
+    };
+    let terminal = match &scenario.terminal {
+        None => "no terminal cost",
+        Some(TerminalConfig::Dare { .. }) => "the `dare` terminal cost (its quadratic weights only)",
+        Some(TerminalConfig::Matrix { .. }) => "the `matrix` terminal cost",
+        Some(TerminalConfig::Tail) => "the `tail` terminal cost",
+    };
+    Some(format!(
+        "{}: warning: the MPC's closed loop linearised about a lean of {deg:.3}°{from} (state {}; \
+         A + B K_0, K_0 the Riccati pass's gain at the solved plan) is unstable at horizon \
+         {horizon} ({:.2} s) with {terminal}: spectral radius {:.4} per sample{doubling}{worst}; {blame}. \
+         A disturbance that holds the body there makes it fall. `[terminal] kind = \"tail\"` (the \
+         stage cost's own tail, docs/scenarios.md) holds every horizon; so may a longer horizon",
+        file.display(),
+        state.join(", "),
+        horizon as f64 * dt,
+        point.spectral_radius,
+    ))
+}
+
+/// `[[cost]]` term `i` as the scenario writes it, for messages (1-based, as a reader counts
+/// the tables).
+fn describe_term(scenario: &Scenario, i: usize) -> String {
+    use stance_common::scenario::CostTermConfig as C;
+    let what = match &scenario.cost[i] {
+        C::State { index, power, scale, .. } => format!("state {index}, power {power}, scale {scale}"),
+        C::Input { index, power, scale, .. } => format!("input {index}, power {power}, scale {scale}"),
+        C::Cop { power, scale, .. } => format!("cop, power {power}, scale {scale} m"),
+        C::Linear { power, scale, .. } => format!("linear, power {power}, scale {scale}"),
+    };
+    format!("`[[cost]]` term {} ({what})", i + 1)
 }
 
 /// Loads the FMU at `path` against the scenario's `[plant.fmu]` table as the plant will,
