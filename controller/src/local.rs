@@ -122,8 +122,9 @@ pub struct Sweep {
     /// Index into `points` of the smallest lean of at least [`FALL_LEAN_RAD`] whose loop is
     /// unstable: the scenario is likely to fall.
     pub falls_from: Option<usize>,
-    /// At `falls_from`, the terms (indices into the cost) of power ≥ 4 without which the loop
-    /// at that state is stable.
+    /// At `falls_from`, the terms (indices into the cost) of power ≥ 4 whose quadratic
+    /// counterpart in their place (`weight (v / scale)²`, equal to the term at its scale) makes
+    /// the loop at that state stable: their higher order is to blame.
     pub culprits: Vec<usize>,
 }
 
@@ -151,7 +152,12 @@ fn radius_at<const NX: usize, const NU: usize>(
 /// The local closed loop of `pb` at every lean of [`LEANS_RAD`] in every direction of
 /// [`directions`], and the terms to blame at the smallest unstable lean from
 /// [`FALL_LEAN_RAD`].
-pub fn sweep<const NX: usize, const NU: usize>(pb: &Problem<NX, NU>, settings: &Settings) -> Sweep {
+pub fn sweep<const NX: usize, const NU: usize>(
+    pb: &Problem<NX, NU>,
+    settings: &Settings,
+    scales: &[f64],
+) -> Sweep {
+    assert_eq!(scales.len(), pb.terms.len(), "one scale per term");
     let settings = converged(settings);
     let mut solver = Solver::new(pb.clone(), settings.clone()).expect("valid settings");
     let dirs = directions::<NX>();
@@ -187,9 +193,11 @@ pub fn sweep<const NX: usize, const NU: usize>(pb: &Problem<NX, NU>, settings: &
             (0..pb.terms.len())
                 .filter(|&t| pb.terms[t].power >= 4)
                 .filter(|&t| {
-                    let mut without = pb.clone();
-                    without.terms.remove(t);
-                    let mut s = Solver::new(without, settings.clone()).expect("valid settings");
+                    let mut squared = pb.clone();
+                    let term = &mut squared.terms[t];
+                    term.weight *= scales[t].powi(term.power as i32 - 2);
+                    term.power = 2;
+                    let mut s = Solver::new(squared, settings.clone()).expect("valid settings");
                     radius_at(&mut s, &x) < 1.0
                 })
                 .collect()
@@ -217,7 +225,11 @@ pub fn scenario_sweep<const NX: usize, const NU: usize>(
         scenario.dt_s,
         scenario.controller.horizon,
     )?;
-    Ok(Some(sweep(&pb, &crate::from_scenario::settings(scenario))))
+    Ok(Some(sweep(
+        &pb,
+        &crate::from_scenario::settings(scenario),
+        &scenario.stage_term_scales(),
+    )))
 }
 
 #[cfg(test)]

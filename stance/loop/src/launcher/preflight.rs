@@ -111,14 +111,16 @@ pub fn local_loop_warning<const NX: usize, const NU: usize>(
         String::new()
     };
     let from = sweep.unstable().expect("a falling lean is unstable");
-    let from = if from.lean_rad < point.lean_rad {
+    let from = if from.lean_rad == 0.0 {
+        " (and at upright itself)".to_string()
+    } else if from.lean_rad < point.lean_rad {
         format!(" (and from {:.3}° on)", from.lean_rad.to_degrees())
     } else {
         String::new()
     };
     let blame = if sweep.culprits.is_empty() {
-        "no single term of power ≥ 4 is to blame: the quadratic terms and the terminal cost at \
-         this horizon"
+        "no term of power ≥ 4 alone is to blame (with its square in its place the loop is still \
+         unstable): the cost as a whole and the terminal cost at this horizon"
             .to_string()
     } else {
         let names: Vec<String> = sweep
@@ -127,13 +129,15 @@ pub fn local_loop_warning<const NX: usize, const NU: usize>(
             .map(|&i| describe_term(scenario, i))
             .collect();
         format!(
-            "without {} it is stable there",
-            names.join(" or without ")
+            "with {} squared instead (its weight at its scale) it is stable there",
+            names.join(" or ")
         )
     };
     let terminal = match &scenario.terminal {
         None => "no terminal cost",
-        Some(TerminalConfig::Dare { .. }) => "the `dare` terminal cost (its quadratic weights only)",
+        Some(TerminalConfig::Dare { .. }) => {
+            "the `dare` terminal cost (its quadratic weights only)"
+        }
         Some(TerminalConfig::Matrix { .. }) => "the `matrix` terminal cost",
         Some(TerminalConfig::Tail) => "the `tail` terminal cost",
     };
@@ -155,8 +159,18 @@ pub fn local_loop_warning<const NX: usize, const NU: usize>(
 fn describe_term(scenario: &Scenario, i: usize) -> String {
     use stance_common::scenario::CostTermConfig as C;
     let what = match &scenario.cost[i] {
-        C::State { index, power, scale, .. } => format!("state {index}, power {power}, scale {scale}"),
-        C::Input { index, power, scale, .. } => format!("input {index}, power {power}, scale {scale}"),
+        C::State {
+            index,
+            power,
+            scale,
+            ..
+        } => format!("state {index}, power {power}, scale {scale}"),
+        C::Input {
+            index,
+            power,
+            scale,
+            ..
+        } => format!("input {index}, power {power}, scale {scale}"),
         C::Cop { power, scale, .. } => format!("cop, power {power}, scale {scale} m"),
         C::Linear { power, scale, .. } => format!("linear, power {power}, scale {scale}"),
     };
@@ -171,4 +185,50 @@ pub fn check_fmu(scenario: &Scenario, path: &Path) -> Result<(), Failure> {
     with_sizes!(model, |NX, NU| {
         crate::procs::plant::fmu_plant::<NX, NU>(scenario, path).map(drop)
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shipped(name: &str) -> (Scenario, std::path::PathBuf) {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../scenarios")
+            .join(name);
+        (Scenario::load(&path).unwrap(), path)
+    }
+
+    /// Issue 48's variant is warned about before it runs, naming the file, the lean, the
+    /// spectral radius, the COP term, the horizon and the terminal cost; the shipped COP
+    /// scenario (the same kind of stage cost, the `tail` terminal) and the README's first
+    /// scenario (unstable only at upright, a thesis dead zone) are not.
+    #[test]
+    fn the_cop4_variant_is_warned_about_and_the_shipped_scenarios_are_not() {
+        let (mut s, path) = shipped("quiet-standing-mpc.toml");
+        s.cost.push(stance_common::scenario::CostTermConfig::Cop {
+            weight: 1.0,
+            power: 4,
+            scale: 0.01,
+        });
+        s.validate("variant.toml").unwrap();
+        let w = local_loop_warning::<4, 2>(&s, Path::new("variant.toml")).expect("a warning");
+        for want in [
+            "variant.toml: warning:",
+            "a lean of 1.000° (and from 0.062° on)",
+            "horizon 20 (0.20 s)",
+            "the `dare` terminal cost",
+            "with `[[cost]]` term 7 (cop, power 4, scale 0.01 m) squared instead",
+            "doubles every",
+            "kind = \"tail\"",
+        ] {
+            assert!(w.contains(want), "{want:?} not in {w}");
+        }
+        assert!(local_loop_warning::<4, 2>(&s.clone(), &path).is_some());
+        for name in ["quiet-standing-cop.toml", "quiet-standing-mpc.toml"] {
+            let (s, path) = shipped(name);
+            assert_eq!(local_loop_warning::<4, 2>(&s, &path), None, "{name}");
+        }
+        let (s, path) = shipped("sip-2-2-transient.toml");
+        assert_eq!(local_loop_warning::<2, 1>(&s, &path), None);
+    }
 }
