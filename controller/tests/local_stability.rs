@@ -24,8 +24,8 @@ fn parse(text: &str) -> Scenario {
 /// (its `dare` terminal of the quadratic LQ weights kept), at `horizon` stages.
 fn issue_variant(horizon: usize) -> Scenario {
     let t = text("quiet-standing-mpc.toml").replace(
-        "[terminal]",
-        "[[cost]]\nkind = \"cop\"\nweight = 1.0\npower = 4\nscale = 0.01\n\n[terminal]",
+        "\n[terminal]\n",
+        "\n[[cost]]\nkind = \"cop\"\nweight = 1.0\npower = 4\nscale = 0.01\n\n[terminal]\n",
     );
     let mut s = parse(&t);
     s.controller.horizon = horizon;

@@ -27,8 +27,14 @@ pub struct Costs<const NX: usize, const NU: usize> {
     u4: [f64; NU],
     /// Every other term, as the problem states it.
     other: Vec<StageTerm<NX, NU>>,
-    /// The terms of `x_N` alone ([`Problem::terminal_terms`]).
+    /// The terms of `x_N` alone ([`Problem::terminal_terms`]) but the fourth powers of
+    /// linear forms, which are in `terminal_quartic`.
     terminal_terms: Vec<StageTerm<NX, NU>>,
+    /// The terminal fourth powers of linear forms gathered into one symmetric quartic form,
+    /// `Σ w (g·x)⁴ = Σ T_ijkl x_i x_j x_k x_l`, `T = Σ w g⊗g⊗g⊗g` (NX⁴ entries, `T[((i NX + j)
+    /// NX + k) NX + l]`; empty when there are none): a `tail` terminal has hundreds of them, and
+    /// the form costs NX⁴ per evaluation whatever their number.
+    terminal_quartic: Vec<f64>,
     /// The terminal `P`.
     terminal: Option<SMatrix<f64, NX, NX>>,
 }
@@ -42,9 +48,32 @@ impl<const NX: usize, const NU: usize> Costs<NX, NU> {
             u2: [0.0; NU],
             u4: [0.0; NU],
             other: Vec::new(),
-            terminal_terms: pb.terminal_terms.clone(),
+            terminal_terms: Vec::new(),
+            terminal_quartic: Vec::new(),
             terminal: pb.terminal,
         };
+        for t in &pb.terminal_terms {
+            match (&t.kind, t.power) {
+                (StageTermKind::Linear(g, _), 4) => {
+                    if c.terminal_quartic.is_empty() {
+                        c.terminal_quartic = vec![0.0; NX * NX * NX * NX];
+                    }
+                    let mut m = 0;
+                    for i in 0..NX {
+                        for j in 0..NX {
+                            let gij = t.weight * g[i] * g[j];
+                            for k in 0..NX {
+                                for l in 0..NX {
+                                    c.terminal_quartic[m] += gij * g[k] * g[l];
+                                    m += 1;
+                                }
+                            }
+                        }
+                    }
+                }
+                _ => c.terminal_terms.push(t.clone()),
+            }
+        }
         for t in &pb.terms {
             match (&t.kind, t.power) {
                 (StageTermKind::State(i), 2) => c.x2[*i] += t.weight,
@@ -72,6 +101,9 @@ impl<const NX: usize, const NU: usize> Costs<NX, NU> {
         let mut j = diagonal_cost(&self.x2, &self.x4, x);
         for t in self.other.iter().chain(&self.terminal_terms) {
             j += t.cost_at(x, None);
+        }
+        if !self.terminal_quartic.is_empty() {
+            j += (x.transpose() * quartic_contract(&self.terminal_quartic, x, x) * x)[0];
         }
         j + self.terminal.map_or(0.0, |p| (x.transpose() * p * x)[0])
     }
@@ -149,6 +181,10 @@ impl<const NX: usize, const NU: usize> Costs<NX, NU> {
             t.add_terminal_derivatives(x0, &mut q, &mut qn);
             *QN += qn * f;
         }
+        if !self.terminal_quartic.is_empty() {
+            // A sixth of the tangent Hessian 12 T(·, ·, x0, x0).
+            *QN += quartic_contract(&self.terminal_quartic, x0, x0) * 2.0;
+        }
         add_terminal_matrix(self.terminal.as_ref(), x0, &mut q, QN);
         (d.q, d.r) = (SVector::zeros(), SVector::zeros());
     }
@@ -166,6 +202,12 @@ impl<const NX: usize, const NU: usize> Costs<NX, NU> {
         diagonal_derivatives(&self.x2, &self.x4, x, q, Q);
         for t in self.other.iter().chain(&self.terminal_terms) {
             t.add_terminal_derivatives(x, q, Q);
+        }
+        if !self.terminal_quartic.is_empty() {
+            // Gradient 4 T(·, x, x, x) = (T(·, ·, x, x) x) 4, Hessian 12 T(·, ·, x, x).
+            let m = quartic_contract(&self.terminal_quartic, x, x);
+            q.gemv(4.0, &m, x, 1.0);
+            *Q += m * 12.0;
         }
         add_terminal_matrix(self.terminal.as_ref(), x, q, Q);
         for c in 0..NX {
@@ -253,12 +295,52 @@ impl<const NX: usize, const NU: usize> Costs<NX, NU> {
                 add_power_polynomial(&mut c.c, t.weight, v, d, t.power);
             }
         }
+        if !self.terminal_quartic.is_empty() {
+            // T(x + α d)⁴ = Σ_m C(4, m) α^m T(x^{4−m}, d^m).
+            let t = &self.terminal_quartic;
+            let (mxx, mdd) = (quartic_contract(t, x, x), quartic_contract(t, dx, dx));
+            c.c[0] += (x.transpose() * mxx * x)[0];
+            c.c[1] += 4.0 * (dx.transpose() * mxx * x)[0];
+            c.c[2] += 6.0 * (dx.transpose() * mxx * dx)[0];
+            c.c[3] += 4.0 * (dx.transpose() * mdd * x)[0];
+            c.c[4] += (dx.transpose() * mdd * dx)[0];
+        }
         if let Some(p) = &self.terminal {
             c.c[0] += (x.transpose() * p * x)[0];
             c.c[1] += 2.0 * (dx.transpose() * p * x)[0];
             c.c[2] += (dx.transpose() * p * dx)[0];
         }
     }
+}
+
+/// `M = T(·, ·, a, b)` of the quartic form `t` (NX⁴ entries): `M_ij = Σ_kl T_ijkl a_k b_l`.
+#[inline]
+fn quartic_contract<const NX: usize>(
+    t: &[f64],
+    a: &SVector<f64, NX>,
+    b: &SVector<f64, NX>,
+) -> SMatrix<f64, NX, NX> {
+    let mut ab = [[0.0; NX]; NX];
+    for k in 0..NX {
+        for l in 0..NX {
+            ab[k][l] = a[k] * b[l];
+        }
+    }
+    let mut m = SMatrix::<f64, NX, NX>::zeros();
+    let mut idx = 0;
+    for i in 0..NX {
+        for j in 0..NX {
+            let mut s = 0.0;
+            for row in &ab {
+                for v in row {
+                    s += t[idx] * v;
+                    idx += 1;
+                }
+            }
+            m[(i, j)] = s;
+        }
+    }
+    m
 }
 
 /// The cost along a direction as a polynomial in the step, being summed over the stages: the
