@@ -182,7 +182,7 @@ pub fn sweep<const NX: usize, const NU: usize>(
             }
         })
         .collect();
-    let unstable = |p: &Point| !(p.spectral_radius < 1.0);
+    let unstable = |p: &Point| p.spectral_radius >= 1.0 || p.spectral_radius.is_nan();
     let first_unstable = points.iter().position(unstable);
     let falls_from = points
         .iter()

@@ -201,6 +201,31 @@ fn fit_recording(a: FitCli) -> Result<(), Failure> {
 /// `stance fit DIR`: the population (stance_lab::population).
 fn fit_population(a: FitCli, data: PathBuf) -> Result<(), Failure> {
     use stance_lab::population::{self, Outcome, PopulationRequest, Settings, slurm};
+    if let (Some(seeds), Some(table)) = (&a.stand_seeds, &a.table) {
+        let t = population::Table::load(table)?;
+        let all = population::stands(&t, &data, a.trials.as_deref(), seeds, a.jobs)?;
+        let fell: Vec<&population::Stand> = all.iter().filter(|s| !s.stood).collect();
+        for s in &fell {
+            println!("{}: seed {} fell", s.trial, s.seed);
+        }
+        println!(
+            "{} of {} simulations stood ({} fitted models of {}, seeds {:?})",
+            all.len() - fell.len(),
+            all.len(),
+            all.len() / seeds.len().max(1),
+            table.display(),
+            seeds
+        );
+        return if fell.is_empty() {
+            Ok(())
+        } else {
+            Err(Failure::runtime(format!(
+                "{} of {} simulations fell",
+                fell.len(),
+                all.len()
+            )))
+        };
+    }
     let from_table = a.table.clone();
     let out = a
         .out
@@ -266,7 +291,7 @@ fn collect_population(a: &FitCli) -> Result<(), Failure> {
     let c = population::collect_dir(
         &out,
         a.report.as_deref(),
-        a.compare.as_deref(),
+        &a.compare,
         a.whittle.as_deref(),
         &a.refit,
     )?;

@@ -399,9 +399,15 @@ pub struct FitCli {
     #[arg(long)]
     pub report: Option<PathBuf>,
     /// A data set: the population.json of another template's fits (of some of the same
-    /// trials) to set beside these in the report.
+    /// trials) to set beside these in the report (repeat for several templates: with two or
+    /// more, the report also sets every template side by side).
     #[arg(long)]
-    pub compare: Option<PathBuf>,
+    pub compare: Vec<PathBuf>,
+    /// With --table: fit and report nothing; simulate every fitted model of the table (or of
+    /// --trials) with each of these seeds (comma-separated; seeds its fit never saw) for its
+    /// recording's duration, and name those that fell (exit 1 if any did).
+    #[arg(long, value_delimiter = ',', requires = "table")]
+    pub stand_seeds: Option<Vec<u64>>,
     /// A data set: the population.json of `--method whittle` fits of the same trials, for
     /// the report's section on how well one minute pins each parameter.
     #[arg(long)]

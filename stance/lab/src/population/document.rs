@@ -22,8 +22,8 @@ const HEADINGS: [&str; 6] = [
 /// The tables a report sets beside its own.
 #[derive(Clone, Copy, Default)]
 pub struct Beside<'a> {
-    /// Another template's fits of (some of) the same trials (`--compare`).
-    pub compare: Option<&'a Table>,
+    /// Other templates' fits of (some of) the same trials (`--compare`, in the given order).
+    pub compare: &'a [Table],
     /// The Whittle fits of the same trials (`--whittle`).
     pub whittle: Option<&'a Table>,
     /// Refits of the same trials from other starts and seeds (`--refit`, each from `--start k`).
@@ -57,7 +57,7 @@ pub fn document(
     parameters_section(&mut w, &table.rows);
     effects_section(&mut w, &table.rows);
     prediction_section(&mut w, &prediction, &pooled);
-    if let Some(other) = compare {
+    for other in compare {
         compare_section(
             &mut w,
             table,
@@ -65,6 +65,9 @@ pub fn document(
             other,
             &settings_of(other, &settings.data),
         )?;
+    }
+    if compare.len() >= 2 {
+        super::controllers::section(&mut w, table, compare, &settings.data)?;
     }
     if !refits.is_empty() {
         super::refits::section(&mut w, table, &prediction, refits, settings)?;
@@ -81,6 +84,7 @@ pub fn document(
 
 fn intro(w: &mut String, table: &Table, data: &Path, beside: Beside<'_>) {
     let (compare, whittle) = (beside.compare, beside.whittle.is_some());
+    let tables = if compare.len() > 1 { "TABLEs" } else { "TABLE" };
     let refits = if beside.refits.is_empty() {
         String::new()
     } else {
@@ -105,17 +109,21 @@ fn intro(w: &mut String, table: &Table, data: &Path, beside: Beside<'_>) {
          its body set to the subject's mass and height. Measures of the AP centre of pressure as in docs/HUMAN.md. \
          Targets: RMS, mean velocity and D_s within ±25 %, H_s within ±0.08, Δt_c within a factor 1.5 (H_l: none).\n",
         data.display(),
-        if compare.is_some() {
-            " --compare TABLE"
-        } else {
-            ""
-        },
+        " --compare TABLE".repeat(compare.len()),
         if whittle { " --whittle WTABLE" } else { "" },
         " --refit RTABLE".repeat(beside.refits.len()),
-        compare.map_or(String::new(), |c| format!(
-            ", TABLE the population.json of the same command with `--template {}`",
-            c.template
-        )),
+        if compare.is_empty() {
+            String::new()
+        } else {
+            let templates: Vec<String> = compare
+                .iter()
+                .map(|c| format!("`--template {}`", c.template))
+                .collect();
+            format!(
+                ", {tables} the population.json of the same command with {}",
+                templates.join(" and ")
+            )
+        },
         if whittle {
             ", WTABLE that of the same command with `--method whittle`"
         } else {

@@ -10,6 +10,7 @@
 //! seeded), and nothing in it depends on the machine or the order the fits finished in (wall
 //! times go to `timings.csv` beside it, not into the table or the report).
 
+mod controllers;
 mod document;
 mod identify;
 mod refits;
@@ -473,4 +474,86 @@ mod nan_as_null {
 /// Whether a count is 0 (what tables and manifests leave out).
 pub(crate) fn is_zero(n: &usize) -> bool {
     *n == 0
+}
+
+/// One simulation of a fitted model with a seed its fit never saw ([`stands`]).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Stand {
+    /// The trial whose fit it is.
+    pub trial: String,
+    /// The seed.
+    pub seed: u64,
+    /// Whether the body stood the recording's whole duration.
+    pub stood: bool,
+}
+
+/// Simulates the fitted model of every row of `table` (only the trials in `only`, when given)
+/// with each of `seeds` for its recording's duration, `jobs` at a time; the recordings are
+/// read from `data` (for the body and the duration, as the fit prepared them).
+pub fn stands(
+    table: &Table,
+    data: &Path,
+    only: Option<&[String]>,
+    seeds: &[u64],
+    jobs: usize,
+) -> Result<Vec<Stand>, Failure> {
+    let settings = document::settings_of(table, data);
+    let rows: Vec<&Row> = table
+        .rows
+        .iter()
+        .filter(|r| only.is_none_or(|o| o.iter().any(|t| t == r.info.trial())))
+        .collect();
+    if let Some(o) = only
+        && let Some(t) = o
+            .iter()
+            .find(|t| !rows.iter().any(|r| r.info.trial() == t.as_str()))
+    {
+        return Err(Failure::usage(format!("--trials: {t} is not in the table")));
+    }
+    let work: Vec<(&Row, u64)> = rows
+        .iter()
+        .flat_map(|r| seeds.iter().map(move |&s| (*r, s)))
+        .collect();
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results: Vec<Result<Vec<(usize, Stand)>, Failure>> = std::thread::scope(|sc| {
+        let handles: Vec<_> = (0..jobs.max(1))
+            .map(|_| {
+                sc.spawn(|| {
+                    let mut mine = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(&(row, seed)) = work.get(i) else {
+                            return Ok(mine);
+                        };
+                        let rec = settings.recording(&row.info);
+                        let dir = PathBuf::new();
+                        let mut s = fit::scenario_of(
+                            &settings.request(&row.info, &rec, &dir),
+                            &row.values,
+                        )?;
+                        s.seed = seed;
+                        let stood = fit::simulate_cop(&s)?.is_some();
+                        mine.push((
+                            i,
+                            Stand {
+                                trial: row.info.trial().to_string(),
+                                seed,
+                                stood,
+                            },
+                        ));
+                    }
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("a stand thread panicked"))
+            .collect()
+    });
+    let mut all = Vec::with_capacity(work.len());
+    for r in results {
+        all.extend(r?);
+    }
+    all.sort_by_key(|(i, _)| *i);
+    Ok(all.into_iter().map(|(_, s)| s).collect())
 }

@@ -30,8 +30,8 @@ pub struct PopulationRequest {
     pub report: Option<PathBuf>,
     /// Write (and with `submit`, submit) a Slurm job array instead of fitting here.
     pub slurm: Option<SlurmOptions>,
-    /// A table of another template's fits to set beside these in the report (`--compare`).
-    pub compare: Option<PathBuf>,
+    /// Tables of other templates' fits to set beside these in the report (`--compare`).
+    pub compare: Vec<PathBuf>,
     /// A table of Whittle fits of the same trials, for the report's identifiability section
     /// (`--whittle`).
     pub whittle: Option<PathBuf>,
@@ -120,8 +120,7 @@ pub fn run(req: &PopulationRequest) -> Result<Outcome, Failure> {
             .report
             .clone()
             .unwrap_or_else(|| req.out.join("POPULATION.md"));
-        let beside =
-            BesideTables::load(req.compare.as_deref(), req.whittle.as_deref(), &req.refits)?;
+        let beside = BesideTables::load(&req.compare, req.whittle.as_deref(), &req.refits)?;
         document(&table, &settings, &report, beside.borrow())?;
         return Ok(Outcome::Table(table));
     }
@@ -154,7 +153,7 @@ pub fn run(req: &PopulationRequest) -> Result<Outcome, Failure> {
     let c = collect_dir(
         &req.out,
         req.report.as_deref(),
-        req.compare.as_deref(),
+        &req.compare,
         req.whittle.as_deref(),
         &req.refits,
     )?;
@@ -166,14 +165,14 @@ pub fn run(req: &PopulationRequest) -> Result<Outcome, Failure> {
 
 /// The tables a report sets beside its own, read.
 struct BesideTables {
-    compare: Option<Table>,
+    compare: Vec<Table>,
     whittle: Option<Table>,
     refits: Vec<Table>,
 }
 
 impl BesideTables {
     fn load(
-        compare: Option<&Path>,
+        compare: &[PathBuf],
         whittle: Option<&Path>,
         refits: &[PathBuf],
     ) -> Result<BesideTables, Failure> {
@@ -193,14 +192,17 @@ impl BesideTables {
             })
             .collect::<Result<Vec<_>, _>>()?;
         Ok(BesideTables {
-            compare: compare.map(Table::load).transpose()?,
+            compare: compare
+                .iter()
+                .map(|p| Table::load(p))
+                .collect::<Result<Vec<_>, _>>()?,
             whittle: whittle.map(Table::load).transpose()?,
             refits,
         })
     }
     fn borrow(&self) -> Beside<'_> {
         Beside {
-            compare: self.compare.as_ref(),
+            compare: &self.compare,
             whittle: self.whittle.as_ref(),
             refits: &self.refits,
         }
@@ -247,7 +249,7 @@ pub fn describe_missing(out: &Path, c: &Collected) -> String {
 pub fn collect_dir(
     out: &Path,
     report: Option<&Path>,
-    compare: Option<&Path>,
+    compare: &[PathBuf],
     whittle: Option<&Path>,
     refits: &[PathBuf],
 ) -> Result<Collected, Failure> {
