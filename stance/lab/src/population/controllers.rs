@@ -229,3 +229,73 @@ fn verdict(w: &mut String, names: &[String], rows: &[Vec<Row>], predictions: &[P
             .join(", "),
     );
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::PathBuf;
+
+    fn root() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+    }
+
+    /// The committed table `name` on subjects 1 and 2, eyes open on a firm surface (6 trials, 2
+    /// prediction groups), its template made absolute (the test runs in the crate's folder).
+    fn subset(name: &str) -> Table {
+        let mut t = Table::load(&root().join("docs").join(name)).unwrap();
+        t.rows.retain(|r| {
+            ["1", "2"].contains(&r.info.get("subject")) && r.info.condition() == "Open/Firm"
+        });
+        assert_eq!(t.rows.len(), 6, "{name}");
+        t.template = root().join(&t.template).display().to_string();
+        t
+    }
+
+    /// Three committed tables of the same trials side by side (the LQG fits, the MPC's and the
+    /// Whittle fits, standing in for three controllers): one column per table in the given
+    /// order, each column's prediction that of its own table (against `stats::predict` of it
+    /// alone), and the verdict naming the template whose expectation ratio is lowest.
+    #[test]
+    fn the_side_by_side_section_has_a_column_per_table_and_names_the_best() {
+        let data = root().join("data/population");
+        let (lqg, mpc, whittle) = (
+            subset("population.json"),
+            subset("population-mpc.json"),
+            subset("population-whittle.json"),
+        );
+        let mut w = String::new();
+        section(&mut w, &lqg, &[mpc.clone(), whittle.clone()], &data).unwrap();
+        assert!(w.starts_with("## 3 controllers side by side\n"), "{w}");
+        let all = [&lqg, &mpc, &whittle];
+        let ratios: Vec<f64> = all
+            .iter()
+            .map(|t| {
+                stats::predict(&settings_of(t, &data), &t.rows)
+                    .unwrap()
+                    .expected_ratio()
+            })
+            .collect();
+        let want = format!(
+            "| prediction ratio (2 groups), the model's expectation | {:.3} | {:.3} | {:.3} |",
+            ratios[0], ratios[1], ratios[2]
+        );
+        assert!(w.contains(&want), "{want}\n{w}");
+        let within: Vec<usize> = all
+            .iter()
+            .map(|t| t.rows.iter().filter(|r| r.all_within()).count())
+            .collect();
+        let want = format!(
+            "| within every target, Open/Firm | {} of 6 | {} of 6 | {} of 6 |",
+            within[0], within[1], within[2]
+        );
+        assert!(w.contains(&want), "{want}\n{w}");
+        let best = (0..3)
+            .min_by(|&a, &b| ratios[a].total_cmp(&ratios[b]))
+            .unwrap();
+        let want = format!(
+            "The fitted `{}` predicts the person's next trials best",
+            all[best].template
+        );
+        assert!(w.contains(&want), "{want}\n{w}");
+    }
+}
