@@ -168,6 +168,20 @@ impl Socp {
                 }
             }
         }
+        // The terms of x_N alone (a `tail` terminal's), each a state or a form of the state.
+        for t in &pb.terminal_terms {
+            let a: Vec<(usize, f64)> = match &t.kind {
+                StageTermKind::State(i) => vec![(xi(n) + i, 1.0)],
+                StageTermKind::Linear(c, _) => (0..NX)
+                    .filter(|&j| c[j] != 0.0)
+                    .map(|j| (xi(n) + j, c[j]))
+                    .collect(),
+                StageTermKind::Input(_) => return Err("a terminal term of an input".into()),
+            };
+            if t.weight > 0.0 {
+                bl.power_term(&a, t.weight, t.power)?;
+            }
+        }
         if let Some(p) = &pb.terminal {
             for i in 0..NX {
                 for j in i..NX {

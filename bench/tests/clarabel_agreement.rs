@@ -57,7 +57,7 @@ fn matrix(v: &Value) -> DMatrix<f64> {
 }
 
 fn spec(v: &Value) -> CostSpec {
-    let mut terms = Vec::new();
+    let (mut terms, mut terminal_terms) = (Vec::new(), Vec::new());
     let mut terminal = None;
     for t in v["cost"]["terms"].as_array().unwrap() {
         let weight = t["weight"].as_f64().unwrap_or(0.0);
@@ -79,16 +79,22 @@ fn spec(v: &Value) -> CostSpec {
             }
             k => panic!("unknown term kind {k}"),
         };
-        terms.push(Term {
+        let term = Term {
             kind,
             weight,
             power,
-        });
+        };
+        // `stance solve --json` marks the terms of x_N alone (a `tail` terminal's).
+        if t["at"] == "terminal" {
+            terminal_terms.push(term);
+        } else {
+            terms.push(term);
+        }
     }
     CostSpec {
         terms,
         terminal,
-        terminal_terms: Vec::new(),
+        terminal_terms,
     }
 }
 

@@ -239,12 +239,12 @@ mod tests {
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
     }
 
-    /// The committed table `name` on subjects 1 and 2, eyes open on a firm surface (6 trials, 2
+    /// The committed table `name` on subjects 1 and 3, eyes open on a firm surface (6 trials, 2
     /// prediction groups), its template made absolute (the test runs in the crate's folder).
     fn subset(name: &str) -> Table {
         let mut t = Table::load(&root().join("docs").join(name)).unwrap();
         t.rows.retain(|r| {
-            ["1", "2"].contains(&r.info.get("subject")) && r.info.condition() == "Open/Firm"
+            ["1", "3"].contains(&r.info.get("subject")) && r.info.condition() == "Open/Firm"
         });
         assert_eq!(t.rows.len(), 6, "{name}");
         t.template = root().join(&t.template).display().to_string();
