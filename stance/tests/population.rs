@@ -299,3 +299,34 @@ fn a_data_set_without_its_columns_or_trials_is_refused_naming_what() {
     assert!(err.contains("--trials BDS99999: not in"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `--stand-seeds`: every fitted model of a table (here two of the angles⁴ MPC's committed
+/// fits) simulated with seeds its fit never saw. BDS00135's fit falls with seed 202 (found by
+/// the README's command over all 108: 15 of 324 runs fell) and is named, with exit 1;
+/// BDS00001's stands with both seeds, exit 0; a trial not in the table is refused (exit 2).
+#[test]
+fn stand_seeds_names_the_fitted_models_that_fall_with_unseen_seeds() {
+    let run = |trials: &str| {
+        at_root(&[
+            "fit",
+            "data/population",
+            "--table",
+            "docs/population-mpc.json",
+            "--stand-seeds",
+            "201,202",
+            "--trials",
+            trials,
+        ])
+    };
+    let out = |r: &std::process::Output| String::from_utf8_lossy(&r.stdout).to_string();
+    let r = run("BDS00135");
+    assert_eq!(r.status.code(), Some(1), "{}", out(&r));
+    assert!(out(&r).contains("BDS00135: seed 202 fell\n"), "{}", out(&r));
+    assert!(out(&r).contains("1 of 2 simulations stood"), "{}", out(&r));
+    let r = run("BDS00001");
+    ok(&r);
+    assert!(out(&r).contains("2 of 2 simulations stood"), "{}", out(&r));
+    let r = run("BDS99999");
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("BDS99999 is not in the table"));
+}
