@@ -175,3 +175,33 @@ fn the_tail_terminal_falls_by_the_stage_cost_along_its_law() {
     let p0 = lqr::dare(&d.a, &d.b, &q, &r).unwrap();
     assert!((&p0 - &p).amax() > 1e-6 * p.amax());
 }
+
+/// With quadratic terms only, the tail is the DARE's cost-to-go: the terminal cost the
+/// objective applies (the stage's state terms at `x_N` plus the tail's `P`) equals `x' P x`
+/// for `P` the DARE of the same weights, to 1e-9 of it (the Lyapunov sum along the LQR law is
+/// the DARE's solution).
+#[test]
+fn with_quadratic_terms_alone_the_tail_is_the_dares_cost_to_go() {
+    let mut s = parse(&text("quiet-standing-mpc.toml"));
+    for t in &mut s.cost {
+        if let stance_common::scenario::CostTermConfig::State { power, .. } = t {
+            *power = 2;
+        }
+    }
+    let s = with_tail(s);
+    let d = s.discrete_model(s.dt_s);
+    let pb = from_scenario::problem::<4, 2>(&s, s.dt_s, 20).unwrap();
+    assert!(pb.terminal_terms.is_empty());
+    let (q, r, n) = s.quadratic_counterpart();
+    assert_eq!(n.amax(), 0.0);
+    let p = lqr::dare(&d.a, &d.b, &q, &r).unwrap();
+    for x in [
+        SVector::<f64, 4>::new(0.01, 0.0, 0.0, 0.0),
+        SVector::<f64, 4>::new(-0.02, 0.03, 0.1, -0.05),
+    ] {
+        let xd = nalgebra::DVector::from_column_slice(x.as_slice());
+        let want = (xd.transpose() * &p * &xd)[0];
+        let got = pb.terminal_cost(&x);
+        assert!((got - want).abs() <= 1e-9 * want, "{got} vs {want}");
+    }
+}
