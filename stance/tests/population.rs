@@ -330,3 +330,17 @@ fn stand_seeds_names_the_fitted_models_that_fall_with_unseen_seeds() {
     assert_eq!(r.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&r.stderr).contains("BDS99999 is not in the table"));
 }
+
+/// The COP⁴ MPC template's fit (`scenarios/quiet-standing-cop.toml`, chapter 7's cost with the
+/// `tail` terminal) of the trial that takes fewest evaluations equals its row of
+/// docs/population-cop-subjects-1-3.json (the README's command over subjects 1 and 3).
+#[test]
+fn a_cop_fit_equals_its_row_of_the_committed_cop_table() {
+    let (out, _) = fits_to_its_committed_row(
+        "population-cop-subset",
+        &["--template", "scenarios/quiet-standing-cop.toml"],
+        "BDS00025",
+        "docs/population-cop-subjects-1-3.json",
+    );
+    std::fs::remove_dir_all(&out).ok();
+}

@@ -200,19 +200,17 @@ fn verdict(w: &mut String, names: &[String], rows: &[Vec<Row>], predictions: &[P
         .collect();
     let margin = overall[second] / overall[best] - 1.0;
     let sure = if margin <= 0.05 {
-        "which is within 5 %: on these trials the two are not told apart"
-    } else if wins == CONDITIONS.len() {
-        "and it is the best in every condition"
+        "; the margin is within 5 %: on these trials the two are not told apart"
     } else if wins * 2 > CONDITIONS.len() {
-        "and the best in most conditions, not all"
+        ""
     } else {
-        "but not the best in most conditions: the order is not firm"
+        "; it is not the best in most conditions: the order is not firm"
     };
     let _ = writeln!(
         w,
         "\nIn words: within every target, of {} trials: {}. The fitted {} predicts the person's next \
          trials best (expectation ratio {:.3}; next {} at {:.3}, {:.0} % more), the best in {wins} of \
-         the {} conditions, {sure}. Prediction runs that fell: {}.\n",
+         the {} conditions{sure}. Prediction runs that fell: {}.\n",
         rows[0].len(),
         within.join(", "),
         names[best],
