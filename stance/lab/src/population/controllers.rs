@@ -7,7 +7,7 @@
 //! parameters' medians; then in words which template predicts the person best and in how many
 //! of the four conditions it does.
 
-use super::document::{mean_evaluations, settings_of, share_within};
+use super::document::{mean_evaluations, settings_of, share_within, significant};
 use super::stats::{self, CONDITIONS, PREDICTION_SEEDS, Prediction};
 use super::{Row, Table};
 use crate::fit::PARAMS;
@@ -40,14 +40,6 @@ fn at_a_bound(rows: &[Row]) -> usize {
                 .any(|(p, &v)| v <= p.lo * AT_BOUND || v >= p.hi / AT_BOUND)
         })
         .count()
-}
-
-fn significant(v: f64) -> String {
-    if !v.is_finite() {
-        return "–".into();
-    }
-    let digits = (3 - 1 - v.abs().log10().floor() as i32).max(0) as usize;
-    format!("{v:.digits$}")
 }
 
 /// Writes the section for `table` and `others` (two or more), each template's fitted models

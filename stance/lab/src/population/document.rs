@@ -239,7 +239,8 @@ fn conditions_section(w: &mut String, rows: &[Row]) {
     w.push('\n');
 }
 
-fn significant(v: f64) -> String {
+/// `v` to three significant digits ("–" when not finite).
+pub(super) fn significant(v: f64) -> String {
     if !v.is_finite() {
         return "–".into();
     }
