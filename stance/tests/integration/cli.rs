@@ -75,6 +75,20 @@ fn objective_from_printed(v: &Value) -> f64 {
     for t in v["cost"]["terms"].as_array().unwrap() {
         let w = t["weight"].as_f64().unwrap_or(0.0);
         let p = t["power"].as_u64().unwrap_or(2) as i32;
+        // A term of x_N alone (a `tail` terminal's): a state or a form of the state.
+        if t["at"] == "terminal" {
+            let xn = &x[n];
+            let value = match t["kind"].as_str().unwrap() {
+                "state" => xn[t["index"].as_u64().unwrap() as usize],
+                "linear" => {
+                    let c: Vec<f64> = serde_json::from_value(t["c"].clone()).unwrap();
+                    c.iter().zip(xn).map(|(a, b)| a * b).sum()
+                }
+                k => panic!("a terminal term of kind {k}"),
+            };
+            j += w * value.powi(p);
+            continue;
+        }
         match t["kind"].as_str().unwrap() {
             "state" => {
                 let i = t["index"].as_u64().unwrap() as usize;
@@ -120,6 +134,7 @@ fn solve_json_prints_the_problem_as_solved_and_its_objective_identity_holds() {
         "sip-2-2-transient.toml",
         "ankle-hip-ankle-strategy.toml",
         "ankle-hip-cop-transient.toml",
+        "quiet-standing-cop.toml",
     ] {
         let v = json(&stance(&[
             "solve",
@@ -355,6 +370,52 @@ fn the_tunnel_command_without_its_binary_says_how_to_build_it() {
     assert!(
         err.contains("the tunnel is not built") && err.contains("`cargo build -p stance-tunnel`"),
         "{err}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The pre-flight check of the MPC's local loop, as a user meets it: issue 48's variant (the
+/// COP⁴ term added to `quiet-standing-mpc.toml`, its `dare` terminal kept) is warned about on
+/// stderr before `stance simulate` runs it, naming the COP term and the horizon; the shipped
+/// `quiet-standing-cop.toml` (the same kind of cost with the `tail` terminal) is not.
+#[test]
+fn simulate_warns_before_it_runs_a_cop4_mpc_whose_local_loop_falls() {
+    let dir = std::env::temp_dir().join(format!("stance-cli-warn-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(scenario("quiet-standing-mpc.toml"))
+        .unwrap()
+        .replace(
+            "\n[terminal]\n",
+            "\n[[cost]]\nkind = \"cop\"\nweight = 1.0\npower = 4\nscale = 0.01\n\n[terminal]\n",
+        );
+    let variant = dir.join("variant.toml");
+    std::fs::write(&variant, text).unwrap();
+    let run = |s: &Path, out: &str| {
+        stance(&[
+            "simulate",
+            s.to_str().unwrap(),
+            "--duration",
+            "0.5",
+            "--out",
+            dir.join(out).to_str().unwrap(),
+        ])
+    };
+    let r = run(&variant, "variant");
+    assert!(r.status.success());
+    let err = String::from_utf8_lossy(&r.stderr);
+    for want in [
+        "variant.toml: warning: the MPC's closed loop linearised about a lean of 1.000°",
+        "`[[cost]]` term 7 (cop, power 4, scale 0.01 m)",
+        "horizon 20 (0.20 s)",
+    ] {
+        assert!(err.contains(want), "{want:?} not in {err}");
+    }
+    let r = run(&scenario("quiet-standing-cop.toml"), "cop");
+    assert!(r.status.success());
+    assert!(
+        !String::from_utf8_lossy(&r.stderr).contains("warning"),
+        "{}",
+        String::from_utf8_lossy(&r.stderr)
     );
     std::fs::remove_dir_all(&dir).ok();
 }
