@@ -118,11 +118,6 @@ impl<const NX: usize, const NU: usize> StageTerm<NX, NU> {
         }
     }
 
-    /// The term's value `v` at `(x, u)` (tests' diagnostics).
-    pub fn value_of_pub(&self, x: &SVector<f64, NX>, u: &SVector<f64, NU>) -> f64 {
-        self.value_of(x, Some(u)).unwrap_or(f64::NAN)
-    }
-
     /// `w v^p` at `(x, u)`; at `x_N` (`u = None`) zero for a term that needs an input.
     #[inline]
     pub(crate) fn cost_at(&self, x: &SVector<f64, NX>, u: Option<&SVector<f64, NU>>) -> f64 {

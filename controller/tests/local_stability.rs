@@ -140,7 +140,7 @@ fn no_shipped_scenario_is_warned_about_and_the_thesis_dead_zones_are_told_apart(
 /// quadratic counterpart, so `V_f(x) − V_f((A − BK) x) = ℓ(x, −K x)` at every state, checked at
 /// leans from 0.01° to 10° (where the quartic terms dominate) to 1e-10 of `V_f(x)`. `V_f` is
 /// the problem's own terminal cost (the stage's state terms at `x_N`, the terminal terms and
-/// `x' P x`), `ℓ` its stage cost; `K` from an independent solve of the cross-term DARE.
+/// `x' P x`), `ℓ` its stage cost; `K` the law's (`lqr::lqr_cross`).
 #[test]
 fn the_tail_terminal_falls_by_the_stage_cost_along_its_law() {
     let s = parse(&text("quiet-standing-cop.toml"));
@@ -152,9 +152,7 @@ fn the_tail_terminal_falls_by_the_stage_cost_along_its_law() {
         pb.terminal_terms.len()
     );
     let (q, r, n) = s.quadratic_counterpart();
-    let p = lqr::dare_cross(&d.a, &d.b, &q, &r, &n).unwrap();
-    let k = (&r + d.b.transpose() * &p * &d.b).try_inverse().unwrap()
-        * (d.b.transpose() * &p * &d.a + n.transpose());
+    let (k, p) = lqr::lqr_cross(&d.a, &d.b, &q, &r, &n).unwrap();
     let k = nalgebra::SMatrix::<f64, 2, 4>::from_iterator(k.iter().copied());
     for lean_deg in [0.01f64, 0.1, 1.0, 3.0, 10.0] {
         for dir in [[1.0, 0.0], [0.0, 1.0], [0.7, 0.7], [0.7, -0.7]] {

@@ -32,7 +32,7 @@ pub enum DareError {
     },
 }
 
-/// Relative residual of the DARE at `P`.
+/// Relative residual of the DARE at `P` ([`dare_cross_residual`] with no cross term).
 pub fn dare_residual(
     a: &DMatrix<f64>,
     b: &DMatrix<f64>,
@@ -40,13 +40,7 @@ pub fn dare_residual(
     r: &DMatrix<f64>,
     p: &DMatrix<f64>,
 ) -> f64 {
-    let btp = b.transpose() * p;
-    let s = r + &btp * b;
-    let Some(si) = s.try_inverse() else {
-        return f64::INFINITY;
-    };
-    let rhs = q + a.transpose() * p * a - a.transpose() * p * b * si * &btp * a;
-    (rhs - p).amax() / p.amax().max(1e-300)
+    dare_cross_residual(a, b, q, r, &DMatrix::zeros(a.nrows(), b.ncols()), p)
 }
 
 /// Solves the DARE for the stabilising `P` (symmetric PSD).
@@ -118,7 +112,8 @@ pub fn dare_cross(
     Ok(p)
 }
 
-/// Relative residual at `P` of the DARE with cross term ([`dare_cross`]).
+/// Relative residual at `P` of the DARE with cross term ([`dare_cross`]):
+/// `‖Q + A'PA − G'(R + B'PB)⁻¹G − P‖_max / ‖P‖_max`, `G = B'PA + N'`.
 pub fn dare_cross_residual(
     a: &DMatrix<f64>,
     b: &DMatrix<f64>,
@@ -134,6 +129,25 @@ pub fn dare_cross_residual(
     };
     let rhs = q + a.transpose() * p * a - g.transpose() * si * &g;
     (rhs - p).amax() / p.amax().max(1e-300)
+}
+
+/// The LQR gain of the cost with cross term `Σ x'Qx + 2 x'N u + u'Ru`,
+/// `K = (R + B'PB)⁻¹ (B'PA + N')` (control `u = −K x`), and its DARE solution `P`
+/// ([`dare_cross`]).
+pub fn lqr_cross(
+    a: &DMatrix<f64>,
+    b: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    n: &DMatrix<f64>,
+) -> Result<(DMatrix<f64>, DMatrix<f64>), DareError> {
+    let p = dare_cross(a, b, q, r, n)?;
+    let g = b.transpose() * &p * a + n.transpose();
+    let k = (r + b.transpose() * &p * b)
+        .try_inverse()
+        .ok_or(DareError::Singular("R + B'PB"))?
+        * g;
+    Ok((k, p))
 }
 
 /// The LQR gain `K = (R + B'PB)⁻¹ B'PA` (control `u = -K x`) and the DARE solution `P`.

@@ -214,13 +214,8 @@ impl Scenario {
     /// `‖g_k‖^p ≤ 1e-13 Σ_{j<k} ‖g_j‖^p` (the rest of a geometric tail), at most 20000 of them.
     pub fn tail_terminal(&self, d: &Discrete) -> Result<(DMatrix<f64>, Vec<Term>), DareError> {
         let (q, r, n) = self.quadratic_counterpart();
-        let p = lqr::dare_cross(&d.a, &d.b, &q, &r, &n)?;
+        let (k, _) = lqr::lqr_cross(&d.a, &d.b, &q, &r, &n)?;
         let (a, b) = (&d.a, &d.b);
-        let g = b.transpose() * &p * a + n.transpose();
-        let k = (&r + b.transpose() * &p * b)
-            .try_inverse()
-            .ok_or(DareError::Singular("R + B'PB"))?
-            * g;
         let acl = a - b * &k;
         let nx = a.nrows();
         // The quadratic terms' weight under the law, and what the objective applies at x_N.
@@ -238,10 +233,11 @@ impl Scenario {
                 continue;
             }
             let mut gk = gx.transpose();
-            let (mut sum, mut count) = (0.0, 0usize);
+            let (mut sum, mut converged) = (0.0, false);
             for step in 0..20_000usize {
                 let size = gk.norm().powi(t.power as i32);
                 if step > 0 && size <= 1e-13 * sum {
+                    converged = true;
                     break;
                 }
                 if step > 0 || !input_free {
@@ -255,12 +251,11 @@ impl Scenario {
                     });
                 }
                 sum += size;
-                count += 1;
                 gk = &gk * &acl;
             }
-            if count == 20_000 {
+            if !converged {
                 return Err(DareError::NoConvergence {
-                    iterations: count,
+                    iterations: 20_000,
                     residual: gk.norm(),
                 });
             }

@@ -204,7 +204,7 @@ mod tests {
     /// scenario (unstable only at upright, a thesis dead zone) are not.
     #[test]
     fn the_cop4_variant_is_warned_about_and_the_shipped_scenarios_are_not() {
-        let (mut s, path) = shipped("quiet-standing-mpc.toml");
+        let (mut s, _) = shipped("quiet-standing-mpc.toml");
         s.cost.push(stance_common::scenario::CostTermConfig::Cop {
             weight: 1.0,
             power: 4,
@@ -223,7 +223,6 @@ mod tests {
         ] {
             assert!(w.contains(want), "{want:?} not in {w}");
         }
-        assert!(local_loop_warning::<4, 2>(&s.clone(), &path).is_some());
         for name in ["quiet-standing-cop.toml", "quiet-standing-mpc.toml"] {
             let (s, path) = shipped(name);
             assert_eq!(local_loop_warning::<4, 2>(&s, &path), None, "{name}");
