@@ -68,3 +68,34 @@ fn the_exact_line_search_allocates_nothing_either() {
     assert!(info.iterations > 0 || info.decrement.is_finite());
     assert_eq!(n, 0, "solve with the exact line search allocated {n} times");
 }
+
+/// A `[terminal] kind = "tail"` problem (`scenarios/quiet-standing-cop.toml`: the COP⁴ stage
+/// term, its terminal quartic form and terms of x_N) solves without allocating either, with
+/// both line searches.
+#[test]
+fn a_tail_terminal_allocates_nothing() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scenarios/quiet-standing-cop.toml"
+    );
+    let s = stance_common::Scenario::load(path).unwrap();
+    let pb: Problem<4, 2> =
+        stance_controller::from_scenario::problem(&s, s.dt_s, s.controller.horizon).unwrap();
+    assert!(!pb.terminal_terms.is_empty());
+    for line_search in [LineSearch::Armijo, LineSearch::Exact] {
+        let settings = Settings {
+            line_search,
+            ..Settings::default()
+        };
+        let mut solver = Solver::new(pb.clone(), settings).unwrap();
+        let (info, n) = solves(
+            &mut solver,
+            SVector::<f64, 4>::from([0.01, 0.005, 0.0, 0.0]),
+        );
+        assert!(info.iterations > 0, "{info:?}");
+        assert_eq!(
+            n, 0,
+            "{line_search:?}: the tail-terminal solve allocated {n} times"
+        );
+    }
+}
